@@ -1,0 +1,42 @@
+# Every target creates .venv and installs the package when it is missing.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: all wingbeat figures test lint format bench clean
+
+all: wingbeat
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+# The main job that exists so far: the wingbeat cycle of the mimic design (seed Fig. 2C).
+wingbeat: $(STAMP)
+	$(BIN)/aerobat plot wingbeat --design mimic --out wingbeat.png
+
+# The figures committed under docs/ (regenerate on purpose).
+figures: $(STAMP)
+	$(BIN)/aerobat plot wingbeat --design mimic --out docs/figures/wingbeat_mimic.png
+	$(BIN)/aerobat plot wingbeat --design ks7 --out docs/figures/wingbeat_ks7.png
+	$(BIN)/aerobat plot sensitivity --design mimic --out docs/figures/sensitivity_mimic.png
+	$(BIN)/aerobat plot sensitivity --design ks7 --out docs/figures/sensitivity_ks7.png
+
+test: $(STAMP)
+	$(BIN)/ruff check src tests tools benchmarks
+	$(BIN)/ruff format --check src tests tools benchmarks
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests tools benchmarks
+	$(BIN)/ruff format --check src tests tools benchmarks
+
+format: $(STAMP)
+	$(BIN)/ruff format src tests tools benchmarks
+	$(BIN)/ruff check --fix src tests tools benchmarks
+
+clean:
+	rm -rf $(VENV) .pytest_cache build *.egg-info src/*.egg-info

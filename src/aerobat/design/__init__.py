@@ -1,0 +1,15 @@
+"""KS designs as data: schema, validation and loading."""
+
+from aerobat.design.loader import design_from_dict, design_path, load_design, shipped_designs
+from aerobat.design.schema import GROUND, Design, DesignError, tree_order
+
+__all__ = [
+    "GROUND",
+    "Design",
+    "DesignError",
+    "design_from_dict",
+    "design_path",
+    "load_design",
+    "shipped_designs",
+    "tree_order",
+]

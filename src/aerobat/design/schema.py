@@ -1,0 +1,325 @@
+"""Kinetic-sculpture (KS) designs as data: the TOML schema and its validation.
+
+A design is a planar closed-chain linkage in the body y–z plane (the *KS plane*; KS x = body +y,
+outward for the left wing, KS y = body +z, up). It is described, not computed: this module knows
+nothing of the solver (DESIGN.md §3).
+
+Schema (every number carries its unit in the key and a ``source`` note)::
+
+    [design]      name, description, reference (citation)
+    [lengths.NAME]    value_mm, source                       constant sub-lengths
+    [fdcs.NAME]       nominal_mm, min_mm, max_mm, source     feedback-driven components
+    [stationary.J]    y_mm, z_mm, source                     joints fixed in the body
+    [links.NAME]      angle (coordinate name), kind, points, source
+                      points.J = [[LENGTH, direction_deg], ...]   in the link frame
+    [joints]          J = [MEMBER, MEMBER, ...]    revolute joints; "ground" is the body
+    [[loops]]         name, closes_at                 the joint where two chains meet (seed eq. 2)
+    [[cranks]]        link, joint, phase_deg          the first crank is the input (phase 0)
+    [assembly]        crank_deg, guess_deg = {angle: deg}    the branch to start from
+    [wing]            humerus, radius, tip              links whose angles are shoulder/elbow
+    [[rods]]          name, ks_link, ks_point, massed_link, massed_point, link
+
+A point's position in its link frame is the sum of its segments, each a sub-length times the unit
+vector at ``direction_deg`` from the link's x axis: ``r = sum_k l_k [cos phi_k, sin phi_k]``. So
+every point is linear in the sub-lengths, which keeps FDC derivatives exact and cheap. A link's
+absolute angle (its coordinate, named by ``angle``) is measured from the KS x axis (body y), as
+the seed's θ_i.
+
+Link kinds: ``ks`` links form the massless KS (seed §III-A); ``rod`` links stand for the rods
+(seed L4, L11) when they are taken as rigid; ``massed`` links are the massed humerus and radius
+(seed L5, L12) that follow the KS through the rods. ``ks7`` has no rods: its humerus and radius are
+KS links, and its rods couple them to massed copies with zero rest length.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+GROUND = "ground"
+
+Name = Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class DesignInfo(_Frozen):
+    name: Name
+    description: str = ""
+    reference: str = ""
+
+
+class Length(_Frozen):
+    """A constant sub-length. Offsets may be negative (a point on the other side of an axis)."""
+
+    value_mm: float
+    source: str = Field(min_length=1)
+
+
+class FDC(_Frozen):
+    """A feedback-driven component: a sub-length the controller can change within bounds."""
+
+    nominal_mm: float = Field(gt=0)
+    min_mm: float = Field(gt=0)
+    max_mm: float = Field(gt=0)
+    source: str = Field(min_length=1)
+    source_min_mm: float | None = None
+    source_max_mm: float | None = None
+    bounds_source: str = ""
+
+
+class Stationary(_Frozen):
+    """A joint fixed in the body, in the KS plane (body y, body z)."""
+
+    y_mm: float
+    z_mm: float
+    source: str = Field(min_length=1)
+
+
+class Link(_Frozen):
+    angle: Name
+    kind: Literal["ks", "rod", "massed"] = "ks"
+    points: dict[Name, list[tuple[Name, float]]]
+    source: str = Field(min_length=1)
+
+    @field_validator("points")
+    @classmethod
+    def _at_least_two_points(cls, points):
+        if len(points) < 2:
+            raise ValueError(f"a link needs at least two points, got {sorted(points)}")
+        return points
+
+
+class Loop(_Frozen):
+    name: Name
+    closes_at: Name
+
+
+class Crank(_Frozen):
+    link: Name
+    joint: Name
+    phase_deg: float = 0.0
+    source: str = ""
+
+
+class Assembly(_Frozen):
+    crank_deg: float
+    guess_deg: dict[Name, float]
+    source: str = ""
+
+
+class Wing(_Frozen):
+    humerus: Name
+    radius: Name
+    tip: Name
+
+
+class Rod(_Frozen):
+    name: Name
+    ks_link: Name
+    ks_point: Name
+    massed_link: Name
+    massed_point: Name
+    link: Name | None = None
+    source: str = ""
+
+
+class Design(_Frozen):
+    """A validated KS design (see the module docstring for the schema)."""
+
+    design: DesignInfo
+    lengths: dict[Name, Length] = Field(default_factory=dict)
+    fdcs: dict[Name, FDC] = Field(default_factory=dict)
+    stationary: dict[Name, Stationary]
+    links: dict[Name, Link]
+    joints: dict[Name, list[Name]]
+    loops: list[Loop]
+    cranks: list[Crank] = Field(min_length=1, max_length=2)
+    assembly: Assembly
+    wing: Wing
+    rods: list[Rod] = Field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return self.design.name
+
+    @property
+    def fdc_names(self) -> list[str]:
+        return list(self.fdcs)
+
+    def links_of(self, system: str) -> list[str]:
+        """Link names of a system: ``"ks"`` (massless KS) or ``"rigid"`` (all links, rods rigid)."""
+        if system == "ks":
+            return [n for n, link in self.links.items() if link.kind == "ks"]
+        if system == "rigid":
+            return list(self.links)
+        raise ValueError(f"unknown linkage system {system!r}; use 'ks' or 'rigid'")
+
+    def loops_of(self, system: str) -> list[Loop]:
+        """The loops whose closing joint joins links of ``system`` only."""
+        names = set(self.links_of(system)) | {GROUND}
+        return [lp for lp in self.loops if set(self.joints[lp.closes_at]) <= names]
+
+
+class DesignError(ValueError):
+    """A design file that cannot be used; the message names file, key, value and why."""
+
+
+def check_design(d: Design, where: str) -> None:
+    """Cross-reference checks the field types cannot express. Raises DesignError."""
+
+    def fail(key: str, value, why: str):
+        raise DesignError(f"{where}: key '{key}' = {value!r}: {why}")
+
+    both = set(d.lengths) & set(d.fdcs)
+    if both:
+        fail("fdcs", sorted(both), "a name is both a constant length and an FDC; keep one")
+    for name, f in d.fdcs.items():
+        if not (f.min_mm < f.nominal_mm < f.max_mm):
+            fail(
+                f"fdcs.{name}",
+                (f.min_mm, f.nominal_mm, f.max_mm),
+                "need min_mm < nominal_mm < max_mm",
+            )
+    known_lengths = set(d.lengths) | set(d.fdcs)
+    angles = {}
+    for lname, link in d.links.items():
+        if lname == GROUND:
+            fail(f"links.{lname}", lname, "'ground' is reserved for the body")
+        if link.angle in angles:
+            fail(
+                f"links.{lname}.angle",
+                link.angle,
+                f"the coordinate is already used by link {angles[link.angle]}",
+            )
+        angles[link.angle] = lname
+        for pname, segments in link.points.items():
+            for length, _ in segments:
+                if length not in known_lengths:
+                    fail(
+                        f"links.{lname}.points.{pname}",
+                        length,
+                        f"unknown length; define it under [lengths] or [fdcs] "
+                        f"(known: {', '.join(sorted(known_lengths))})",
+                    )
+    for jname, members in d.joints.items():
+        if len(members) < 2 or len(set(members)) != len(members):
+            fail(f"joints.{jname}", members, "a joint joins at least two distinct members")
+        for m in members:
+            if m == GROUND:
+                if jname not in d.stationary:
+                    fail(f"joints.{jname}", members, "joins 'ground' but has no [stationary] entry")
+            elif m not in d.links:
+                fail(f"joints.{jname}", m, "unknown link")
+            elif jname not in d.links[m].points:
+                fail(f"joints.{jname}", m, f"link {m} has no point named {jname}")
+    for jname in d.stationary:
+        if GROUND not in d.joints.get(jname, []):
+            fail(f"stationary.{jname}", jname, "list it in [joints] with 'ground' as a member")
+    for i, lp in enumerate(d.loops):
+        members = d.joints.get(lp.closes_at)
+        if members is None:
+            fail(f"loops[{i}].closes_at", lp.closes_at, "unknown joint")
+        if len(members) != 2:
+            fail(f"loops[{i}].closes_at", lp.closes_at, "a closing joint must join two members")
+    if len({lp.name for lp in d.loops}) != len(d.loops):
+        fail("loops", [lp.name for lp in d.loops], "loop names must be unique")
+    for i, c in enumerate(d.cranks):
+        if c.link not in d.links or d.links[c.link].kind != "ks":
+            fail(f"cranks[{i}].link", c.link, "a crank must be a 'ks' link")
+        if c.joint not in d.stationary or c.link not in d.joints.get(c.joint, []):
+            fail(f"cranks[{i}].joint", c.joint, f"must be a stationary joint on link {c.link}")
+    if d.cranks[0].phase_deg != 0.0:
+        fail("cranks[0].phase_deg", d.cranks[0].phase_deg, "the input crank has phase 0")
+    input_angle = d.links[d.cranks[0].link].angle
+    missing = sorted(set(angles) - set(d.assembly.guess_deg) - {input_angle})
+    extra = sorted(set(d.assembly.guess_deg) - set(angles))
+    if missing:
+        fail("assembly.guess_deg", missing, "every link angle but the input crank needs a guess")
+    if extra:
+        fail("assembly.guess_deg", extra, f"unknown coordinates (known: {sorted(angles)})")
+    for key in ("humerus", "radius"):
+        lname = getattr(d.wing, key)
+        if lname not in d.links:
+            fail(f"wing.{key}", lname, "unknown link")
+    if d.wing.tip not in d.links[d.wing.radius].points:
+        fail("wing.tip", d.wing.tip, f"link {d.wing.radius} has no such point")
+    for i, r in enumerate(d.rods):
+        for lk, pk in (("ks_link", "ks_point"), ("massed_link", "massed_point")):
+            lname, pname = getattr(r, lk), getattr(r, pk)
+            if lname not in d.links:
+                fail(f"rods[{i}].{lk}", lname, "unknown link")
+            if pname not in d.links[lname].points:
+                fail(f"rods[{i}].{pk}", pname, f"link {lname} has no such point")
+        if r.link is not None and d.links.get(r.link, None) is None:
+            fail(f"rods[{i}].link", r.link, "unknown link")
+    for system in ("ks", "rigid"):
+        _check_system(d, system, fail)
+
+
+def _check_system(d: Design, system: str, fail) -> None:
+    """The joint graph minus the closing joints must be a tree rooted at the ground, and the
+    constraint count must match the coordinates (one degree of freedom: the crank)."""
+    links = d.links_of(system)
+    loops = d.loops_of(system)
+    closing = {lp.closes_at for lp in loops}
+    reached = tree_order(d, system)
+    unreached = [n for n in links if n not in reached]
+    if unreached:
+        fail(
+            "joints",
+            unreached,
+            f"in the '{system}' system these links are not connected to the ground by the "
+            "joints that are not loop closures",
+        )
+    n_tree_edges = sum(
+        len([m for m in members if m in links or m == GROUND]) - 1
+        for j, members in d.joints.items()
+        if j not in closing and any(m in links for m in members)
+    )
+    if n_tree_edges != len(links):
+        fail(
+            "loops",
+            [lp.closes_at for lp in loops],
+            f"in the '{system}' system the joints other than the loop closures must form a tree "
+            f"({n_tree_edges} connections for {len(links)} links); name every extra joint as a "
+            "loop closure",
+        )
+    n_cranks = sum(1 for c in d.cranks if c.link in links)
+    if 2 * len(loops) + n_cranks != len(links):
+        fail(
+            "loops",
+            [lp.name for lp in loops],
+            f"the '{system}' system has {len(links)} link angles but {2 * len(loops)} loop "
+            f"equations + {n_cranks} crank equations; a single-input KS needs them equal",
+        )
+
+
+def tree_order(d: Design, system: str) -> dict[str, tuple[str, str]]:
+    """Breadth-first order of the links of ``system`` from the ground over non-closing joints.
+
+    Returns
+    -------
+    dict
+        ``link -> (parent, joint)`` in breadth-first order; the parent is ``"ground"`` or a link.
+    """
+    links = set(d.links_of(system))
+    closing = {lp.closes_at for lp in d.loops_of(system)}
+    parent: dict[str, tuple[str, str]] = {}
+    queue: deque[str] = deque([GROUND])
+    seen = {GROUND}
+    while queue:
+        node = queue.popleft()
+        for jname, members in d.joints.items():
+            if jname in closing or node not in members:
+                continue
+            for m in members:
+                if m in links and m not in seen:
+                    seen.add(m)
+                    parent[m] = (node, jname)
+                    queue.append(m)
+    return parent
