@@ -786,7 +786,7 @@ def build(design: Design, system: str = "ks") -> Linkage:
     packed, index = pack(design, system)
     crank_ref = deg_to_rad(design.assembly.crank_deg)
     q0 = np.zeros(index.n_q)
-    for k, (link, angle) in enumerate(zip(index.links, index.angles, strict=True)):
+    for k, angle in enumerate(index.angles):
         if k == packed.crank_link[0]:
             q0[k] = crank_ref
         else:

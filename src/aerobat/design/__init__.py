@@ -1,7 +1,7 @@
 """KS designs as data: schema, validation and loading."""
 
 from aerobat.design.loader import design_from_dict, design_path, load_design, shipped_designs
-from aerobat.design.schema import GROUND, Design, DesignError, tree_order
+from aerobat.design.schema import GROUND, Design, DesignError, mirror_design, tree_order
 
 __all__ = [
     "GROUND",
@@ -10,6 +10,7 @@ __all__ = [
     "design_from_dict",
     "design_path",
     "load_design",
+    "mirror_design",
     "shipped_designs",
     "tree_order",
 ]

@@ -323,3 +323,24 @@ def tree_order(d: Design, system: str) -> dict[str, tuple[str, str]]:
                     parent[m] = (node, jname)
                     queue.append(m)
     return parent
+
+
+def mirror_design(d: Design) -> Design:
+    """The mirror image of a design in the KS plane (y -> −y): the right wing of a left design.
+
+    A link angle θ maps to π − θ and a direction φ in a link frame to −φ, so every point
+    R(θ)u(φ) maps to R(π − θ)u(−φ) = (−cos(θ+φ), sin(θ+φ)). Crank phases change sign.
+    """
+    raw = d.model_dump()
+    raw["design"]["name"] = f"{d.name}_mirrored"
+    for st in raw["stationary"].values():
+        st["y_mm"] = -st["y_mm"]
+    for link in raw["links"].values():
+        link["points"] = {p: [(ln, -phi) for ln, phi in segs] for p, segs in link["points"].items()}
+    for c in raw["cranks"]:
+        c["phase_deg"] = -c["phase_deg"] if c["phase_deg"] else 0.0
+    raw["assembly"]["crank_deg"] = 180.0 - raw["assembly"]["crank_deg"]
+    raw["assembly"]["guess_deg"] = {a: 180.0 - v for a, v in raw["assembly"]["guess_deg"].items()}
+    out = Design.model_validate(raw)
+    check_design(out, raw["design"]["name"])
+    return out

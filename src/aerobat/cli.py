@@ -1,0 +1,317 @@
+"""The ``aerobat`` command line: parsing and printing only.
+
+The work is done by :mod:`aerobat.analysis` (numbers), :mod:`aerobat.io` (results files) and
+:mod:`aerobat.plots` (figures). Degrees and millimetres live here, at the edge (STYLE.md).
+
+Bad input (unknown design, malformed design file, FDC out of bounds or malformed, a loop that
+cannot close, an existing output file) prints one paragraph to stderr and exits with code
+:data:`EXIT_BAD_INPUT`, never a traceback; click's own usage errors use the same code.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from aerobat import analysis
+from aerobat.design import DesignError, load_design, shipped_designs
+from aerobat.io import OutputExistsError, write_h5
+from aerobat.linkage import LinkageError
+from aerobat.units import deg_to_rad, m_to_mm, rad_to_deg
+
+EXIT_BAD_INPUT = 2  # as click's usage errors
+
+app = typer.Typer(
+    name="aerobat",
+    help="Simulate and analyse flapping-wing robots driven by kinetic sculptures (KS).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_show_locals=False,
+    # markdown: help paragraphs are re-flowed and "[assembly]", "[min, max]" stay literal
+    rich_markup_mode="markdown",
+)
+linkage_app = typer.Typer(
+    help="Solve the KS linkage of a design: one pose, or a whole crank revolution.",
+    no_args_is_help=True,
+    rich_markup_mode="markdown",
+)
+plot_app = typer.Typer(
+    help="Figures of a design (PNG, or any format matplotlib writes, by the --out suffix).",
+    no_args_is_help=True,
+    rich_markup_mode="markdown",
+)
+app.add_typer(linkage_app, name="linkage")
+app.add_typer(plot_app, name="plot")
+
+DesignOpt = Annotated[
+    str,
+    typer.Option(
+        "--design",
+        "-d",
+        metavar="NAME|PATH",
+        help=f"Shipped design name ({', '.join(shipped_designs())}) or path of a design TOML file.",
+        show_default=False,
+    ),
+]
+FdcOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--fdc",
+        metavar="NAME=MM",
+        help="Set one FDC length in mm, e.g. --fdc L3b=6.5; repeat for several. FDCs not set "
+        "take their nominal length; every value must lie within the design's bounds.",
+        show_default=False,
+    ),
+]
+PointsOpt = Annotated[
+    int,
+    typer.Option(
+        "--points", min=3, help="Samples per crank revolution (crank step 360°/N).", metavar="N"
+    ),
+]
+
+
+class BadInput(ValueError):
+    """A command-line value that is well-formed for click but not usable."""
+
+
+def _console(stderr: bool = False) -> Console:
+    # soft_wrap: no hard line breaks inside messages, so they stay one paragraph when piped
+    return Console(stderr=stderr, soft_wrap=True, highlight=False)
+
+
+def _fail(message: str) -> None:
+    _console(stderr=True).print(f"[bold red]error:[/] {escape(message)}")
+    raise typer.Exit(EXIT_BAD_INPUT)
+
+
+@contextmanager
+def _bad_input_exits(*more: type[Exception]) -> Iterator[None]:
+    """Turn the errors a user can cause (and ``more``) into one paragraph on stderr, exit 2."""
+    try:
+        yield
+    except OutputExistsError as err:
+        _fail(f"{err.path} already exists; pass --force to overwrite it")
+    except (DesignError, LinkageError, BadInput, OSError, *more) as err:
+        _fail(str(err))
+
+
+def _parse_fdc(items: list[str] | None) -> dict[str, float]:
+    """``["L3b=6.5", ...]`` -> ``{"L3b": 6.5}`` (mm); raises BadInput."""
+    out: dict[str, float] = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        name, value = name.strip(), value.strip()
+        try:
+            mm = float(value)
+        except ValueError:
+            mm = math.nan
+        if not sep or not name or not math.isfinite(mm):
+            raise BadInput(
+                f"--fdc {item!r} is not of the form NAME=MM with a finite length in mm "
+                "(e.g. --fdc L3b=6.5)"
+            )
+        if name in out:
+            raise BadInput(
+                f"--fdc {name} is given twice ({out[name]:g} and {mm:g} mm); give it once"
+            )
+        out[name] = mm
+    return out
+
+
+def _wing(design: str, fdc: list[str] | None):
+    """Load a design, build its linkages and resolve --fdc: (WingLinkages, fdc (m,) m)."""
+    fdc_mm = _parse_fdc(fdc)
+    wl = analysis.wing_linkages(load_design(design))
+    return wl, wl.fdc_vector(fdc_mm)
+
+
+def _print_json(obj: dict) -> None:
+    typer.echo(json.dumps(obj, indent=2))
+
+
+def _note(message: str) -> None:
+    """A status line on stderr (stdout stays the command's result, e.g. pure JSON)."""
+    _console(stderr=True).print(escape(message))
+
+
+# ---------------------------------------------------------------------------------------------
+# aerobat linkage ...
+
+
+@linkage_app.command("solve")
+def linkage_solve(
+    design: DesignOpt,
+    crank_deg: Annotated[
+        float,
+        typer.Option(
+            "--crank-deg",
+            metavar="DEG",
+            help="Input crank angle, degrees from body +y (the KS x axis), on the design's "
+            "branch (reached by continuation from its [assembly] angle).",
+            show_default=False,
+        ),
+    ],
+    fdc: FdcOpt = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print one JSON object (SI units) instead of a table.")
+    ] = False,
+) -> None:
+    """Assemble the linkage at one crank angle: link angles, shoulder and elbow, loop residual.
+
+    JSON keys: design, crank_deg, angles_rad (every link angle of the rigid system, wrapped to
+    (-pi, pi]), lengths_m (FDC lengths), shoulder_rad, elbow_rad, residual_m.
+    """
+    with _bad_input_exits():
+        if not math.isfinite(crank_deg):
+            raise BadInput(f"--crank-deg {crank_deg} is not a finite angle in degrees")
+        wl, fdc_m = _wing(design, fdc)
+        pose = analysis.solve_pose(wl, deg_to_rad(crank_deg), fdc_m)
+    report = analysis.pose_report(pose, crank_deg=crank_deg)
+    if as_json:
+        _print_json(report)
+        return
+    table = Table(title=f"{report['design']} at crank {crank_deg:g}°")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    table.add_column("", justify="right")
+    for name, value in report["angles_rad"].items():
+        table.add_row(f"angle {name}", f"{rad_to_deg(value):.4f} °", f"{value:.6f} rad")
+    for name, value in report["lengths_m"].items():
+        table.add_row(f"FDC {name}", f"{m_to_mm(value):.4f} mm", "")
+    for key in ("shoulder", "elbow"):
+        value = report[f"{key}_rad"]
+        table.add_row(f"{key} angle", f"{rad_to_deg(value):.4f} °", f"{value:.6f} rad")
+    table.add_row("loop residual", f"{report['residual_m']:.3e} m", "")
+    _console().print(table)
+
+
+@linkage_app.command("sweep")
+def linkage_sweep(
+    design: DesignOpt,
+    fdc: FdcOpt = None,
+    points: PointsOpt = analysis.SWEEP_POINTS,
+    as_json: Annotated[
+        bool,
+        typer.Option("--json", help="Print the summary as one JSON object instead of a table."),
+    ] = False,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            "-o",
+            metavar="FILE.h5",
+            help="Also write every sample to an HDF5 results file (SI units as dataset "
+            "attributes; parent folders are created).",
+            show_default=False,
+        ),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite an existing --out file.")
+    ] = False,
+) -> None:
+    """Sweep one crank revolution from crank 0° and summarise the wing motion.
+
+    JSON keys: design, points, max_residual_m, shoulder_deg and elbow_deg ([min, max] of the
+    unwrapped angles, degrees), lengths_m. The --out file holds the crank angle, every
+    coordinate, every joint, the humerus and radius end-effector paths, the shoulder and elbow
+    angles and the loop residual.
+    """
+    with _bad_input_exits():
+        if out is not None and out.exists() and not force:
+            raise OutputExistsError(out)
+        wl, fdc_m = _wing(design, fdc)
+        sw = analysis.sweep_wing(wl, fdc_m, points=points)
+        if out is not None:
+            write_h5(out, *analysis.sweep_signals(sw), overwrite=force)
+    summary = analysis.sweep_summary(sw)
+    if as_json:
+        _print_json(summary)
+    else:
+        table = Table(title=f"{summary['design']}: one crank revolution, {points} samples")
+        table.add_column("quantity")
+        table.add_column("min", justify="right")
+        table.add_column("max", justify="right")
+        table.add_column("range", justify="right")
+        for key in ("shoulder", "elbow"):
+            lo, hi = summary[f"{key}_deg"]
+            table.add_row(f"{key} angle (°)", f"{lo:.2f}", f"{hi:.2f}", f"{hi - lo:.2f}")
+        table.add_row("loop residual (m)", "", f"{summary['max_residual_m']:.3e}", "")
+        _console().print(table)
+    if out is not None:
+        _note(f"wrote {out}")
+
+
+# ---------------------------------------------------------------------------------------------
+# aerobat plot ...
+
+OutOpt = Annotated[
+    Path,
+    typer.Option(
+        "--out",
+        "-o",
+        metavar="FILE.png",
+        help="Figure file (overwritten; parent folders are created).",
+        show_default=False,
+    ),
+]
+DpiOpt = Annotated[int, typer.Option("--dpi", min=30, max=1200, help="Resolution, dots per inch.")]
+
+
+@plot_app.command("wingbeat")
+def plot_wingbeat(
+    design: DesignOpt,
+    out: OutOpt,
+    fdc: FdcOpt = None,
+    frames: Annotated[
+        int,
+        typer.Option(
+            "--frames", min=2, max=16, help="Stick figures over the cycle, from the stroke's top."
+        ),
+    ] = 8,
+    dpi: DpiOpt = 150,
+) -> None:
+    """The wingbeat cycle (seed Fig. 2C): the linkage at evenly spaced crank angles, downstroke
+    and upstroke marked, and the shoulder and elbow angles over one revolution. Lengths in mm."""
+    # imported here: matplotlib takes a second to load, which the linkage commands need not pay
+    from aerobat.plots import save_figure, wingbeat_figure
+    from aerobat.plots.common import FigureFormatError
+
+    with _bad_input_exits(FigureFormatError):
+        wl, fdc_m = _wing(design, fdc)
+        sw = analysis.sweep_wing(wl, fdc_m)
+        save_figure(wingbeat_figure(sw, frames=frames), out, dpi=dpi)
+    _note(f"wrote {out}")
+
+
+@plot_app.command("sensitivity")
+def plot_sensitivity(
+    design: DesignOpt,
+    out: OutOpt,
+    points: PointsOpt = analysis.SWEEP_POINTS,
+    dpi: DpiOpt = 150,
+) -> None:
+    """FDC sensitivity (seed Fig. 2D): per FDC, the humerus (elbow) and radius (tip) end-effector
+    paths over one revolution at the FDC's min, nominal and max length, others nominal. In mm."""
+    from aerobat.plots import save_figure, sensitivity_figure
+    from aerobat.plots.common import FigureFormatError
+
+    with _bad_input_exits(FigureFormatError):
+        wl = analysis.wing_linkages(load_design(design))
+        cases = analysis.fdc_sensitivity(wl, points=points)
+        save_figure(sensitivity_figure(cases), out, dpi=dpi)
+    _note(f"wrote {out}")
+
+
+def main() -> None:
+    """Entry point of the ``aerobat`` script and ``python -m aerobat``."""
+    app(prog_name="aerobat")

@@ -1,0 +1,119 @@
+"""Designs as data: loading, validation messages, provenance, round trips."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+
+import pytest
+from tests.test_linkage import four_bar
+
+from aerobat.design import DesignError, design_from_dict, design_path, load_design, shipped_designs
+from aerobat.synthesis import dump_design_toml
+
+
+def test_shipped_designs_are_ks7_and_mimic():
+    assert {"ks7", "mimic"} <= set(shipped_designs())
+
+
+@pytest.mark.parametrize("name", ["ks7", "mimic"])
+def test_every_number_has_a_source(name):
+    d = load_design(name)
+    assert all(v.source for v in d.lengths.values())
+    assert all(f.source and f.bounds_source for f in d.fdcs.values())
+    assert all(s.source for s in d.stationary.values())
+
+
+def test_ks7_keeps_the_source_names_and_fdcs():
+    d = load_design("ks7")
+    assert {link.angle for link in d.links.values()} == {
+        "theta1",
+        "theta2",
+        "theta3",
+        "theta5",
+        "theta6",
+        "theta8",
+        "theta9",
+    }
+    assert list(d.fdcs) == ["L3b", "L3c", "L5a", "L5b"]
+    assert d.fdcs["L3b"].nominal_mm == 6.71
+    assert d.fdcs["L3c"].source_min_mm == pytest.approx(0.8 * 6.0)
+    assert d.fdcs["L3b"].source_max_mm == pytest.approx(3.0 * 6.71)
+
+
+def test_mimic_has_the_seed_topology():
+    d = load_design("mimic")
+    assert len(d.links) == 12 and len(d.joints) == 17
+    assert {j for j, m in d.joints.items() if "ground" in m} == {
+        "j1",
+        "j4",
+        "j7",
+        "j9",
+        "j12",
+        "j14",
+    }
+    assert [lp.closes_at for lp in d.loops_of("ks")] == ["j3", "j11", "j15"]
+    assert list(d.fdcs) == ["l3b", "l3c", "l8b", "l10b"]
+    ks_angles = [d.links[n].angle for n in d.links_of("ks")]
+    assert ks_angles == [
+        "theta1",
+        "theta2",
+        "theta4",
+        "theta9",
+        "theta10",
+        "theta12",
+        "theta13",
+        "theta14",
+    ]
+    seed_optimum = {"l3b": 7.8, "l3c": 10.5, "l8b": 6.2, "l10b": 7.2}
+    for n, mm in seed_optimum.items():
+        assert d.fdcs[n].min_mm <= mm <= d.fdcs[n].max_mm
+
+
+@pytest.mark.parametrize("name", ["ks7", "mimic"])
+def test_dumped_toml_round_trips_exactly(name):
+    d = load_design(name)
+    raw = tomllib.loads(design_path(name).read_text())
+    again = design_from_dict(tomllib.loads(dump_design_toml(raw)))
+    assert again == d
+
+
+def _broken(edit):
+    raw = copy.deepcopy(four_bar())
+    edit(raw)
+    return raw
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda r: r["links"]["crank"]["points"].update(B=[["zz", 0.0]]), r"unknown length"),
+        (lambda r: r["joints"].update(E=["coupler", "rocker"]), r"no point named E"),
+        (lambda r: r.update(loops=[]), r"tree|connections|equations"),
+        (lambda r: r["fdcs"]["c"].update(min_mm=31.0), r"min_mm < nominal_mm < max_mm"),
+        (lambda r: r["fdcs"]["c"].update(nominal_mm=-1.0), r"fdcs\.c\.nominal_mm"),
+        (lambda r: r["assembly"]["guess_deg"].pop("t3"), r"needs a guess"),
+        (lambda r: r["stationary"].pop("D"), r"no \[stationary\] entry"),
+        (lambda r: r["cranks"][0].update(joint="B"), r"stationary joint"),
+        (lambda r: r["links"]["crank"].update(colour="red"), r"links\.crank\.colour"),
+        (lambda r: r["wing"].update(tip="nowhere"), r"wing\.tip"),
+    ],
+)
+def test_broken_design_names_key_value_and_why(edit, message):
+    with pytest.raises(DesignError, match=message) as err:
+        design_from_dict(_broken(edit), where="broken.toml")
+    assert str(err.value).startswith("broken.toml: key '")
+
+
+def test_malformed_toml_names_the_file(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[design\nname = 'x'\n")
+    with pytest.raises(DesignError, match=r"bad\.toml: not valid TOML"):
+        load_design(path)
+
+
+def test_unknown_design_lists_the_shipped_ones():
+    with pytest.raises(DesignError, match=r"unknown design 'nope'.*ks7"):
+        load_design("nope")
+    with pytest.raises(DesignError, match="no such design file"):
+        load_design("missing.toml")
