@@ -37,6 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TARGET = ROOT / "tools" / "mimic_target.json"
 OUT = ROOT / "src" / "aerobat" / "design" / "designs" / "mimic.toml"
 N_POINTS = 72
+MAX_NFEV = {"A": 100, "all": 40}  # least-squares iterations per stage (each costs 25 sweeps)
 CAPSULE_RADIUS_MM = 25.0  # research/aerobat-parameters.md §1.6: 50 mm diameter drive capsule
 
 KS7 = "ks7.toml (research/aerobat-parameters.md §1)"
@@ -325,8 +326,8 @@ class Fit:
 
     def margins(self, lk, qs) -> np.ndarray:
         """Keep away from lock/toggle points: a residual per setting (nominal, then the settings
-        of :func:`margin_settings`) that grows as the smallest singular value of M1 over the revolution falls
-        below SIGMA_MARGIN_M, and is 1 where the setting does not revolve at all."""
+        of :func:`margin_settings`) that grows as the smallest singular value of M1 over the
+        revolution falls below SIGMA_MARGIN_M, and is 1 where the setting does not revolve."""
         out = [_sigma_shortfall(lk, qs)]
         for fdc in margin_settings(lk.design):
             try:
@@ -515,7 +516,12 @@ def main() -> None:
         fit.guess = guess
         x0 = np.clip(np.array([x[n] for n in NAMES]), lo + 1e-9, hi - 1e-9)
         sol = least_squares(
-            fit.residuals, x0, bounds=(lo, hi), x_scale="jac", max_nfev=300, diff_step=1e-4
+            fit.residuals,
+            x0,
+            bounds=(lo, hi),
+            x_scale="jac",
+            max_nfev=MAX_NFEV[stage],
+            diff_step=1e-4,
         )
         print(f"stage {stage}: rms {np.sqrt(np.mean(sol.fun**2)):.4f} rad")
         return dict(zip(NAMES, sol.x, strict=True)), fit.guess

@@ -1,1 +1,31 @@
+"""aerobat: simulate, analyse and design flight control for KS-driven flapping-wing robots."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+
 __version__ = "0.1.0"
+
+
+def _numba_cache_dir() -> str:
+    """A numba cache folder keyed by a hash of this package's sources.
+
+    numba's own cache checks only the timestamp of the file of each cached function, not of
+    the functions it calls in other modules: after an edit of aero.py, a cached kernel in
+    dynamics.py would keep running the old aero code. Keying the folder by the whole package's
+    source makes any edit start a fresh cache.
+    """
+    digest = hashlib.sha256(__version__.encode())
+    for path in sorted(Path(__file__).parent.rglob("*.py")):
+        digest.update(path.read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    return str(base / "aerobat" / "numba" / digest.hexdigest()[:16])
+
+
+if "NUMBA_CACHE_DIR" not in os.environ:
+    os.environ["NUMBA_CACHE_DIR"] = _numba_cache_dir()
+    if "numba" in sys.modules:  # imported before us: tell its config too
+        sys.modules["numba"].config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]

@@ -74,6 +74,7 @@ class PackedLinkage(NamedTuple):
     loop_b: np.ndarray  # (K,) int, point index of the closing joint on chain B
     crank_link: np.ndarray  # (c,) int, link index of each crank; crank 0 is the input
     crank_phase: np.ndarray  # (c,) rad, θ_ck = θ_input + phase_k
+    len_col: np.ndarray  # (L,) int, the q1 column of each sub-length (its FDC), or −1
 
 
 @dataclass(frozen=True)
@@ -181,6 +182,13 @@ def pack(design: Design, system: str = "ks") -> tuple[PackedLinkage, LinkageInde
         loop_b=np.array(loop_b, dtype=np.int64),
         crank_link=np.array([link_ix[c.link] for c in cranks], dtype=np.int64),
         crank_phase=np.array([deg_to_rad(c.phase_deg) for c in cranks], dtype=np.float64),
+        len_col=np.array(
+            [
+                len(links) + list(design.fdcs).index(n) if n in design.fdcs else -1
+                for n in length_names
+            ],
+            dtype=np.int64,
+        ),
     )
     index = LinkageIndex(
         system=system,
@@ -215,11 +223,27 @@ def _simplify(terms):
 @nb.njit(cache=True)
 def full_lengths(pk, q):
     """Sub-lengths (L,) m with the FDC entries taken from q1."""
-    n = q.shape[0] - pk.fdc_len.shape[0]
     lengths = pk.lengths0.copy()
-    for j in range(pk.fdc_len.shape[0]):
-        lengths[pk.fdc_len[j]] = q[n + j]
+    for k in range(lengths.shape[0]):
+        if pk.len_col[k] >= 0:
+            lengths[k] = q[pk.len_col[k]]
     return lengths
+
+
+@nb.njit(cache=True)
+def point_position(pk, q, i, out):
+    """Position (2,) of packed point i (seed eq. 1), KS plane, m, written to out."""
+    x = pk.point_ground[i, 0]
+    y = pk.point_ground[i, 1]
+    for t in range(pk.term_ptr[i], pk.term_ptr[i + 1]):
+        col = pk.len_col[pk.term_len[t]]
+        ln = q[col] if col >= 0 else pk.lengths0[pk.term_len[t]]
+        a = q[pk.term_link[t]] + pk.term_phi[t]
+        s = pk.term_sign[t] * ln
+        x += s * math.cos(a)
+        y += s * math.sin(a)
+    out[0] = x
+    out[1] = y
 
 
 @nb.njit(cache=True)
@@ -233,22 +257,21 @@ def point_kinematics(pk, q, qd, qdd, i, out):
     out : (3, 2) array
         Written with p, ṗ, p̈ in the KS plane, m, m/s, m/s².
     """
-    n = q.shape[0] - pk.fdc_len.shape[0]
-    lengths = full_lengths(pk, q)
     out[0, 0] = pk.point_ground[i, 0]
     out[0, 1] = pk.point_ground[i, 1]
-    out[1, :] = 0.0
-    out[2, :] = 0.0
+    out[1, 0] = out[1, 1] = out[2, 0] = out[2, 1] = 0.0
     for t in range(pk.term_ptr[i], pk.term_ptr[i + 1]):
         k = pk.term_link[t]
         s = pk.term_sign[t]
-        ln = lengths[pk.term_len[t]]
-        ld = 0.0
-        ldd = 0.0
-        for j in range(pk.fdc_len.shape[0]):
-            if pk.fdc_len[j] == pk.term_len[t]:
-                ld = qd[n + j]
-                ldd = qdd[n + j]
+        col = pk.len_col[pk.term_len[t]]
+        if col >= 0:
+            ln = q[col]
+            ld = qd[col]
+            ldd = qdd[col]
+        else:
+            ln = pk.lengths0[pk.term_len[t]]
+            ld = 0.0
+            ldd = 0.0
         a = q[k] + pk.term_phi[t]
         c = math.cos(a)
         sn = math.sin(a)
@@ -266,51 +289,53 @@ def point_kinematics(pk, q, qd, qdd, i, out):
 @nb.njit(cache=True)
 def point_jacobian(pk, q, i, sign, jac, row):
     """Add sign·∂p_i/∂q1 to rows ``row, row+1`` of jac (n_q columns)."""
-    n = q.shape[0] - pk.fdc_len.shape[0]
-    lengths = full_lengths(pk, q)
     for t in range(pk.term_ptr[i], pk.term_ptr[i + 1]):
         k = pk.term_link[t]
         s = sign * pk.term_sign[t]
-        ln = lengths[pk.term_len[t]]
+        col = pk.len_col[pk.term_len[t]]
+        ln = q[col] if col >= 0 else pk.lengths0[pk.term_len[t]]
         a = q[k] + pk.term_phi[t]
         c = math.cos(a)
         sn = math.sin(a)
         jac[row, k] += -s * ln * sn
         jac[row + 1, k] += s * ln * c
-        for j in range(pk.fdc_len.shape[0]):
-            if pk.fdc_len[j] == pk.term_len[t]:
-                jac[row, n + j] += s * c
-                jac[row + 1, n + j] += s * sn
+        if col >= 0:
+            jac[row, col] += s * c
+            jac[row + 1, col] += s * sn
+
+
+@nb.njit(cache=True)
+def constraint_into(pk, q, c_out):
+    """C(q1) into c_out: loop gaps (2K,) m then crank couplings (c−1,) rad (seed eq. 2)."""
+    n_loops = pk.loop_a.shape[0]
+    pa = np.empty(2)
+    pb = np.empty(2)
+    for i in range(n_loops):
+        point_position(pk, q, pk.loop_a[i], pa)
+        point_position(pk, q, pk.loop_b[i], pb)
+        c_out[2 * i] = pa[0] - pb[0]
+        c_out[2 * i + 1] = pa[1] - pb[1]
+    c0 = pk.crank_link[0]
+    for k in range(1, pk.crank_link.shape[0]):
+        c_out[2 * n_loops + k - 1] = q[pk.crank_link[k]] - q[c0] - pk.crank_phase[k]
 
 
 @nb.njit(cache=True)
 def constraint(pk, q):
     """C(q1): loop gaps (2K,) m then crank couplings (c−1,) rad (seed eq. 2)."""
-    n_loops = pk.loop_a.shape[0]
-    n_cr = pk.crank_link.shape[0]
-    c_out = np.zeros(2 * n_loops + n_cr - 1)
-    zero = np.zeros_like(q)
-    pa = np.empty((3, 2))
-    pb = np.empty((3, 2))
-    for i in range(n_loops):
-        point_kinematics(pk, q, zero, zero, pk.loop_a[i], pa)
-        point_kinematics(pk, q, zero, zero, pk.loop_b[i], pb)
-        c_out[2 * i] = pa[0, 0] - pb[0, 0]
-        c_out[2 * i + 1] = pa[0, 1] - pb[0, 1]
-    c0 = pk.crank_link[0]
-    for k in range(1, n_cr):
-        c_out[2 * n_loops + k - 1] = q[pk.crank_link[k]] - q[c0] - pk.crank_phase[k]
+    c_out = np.zeros(2 * pk.loop_a.shape[0] + pk.crank_link.shape[0] - 1)
+    constraint_into(pk, q, c_out)
     return c_out
 
 
 @nb.njit(cache=True)
-def m1_matrix(pk, q):
-    """M1 (n_q, n_q) of seed eq. 5: [M_A = ∂C/∂q1; M_B input selector]."""
+def m1_into(pk, q, m1):
+    """M1 (n_q, n_q) of seed eq. 5 into m1: [M_A = ∂C/∂q1; M_B input selector]."""
     n_q = q.shape[0]
     n = n_q - pk.fdc_len.shape[0]
     n_loops = pk.loop_a.shape[0]
     n_cr = pk.crank_link.shape[0]
-    m1 = np.zeros((n_q, n_q))
+    m1[:, :] = 0.0
     for i in range(n_loops):
         point_jacobian(pk, q, pk.loop_a[i], 1.0, m1, 2 * i)
         point_jacobian(pk, q, pk.loop_b[i], -1.0, m1, 2 * i)
@@ -323,6 +348,13 @@ def m1_matrix(pk, q):
     r += 1
     for j in range(n_q - n):
         m1[r + j, n + j] = 1.0  # M_B: FDC accelerations u_p
+
+
+@nb.njit(cache=True)
+def m1_matrix(pk, q):
+    """M1 (n_q, n_q) of seed eq. 5: [M_A = ∂C/∂q1; M_B input selector]."""
+    m1 = np.empty((q.shape[0], q.shape[0]))
+    m1_into(pk, q, m1)
     return m1
 
 
@@ -343,18 +375,10 @@ def h1_vector(pk, q, qd):
 
 
 @nb.njit(cache=True)
-def solve_dense(a, b):
-    """Solve a x = b by Gaussian elimination with partial pivoting (small n).
-
-    Returns
-    -------
-    x : (n,) array
-    det : float
-        det(a); 0.0 when a pivot vanishes (x is then not meaningful).
-    """
-    n = b.shape[0]
-    m = a.copy()
-    x = b.copy()
+def lu_solve_inplace(m, x):
+    """Solve m y = x in place (Gaussian elimination with partial pivoting; m is destroyed,
+    x becomes y). Returns det(m), 0.0 when a pivot vanishes."""
+    n = x.shape[0]
     det = 1.0
     for col in range(n):
         piv = col
@@ -364,7 +388,7 @@ def solve_dense(a, b):
                 big = abs(m[r, col])
                 piv = r
         if big == 0.0:
-            return x, 0.0
+            return 0.0
         if piv != col:
             for c in range(n):
                 tmp = m[col, c]
@@ -375,10 +399,11 @@ def solve_dense(a, b):
             x[piv] = tmp
             det = -det
         det *= m[col, col]
+        inv = 1.0 / m[col, col]
         for r in range(col + 1, n):
-            f = m[r, col] / m[col, col]
+            f = m[r, col] * inv
             if f != 0.0:
-                for c in range(col, n):
+                for c in range(col + 1, n):
                     m[r, c] -= f * m[col, c]
                 x[r] -= f * x[col]
     for r in range(n - 1, -1, -1):
@@ -386,30 +411,56 @@ def solve_dense(a, b):
         for c in range(r + 1, n):
             s -= m[r, c] * x[c]
         x[r] = s / m[r, r]
+    return det
+
+
+@nb.njit(cache=True)
+def solve_dense(a, b):
+    """Solve a x = b by Gaussian elimination with partial pivoting (small n).
+
+    Returns
+    -------
+    x : (n,) array
+    det : float
+        det(a); 0.0 when a pivot vanishes (x is then not meaningful).
+    """
+    m = a.copy()
+    x = b.copy()
+    det = lu_solve_inplace(m, x)
     return x, det
+
+
+@nb.njit(cache=True)
+def assembly_residual_into(pk, q, crank, fdc, f):
+    """F(q1) = [C(q1); θ_c0 − crank; l − fdc] into f (n_q,)."""
+    n = q.shape[0] - fdc.shape[0]
+    constraint_into(pk, q, f)
+    r = 2 * pk.loop_a.shape[0] + pk.crank_link.shape[0] - 1
+    f[r] = q[pk.crank_link[0]] - crank
+    for j in range(fdc.shape[0]):
+        f[r + 1 + j] = q[n + j] - fdc[j]
 
 
 @nb.njit(cache=True)
 def assembly_residual(pk, q, crank, fdc):
     """F(q1) = [C(q1); θ_c0 − crank; l − fdc] (n_q,)."""
-    n = q.shape[0] - fdc.shape[0]
-    c = constraint(pk, q)
     f = np.empty(q.shape[0])
-    f[: c.shape[0]] = c
-    f[c.shape[0]] = q[pk.crank_link[0]] - crank
-    for j in range(fdc.shape[0]):
-        f[c.shape[0] + 1 + j] = q[n + j] - fdc[j]
+    assembly_residual_into(pk, q, crank, fdc, f)
     return f
+
+
+@nb.njit(cache=True)
+def _loop_gap(pk, f):
+    worst = 0.0
+    for i in range(pk.loop_a.shape[0]):
+        worst = max(worst, math.hypot(f[2 * i], f[2 * i + 1]))
+    return worst
 
 
 @nb.njit(cache=True)
 def loop_residual(pk, q):
     """Largest loop gap |p_A − p_B| over the loops, m."""
-    c = constraint(pk, q)
-    worst = 0.0
-    for i in range(pk.loop_a.shape[0]):
-        worst = max(worst, math.hypot(c[2 * i], c[2 * i + 1]))
-    return worst
+    return _loop_gap(pk, constraint(pk, q))
 
 
 @nb.njit(cache=True)
@@ -422,30 +473,86 @@ def newton(pk, q0, crank, fdc):
     status : int
         STATUS_OK, STATUS_NO_CLOSURE or STATUS_SINGULAR.
     det : float
-        det(M1) at q.
+        det(M1) at the last iterate.
     """
+    n_q = q0.shape[0]
     q = q0.copy()
-    n = q.shape[0] - fdc.shape[0]
+    n = n_q - fdc.shape[0]
+    f = np.empty(n_q)
+    m1 = np.empty((n_q, n_q))
     for _ in range(NEWTON_MAX_ITER):
-        f = assembly_residual(pk, q, crank, fdc)
-        m1 = m1_matrix(pk, q)
-        dq, det = solve_dense(m1, f)
+        assembly_residual_into(pk, q, crank, fdc, f)
+        inputs_ok = True
+        r = 2 * pk.loop_a.shape[0] + pk.crank_link.shape[0] - 1
+        for k in range(r, n_q):
+            if f[k] != 0.0:
+                inputs_ok = False
+        if inputs_ok and _loop_gap(pk, f) <= RESIDUAL_TOL_M:
+            for k in range(r):
+                if abs(f[k]) > 1e-12:
+                    inputs_ok = False
+            if inputs_ok:
+                m1_into(pk, q, m1)
+                det = lu_solve_inplace(m1, f)
+                ok = det != 0.0
+                for k in range(n_q):
+                    if not math.isfinite(q[k]):
+                        ok = False
+                if ok:
+                    return q, STATUS_OK, det
+        m1_into(pk, q, m1)
+        det = lu_solve_inplace(m1, f)
         if det == 0.0:
             return q, STATUS_SINGULAR, 0.0
         biggest = 0.0
         for k in range(n):
-            biggest = max(biggest, abs(dq[k]))
+            biggest = max(biggest, abs(f[k]))
         scale = 1.0 if biggest <= MAX_NEWTON_STEP_RAD else MAX_NEWTON_STEP_RAD / biggest
-        for k in range(q.shape[0]):
-            q[k] -= scale * dq[k]
-        if scale == 1.0 and loop_residual(pk, q) <= RESIDUAL_TOL_M:
-            ok = True
-            for k in range(q.shape[0]):
-                if not math.isfinite(q[k]):
-                    ok = False
-            if ok:
-                return q, STATUS_OK, np.linalg.det(m1_matrix(pk, q))
+        for k in range(n_q):
+            q[k] -= scale * f[k]
     return q, STATUS_NO_CLOSURE, 0.0
+
+
+@nb.njit(cache=True)
+def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
+    """Newton from q0 to the assembly at (crank, fdc), then q̇1 from M1 q̇1 = [0; θ̇; l̇].
+
+    The hot-path form of :func:`newton` + :func:`velocities` (one M1 factorisation fewer).
+
+    Returns
+    -------
+    q, qd : (n_q,) arrays
+    status : int
+    """
+    n_q = q0.shape[0]
+    n = n_q - fdc.shape[0]
+    q = q0.copy()
+    f = np.empty(n_q)
+    m1 = np.empty((n_q, n_q))
+    r_in = 2 * pk.loop_a.shape[0] + pk.crank_link.shape[0] - 1
+    for _ in range(NEWTON_MAX_ITER):
+        assembly_residual_into(pk, q, crank, fdc, f)
+        converged = _loop_gap(pk, f) <= RESIDUAL_TOL_M
+        for k in range(2 * pk.loop_a.shape[0], n_q):
+            if abs(f[k]) > 1e-13:
+                converged = False
+        m1_into(pk, q, m1)
+        if converged:
+            f[:r_in] = 0.0
+            f[r_in] = crank_rate
+            f[r_in + 1 :] = fdc_rate
+            det = lu_solve_inplace(m1, f)
+            return q, f, STATUS_OK if det != 0.0 else STATUS_SINGULAR
+        det = lu_solve_inplace(m1, f)
+        if det == 0.0 or not math.isfinite(det):
+            return q, f, STATUS_SINGULAR
+        biggest = 0.0
+        for k in range(n):
+            biggest = max(biggest, abs(f[k]))
+        scale = 1.0 if biggest <= MAX_NEWTON_STEP_RAD else MAX_NEWTON_STEP_RAD / biggest
+        for k in range(n_q):
+            q[k] -= scale * f[k]
+    return q, f, STATUS_NO_CLOSURE
 
 
 @nb.njit(cache=True)
@@ -499,7 +606,7 @@ def continue_to(pk, q0, crank0, fdc0, crank1, fdc1, max_step):
     ds = min(1.0, max_step / span)
     ds_min = MIN_CONTINUATION_STEP_RAD / span
     s = 0.0
-    det0 = np.linalg.det(m1_matrix(pk, q))
+    det0 = lu_solve_inplace(m1_matrix(pk, q), np.zeros(q.shape[0]))
     while s < 1.0:
         step = min(ds, 1.0 - s)
         tangent = velocities(pk, q, d_crank, d_fdc)

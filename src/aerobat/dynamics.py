@@ -1,0 +1,516 @@
+"""The massed subsystem (seed §III-B, III-C): body, humeri and radii, rods, springs, aero.
+
+docs/model.md states the model precisely; this module is its compiled form. In short::
+
+    M2(q2) v̇ + h2(q2, v) = Q_joint + Q_rod + Q_aero                            (seed eq. 10)
+    v = [θ̇sL, θ̇eL, θ̇sR, θ̇eR, ẋ_B (W), ω_B (B)],   Ṙ_WB = R_WB [ω_B]×
+
+            z_B                 left wing (σ = +1), the right one mirrored y → −y
+            |     shoulder  elbow
+            |        o--------o--------------o tip       humerus H, radius R: flat plates
+      CoM   +--- y_B  (KS plane at x = x_ks)          chord c behind the link (−x)
+
+M2 and h2 are Kane's form of the seed's Lagrangian (the SO(3) body equation, eq. 8): for every
+body i, M2 = Σ m J_vᵀ J_v + J_ωᵀ I^B J_ω and h2 = Σ m J_vᵀ (a⁰ − g) + J_ωᵀ (I^B α⁰ + ω × I^B ω),
+with a⁰, α⁰ the accelerations at v̇ = 0. Everything is numba on a :class:`Model` of flat arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba as nb
+import numpy as np
+
+from aerobat.aero import strip_force
+from aerobat.linkage import PackedLinkage, point_kinematics
+from aerobat.so3 import rot_x
+
+# scalar parameters: indices into Model.s
+S_G, S_RHO, S_M_BODY, S_M_HUM, S_M_RAD, S_CHORD = 0, 1, 2, 3, 4, 5
+S_X_KS = 6
+S_ROD_L0_H, S_ROD_L0_R, S_ROD_K_H, S_ROD_K_R, S_ROD_B_H, S_ROD_B_R = 7, 8, 9, 10, 11, 12
+S_K_S, S_B_S, S_TH0_S, S_K_E, S_B_E, S_TH0_E = 13, 14, 15, 16, 17, 18
+S_KD1, S_KP2, S_KD2, S_OMEGA_REF, S_PITCH_REF = 19, 20, 21, 22, 23
+S_AERO_SCALE, S_ROD_LIMIT = 24, 25
+N_S = 26
+# vector parameters: rows of Model.vec (left side, segment frames unless noted)
+V_P_SHOULDER = 0  # shoulder in B
+V_L_ELBOW = 1  # elbow in the humerus frame
+V_L_TIP = 2  # tip in the radius frame
+V_C_HUM = 3  # humerus CoM in the humerus frame
+V_C_RAD = 4  # radius CoM in the radius frame
+V_Q_ROD_H = 5  # massed rod point on the humerus
+V_Q_ROD_R = 6  # massed rod point on the radius
+V_V_INF = 7  # true wind, W
+N_V = 8
+# inertia matrices: Model.inertia[k]
+I_BODY, I_HUM, I_RAD = 0, 1, 2
+# integer parameters: Model.ints
+N_SPAN, N_CHORD, F_AERO, F_CHORDWISE, F_CLOSED_LOOP, F_GRAVITY = 0, 1, 2, 3, 4, 5
+ROD_PT_H, ROD_PT_R = 6, 7  # packed KS point indices of the rod joints
+N_INT = 8
+# rows of Model.fdc (columns: the FDCs)
+FDC_ZP, FDC_KC, FDC_MIN, FDC_MAX = 0, 1, 2, 3
+
+# state vector y (R_WB is carried beside it): n_f FDCs per side
+Y_X = 0  # x_B (3)
+Y_TH = 3  # θsL, θeL, θsR, θeR
+Y_V = 7  # v (10): θ̇ (4), ẋ_B (3), ω_B (3)
+Y_CRANK = 17  # crank angle, left and right
+Y_CRANK_RATE = 19
+Y_FDC = 21  # l (2 × n_f), then l̇ (2 × n_f)
+
+
+def n_state(n_f: int) -> int:
+    """Length of the state vector y for n_f FDCs per side."""
+    return Y_FDC + 4 * n_f
+
+
+class Model(NamedTuple):
+    """Packed model parameters for the compiled kernel (SI units)."""
+
+    ks: PackedLinkage  # the massless KS of one (left) wing
+    s: np.ndarray  # (N_S,) scalars
+    vec: np.ndarray  # (N_V, 3)
+    inertia: np.ndarray  # (3, 3, 3) body (B), humerus and radius (segment frames)
+    fdc: np.ndarray  # (4, n_f): l_ref,zp, K_c (m/rad), l_min, l_max
+    ints: np.ndarray  # (N_INT,)
+
+
+STATUS_OK = 0
+STATUS_NAN = 1
+STATUS_KS = 2
+STATUS_ROD = 3
+
+
+@nb.njit(cache=True)
+def _cross_x(v, out):
+    """out = e_x × v = (0, −v_z, v_y)."""
+    out[0] = 0.0
+    out[1] = -v[2]
+    out[2] = v[1]
+
+
+@nb.njit(cache=True)
+def mirror(v, sigma):
+    out = v.copy()
+    out[1] *= sigma
+    return out
+
+
+@nb.njit(cache=True)
+def segment_point(m, side, seg, theta, thetad, c, kin):
+    """A point fixed on a segment: its place in B and derivatives by the side's joint angles.
+
+    Parameters
+    ----------
+    side : int
+        0 left (σ = +1), 1 right (σ = −1).
+    seg : int
+        0 humerus, 1 radius.
+    theta, thetad : (4,) arrays
+        [θsL, θeL, θsR, θeR] and their rates, rad and rad/s.
+    c : (3,) array
+        The point in its (left) segment frame, m.
+    kin : (4, 3) array
+        Written with r (B), ∂r/∂θs, ∂r/∂θe (B) and r̈ at θ̈ = 0 (B, relative to the body).
+
+    Notes
+    -----
+    With M_σ = diag(1, σ, 1): r = M_σ p_S + R_x(σθs) M_σ a + R_x(σ(θs+θe)) M_σ b, where
+    (a, b) = (c, 0) on the humerus and (l_E, c) on the radius. All rotations are about parallel
+    x axes, so ∂/∂φ R_x(φ)v = e_x × R_x(φ)v and d²/dt² R_x(φ)v = −φ̇² (0, v_y, v_z) at φ̈ = 0.
+    """
+    sigma = 1.0 if side == 0 else -1.0
+    ts = theta[2 * side]
+    te = theta[2 * side + 1]
+    tsd = thetad[2 * side]
+    ted = thetad[2 * side + 1]
+    p_s = m.vec[V_P_SHOULDER]
+    if seg == 0:
+        a1 = sigma * c[1]
+        a2 = c[2]
+        b1 = 0.0
+        b2 = 0.0
+        a0 = c[0]
+    else:
+        le = m.vec[V_L_ELBOW]
+        a1 = sigma * le[1]
+        a2 = le[2]
+        a0 = le[0] + c[0]
+        b1 = sigma * c[1]
+        b2 = c[2]
+    ch = math.cos(sigma * ts)
+    sh = math.sin(sigma * ts)
+    cr = math.cos(sigma * (ts + te))
+    sr = math.sin(sigma * (ts + te))
+    ay = ch * a1 - sh * a2
+    az = sh * a1 + ch * a2
+    by = cr * b1 - sr * b2
+    bz = sr * b1 + cr * b2
+    kin[0, 0] = p_s[0] + a0
+    kin[0, 1] = sigma * p_s[1] + ay + by
+    kin[0, 2] = p_s[2] + az + bz
+    # e_x × v = (0, −v_z, v_y)
+    kin[1, 0] = 0.0
+    kin[1, 1] = -sigma * (az + bz)
+    kin[1, 2] = sigma * (ay + by)
+    kin[2, 0] = 0.0
+    kin[2, 1] = -sigma * bz
+    kin[2, 2] = sigma * by
+    w_b = tsd + ted
+    kin[3, 0] = 0.0
+    kin[3, 1] = -tsd * tsd * ay - w_b * w_b * by
+    kin[3, 2] = -tsd * tsd * az - w_b * w_b * bz
+
+
+@nb.njit(cache=True)
+def point_jacobian(r_wb, side, kin, jac):
+    """J (3, 10) of a segment point's W velocity: [R ∂r/∂θ | I | −R [r]×]."""
+    jac[:, :] = 0.0
+    r0, r1, r2 = kin[0, 0], kin[0, 1], kin[0, 2]
+    for k in range(3):
+        jac[k, 2 * side] = r_wb[k, 0] * kin[1, 0] + r_wb[k, 1] * kin[1, 1] + r_wb[k, 2] * kin[1, 2]
+        jac[k, 2 * side + 1] = (
+            r_wb[k, 0] * kin[2, 0] + r_wb[k, 1] * kin[2, 1] + r_wb[k, 2] * kin[2, 2]
+        )
+        jac[k, 4 + k] = 1.0
+        # −R [r]×: column j is R (e_j × r); e_0 × r = (0, −r2, r1), e_1 × r = (r2, 0, −r0),
+        # e_2 × r = (−r1, r0, 0)
+        jac[k, 7] = -r_wb[k, 1] * r2 + r_wb[k, 2] * r1
+        jac[k, 8] = r_wb[k, 0] * r2 - r_wb[k, 2] * r0
+        jac[k, 9] = -r_wb[k, 0] * r1 + r_wb[k, 1] * r0
+
+
+@nb.njit(cache=True)
+def _cross(a0, a1, a2, b0, b1, b2, out):
+    out[0] = a1 * b2 - a2 * b1
+    out[1] = a2 * b0 - a0 * b2
+    out[2] = a0 * b1 - a1 * b0
+
+
+@nb.njit(cache=True)
+def point_velocity(r_wb, xd, omega, side, kin, thetad, out):
+    """W velocity of a segment point into out: ẋ_B + R (ω × r + ṙ)."""
+    tsd = thetad[2 * side]
+    ted = thetad[2 * side + 1]
+    r = kin[0]
+    u0 = omega[1] * r[2] - omega[2] * r[1] + kin[1, 0] * tsd + kin[2, 0] * ted
+    u1 = omega[2] * r[0] - omega[0] * r[2] + kin[1, 1] * tsd + kin[2, 1] * ted
+    u2 = omega[0] * r[1] - omega[1] * r[0] + kin[1, 2] * tsd + kin[2, 2] * ted
+    for k in range(3):
+        out[k] = xd[k] + r_wb[k, 0] * u0 + r_wb[k, 1] * u1 + r_wb[k, 2] * u2
+
+
+@nb.njit(cache=True)
+def segment_rotation(side, seg, theta):
+    """R_Bi of a segment: R_x(σ θs) or R_x(σ (θs + θe))."""
+    sigma = 1.0 if side == 0 else -1.0
+    phi = theta[2 * side] + (theta[2 * side + 1] if seg == 1 else 0.0)
+    return rot_x(sigma * phi)
+
+
+@nb.njit(cache=True)
+def segment_inertia_b(m, side, seg, theta):
+    """A segment's inertia about its CoM in B (3, 3): R_x(φ) M_σ I M_σ R_x(φ)ᵀ."""
+    sigma = 1.0 if side == 0 else -1.0
+    phi = sigma * (theta[2 * side] + (theta[2 * side + 1] if seg == 1 else 0.0))
+    i_s = m.inertia[I_HUM + seg]
+    c = math.cos(phi)
+    s = math.sin(phi)
+    out = np.empty((3, 3))
+    # M_σ I M_σ flips the sign of the xy and yz products
+    i00 = i_s[0, 0]
+    i01 = sigma * i_s[0, 1]
+    i02 = i_s[0, 2]
+    i11 = i_s[1, 1]
+    i12 = sigma * i_s[1, 2]
+    i22 = i_s[2, 2]
+    out[0, 0] = i00
+    out[0, 1] = out[1, 0] = c * i01 - s * i02
+    out[0, 2] = out[2, 0] = s * i01 + c * i02
+    out[1, 1] = c * c * i11 - 2 * c * s * i12 + s * s * i22
+    out[2, 2] = s * s * i11 + 2 * c * s * i12 + c * c * i22
+    out[1, 2] = out[2, 1] = c * s * (i11 - i22) + (c * c - s * s) * i12
+    return out
+
+
+@nb.njit(cache=True)
+def mass_matrix_and_bias(m, theta, v, r_wb):
+    """M2 (10, 10) and h2 (10,) of seed eq. 10 (docs/model.md)."""
+    mass = np.zeros((10, 10))
+    bias = np.zeros(10)
+    thetad = v[0:4]
+    omega = v[7:10]
+    g_z = -m.s[S_G] if m.ints[F_GRAVITY] != 0 else 0.0
+    # the body: J_v = [0 | I | 0], J_ω = [0 | 0 | I]
+    mb = m.s[S_M_BODY]
+    ib = m.inertia[I_BODY]
+    for k in range(3):
+        mass[4 + k, 4 + k] += mb
+    bias[6] += -mb * g_z
+    iw = ib @ omega
+    gyro = np.empty(3)
+    _cross(omega[0], omega[1], omega[2], iw[0], iw[1], iw[2], gyro)
+    for a in range(3):
+        for b in range(3):
+            mass[7 + a, 7 + b] += ib[a, b]
+        bias[7 + a] += gyro[a]
+    kin = np.empty((4, 3))
+    jv = np.empty((3, 10))
+    cols = np.empty(8, dtype=np.int64)
+    t1 = np.empty(3)
+    t2 = np.empty(3)
+    acc_b = np.empty(3)
+    a0 = np.empty(3)
+    for side in range(2):
+        sigma = 1.0 if side == 0 else -1.0
+        cols[0] = 2 * side
+        cols[1] = 2 * side + 1
+        for k in range(6):
+            cols[2 + k] = 4 + k
+        for seg in range(2):
+            mass_i = m.s[S_M_HUM + seg]
+            segment_point(m, side, seg, theta, thetad, m.vec[V_C_HUM + seg], kin)
+            point_jacobian(r_wb, side, kin, jv)
+            r = kin[0]
+            rd0 = kin[1, 0] * thetad[2 * side] + kin[2, 0] * thetad[2 * side + 1]
+            rd1 = kin[1, 1] * thetad[2 * side] + kin[2, 1] * thetad[2 * side + 1]
+            rd2 = kin[1, 2] * thetad[2 * side] + kin[2, 2] * thetad[2 * side + 1]
+            # a⁰ = R (ω × (ω × r) + 2 ω × ṙ + r̈⁰)
+            _cross(omega[0], omega[1], omega[2], r[0], r[1], r[2], t1)
+            _cross(omega[0], omega[1], omega[2], t1[0], t1[1], t1[2], t2)
+            _cross(omega[0], omega[1], omega[2], rd0, rd1, rd2, t1)
+            for k in range(3):
+                acc_b[k] = t2[k] + 2.0 * t1[k] + kin[3, k]
+            for k in range(3):
+                a0[k] = r_wb[k, 0] * acc_b[0] + r_wb[k, 1] * acc_b[1] + r_wb[k, 2] * acc_b[2]
+            a0[2] -= g_z
+            for ia in range(8):
+                ca = cols[ia]
+                bias[ca] += mass_i * (jv[0, ca] * a0[0] + jv[1, ca] * a0[1] + jv[2, ca] * a0[2])
+                for ib_ in range(8):
+                    cb = cols[ib_]
+                    mass[ca, cb] += mass_i * (
+                        jv[0, ca] * jv[0, cb] + jv[1, ca] * jv[1, cb] + jv[2, ca] * jv[2, cb]
+                    )
+            # angular: ω_i = ω_B + Ω e_x, J_ω = [σ e_x in θ columns | 0 | I]
+            big_omega = sigma * (thetad[2 * side] + (thetad[2 * side + 1] if seg == 1 else 0.0))
+            i_b = segment_inertia_b(m, side, seg, theta)
+            w0 = omega[0] + big_omega
+            iw0 = i_b[0, 0] * w0 + i_b[0, 1] * omega[1] + i_b[0, 2] * omega[2]
+            iw1 = i_b[1, 0] * w0 + i_b[1, 1] * omega[1] + i_b[1, 2] * omega[2]
+            iw2 = i_b[2, 0] * w0 + i_b[2, 1] * omega[1] + i_b[2, 2] * omega[2]
+            _cross(w0, omega[1], omega[2], iw0, iw1, iw2, t1)
+            # α⁰ = ω_B × (Ω e_x) = (0, ω_z Ω, −ω_y Ω)
+            al1 = omega[2] * big_omega
+            al2 = -omega[1] * big_omega
+            tau = np.empty(3)
+            for k in range(3):
+                tau[k] = i_b[k, 1] * al1 + i_b[k, 2] * al2 + t1[k]
+            n_th = 2 if seg == 1 else 1
+            for a in range(3):
+                bias[7 + a] += tau[a]
+                for b in range(3):
+                    mass[7 + a, 7 + b] += i_b[a, b]
+            for ja in range(n_th):
+                ca = 2 * side + ja
+                bias[ca] += sigma * tau[0]
+                for b in range(3):
+                    mass[ca, 7 + b] += sigma * i_b[0, b]
+                    mass[7 + b, ca] += sigma * i_b[b, 0]
+                for jb in range(n_th):
+                    mass[ca, 2 * side + jb] += i_b[0, 0]
+    return mass, bias
+
+
+@nb.njit(cache=True)
+def joint_forces(m, theta, thetad):
+    """Q_joint (10,): shoulder and elbow torsion spring-dampers (seed u_i)."""
+    q = np.zeros(10)
+    for side in range(2):
+        q[2 * side] = -(
+            m.s[S_K_S] * (theta[2 * side] - m.s[S_TH0_S]) + m.s[S_B_S] * thetad[2 * side]
+        )
+        q[2 * side + 1] = -(
+            m.s[S_K_E] * (theta[2 * side + 1] - m.s[S_TH0_E]) + m.s[S_B_E] * thetad[2 * side + 1]
+        )
+    return q
+
+
+@nb.njit(cache=True)
+def ks_rod_points(m, q1, qd1, side):
+    """The KS rod joints of one side in B: positions and velocities relative to B (2, 2, 3)."""
+    sigma = 1.0 if side == 0 else -1.0
+    out = np.zeros((2, 2, 3))
+    zero = np.zeros_like(q1)
+    tmp = np.empty((3, 2))
+    for rod in range(2):
+        point_kinematics(m.ks, q1, qd1, zero, m.ints[ROD_PT_H + rod], tmp)
+        out[rod, 0, 0] = m.s[S_X_KS]
+        out[rod, 0, 1] = sigma * tmp[0, 0]
+        out[rod, 0, 2] = tmp[0, 1]
+        out[rod, 1, 1] = sigma * tmp[1, 0]
+        out[rod, 1, 2] = tmp[1, 1]
+    return out
+
+
+@nb.njit(cache=True)
+def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out):
+    """Add Q_rod (seed eqs. 11–13) to q_out; return the largest rod stretch (m) and the rod
+    spring energy (J). ks_pts: (2 sides, 2 rods, 2 [p, ṗ], 3) KS rod joints in B."""
+    thetad = v[0:4]
+    xd = v[4:7]
+    omega = v[7:10]
+    kin = np.empty((4, 3))
+    v_q = np.empty(3)
+    d = np.empty(3)
+    dd = np.empty(3)
+    f = np.empty(3)
+    fb = np.empty(3)
+    worst = 0.0
+    energy = 0.0
+    for side in range(2):
+        for rod in range(2):
+            segment_point(m, side, rod, theta, thetad, m.vec[V_Q_ROD_H + rod], kin)
+            point_velocity(r_wb, xd, omega, side, kin, thetad, v_q)
+            r_p = ks_pts[side, rod, 0]
+            rd_p = ks_pts[side, rod, 1]
+            # d = p_P − p_Q = R (r_P − r_Q); ḋ = v_P − v_Q with v_P = ẋ_B + R (ω × r_P + ṙ_P)
+            u0 = omega[1] * r_p[2] - omega[2] * r_p[1] + rd_p[0]
+            u1 = omega[2] * r_p[0] - omega[0] * r_p[2] + rd_p[1]
+            u2 = omega[0] * r_p[1] - omega[1] * r_p[0] + rd_p[2]
+            e0 = r_p[0] - kin[0, 0]
+            e1 = r_p[1] - kin[0, 1]
+            e2 = r_p[2] - kin[0, 2]
+            for k in range(3):
+                d[k] = r_wb[k, 0] * e0 + r_wb[k, 1] * e1 + r_wb[k, 2] * e2
+                dd[k] = xd[k] + r_wb[k, 0] * u0 + r_wb[k, 1] * u1 + r_wb[k, 2] * u2 - v_q[k]
+            k_g = m.s[S_ROD_K_H + rod]
+            b_g = m.s[S_ROD_B_H + rod]
+            l0 = m.s[S_ROD_L0_H + rod]
+            dist = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            if l0 > 0.0:
+                inv = 1.0 / dist
+                rate = (dd[0] * d[0] + dd[1] * d[1] + dd[2] * d[2]) * inv
+                mag = (k_g * (dist - l0) + b_g * rate) * inv
+                for k in range(3):
+                    f[k] = mag * d[k]
+                stretch = abs(dist - l0)
+            else:
+                for k in range(3):
+                    f[k] = k_g * d[k] + b_g * dd[k]  # a zero-length bushing (ks7)
+                stretch = dist
+            energy += 0.5 * k_g * stretch * stretch
+            worst = max(worst, stretch)
+            # internal: +f on the segment point, −f on the body at the same point, so only the
+            # θ columns of J_Q − J_body remain: (R ∂r/∂θ)ᵀ f = (∂r/∂θ)·(Rᵀ f)
+            for k in range(3):
+                fb[k] = r_wb[0, k] * f[0] + r_wb[1, k] * f[1] + r_wb[2, k] * f[2]
+            q_out[2 * side] += kin[1, 0] * fb[0] + kin[1, 1] * fb[1] + kin[1, 2] * fb[2]
+            q_out[2 * side + 1] += kin[2, 0] * fb[0] + kin[2, 1] * fb[1] + kin[2, 2] * fb[2]
+    return worst, energy
+
+
+@nb.njit(cache=True)
+def _apply_point_force(r_wb, side, kin, f, q_out):
+    """q_out += J_pᵀ f for a force f (W) at a segment point."""
+    fb0 = r_wb[0, 0] * f[0] + r_wb[1, 0] * f[1] + r_wb[2, 0] * f[2]
+    fb1 = r_wb[0, 1] * f[0] + r_wb[1, 1] * f[1] + r_wb[2, 1] * f[2]
+    fb2 = r_wb[0, 2] * f[0] + r_wb[1, 2] * f[1] + r_wb[2, 2] * f[2]
+    q_out[2 * side] += kin[1, 0] * fb0 + kin[1, 1] * fb1 + kin[1, 2] * fb2
+    q_out[2 * side + 1] += kin[2, 0] * fb0 + kin[2, 1] * fb1 + kin[2, 2] * fb2
+    for k in range(3):
+        q_out[4 + k] += f[k]
+    r = kin[0]
+    q_out[7] += r[1] * fb2 - r[2] * fb1
+    q_out[8] += r[2] * fb0 - r[0] * fb2
+    q_out[9] += r[0] * fb1 - r[1] * fb0
+
+
+@nb.njit(cache=True)
+def aero_forces(m, theta, v, r_wb, q_out):
+    """Add Q_aero (seed eqs. 14–19) to q_out and return the total aero force (3,) in W."""
+    total = np.zeros(3)
+    if m.ints[F_AERO] == 0:
+        return total
+    thetad = v[0:4]
+    xd = v[4:7]
+    omega = v[7:10]
+    chord = m.s[S_CHORD]
+    rho = m.s[S_RHO]
+    v_inf = m.vec[V_V_INF]
+    kin = np.empty((4, 3))
+    c = np.zeros(3)
+    f = np.zeros(3)
+    v_w = np.empty(3)
+    n_w = np.empty(3)
+    e_s_w = np.empty(3)
+    e_c_w = np.empty(3)
+    for k in range(3):
+        e_c_w[k] = r_wb[k, 0]
+    n_span = m.ints[N_SPAN]
+    n_chord = m.ints[N_CHORD]
+    for side in range(2):
+        sigma = 1.0 if side == 0 else -1.0
+        for seg in range(2):
+            span_vec = m.vec[V_L_ELBOW + seg]
+            span = math.sqrt(span_vec[1] ** 2 + span_vec[2] ** 2)
+            # span and normal (e_x × e_s) in B: rotate the mirrored segment vectors by R_x(φ)
+            phi = sigma * (theta[2 * side] + (theta[2 * side + 1] if seg == 1 else 0.0))
+            cp = math.cos(phi)
+            sp = math.sin(phi)
+            es1 = sigma * span_vec[1] / span
+            es2 = span_vec[2] / span
+            n1 = -span_vec[2] / span * sigma
+            n2 = span_vec[1] / span
+            esb1 = cp * es1 - sp * es2
+            esb2 = sp * es1 + cp * es2
+            nb1 = cp * n1 - sp * n2
+            nb2 = sp * n1 + cp * n2
+            for k in range(3):
+                e_s_w[k] = r_wb[k, 1] * esb1 + r_wb[k, 2] * esb2
+                n_w[k] = r_wb[k, 1] * nb1 + r_wb[k, 2] * nb2
+            area = chord * span / n_span * m.s[S_AERO_SCALE]
+            for k in range(n_span):
+                frac = (k + 0.5) / n_span
+                c[1] = frac * span_vec[1]
+                c[2] = frac * span_vec[2]
+                for which in range(2):
+                    c[0] = -0.25 * chord if which == 0 else -0.75 * chord
+                    segment_point(m, side, seg, theta, thetad, c, kin)
+                    point_velocity(r_wb, xd, omega, side, kin, thetad, v_w)
+                    for j in range(3):
+                        v_w[j] -= v_inf[j]
+                    vt = v_w[0] * e_c_w[0] + v_w[1] * e_c_w[1] + v_w[2] * e_c_w[2]
+                    if (vt >= 0.0) == (which == 0):
+                        break  # the quarter chord behind whichever edge leads
+                f[:] = 0.0
+                strip_force(v_w, n_w, e_c_w, rho, area, f)
+                _apply_point_force(r_wb, side, kin, f, q_out)
+                for j in range(3):
+                    total[j] += f[j]
+            if seg == 1 and m.ints[F_CHORDWISE] != 0:
+                area = chord * span / n_chord * m.s[S_AERO_SCALE]
+                for k in range(n_chord):
+                    c[0] = -(k + 0.5) / n_chord * chord
+                    for which in range(2):
+                        frac = 0.25 if which == 0 else 0.75
+                        c[1] = frac * span_vec[1]
+                        c[2] = frac * span_vec[2]
+                        segment_point(m, side, seg, theta, thetad, c, kin)
+                        point_velocity(r_wb, xd, omega, side, kin, thetad, v_w)
+                        for j in range(3):
+                            v_w[j] -= v_inf[j]
+                        vs = v_w[0] * e_s_w[0] + v_w[1] * e_s_w[1] + v_w[2] * e_s_w[2]
+                        # the elbow end leads when moving inwards (v·e_s < 0), else the tip
+                        if (vs < 0.0) == (which == 0):
+                            break
+                    f[:] = 0.0
+                    strip_force(v_w, n_w, e_s_w, rho, area, f)
+                    _apply_point_force(r_wb, side, kin, f, q_out)
+                    for j in range(3):
+                        total[j] += f[j]
+    return total

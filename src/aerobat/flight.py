@@ -1,0 +1,270 @@
+"""Flight simulation for notebooks and the CLI: ``simulate(design, settings) -> Trajectory``.
+
+A :class:`Trajectory` holds named arrays (the ``aerobat simulate`` HDF5 layout, fixed so that
+other tools can rely on it), the fully resolved settings, and a status (``ok`` or ``failed``
+with the reason and time). ``save``/``load`` write and read the HDF5 file; ``plot`` draws the
+seed's Fig. 4 panels.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from aerobat import __version__
+from aerobat import sim as S
+from aerobat.design import Design, load_design
+from aerobat.design.settings import Settings, settings_from_dict
+from aerobat.dynamics import STATUS_OK
+from aerobat.io import Signal, read_h5, write_h5
+
+#: name -> (units, description) of every dataset of a trajectory file
+DATASETS = {
+    "t": ("s", "time"),
+    "x_W": ("m", "body CoM position, W"),
+    "v_W": ("m/s", "body CoM velocity, W"),
+    "R_WB": ("1", "body rotation (B to W)"),
+    "omega_B": ("rad/s", "body angular velocity, B"),
+    "pitch": ("rad", "elevation of body x above the horizontal, positive nose up"),
+    "theta_shoulder": ("rad", "shoulder angles (left, right), each in its own KS plane"),
+    "theta_elbow": ("rad", "elbow angles (left, right), radius relative to humerus"),
+    "crank_angle": ("rad", "input crank angles (left, right), continuous"),
+    "fdc_length": ("m", "FDC lengths (side: left, right; FDC in design order)"),
+    "com_W": ("m", "robot CoM, W"),
+    "momentum_W": ("kg m/s", "total linear momentum, W"),
+    "angular_momentum_W": ("kg m^2/s", "angular momentum about the CoM (seed eq. 20), W"),
+    "energy": ("J", "kinetic + gravity + joint-spring + rod-spring energy"),
+    "loop_residual": ("m", "largest KS loop gap of both wings"),
+    "aero_force_W": ("N", "total aerodynamic force, W"),
+}
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A simulated flight: named arrays (see :data:`DATASETS`), N samples.
+
+    Attributes
+    ----------
+    data : dict
+        Dataset name -> array (N, ...), SI units (:data:`DATASETS`).
+    design : str
+    settings : Settings
+        The fully resolved settings the run used.
+    fdc_names : tuple of str
+    status : str
+        ``"ok"`` or ``"failed"``.
+    reason : str
+        Why and when a failed run stopped ("" when ok).
+    """
+
+    data: dict[str, np.ndarray]
+    design: str
+    settings: Settings
+    fdc_names: tuple[str, ...]
+    status: str = "ok"
+    reason: str = ""
+    wall_time_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[name]
+
+    def __getattr__(self, name: str):
+        data = self.__dict__.get("data", {})
+        if name in data:
+            return data[name]
+        raise AttributeError(name)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def save(self, path: str | Path, overwrite: bool = False) -> Path:
+        """Write the HDF5 file (atomically; refuses to overwrite unless ``overwrite``)."""
+        signals = {k: Signal(self.data[k], *DATASETS[k]) for k in DATASETS}
+        attrs = {
+            "design": self.design,
+            "config": self.settings.model_dump_json(),
+            "units": json.dumps({k: v[0] for k, v in DATASETS.items()}),
+            "fdc_names": list(self.fdc_names),
+            "version": __version__,
+            "status": self.status,
+            "reason": self.reason,
+            "wall_time_s": self.wall_time_s,
+        }
+        return write_h5(path, signals, attrs, overwrite=overwrite)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        """Read a file written by :meth:`save`."""
+        signals, attrs = read_h5(path)
+        missing = sorted(set(DATASETS) - set(signals))
+        if missing:
+            raise ValueError(f"{path}: not an aerobat trajectory file (missing {missing})")
+        return cls(
+            data={k: signals[k].data for k in DATASETS},
+            design=str(attrs["design"]),
+            settings=settings_from_dict(json.loads(attrs["config"]), where=str(path)),
+            fdc_names=tuple(str(n) for n in attrs["fdc_names"]),
+            status=str(attrs["status"]),
+            reason=str(attrs.get("reason", "")),
+            wall_time_s=float(attrs.get("wall_time_s", 0.0)),
+        )
+
+    def plot(self, out: str | Path | None = None):
+        """The seed's Fig. 4 panels (:func:`aerobat.plots.flight.flight_figure`)."""
+        from aerobat.plots.flight import flight_figure, save_flight_figure
+
+        if out is None:
+            return flight_figure(self)
+        return save_flight_figure(self, out)
+
+
+def _split(samples: np.ndarray, n_f: int) -> dict[str, np.ndarray]:
+    """The kernel's sample columns (``sim.C_*``) as named arrays."""
+    n = samples.shape[0]
+    return {
+        "t": samples[:, S.C_T].copy(),
+        "x_W": samples[:, S.C_X : S.C_X + 3].copy(),
+        "v_W": samples[:, S.C_V : S.C_V + 3].copy(),
+        "R_WB": samples[:, S.C_R : S.C_R + 9].reshape(n, 3, 3).copy(),
+        "omega_B": samples[:, S.C_W : S.C_W + 3].copy(),
+        "pitch": samples[:, S.C_PITCH].copy(),
+        "theta_shoulder": samples[:, S.C_SHOULDER : S.C_SHOULDER + 2].copy(),
+        "theta_elbow": samples[:, S.C_ELBOW : S.C_ELBOW + 2].copy(),
+        "crank_angle": samples[:, S.C_CRANK : S.C_CRANK + 2].copy(),
+        "fdc_length": samples[:, S.C_FDC : S.C_FDC + 2 * n_f].reshape(n, 2, n_f).copy(),
+        "com_W": samples[:, S.C_COM : S.C_COM + 3].copy(),
+        "momentum_W": samples[:, S.C_P : S.C_P + 3].copy(),
+        "angular_momentum_W": samples[:, S.C_PI : S.C_PI + 3].copy(),
+        "energy": samples[:, S.C_E].copy(),
+        "loop_residual": samples[:, S.C_RES].copy(),
+        "aero_force_W": samples[:, S.C_AERO : S.C_AERO + 3].copy(),
+    }
+
+
+def _as_design(design: Design | str) -> Design:
+    return design if isinstance(design, Design) else load_design(design)
+
+
+def simulate(
+    design: Design | str,
+    settings: Settings | None = None,
+    progress: Callable[[float], None] | None = None,
+    chunks: int = 50,
+) -> Trajectory:
+    """Simulate a flight.
+
+    Parameters
+    ----------
+    design
+        A :class:`Design` or a shipped name / path.
+    settings
+        Physical parameters, forces, control and numerics (default: the seed's conditions).
+    progress
+        Called with the fraction done (0…1) after each of ``chunks`` pieces of the run.
+
+    Returns
+    -------
+    Trajectory
+        With status ``"failed"`` and the reason when the run blew up (NaN, a KS loop that
+        could not close, a rod past its stretch limit); the samples up to then are kept.
+    """
+    import time
+
+    design = _as_design(design)
+    settings = Settings() if settings is None else settings
+    packed = S.pack_model(design, settings)
+    n_f = len(packed.fdc_names)
+    start = time.perf_counter()
+    per_chunk = max(1, math.ceil(packed.n_steps / chunks / packed.save_every)) * packed.save_every
+    y, r, q1 = packed.y0, packed.r0, packed.q1_0
+    pieces = []
+    done = 0
+    status = STATUS_OK
+    while done < packed.n_steps:
+        n = min(per_chunk, packed.n_steps - done)
+        samples, status, n_done, y, r, q1 = S.rollout(
+            packed.model, y, r, q1, packed.dt, n, packed.save_every, done * packed.dt, done == 0
+        )
+        pieces.append(samples)
+        done += n_done
+        if progress is not None:
+            progress(done / packed.n_steps)
+        if status != STATUS_OK:
+            break
+    samples = np.concatenate(pieces, axis=0)
+    reason = ""
+    if status != STATUS_OK:
+        reason = f"stopped at t = {done * packed.dt:.4f} s: {S.STATUS_TEXT[status]}"
+    return Trajectory(
+        data=_split(samples, n_f),
+        design=design.name,
+        settings=settings,
+        fdc_names=packed.fdc_names,
+        status="ok" if status == STATUS_OK else "failed",
+        reason=reason,
+        wall_time_s=time.perf_counter() - start,
+    )
+
+
+def simulate_batch(design: Design | str, settings: list[Settings]) -> list[Trajectory]:
+    """Many rollouts of one design in parallel on all cores (numba ``prange``).
+
+    Every settings object must share the numerics (dt, t_end, save_every) and the strip
+    counts; the physical parameters, control references and initial pitch may differ.
+    """
+    import time
+
+    design = _as_design(design)
+    if not settings:
+        return []
+    packs = [S.pack_model(design, s) for s in settings]
+    first = packs[0]
+    for i, p in enumerate(packs):
+        same = (p.dt, p.n_steps, p.save_every) == (first.dt, first.n_steps, first.save_every)
+        if not same or not np.array_equal(p.model.ints, first.model.ints):
+            raise ValueError(
+                f"settings[{i}] differs from settings[0] in dt, t_end, save_every, strip counts "
+                "or switches; a batch shares these (run it separately)"
+            )
+    start = time.perf_counter()
+    out, status, n_done = S.rollout_batch(
+        first.model.ks,
+        np.stack([p.model.s for p in packs]),
+        np.stack([p.model.vec for p in packs]),
+        first.model.inertia,
+        np.stack([p.model.fdc for p in packs]),
+        first.model.ints,
+        np.stack([p.y0 for p in packs]),
+        np.stack([p.r0 for p in packs]),
+        np.stack([p.q1_0 for p in packs]),
+        first.dt,
+        first.n_steps,
+        first.save_every,
+    )
+    wall = time.perf_counter() - start
+    trajs = []
+    n_f = len(first.fdc_names)
+    for b, (p, s) in enumerate(zip(packs, settings, strict=True)):
+        keep = ~np.isnan(out[b, :, S.C_T])
+        st = int(status[b])
+        trajs.append(
+            Trajectory(
+                data=_split(out[b][keep], n_f),
+                design=design.name,
+                settings=s,
+                fdc_names=p.fdc_names,
+                status="ok" if st == STATUS_OK else "failed",
+                reason=""
+                if st == STATUS_OK
+                else f"stopped at t = {n_done[b] * p.dt:.4f} s: {S.STATUS_TEXT[st]}",
+                wall_time_s=wall,
+            )
+        )
+    return trajs

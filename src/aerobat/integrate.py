@@ -1,0 +1,226 @@
+"""The full state derivative and fixed-step RK4 on R^n × SO(3) (DESIGN.md §4).
+
+State: ``y`` (see :mod:`aerobat.dynamics` for the layout: x_B, joint angles, v, cranks, FDCs)
+and ``R_WB`` beside it. The massless KS of each side is *solved*, not integrated: at every
+evaluation Newton closes its loops from the last solution (``q1``, a warm start) at the
+integrated crank angle and FDC lengths, and its rates follow from M1 q̇1 = [0; θ̇1; l̇]. So the
+loop residual stays at the Newton tolerance (1e-12 m) over any run.
+
+RK4 is the classical tableau; R moves by the Runge–Kutta–Munthe-Kaas form of it: each stage
+is ``R0 exp([ξ_i]×)`` and ξ is integrated with ξ̇ = dexp⁻¹_ξ(ω_B), so the step is fourth order
+on SO(3) and R stays a rotation to rounding error.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from aerobat.control import crank_acceleration, fdc_acceleration, fdc_reference
+from aerobat.dynamics import (
+    F_CLOSED_LOOP,
+    FDC_KC,
+    FDC_MAX,
+    FDC_MIN,
+    FDC_ZP,
+    S_KD1,
+    S_KD2,
+    S_KP2,
+    S_OMEGA_REF,
+    S_PITCH_REF,
+    S_ROD_LIMIT,
+    STATUS_KS,
+    STATUS_NAN,
+    STATUS_OK,
+    STATUS_ROD,
+    Y_CRANK,
+    Y_CRANK_RATE,
+    Y_FDC,
+    Y_TH,
+    Y_V,
+    Y_X,
+    aero_forces,
+    joint_forces,
+    ks_rod_points,
+    mass_matrix_and_bias,
+    rod_forces,
+)
+from aerobat.linkage import STATUS_OK as KS_OK
+from aerobat.linkage import solve_dense, solve_with_rates
+from aerobat.so3 import dexpinv_body, expm_so3
+
+# classical RK4 (Butcher tableau); C is derived from A
+RK4_A = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0]])
+RK4_B = np.array([1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0])
+RK4_C = RK4_A.sum(axis=1)
+RK4_ORDER = 4
+
+
+@nb.njit(cache=True)
+def pitch_angle(r_wb):
+    """Pitch (rad): elevation of the body x axis, positive nose up (docs/model.md)."""
+    return math.asin(min(1.0, max(-1.0, r_wb[2, 0])))
+
+
+@nb.njit(cache=True)
+def solve_ks(m, y, q1):
+    """Close both sides' KS at the state's cranks and FDCs, warm-started from q1 (2, n_q).
+
+    When both sides have bitwise-equal inputs and guesses (symmetric flapping) the right side
+    is a copy of the left: the same arithmetic would give the same numbers.
+
+    Returns
+    -------
+    q1_new, qd1 : (2, n_q) arrays
+    status : int
+    """
+    n_f = m.fdc.shape[1]
+    q_new = np.empty_like(q1)
+    qd = np.empty_like(q1)
+    for side in range(2):
+        lo = Y_FDC + side * n_f
+        lo_rate = Y_FDC + (2 + side) * n_f
+        if side == 1 and _same_inputs(y, q1, n_f):
+            q_new[1] = q_new[0]
+            qd[1] = qd[0]
+            break
+        q, qdot, status = solve_with_rates(
+            m.ks,
+            q1[side],
+            y[Y_CRANK + side],
+            y[lo : lo + n_f],
+            y[Y_CRANK_RATE + side],
+            y[lo_rate : lo_rate + n_f],
+        )
+        if status != KS_OK:
+            return q_new, qd, STATUS_KS
+        q_new[side] = q
+        qd[side] = qdot
+    return q_new, qd, STATUS_OK
+
+
+@nb.njit(cache=True)
+def _same_inputs(y, q1, n_f):
+    if y[Y_CRANK] != y[Y_CRANK + 1] or y[Y_CRANK_RATE] != y[Y_CRANK_RATE + 1]:
+        return False
+    for j in range(n_f):
+        if y[Y_FDC + j] != y[Y_FDC + n_f + j]:
+            return False
+        if y[Y_FDC + 2 * n_f + j] != y[Y_FDC + 3 * n_f + j]:
+            return False
+    for k in range(q1.shape[1]):
+        if q1[0, k] != q1[1, k]:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def state_derivative(m, y, r_wb, q1):
+    """ẏ and ω_B of the whole system (seed eqs. 5, 10, 21, 22).
+
+    Returns
+    -------
+    ydot : (n_y,) array
+    omega : (3,) array
+        ω_B, rad/s, for the SO(3) part (Ṙ = R [ω]×).
+    q1_new, qd1 : (2, n_q) arrays
+        The KS solution (the next warm start) and its rates.
+    status : int
+    aero_w : (3,) array
+        Total aerodynamic force, N, W.
+    """
+    n_f = m.fdc.shape[1]
+    ydot = np.zeros_like(y)
+    theta = y[Y_TH : Y_TH + 4]
+    v = y[Y_V : Y_V + 10]
+    q1_new, qd1, status = solve_ks(m, y, q1)
+    aero_w = np.zeros(3)
+    if status != STATUS_OK:
+        return ydot, v[7:10].copy(), q1, qd1, status, aero_w
+    ks_pts = np.empty((2, 2, 2, 3))
+    for side in range(2):
+        ks_pts[side] = ks_rod_points(m, q1_new[side], qd1[side], side)
+    mass, bias = mass_matrix_and_bias(m, theta, v, r_wb)
+    q = joint_forces(m, theta, v[0:4])
+    stretch, _ = rod_forces(m, theta, v, r_wb, y[Y_X : Y_X + 3], ks_pts, q)
+    aero_w = aero_forces(m, theta, v, r_wb, q)
+    vdot, det = solve_dense(mass, q - bias)
+    ydot[Y_X : Y_X + 3] = v[4:7]
+    ydot[Y_TH : Y_TH + 4] = v[0:4]
+    ydot[Y_V : Y_V + 10] = vdot
+    pitch = pitch_angle(r_wb)
+    closed = m.ints[F_CLOSED_LOOP] != 0
+    for side in range(2):
+        ydot[Y_CRANK + side] = y[Y_CRANK_RATE + side]
+        ydot[Y_CRANK_RATE + side] = crank_acceleration(
+            m.s[S_KD1], m.s[S_OMEGA_REF], y[Y_CRANK_RATE + side]
+        )
+        lo = Y_FDC + side * n_f
+        lo_rate = Y_FDC + (2 + side) * n_f
+        l_ref = fdc_reference(
+            m.fdc[FDC_ZP],
+            m.fdc[FDC_KC],
+            m.fdc[FDC_MIN],
+            m.fdc[FDC_MAX],
+            m.s[S_PITCH_REF],
+            pitch,
+            closed,
+        )
+        u_p = fdc_acceleration(
+            m.s[S_KP2], m.s[S_KD2], l_ref, y[lo : lo + n_f], y[lo_rate : lo_rate + n_f]
+        )
+        ydot[lo : lo + n_f] = y[lo_rate : lo_rate + n_f]
+        ydot[lo_rate : lo_rate + n_f] = u_p
+    if stretch > m.s[S_ROD_LIMIT]:
+        status = STATUS_ROD
+    elif det == 0.0 or not np.all(np.isfinite(ydot)):
+        status = STATUS_NAN
+    return ydot, v[7:10].copy(), q1_new, qd1, status, aero_w
+
+
+@nb.njit(cache=True)
+def rk4_step(m, y, r_wb, q1, dt):
+    """One RK4 (RKMK4 on SO(3)) step of length dt.
+
+    Returns
+    -------
+    y_new : (n_y,) array
+    r_new : (3, 3) array
+    q1_new : (2, n_q) array
+    status : int
+    """
+    k_y = np.empty((4, y.shape[0]))
+    k_xi = np.empty((4, 3))
+    q1_stage = q1
+    qd1_start = np.zeros_like(q1)
+    xi = np.zeros(3)
+    for i in range(4):
+        if i > 0:
+            # tangent predictor for the KS warm start: Newton then needs about one iteration
+            q1_stage = q1 + (RK4_C[i] * dt) * qd1_start
+        y_i = y.copy()
+        xi[:] = 0.0
+        for j in range(i):
+            if RK4_A[i, j] != 0.0:
+                y_i += dt * RK4_A[i, j] * k_y[j]
+                xi += dt * RK4_A[i, j] * k_xi[j]
+        r_i = r_wb @ expm_so3(xi)
+        ydot, omega, q1_stage, qd1, status, _ = state_derivative(m, y_i, r_i, q1_stage)
+        if status != STATUS_OK:
+            return y, r_wb, q1, status
+        if i == 0:
+            qd1_start = qd1
+        k_y[i] = ydot
+        k_xi[i] = dexpinv_body(xi, omega)
+    y_new = y.copy()
+    xi[:] = 0.0
+    for i in range(4):
+        y_new += dt * RK4_B[i] * k_y[i]
+        xi += dt * RK4_B[i] * k_xi[i]
+    r_new = r_wb @ expm_so3(xi)
+    q1_new, _, status = solve_ks(m, y_new, q1 + dt * qd1_start)
+    if status != STATUS_OK or not np.all(np.isfinite(y_new)):
+        return y, r_wb, q1, STATUS_KS if status != STATUS_OK else STATUS_NAN
+    return y_new, r_new, q1_new, STATUS_OK

@@ -1,0 +1,381 @@
+"""Compiled rollouts and batches, and the ``simulate`` API for notebooks.
+
+The whole rollout runs inside numba (:func:`rollout`): no Python call per step. A batch of
+rollouts of one design with different parameters runs in parallel on all cores
+(:func:`rollout_batch`). :func:`pack_model` turns a design and settings into the flat arrays of
+:class:`aerobat.dynamics.Model`, once; :func:`simulate` returns a :class:`Trajectory` of named
+arrays (the ``aerobat simulate`` HDF5 layout).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from aerobat import dynamics as dyn
+from aerobat.design import GROUND, Design
+from aerobat.design.settings import Settings
+from aerobat.integrate import pitch_angle, rk4_step, solve_ks
+from aerobat.linkage import build, loop_residual
+from aerobat.so3 import rot_y
+from aerobat.units import deg_to_rad, mm_to_m
+
+# columns of a saved sample
+C_T = 0
+C_X = 1  # x_W (3)
+C_V = 4  # v_W (3)
+C_R = 7  # R_WB (9, row major)
+C_W = 16  # omega_B (3)
+C_PITCH = 19
+C_SHOULDER = 20  # (2) left, right
+C_ELBOW = 22  # (2)
+C_CRANK = 24  # (2)
+C_COM = 26  # (3)
+C_P = 29  # momentum (3)
+C_PI = 32  # angular momentum about the CoM (3)
+C_E = 35
+C_RES = 36
+C_AERO = 37  # (3)
+C_FDC = 40  # (2 × n_f) left then right
+
+
+def n_columns(n_f: int) -> int:
+    return C_FDC + 2 * n_f
+
+
+STATUS_TEXT = {
+    dyn.STATUS_OK: "ok",
+    dyn.STATUS_NAN: "the state became NaN/infinite or the mass matrix singular",
+    dyn.STATUS_KS: "a KS loop could not close (FDC or crank outside what the geometry allows)",
+    dyn.STATUS_ROD: "a rod stretched past the stretch limit: the wing no longer follows the KS",
+}
+
+
+@nb.njit(cache=True)
+def observe(m, t, y, r_wb, q1, row):
+    """Fill one saved sample (see the C_* columns) from the state."""
+    n_f = m.fdc.shape[1]
+    theta = y[dyn.Y_TH : dyn.Y_TH + 4]
+    v = y[dyn.Y_V : dyn.Y_V + 10]
+    x_b = y[dyn.Y_X : dyn.Y_X + 3]
+    omega = v[7:10]
+    row[C_T] = t
+    row[C_X : C_X + 3] = x_b
+    row[C_V : C_V + 3] = v[4:7]
+    for i in range(3):
+        for j in range(3):
+            row[C_R + 3 * i + j] = r_wb[i, j]
+    row[C_W : C_W + 3] = omega
+    row[C_PITCH] = pitch_angle(r_wb)
+    for side in range(2):
+        row[C_SHOULDER + side] = theta[2 * side]
+        row[C_ELBOW + side] = theta[2 * side + 1]
+        row[C_CRANK + side] = y[dyn.Y_CRANK + side]
+    row[C_FDC : C_FDC + 2 * n_f] = y[dyn.Y_FDC : dyn.Y_FDC + 2 * n_f]
+    # bodies: positions, velocities, momenta
+    g = m.s[dyn.S_G] if m.ints[dyn.F_GRAVITY] != 0 else 0.0
+    mb = m.s[dyn.S_M_BODY]
+    total_m = mb
+    com = mb * x_b
+    mom = mb * v[4:7]
+    xs = np.empty((5, 3))
+    vs = np.empty((5, 3))
+    ms = np.empty(5)
+    spin = r_wb @ (m.inertia[dyn.I_BODY] @ omega)
+    xs[0] = x_b
+    vs[0] = v[4:7]
+    ms[0] = mb
+    kin = np.empty((4, 3))
+    jv = np.empty((3, 10))
+    k = 1
+    for side in range(2):
+        sigma = 1.0 if side == 0 else -1.0
+        for seg in range(2):
+            mi = m.s[dyn.S_M_HUM + seg]
+            dyn.segment_point(m, side, seg, theta, v[0:4], m.vec[dyn.V_C_HUM + seg], kin)
+            dyn.point_jacobian(r_wb, side, kin, jv)
+            xs[k] = x_b + r_wb @ kin[0]
+            vs[k] = jv @ v
+            ms[k] = mi
+            total_m += mi
+            com += mi * xs[k]
+            mom += mi * vs[k]
+            w_i = omega.copy()
+            w_i[0] += sigma * (v[2 * side] + (v[2 * side + 1] if seg else 0.0))
+            spin += r_wb @ (dyn.segment_inertia_b(m, side, seg, theta) @ w_i)
+            k += 1
+    com /= total_m
+    ang = spin.copy()
+    potential = 0.0
+    for i in range(5):
+        ang += ms[i] * np.cross(xs[i] - com, vs[i])
+        potential += ms[i] * g * xs[i][2]
+    row[C_COM : C_COM + 3] = com
+    row[C_P : C_P + 3] = mom
+    row[C_PI : C_PI + 3] = ang
+    mass, _ = dyn.mass_matrix_and_bias(m, theta, v, r_wb)
+    kinetic = 0.5 * (v @ (mass @ v))
+    springs = 0.0
+    for side in range(2):
+        springs += 0.5 * m.s[dyn.S_K_S] * (theta[2 * side] - m.s[dyn.S_TH0_S]) ** 2
+        springs += 0.5 * m.s[dyn.S_K_E] * (theta[2 * side + 1] - m.s[dyn.S_TH0_E]) ** 2
+    q1_new, qd1, _ = solve_ks(m, y, q1)
+    ks_pts = np.empty((2, 2, 2, 3))
+    for side in range(2):
+        ks_pts[side] = dyn.ks_rod_points(m, q1_new[side], qd1[side], side)
+    scratch = np.zeros(10)
+    _, rod_energy = dyn.rod_forces(m, theta, v, r_wb, x_b, ks_pts, scratch)
+    row[C_E] = kinetic + potential + springs + rod_energy
+    row[C_RES] = max(loop_residual(m.ks, q1_new[0]), loop_residual(m.ks, q1_new[1]))
+    scratch[:] = 0.0
+    row[C_AERO : C_AERO + 3] = dyn.aero_forces(m, theta, v, r_wb, scratch)
+
+
+@nb.njit(cache=True)
+def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0=0.0, observe_first=True):
+    """Integrate n_steps RK4 steps from time t0, saving every save_every-th step (and the
+    first state when observe_first).
+
+    Returns
+    -------
+    samples : (n_saved, n_columns) array
+        Filled up to the last good sample.
+    status : int
+        ``dynamics.STATUS_*``.
+    n_done : int
+        Steps completed.
+    y, r, q1
+        The last good state (to continue from).
+    """
+    n_f = m.fdc.shape[1]
+    n_save = n_steps // save_every + (1 if observe_first else 0)
+    samples = np.full((n_save, C_FDC + 2 * n_f), np.nan)
+    y = y0.copy()
+    r = r0.copy()
+    q1 = q1_0.copy()
+    k = 0
+    if observe_first:
+        observe(m, t0, y, r, q1, samples[0])
+        k = 1
+    for step in range(1, n_steps + 1):
+        y_new, r_new, q1_new, status = rk4_step(m, y, r, q1, dt)
+        if status != dyn.STATUS_OK:
+            return samples[:k], status, step - 1, y, r, q1
+        y, r, q1 = y_new, r_new, q1_new
+        if step % save_every == 0:
+            observe(m, t0 + step * dt, y, r, q1, samples[k])
+            k += 1
+    return samples[:k], dyn.STATUS_OK, n_steps, y, r, q1
+
+
+@nb.njit(cache=True, parallel=True)
+def rollout_batch(ks, s, vec, inertia, fdc, ints, y0, r0, q1_0, dt, n_steps, save_every):
+    """Rollouts of one design with per-rollout parameters, in parallel (numba prange).
+
+    Parameters
+    ----------
+    s : (B, N_S), vec : (B, N_V, 3), fdc : (B, 4, n_f), y0 : (B, n_y), r0 : (B, 3, 3),
+    q1_0 : (B, 2, n_q)
+        Per-rollout packed parameters and initial states (ks, inertia, ints shared).
+
+    Returns
+    -------
+    samples : (B, n_save, n_columns) array (NaN past a failure)
+    status, n_done : (B,) int arrays
+    """
+    n_b = y0.shape[0]
+    n_f = fdc.shape[2]
+    n_save = n_steps // save_every + 1
+    out = np.full((n_b, n_save, C_FDC + 2 * n_f), np.nan)
+    status = np.zeros(n_b, dtype=np.int64)
+    n_done = np.zeros(n_b, dtype=np.int64)
+    for b in nb.prange(n_b):
+        m = dyn.Model(ks, s[b], vec[b], inertia, fdc[b], ints)
+        samples, st, nd, _, _, _ = rollout(
+            m, y0[b], r0[b], q1_0[b], dt, n_steps, save_every, 0.0, True
+        )
+        out[b, : samples.shape[0]] = samples
+        status[b] = st
+        n_done[b] = nd
+    return out, status, n_done
+
+
+# ---------------------------------------------------------------------------------------------
+# Packing (Python, once)
+
+
+def _link_point_seg(design: Design, link: str, point: str) -> np.ndarray:
+    """A link-frame point (u, w) of the design as the segment point (0, u, w), m."""
+    u = w = 0.0
+    lengths = {n: v.value_mm for n, v in design.lengths.items()}
+    lengths.update({n: f.nominal_mm for n, f in design.fdcs.items()})
+    for name, phi_deg in design.links[link].points[point]:
+        u += lengths[name] * math.cos(math.radians(phi_deg))
+        w += lengths[name] * math.sin(math.radians(phi_deg))
+    return np.array([0.0, mm_to_m(u), mm_to_m(w)])
+
+
+def wing_joints(design: Design) -> tuple[str, str]:
+    """(shoulder, elbow): the humerus's stationary joint and the humerus–radius joint."""
+    hum, rad = design.wing.humerus, design.wing.radius
+    shoulder = [j for j, ms in design.joints.items() if hum in ms and GROUND in ms]
+    elbow = [j for j, ms in design.joints.items() if hum in ms and rad in ms]
+    if len(shoulder) != 1 or len(elbow) != 1:
+        raise ValueError(
+            f"design {design.name}: the humerus {hum} needs one stationary joint (the shoulder) "
+            f"and one joint with the radius {rad} (the elbow); found {shoulder} and {elbow}"
+        )
+    return shoulder[0], elbow[0]
+
+
+def _plate_inertia(mass: float, span_vec: np.ndarray, chord: float) -> np.ndarray:
+    """A thin uniform plate, span along span_vec (segment y–z), chord along x: about its CoM."""
+    span = float(np.hypot(span_vec[1], span_vec[2]))
+    diag = np.diag([mass * span**2 / 12, mass * chord**2 / 12, mass * (span**2 + chord**2) / 12])
+    a = math.atan2(span_vec[2], span_vec[1])
+    rot = np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+    return rot @ diag @ rot.T
+
+
+@dataclass(frozen=True)
+class Packed:
+    """A design + settings packed for the kernel, with the initial state."""
+
+    model: dyn.Model
+    y0: np.ndarray
+    r0: np.ndarray
+    q1_0: np.ndarray
+    dt: float
+    n_steps: int
+    save_every: int
+    fdc_names: tuple[str, ...]
+    extra: dict = field(default_factory=dict)
+
+
+def pack_model(design: Design, settings: Settings) -> Packed:
+    """Pack a design and settings into the kernel's arrays and the initial state (at rest).
+
+    Raises
+    ------
+    ValueError
+        (LinkageError, DesignError) for FDC references outside the design, or a KS that cannot
+        assemble at the initial settings.
+    """
+    ph, sp, ae, ct, sm = (
+        settings.physical,
+        settings.springs,
+        settings.aero,
+        settings.control,
+        settings.sim,
+    )
+    ks = build(design, "ks")
+    rigid = build(design, "rigid")
+    shoulder, elbow = wing_joints(design)
+    hum, rad = design.wing.humerus, design.wing.radius
+    st = design.stationary[shoulder]
+    p_shoulder = np.array([ph.ks_offset_x_m, mm_to_m(st.y_mm), mm_to_m(st.z_mm)])
+    l_elbow = _link_point_seg(design, hum, elbow)
+    l_tip = _link_point_seg(design, rad, design.wing.tip)
+    rods = {r.massed_link: r for r in design.rods}
+    if set(rods) != {hum, rad}:
+        raise ValueError(
+            f"design {design.name}: [[rods]] must drive the humerus {hum} and the radius {rad} "
+            f"(one each); it drives {sorted(rods)}"
+        )
+    rod_h, rod_r = rods[hum], rods[rad]
+
+    def rod_rest(rod) -> float:
+        if rod.link is None:
+            return 0.0
+        pts = list(design.links[rod.link].points)
+        return float(
+            np.linalg.norm(
+                _link_point_seg(design, rod.link, pts[1])
+                - _link_point_seg(design, rod.link, pts[0])
+            )
+        )
+
+    fdc_names = tuple(design.fdcs)
+    n_f = len(fdc_names)
+    l_zp = rigid.fdc_vector(ct.fdc_ref_mm)  # bounds-checked
+    kc = np.zeros(n_f) if ct.kc_mm_per_deg is None else np.asarray(ct.kc_mm_per_deg, float)
+    if kc.shape != (n_f,):
+        raise ValueError(
+            f"K_c needs {n_f} values (one per FDC: {', '.join(fdc_names)}), got {kc.size}"
+        )
+    kc_si = kc * 1e-3 * (180.0 / math.pi)  # mm/deg -> m/rad
+    fdc = np.array(
+        [
+            l_zp,
+            kc_si,
+            [mm_to_m(f.min_mm) for f in design.fdcs.values()],
+            [mm_to_m(f.max_mm) for f in design.fdcs.values()],
+        ]
+    )
+    crank0 = deg_to_rad(design.assembly.crank_deg)
+    q_ks = ks.assemble(crank0, l_zp)
+    q_rigid = rigid.assemble(crank0, l_zp)
+    th_s, th_e = rigid.shoulder_elbow(q_rigid)
+    s = np.zeros(dyn.N_S)
+    s[dyn.S_G] = ph.g_m_s2
+    s[dyn.S_RHO] = ph.rho_kg_m3
+    s[dyn.S_M_BODY] = ph.body_mass_kg
+    s[dyn.S_M_HUM] = ph.humerus_mass_kg
+    s[dyn.S_M_RAD] = ph.radius_mass_kg
+    s[dyn.S_CHORD] = ph.chord_m
+    s[dyn.S_X_KS] = ph.ks_offset_x_m
+    s[dyn.S_ROD_L0_H] = rod_rest(rod_h)
+    s[dyn.S_ROD_L0_R] = rod_rest(rod_r)
+    s[dyn.S_ROD_K_H] = s[dyn.S_ROD_K_R] = sp.rod_k_n_m
+    s[dyn.S_ROD_B_H] = s[dyn.S_ROD_B_R] = sp.rod_b_ns_m
+    s[dyn.S_K_S], s[dyn.S_B_S], s[dyn.S_TH0_S] = sp.shoulder_k_nm_rad, sp.shoulder_b_nms_rad, th_s
+    s[dyn.S_K_E], s[dyn.S_B_E], s[dyn.S_TH0_E] = sp.elbow_k_nm_rad, sp.elbow_b_nms_rad, th_e
+    s[dyn.S_KD1], s[dyn.S_KP2], s[dyn.S_KD2] = ct.kd1_1_s, ct.kp2_1_s2, ct.kd2_1_s
+    s[dyn.S_OMEGA_REF] = 2 * math.pi * ct.flap_hz
+    s[dyn.S_PITCH_REF] = deg_to_rad(ct.pitch_ref_deg)
+    s[dyn.S_AERO_SCALE] = ae.scale
+    s[dyn.S_ROD_LIMIT] = sp.rod_stretch_limit_m
+    com_x = -ph.com_chord_fraction * ph.chord_m
+    vec = np.zeros((dyn.N_V, 3))
+    vec[dyn.V_P_SHOULDER] = p_shoulder
+    vec[dyn.V_L_ELBOW] = l_elbow
+    vec[dyn.V_L_TIP] = l_tip
+    vec[dyn.V_C_HUM] = 0.5 * l_elbow + np.array([com_x, 0.0, 0.0])
+    vec[dyn.V_C_RAD] = 0.5 * l_tip + np.array([com_x, 0.0, 0.0])
+    vec[dyn.V_Q_ROD_H] = _link_point_seg(design, hum, rod_h.massed_point)
+    vec[dyn.V_Q_ROD_R] = _link_point_seg(design, rad, rod_r.massed_point)
+    vec[dyn.V_V_INF] = ae.wind_m_s
+    inertia = np.zeros((3, 3, 3))
+    inertia[dyn.I_BODY] = np.diag(ph.body_inertia_kgm2)
+    inertia[dyn.I_HUM] = _plate_inertia(ph.humerus_mass_kg, l_elbow, ph.chord_m)
+    inertia[dyn.I_RAD] = _plate_inertia(ph.radius_mass_kg, l_tip, ph.chord_m)
+    ints = np.zeros(dyn.N_INT, dtype=np.int64)
+    ints[dyn.N_SPAN] = ae.n_span
+    ints[dyn.N_CHORD] = ae.n_chord
+    ints[dyn.F_AERO] = int(ae.enabled)
+    ints[dyn.F_CHORDWISE] = int(ae.chordwise)
+    ints[dyn.F_CLOSED_LOOP] = int(ct.controller == "pitch")
+    ints[dyn.F_GRAVITY] = int(sm.gravity)
+    ints[dyn.ROD_PT_H] = ks.index.point(rod_h.ks_link, rod_h.ks_point)
+    ints[dyn.ROD_PT_R] = ks.index.point(rod_r.ks_link, rod_r.ks_point)
+    model = dyn.Model(ks.packed, s, vec, inertia, fdc, ints)
+    y0 = np.zeros(dyn.n_state(n_f))
+    y0[dyn.Y_TH : dyn.Y_TH + 4] = [th_s, th_e, th_s, th_e]
+    y0[dyn.Y_CRANK : dyn.Y_CRANK + 2] = q_ks[ks.packed.crank_link[0]]
+    y0[dyn.Y_FDC : dyn.Y_FDC + 2 * n_f] = np.concatenate([l_zp, l_zp])
+    r0 = rot_y(-deg_to_rad(sm.pitch_deg))
+    n_steps = round(sm.t_end_s / sm.dt_s)
+    return Packed(
+        model=model,
+        y0=y0,
+        r0=r0,
+        q1_0=np.array([q_ks, q_ks]),
+        dt=sm.dt_s,
+        n_steps=n_steps,
+        save_every=sm.save_every,
+        fdc_names=fdc_names,
+        extra={"rod_rest_m": (s[dyn.S_ROD_L0_H], s[dyn.S_ROD_L0_R])},
+    )

@@ -1,0 +1,256 @@
+"""The flight model's invariants and closed-form references (STYLE.md test list)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from aerobat import dynamics as dyn
+from aerobat import sim
+from aerobat.aero import drag_coefficient, lift_coefficient, strip_force_np
+from aerobat.design import load_design
+from aerobat.design.settings import Settings
+from aerobat.flight import simulate
+from aerobat.integrate import RK4_A, RK4_B, RK4_C, RK4_ORDER, rk4_step, state_derivative
+
+G = 9.81
+
+
+def packed(design="mimic", **sections):
+    return sim.pack_model(load_design(design), Settings().with_overrides(**sections))
+
+
+def run(p, n_steps=None, save_every=1):
+    samples, status, _n_done, *_ = sim.rollout(
+        p.model, p.y0, p.r0, p.q1_0, p.dt, n_steps or p.n_steps, save_every, 0.0, True
+    )
+    assert status == dyn.STATUS_OK, sim.STATUS_TEXT[status]
+    return samples
+
+
+def random_state(p, rng):
+    y = p.y0.copy()
+    y[dyn.Y_TH : dyn.Y_TH + 4] += rng.normal(scale=0.1, size=4)
+    y[dyn.Y_V : dyn.Y_V + 10] = rng.normal(scale=[3, 3, 3, 3, 1, 1, 1, 2, 2, 2])
+    y[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 2] = 2 * math.pi * 10
+    r = sim.rot_y(0.3) @ sim.rot_y(0.0)
+    axis = rng.normal(size=3)
+    from aerobat.so3 import expm_so3
+
+    r = expm_so3(axis / np.linalg.norm(axis) * 0.7)
+    return y, r
+
+
+def test_rk4_tableau_is_consistent():
+    assert np.allclose(RK4_C, RK4_A.sum(axis=1))
+    assert RK4_B.sum() == pytest.approx(1.0)
+    assert RK4_B @ RK4_C == pytest.approx(0.5)
+    assert RK4_ORDER == 4
+
+
+@pytest.mark.parametrize("design", ["mimic", "ks7"])
+def test_mass_matrix_is_symmetric_positive_definite(design):
+    p = packed(design)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        y, r = random_state(p, rng)
+        mass, _ = dyn.mass_matrix_and_bias(p.model, y[3:7], y[7:17], r)
+        assert np.allclose(mass, mass.T, atol=1e-15)
+        assert np.linalg.eigvalsh(mass).min() > 0
+
+
+@pytest.mark.parametrize("design", ["mimic", "ks7"])
+def test_free_fall_com_accelerates_at_minus_g(design):
+    p = packed(design, aero={"enabled": False}, sim={"t_end_s": 0.05})
+    out = run(p, save_every=10)
+    t = out[:, sim.C_T]
+    com = out[:, sim.C_COM : sim.C_COM + 3]
+    expected = com[0] + np.outer(-0.5 * G * t**2, [0, 0, 1])
+    assert np.allclose(com, expected, atol=1e-9)
+    # momentum is a nonlinear function of the state: RK4 keeps it to its truncation error
+    assert np.allclose(out[:, sim.C_P + 2], -G * t * 0.028, rtol=0.0, atol=1e-8)
+
+
+def _momentum_drift(design, dt):
+    p = packed(design, aero={"enabled": False}, sim={"t_end_s": 0.05, "gravity": False, "dt_s": dt})
+    # start tumbling and drifting, so the invariants are not trivially zero
+    p.y0[dyn.Y_V + 4 : dyn.Y_V + 10] = [0.3, -0.2, 0.1, 2.0, -1.0, 3.0]
+    out = run(p, save_every=10)
+    momentum = out[:, sim.C_P : sim.C_P + 3]
+    ang = out[:, sim.C_PI : sim.C_PI + 3]
+    assert np.abs(out[:, sim.C_SHOULDER]).max() > 0.5  # the wings did flap
+    return (
+        np.abs(momentum - momentum[0]).max() / np.abs(momentum[0]).max(),
+        np.abs(ang - ang[0]).max() / np.abs(ang[0]).max(),
+    )
+
+
+@pytest.mark.parametrize("design", ["mimic", "ks7"])
+def test_momenta_constant_while_flapping_without_aero_and_gravity(design):
+    """P and Π are invariants of the model; RK4 keeps them to its truncation error, which
+    falls by about 2⁴ when dt halves (so no force in the model leaks momentum)."""
+    coarse = _momentum_drift(design, 1e-4)
+    fine = _momentum_drift(design, 5e-5)
+    for c, f in zip(coarse, fine, strict=True):
+        assert f < 1e-7
+        assert c / f > 10.0
+
+
+def _energy_drift(dt):
+    p = packed(
+        "mimic",
+        aero={"enabled": False},
+        springs={"rod_b_ns_m": 0.0, "shoulder_b_nms_rad": 0.0, "elbow_b_nms_rad": 0.0},
+        sim={"t_end_s": 0.02, "dt_s": dt},
+    )
+    p.model.s[dyn.S_OMEGA_REF] = 0.0  # the crank stays where it is
+    p.y0[dyn.Y_TH] += 0.05  # deflect the wing against its rods
+    p.y0[dyn.Y_TH + 3] -= 0.03
+    out = run(p, save_every=10)
+    assert np.ptp(out[:, sim.C_SHOULDER]) > 0.01 and np.ptp(out[:, sim.C_CRANK]) == 0.0
+    return np.ptp(out[:, sim.C_E]) / np.abs(out[:, sim.C_E]).max()
+
+
+def test_energy_constant_with_drive_frozen_and_dampers_off():
+    """With gravity on and the crank frozen, no damping: energy is conserved to RK4's
+    truncation error, which falls by about 2⁵ when dt halves."""
+    coarse, fine = _energy_drift(2e-5), _energy_drift(1e-5)
+    assert fine < 1e-6
+    assert coarse / fine > 16.0
+
+
+def test_rotation_stays_on_so3():
+    p = packed("mimic", aero={"enabled": True}, sim={"t_end_s": 0.2, "gravity": False})
+    p.y0[dyn.Y_V + 7 : dyn.Y_V + 10] = [5.0, -3.0, 7.0]
+    out = run(p, save_every=100)
+    for row in out:
+        r = row[sim.C_R : sim.C_R + 9].reshape(3, 3)
+        assert np.abs(r.T @ r - np.eye(3)).max() < 1e-12
+        assert np.linalg.det(r) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_mirror_symmetric_flapping_gives_no_side_force_roll_or_yaw():
+    p = packed("mimic", sim={"t_end_s": 0.2, "pitch_deg": 20.0})
+    out = run(p, save_every=20)
+    assert np.abs(out[:, sim.C_AERO + 1]).max() < 1e-12
+    assert np.abs(out[:, sim.C_X + 1]).max() < 1e-12
+    assert np.abs(out[:, sim.C_W]).max() < 1e-10  # roll rate
+    assert np.abs(out[:, sim.C_W + 2]).max() < 1e-10  # yaw rate
+    assert np.abs(out[:, sim.C_AERO + 2]).max() > 1e-3  # and there were aero forces
+
+
+def test_zero_relative_airspeed_gives_zero_aero_force():
+    p = packed("mimic", aero={"wind_m_s": (0.0, 0.0, 0.0)})
+    q = np.zeros(10)
+    total = dyn.aero_forces(p.model, p.y0[3:7], np.zeros(10), p.r0, q)
+    assert np.all(total == 0.0) and np.all(q == 0.0)
+
+
+def test_aero_force_scales_with_rho_and_speed_squared():
+    rng = np.random.default_rng(5)
+    p = packed("mimic")
+    y, r = random_state(p, rng)
+    q = np.zeros(10)
+    f1 = dyn.aero_forces(p.model, y[3:7], y[7:17], r, q)
+    p.model.s[dyn.S_RHO] *= 2.0
+    f2 = dyn.aero_forces(p.model, y[3:7], y[7:17], r, np.zeros(10))
+    assert np.allclose(f2, 2 * f1, rtol=1e-12)
+    p.model.s[dyn.S_RHO] /= 2.0
+    p.model.vec[dyn.V_V_INF] *= 3.0
+    f3 = dyn.aero_forces(p.model, y[3:7], 3.0 * y[7:17], r, np.zeros(10))
+    assert np.allclose(f3, 9 * f1, rtol=1e-10)
+
+
+def test_strip_force_is_lift_and_drag_of_the_fits():
+    # plate normal z, chord x; moving forward and down at β = −30°
+    v = np.array([math.cos(math.radians(30)), 0.0, -math.sin(math.radians(30))]) * 4.0
+    f = strip_force_np(v, [0, 0, 1], [1, 0, 0], rho=1.2, area=0.01)
+    q = 0.5 * 1.2 * 16.0 * 0.01
+    beta = math.radians(-30.0)  # the flat-plate extension: C_L odd, C_D even
+    assert lift_coefficient(beta) == -lift_coefficient(-beta)
+    assert drag_coefficient(beta) == drag_coefficient(-beta)
+    drag = -q * drag_coefficient(beta) * v / 4.0
+    lift_dir = np.array([-math.sin(math.radians(30)), 0.0, -math.cos(math.radians(30))])
+    lift = q * lift_coefficient(beta) * lift_dir
+    assert np.allclose(f, lift + drag, atol=1e-15)
+    assert f[2] > 0  # the downstroke lifts
+    assert lift_coefficient(math.radians(45.6)) == pytest.approx(1.805, abs=1e-3)
+
+
+def test_strip_sum_converges_to_the_analytic_rotating_plate_force():
+    """A plate of span s spinning about its root at ω, in still air at β = −90° everywhere:
+    exact force ½ ρ C_D(−90°) c ω² s³/3 along −n; the midpoint strip sum errs by O(1/n²)."""
+    s, c, rho, w = 0.1, 0.2, 1.2, 30.0
+    exact = 0.5 * rho * drag_coefficient(math.radians(-90)) * c * w**2 * s**3 / 3
+    errs = []
+    for n in (5, 10, 20, 40):
+        total = np.zeros(3)
+        for k in range(n):
+            r = (k + 0.5) / n * s
+            total += strip_force_np([0, 0, -w * r], [0, 0, 1], [1, 0, 0], rho, c * s / n)
+        # at β = −90° lift is along ∓t (chord): the sum's normal part is the drag
+        errs.append(abs(total[2] - exact) / exact)
+    slopes = np.diff(np.log(errs)) / np.log(2)
+    assert np.all(slopes < -1.9)
+    assert errs[-1] < 1e-3
+
+
+def test_rk4_converges_at_fourth_order():
+    """Final-state error against a fine reference over 0.02 s: log–log slope ≈ 4.
+
+    Aerodynamics off: the strip model switches its leading edge and lift direction where a
+    strip's in-plane velocity changes sign, and no fixed-step method keeps its order across
+    such switches (docs/model.md)."""
+    t_end = 0.02
+    finals = {}
+    for dt in (4e-4, 2e-4, 1e-4, 5e-5, 1.25e-5):
+        p = packed(
+            "mimic",
+            sim={"t_end_s": t_end, "dt_s": dt, "pitch_deg": 10.0},
+            springs={"rod_k_n_m": 3e3},
+            aero={"enabled": False},
+        )
+        p.y0[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 2] = 2 * math.pi * 10
+        p.y0[dyn.Y_V + 4 : dyn.Y_V + 10] = [1.0, 0.0, 0.5, 0.0, 2.0, 0.0]
+        y, r, q1 = p.y0, p.r0, p.q1_0
+        for _ in range(round(t_end / dt)):
+            y, r, q1, status = rk4_step(p.model, y, r, q1, dt)
+            assert status == 0
+        finals[dt] = np.concatenate([y[: dyn.Y_CRANK], r.ravel()])
+    ref = finals.pop(1.25e-5)
+    dts = np.array(sorted(finals))
+    errs = np.array([np.abs(finals[d] - ref).max() for d in dts])
+    slope = np.polyfit(np.log(dts), np.log(errs), 1)[0]
+    assert 3.5 < slope < 4.6, (dts, errs)
+
+
+def test_state_derivative_at_rest_is_zero_without_gravity():
+    p = packed("mimic", sim={"gravity": False}, aero={"enabled": False})
+    ydot, *_ = state_derivative(p.model, p.y0, p.r0, p.q1_0)
+    assert np.abs(ydot[dyn.Y_V : dyn.Y_V + 10]).max() < 1e-4  # vs 3e3 rad/s² when flapping
+
+
+def test_simulate_reports_a_blow_up_with_time_and_reason():
+    traj = simulate(
+        "mimic",
+        Settings().with_overrides(
+            sim={"t_end_s": 0.05, "dt_s": 1e-4}, springs={"rod_b_ns_m": 400.0}
+        ),
+    )
+    assert not traj.ok
+    assert "stopped at t =" in traj.reason and "rod" in traj.reason
+    assert traj["t"].size >= 1 and np.all(np.isfinite(traj["x_W"]))
+
+
+def test_batch_equals_single_rollouts():
+    from aerobat.flight import simulate_batch
+
+    base = Settings().with_overrides(sim={"t_end_s": 0.03})
+    settings = [base.with_overrides(sim={"pitch_deg": a}) for a in (0.0, 20.0, 33.0)]
+    batch = simulate_batch("mimic", settings)
+    for s, traj in zip(settings, batch, strict=True):
+        single = simulate("mimic", s)
+        assert np.array_equal(single["x_W"], traj["x_W"])
+        assert np.array_equal(single["R_WB"], traj["R_WB"])

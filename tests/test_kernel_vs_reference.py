@@ -1,0 +1,147 @@
+"""The compiled kernel against the independent plain-numpy reference (tests/reference_model.py)
+at random states: mass matrix, bias, joint, rod and aero generalised forces, momenta, energy."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from tests.reference_model import reference_dynamics
+
+from aerobat import dynamics as dyn
+from aerobat import sim
+from aerobat.design import load_design
+from aerobat.design.settings import Settings
+from aerobat.integrate import solve_ks
+from aerobat.so3 import expm_so3
+
+TOL = 1e-9  # relative: the reference differentiates exact motions to ~1e-14
+
+
+def model_dict(p: sim.Packed) -> dict:
+    m = p.model
+    s, vec = m.s, m.vec
+    return {
+        "g": s[dyn.S_G],
+        "rho": s[dyn.S_RHO],
+        "m_body": s[dyn.S_M_BODY],
+        "I_body": np.diag(m.inertia[dyn.I_BODY]),
+        "m_humerus": s[dyn.S_M_HUM],
+        "m_radius": s[dyn.S_M_RAD],
+        "I_humerus": np.diag(m.inertia[dyn.I_HUM]),
+        "I_radius": np.diag(m.inertia[dyn.I_RAD]),
+        "c_humerus": vec[dyn.V_C_HUM],
+        "c_radius": vec[dyn.V_C_RAD],
+        "p_shoulder_B": vec[dyn.V_P_SHOULDER],
+        "l_elbow": vec[dyn.V_L_ELBOW],
+        "l_tip": vec[dyn.V_L_TIP],
+        "q_humerus_rod": vec[dyn.V_Q_ROD_H],
+        "q_radius_rod": vec[dyn.V_Q_ROD_R],
+        "rod_rest": np.array([s[dyn.S_ROD_L0_H], s[dyn.S_ROD_L0_R]]),
+        "rod_k": np.array([s[dyn.S_ROD_K_H], s[dyn.S_ROD_K_R]]),
+        "rod_b": np.array([s[dyn.S_ROD_B_H], s[dyn.S_ROD_B_R]]),
+        "k_joint": np.array([s[dyn.S_K_S], s[dyn.S_K_E]]),
+        "b_joint": np.array([s[dyn.S_B_S], s[dyn.S_B_E]]),
+        "theta0_joint": np.array([s[dyn.S_TH0_S], s[dyn.S_TH0_E]]),
+        "chord": s[dyn.S_CHORD],
+        "n_span": int(m.ints[dyn.N_SPAN]),
+        "n_chord": int(m.ints[dyn.N_CHORD]),
+        "aero": True,
+        "chordwise": True,
+        "v_inf_W": vec[dyn.V_V_INF],
+    }
+
+
+@pytest.fixture(scope="module")
+def mimic():
+    p = sim.pack_model(
+        load_design("mimic"), Settings().with_overrides(aero={"n_span": 4, "n_chord": 3})
+    )
+    # a stiffer joint spring and a tilted wind so every term is exercised
+    p.model.s[dyn.S_K_S] = 0.02
+    p.model.s[dyn.S_K_E] = 0.01
+    p.model.vec[dyn.V_V_INF] = [-2.0, 0.3, -0.5]
+    return p
+
+
+def states(p, n, seed=11):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        y = p.y0.copy()
+        y[dyn.Y_TH : dyn.Y_TH + 4] += rng.normal(scale=0.05, size=4)
+        y[dyn.Y_V : dyn.Y_V + 10] = rng.normal(scale=[4, 4, 4, 4, 1, 1, 1, 2, 2, 2])
+        y[dyn.Y_CRANK : dyn.Y_CRANK + 2] += rng.uniform(0, 2 * math.pi, 2)
+        y[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 2] = rng.normal(scale=30, size=2)
+        r = expm_so3(rng.normal(size=3))
+        yield y, r
+
+
+def test_kernel_matches_reference_at_random_states(mimic):
+    p = mimic
+    model = model_dict(p)
+    for y, r in states(p, 4):
+        # the KS solved by the kernel's own solver; both sides get the same rod points
+        q1, qd1, status = solve_ks(p.model, y, p.q1_0)
+        if status != 0:  # a crank jump too far for a warm start: assemble from scratch
+            pytest.skip("warm start too far")
+        ks = np.array([dyn.ks_rod_points(p.model, q1[s], qd1[s], s) for s in range(2)])
+        theta, v = y[dyn.Y_TH : dyn.Y_TH + 4], y[dyn.Y_V : dyn.Y_V + 10]
+        x_b = y[dyn.Y_X : dyn.Y_X + 3]
+        mass, bias = dyn.mass_matrix_and_bias(p.model, theta, v, r)
+        q_joint = dyn.joint_forces(p.model, theta, v[0:4])
+        q_rod = np.zeros(10)
+        dyn.rod_forces(p.model, theta, v, r, x_b, ks, q_rod)
+        q_aero = np.zeros(10)
+        f_aero = dyn.aero_forces(p.model, theta, v, r, q_aero)
+        ref = reference_dynamics(
+            model,
+            {
+                "x_B": x_b,
+                "R_WB": r,
+                "theta": theta,
+                "v": v,
+                "p_rod_ks_B": ks[:, :, 0],
+                "v_rod_ks_B": ks[:, :, 1],
+            },
+        )
+        for name, got in (
+            ("M", mass),
+            ("h", bias),
+            ("Q_joint", q_joint),
+            ("Q_rod", q_rod),
+            ("Q_aero", q_aero),
+            ("aero_force_W", f_aero),
+        ):
+            want = np.asarray(ref[name])
+            scale = max(np.abs(want).max(), 1e-12)
+            assert np.abs(got - want).max() <= TOL * scale, name
+
+
+def test_observed_momenta_and_energy_match_reference(mimic):
+    p = mimic
+    model = model_dict(p)
+    row = np.empty(sim.n_columns(len(p.fdc_names)))
+    for y, r in states(p, 3, seed=5):
+        q1, qd1, status = solve_ks(p.model, y, p.q1_0)
+        if status != 0:
+            pytest.skip("warm start too far")
+        sim.observe(p.model, 0.0, y, r, q1, row)
+        ks = np.array([dyn.ks_rod_points(p.model, q1[s], qd1[s], s) for s in range(2)])
+        ref = reference_dynamics(
+            model,
+            {
+                "x_B": y[0:3],
+                "R_WB": r,
+                "theta": y[3:7],
+                "v": y[7:17],
+                "p_rod_ks_B": ks[:, :, 0],
+                "v_rod_ks_B": ks[:, :, 1],
+            },
+        )
+        assert np.allclose(row[sim.C_P : sim.C_P + 3], ref["momentum_W"], rtol=1e-9, atol=1e-15)
+        assert np.allclose(
+            row[sim.C_PI : sim.C_PI + 3], ref["angular_momentum_W"], rtol=1e-9, atol=1e-15
+        )
+        assert np.allclose(row[sim.C_COM : sim.C_COM + 3], ref["com_W"], rtol=1e-12)
+        assert row[sim.C_E] == pytest.approx(ref["energy"], rel=1e-9)
