@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 
 # The main job that exists so far: the wingbeat cycle of the mimic design (seed Fig. 2C).
 wingbeat: $(STAMP)
-	$(BIN)/aerobat plot wingbeat --design mimic --out wingbeat.png
+	$(BIN)/aerobat plot wingbeat --design mimic --out results/wingbeat_mimic.png
 
 # The figures committed under docs/ (regenerate on purpose).
 figures: $(STAMP)
@@ -24,6 +24,11 @@ figures: $(STAMP)
 	$(BIN)/aerobat plot wingbeat --design ks7 --out docs/figures/wingbeat_ks7.png
 	$(BIN)/aerobat plot sensitivity --design mimic --out docs/figures/sensitivity_mimic.png
 	$(BIN)/aerobat plot sensitivity --design ks7 --out docs/figures/sensitivity_ks7.png
+	$(BIN)/aerobat simulate --design mimic --t-end 4 --pitch-deg 33 --out results/flight_mimic.h5 --force
+	$(BIN)/aerobat plot flight results/flight_mimic.h5 --out docs/figures/flight_mimic.png
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_sim.py
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests tools benchmarks

@@ -127,7 +127,8 @@ def test_m1_matches_central_differences_of_the_residual(linkage):
 
 
 def test_velocities_match_central_differences_of_assembly(linkage):
-    h = 1e-5
+    # h large enough that Newton's 1e-12 m tolerance (≈1e-10 rad) is not amplified by 1/2h
+    h = 1e-4
     rng = np.random.default_rng(1)
     fdc_rate = rng.normal(size=len(linkage.index.fdcs)) * 1e-3  # m per rad of crank
     fdc0 = linkage.fdc_nominal_m
@@ -246,8 +247,10 @@ def test_locked_four_bar_names_loop_crank_and_gap():
 
 
 def test_fdc_outside_bounds_is_refused_with_the_bounds():
-    lk = build(load_design("mimic"), "ks")
-    with pytest.raises(LinkageError, match=r"l3b = 20 mm is outside .*6\.4"):
+    d = load_design("mimic")
+    lk = build(d, "ks")
+    lo = d.fdcs["l3b"].min_mm
+    with pytest.raises(LinkageError, match=rf"l3b = 20 mm is outside .*{lo:g}–"):
         lk.fdc_vector({"l3b": 20.0})
     with pytest.raises(LinkageError, match="unknown FDC"):
         lk.fdc_vector({"nope": 1.0})

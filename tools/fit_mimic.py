@@ -31,7 +31,7 @@ from scipy.optimize import least_squares
 
 from aerobat.design import DesignError, design_from_dict, load_design
 from aerobat.linkage import LinkageError, build, m1_matrix
-from aerobat.synthesis import dump_design_toml, failing_corners
+from aerobat.synthesis import dump_design_toml, failing_corners, feasible_fdc_bounds
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET = ROOT / "tools" / "mimic_target.json"
@@ -532,9 +532,25 @@ def main() -> None:
     x, guess = solve("all", x, guess)
     raw = template(x, guess, "all")
     design = design_from_dict(raw)
+    print(f"failing FDC corners at 0.8–1.2 l0: {len(failing_corners(design))} of 81")
+    # as for ks7: the design's bounds are the largest ranges inside the seed's 0.8–1.2 l0 whose
+    # 81 corners all revolve; the seed's bounds are kept beside them
+    wanted = {n: (f.min_mm, f.max_mm) for n, f in design.fdcs.items()}
+    bounds = feasible_fdc_bounds(design, wanted)
+    for name, (lo_mm, hi_mm) in bounds.items():
+        entry = raw["fdcs"][name]
+        entry["source_min_mm"], entry["source_max_mm"] = wanted[name]
+        entry["min_mm"] = math.ceil(lo_mm * 1000) / 1000
+        entry["max_mm"] = math.floor(hi_mm * 1000) / 1000
+        entry["bounds_source"] = (
+            "seed §IV-A: 0.8–1.2 l0 (source_*); narrowed by tools/fit_mimic.py to the range "
+            "whose 81 low/nominal/high corners all revolve"
+        )
+    design = design_from_dict(raw)
     bad = failing_corners(design)
-    print(f"failing FDC corners: {len(bad)} of 81")
-    OUT.write_text(dump_design_toml(raw, header=__doc__.split("\n\n")[0]))
+    print(f"bounds {bounds}; failing FDC corners: {len(bad)} of 81")
+    header = "The mimic KS design, written by tools/fit_mimic.py: regenerate it, do not edit.\n"
+    OUT.write_text(dump_design_toml(raw, header=header + __doc__.split("\n\n")[0]))
     print(f"wrote {OUT}")
 
 

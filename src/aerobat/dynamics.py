@@ -432,7 +432,14 @@ def _apply_point_force(r_wb, side, kin, f, q_out):
 
 @nb.njit(cache=True)
 def aero_forces(m, theta, v, r_wb, q_out):
-    """Add Q_aero (seed eqs. 14–19) to q_out and return the total aero force (3,) in W."""
+    """Add Q_aero (seed eqs. 14–19) to q_out and return the total aero force (3,) in W.
+
+    A segment is rigid and every strip point is ``pivot + f·span + x·e_x`` (f the span
+    fraction, x the chord offset), so strip velocities, point Jacobians and moments are affine
+    in (f, x): they are evaluated once per segment at the pivot and the end, and each strip's
+    force is summed as Σ df, Σ f·df and Σ x·df before one projection per segment. Exact, not an
+    approximation: it is the strip-by-strip J_pᵀ df regrouped.
+    """
     total = np.zeros(3)
     if m.ints[F_AERO] == 0:
         return total
@@ -442,15 +449,26 @@ def aero_forces(m, theta, v, r_wb, q_out):
     chord = m.s[S_CHORD]
     rho = m.s[S_RHO]
     v_inf = m.vec[V_V_INF]
-    kin = np.empty((4, 3))
-    c = np.zeros(3)
-    f = np.zeros(3)
+    kin0 = np.empty((4, 3))
+    kin1 = np.empty((4, 3))
+    zero = np.zeros(3)
+    v0 = np.empty(3)
+    v1 = np.empty(3)
+    dv = np.empty(3)
+    w_c = np.empty(3)
     v_w = np.empty(3)
+    f = np.zeros(3)
     n_w = np.empty(3)
     e_s_w = np.empty(3)
     e_c_w = np.empty(3)
+    s_f = np.empty(3)  # Σ df
+    s_ff = np.empty(3)  # Σ f df
+    s_fx = np.empty(3)  # Σ x df
     for k in range(3):
         e_c_w[k] = r_wb[k, 0]
+    # velocity of a chord offset x: R (ω × x e_x) = x R (0, ω_z, −ω_y)
+    for k in range(3):
+        w_c[k] = r_wb[k, 1] * omega[2] - r_wb[k, 2] * omega[1]
     n_span = m.ints[N_SPAN]
     n_chord = m.ints[N_CHORD]
     for side in range(2):
@@ -458,13 +476,20 @@ def aero_forces(m, theta, v, r_wb, q_out):
         for seg in range(2):
             span_vec = m.vec[V_L_ELBOW + seg]
             span = math.sqrt(span_vec[1] ** 2 + span_vec[2] ** 2)
-            # span and normal (e_x × e_s) in B: rotate the mirrored segment vectors by R_x(φ)
+            segment_point(m, side, seg, theta, thetad, zero, kin0)
+            segment_point(m, side, seg, theta, thetad, span_vec, kin1)
+            point_velocity(r_wb, xd, omega, side, kin0, thetad, v0)
+            point_velocity(r_wb, xd, omega, side, kin1, thetad, v1)
+            for k in range(3):
+                v0[k] -= v_inf[k]
+                dv[k] = v1[k] - v_inf[k] - v0[k]
+            # span and normal (e_x × e_s) in W: the mirrored segment vectors rotated by R_x(φ)
             phi = sigma * (theta[2 * side] + (theta[2 * side + 1] if seg == 1 else 0.0))
             cp = math.cos(phi)
             sp = math.sin(phi)
             es1 = sigma * span_vec[1] / span
             es2 = span_vec[2] / span
-            n1 = -span_vec[2] / span * sigma
+            n1 = -sigma * span_vec[2] / span
             n2 = span_vec[1] / span
             esb1 = cp * es1 - sp * es2
             esb2 = sp * es1 + cp * es2
@@ -473,44 +498,81 @@ def aero_forces(m, theta, v, r_wb, q_out):
             for k in range(3):
                 e_s_w[k] = r_wb[k, 1] * esb1 + r_wb[k, 2] * esb2
                 n_w[k] = r_wb[k, 1] * nb1 + r_wb[k, 2] * nb2
+            s_f[:] = 0.0
+            s_ff[:] = 0.0
+            s_fx[:] = 0.0
             area = chord * span / n_span * m.s[S_AERO_SCALE]
-            for k in range(n_span):
-                frac = (k + 0.5) / n_span
-                c[1] = frac * span_vec[1]
-                c[2] = frac * span_vec[2]
-                for which in range(2):
-                    c[0] = -0.25 * chord if which == 0 else -0.75 * chord
-                    segment_point(m, side, seg, theta, thetad, c, kin)
-                    point_velocity(r_wb, xd, omega, side, kin, thetad, v_w)
-                    for j in range(3):
-                        v_w[j] -= v_inf[j]
-                    vt = v_w[0] * e_c_w[0] + v_w[1] * e_c_w[1] + v_w[2] * e_c_w[2]
-                    if (vt >= 0.0) == (which == 0):
-                        break  # the quarter chord behind whichever edge leads
+            for i in range(n_span):
+                frac = (i + 0.5) / n_span
+                for k in range(3):
+                    v_w[k] = v0[k] + frac * dv[k]
+                # the quarter chord behind whichever edge leads (v_t is the same all along x)
+                vt = v_w[0] * e_c_w[0] + v_w[1] * e_c_w[1] + v_w[2] * e_c_w[2]
+                x = -0.25 * chord if vt >= 0.0 else -0.75 * chord
+                for k in range(3):
+                    v_w[k] += x * w_c[k]
                 f[:] = 0.0
                 strip_force(v_w, n_w, e_c_w, rho, area, f)
-                _apply_point_force(r_wb, side, kin, f, q_out)
-                for j in range(3):
-                    total[j] += f[j]
+                for k in range(3):
+                    s_f[k] += f[k]
+                    s_ff[k] += frac * f[k]
+                    s_fx[k] += x * f[k]
             if seg == 1 and m.ints[F_CHORDWISE] != 0:
                 area = chord * span / n_chord * m.s[S_AERO_SCALE]
-                for k in range(n_chord):
-                    c[0] = -(k + 0.5) / n_chord * chord
-                    for which in range(2):
-                        frac = 0.25 if which == 0 else 0.75
-                        c[1] = frac * span_vec[1]
-                        c[2] = frac * span_vec[2]
-                        segment_point(m, side, seg, theta, thetad, c, kin)
-                        point_velocity(r_wb, xd, omega, side, kin, thetad, v_w)
-                        for j in range(3):
-                            v_w[j] -= v_inf[j]
-                        vs = v_w[0] * e_s_w[0] + v_w[1] * e_s_w[1] + v_w[2] * e_s_w[2]
-                        # the elbow end leads when moving inwards (v·e_s < 0), else the tip
-                        if (vs < 0.0) == (which == 0):
-                            break
+                for i in range(n_chord):
+                    x = -(i + 0.5) / n_chord * chord
+                    # a quarter span from the leading end: the elbow when moving inwards
+                    for k in range(3):
+                        v_w[k] = v0[k] + 0.25 * dv[k] + x * w_c[k]
+                    vs = v_w[0] * e_s_w[0] + v_w[1] * e_s_w[1] + v_w[2] * e_s_w[2]
+                    frac = 0.25
+                    if vs >= 0.0:
+                        frac = 0.75
+                        for k in range(3):
+                            v_w[k] += 0.5 * dv[k]
                     f[:] = 0.0
                     strip_force(v_w, n_w, e_s_w, rho, area, f)
-                    _apply_point_force(r_wb, side, kin, f, q_out)
-                    for j in range(3):
-                        total[j] += f[j]
+                    for k in range(3):
+                        s_f[k] += f[k]
+                        s_ff[k] += frac * f[k]
+                        s_fx[k] += x * f[k]
+            # project: J_p is affine in (f, x); kin0 at the pivot, kin1 at the end (x = 0)
+            _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out)
+            for k in range(3):
+                total[k] += s_f[k]
     return total
+
+
+@nb.njit(cache=True)
+def _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out):
+    """q_out += Σ_k J_p(f_k, x_k)ᵀ df_k from the sums Σ df, Σ f df, Σ x df (W)."""
+    fb = np.empty(3)
+    fbf = np.empty(3)
+    fbx = np.empty(3)
+    for k in range(3):
+        fb[k] = r_wb[0, k] * s_f[0] + r_wb[1, k] * s_f[1] + r_wb[2, k] * s_f[2]
+        fbf[k] = r_wb[0, k] * s_ff[0] + r_wb[1, k] * s_ff[1] + r_wb[2, k] * s_ff[2]
+        fbx[k] = r_wb[0, k] * s_fx[0] + r_wb[1, k] * s_fx[1] + r_wb[2, k] * s_fx[2]
+    for j in range(2):
+        d0 = kin0[1 + j]
+        dd0 = kin1[1 + j, 0] - d0[0]
+        dd1 = kin1[1 + j, 1] - d0[1]
+        dd2 = kin1[1 + j, 2] - d0[2]
+        q_out[2 * side + j] += (
+            d0[0] * fb[0]
+            + d0[1] * fb[1]
+            + d0[2] * fb[2]
+            + dd0 * fbf[0]
+            + dd1 * fbf[1]
+            + dd2 * fbf[2]
+        )
+    for k in range(3):
+        q_out[4 + k] += s_f[k]
+    r0 = kin0[0]
+    ds0 = kin1[0, 0] - r0[0]
+    ds1 = kin1[0, 1] - r0[1]
+    ds2 = kin1[0, 2] - r0[2]
+    # Σ r_k × fb_k with r_k = r0 + f_k Δr + x_k e_x
+    q_out[7] += r0[1] * fb[2] - r0[2] * fb[1] + ds1 * fbf[2] - ds2 * fbf[1]
+    q_out[8] += r0[2] * fb[0] - r0[0] * fb[2] + ds2 * fbf[0] - ds0 * fbf[2] - fbx[2]
+    q_out[9] += r0[0] * fb[1] - r0[1] * fb[0] + ds0 * fbf[1] - ds1 * fbf[0] + fbx[1]
