@@ -215,12 +215,19 @@ def segment_rotation(side, seg, theta):
 @nb.njit(cache=True)
 def segment_inertia_b(m, side, seg, theta):
     """A segment's inertia about its CoM in B (3, 3): R_x(φ) M_σ I M_σ R_x(φ)ᵀ."""
+    out = np.empty((3, 3))
+    segment_inertia_into(m, side, seg, theta, out)
+    return out
+
+
+@nb.njit(cache=True)
+def segment_inertia_into(m, side, seg, theta, out):
+    """:func:`segment_inertia_b` written into out (3, 3)."""
     sigma = 1.0 if side == 0 else -1.0
     phi = sigma * (theta[2 * side] + (theta[2 * side + 1] if seg == 1 else 0.0))
     i_s = m.inertia[I_HUM + seg]
     c = math.cos(phi)
     s = math.sin(phi)
-    out = np.empty((3, 3))
     # M_σ I M_σ flips the sign of the xy and yz products
     i00 = i_s[0, 0]
     i01 = sigma * i_s[0, 1]
@@ -234,7 +241,6 @@ def segment_inertia_b(m, side, seg, theta):
     out[1, 1] = c * c * i11 - 2 * c * s * i12 + s * s * i22
     out[2, 2] = s * s * i11 + 2 * c * s * i12 + c * c * i22
     out[1, 2] = out[2, 1] = c * s * (i11 - i22) + (c * c - s * s) * i12
-    return out
 
 
 @nb.njit(cache=True)
@@ -251,20 +257,28 @@ def mass_matrix_and_bias(m, theta, v, r_wb):
     for k in range(3):
         mass[4 + k, 4 + k] += mb
     bias[6] += -mb * g_z
-    iw = ib @ omega
-    gyro = np.empty(3)
+    work = np.empty((17, 3))  # one allocation for the small vectors and matrices below
+    kin = work[0:4]
+    jv_t = np.empty((10, 3))  # J_vᵀ, rows by generalised coordinate
+    t1, t2, acc_b, a0, iw, gyro, tau = (
+        work[4],
+        work[5],
+        work[6],
+        work[7],
+        work[8],
+        work[9],
+        work[10],
+    )
+    i_b = work[11:14]
+    jv = jv_t.T
+    for a in range(3):
+        iw[a] = ib[a, 0] * omega[0] + ib[a, 1] * omega[1] + ib[a, 2] * omega[2]
     _cross(omega[0], omega[1], omega[2], iw[0], iw[1], iw[2], gyro)
     for a in range(3):
         for b in range(3):
             mass[7 + a, 7 + b] += ib[a, b]
         bias[7 + a] += gyro[a]
-    kin = np.empty((4, 3))
-    jv = np.empty((3, 10))
     cols = np.empty(8, dtype=np.int64)
-    t1 = np.empty(3)
-    t2 = np.empty(3)
-    acc_b = np.empty(3)
-    a0 = np.empty(3)
     for side in range(2):
         sigma = 1.0 if side == 0 else -1.0
         cols[0] = 2 * side
@@ -298,7 +312,7 @@ def mass_matrix_and_bias(m, theta, v, r_wb):
                     )
             # angular: ω_i = ω_B + Ω e_x, J_ω = [σ e_x in θ columns | 0 | I]
             big_omega = sigma * (thetad[2 * side] + (thetad[2 * side + 1] if seg == 1 else 0.0))
-            i_b = segment_inertia_b(m, side, seg, theta)
+            segment_inertia_into(m, side, seg, theta, i_b)
             w0 = omega[0] + big_omega
             iw0 = i_b[0, 0] * w0 + i_b[0, 1] * omega[1] + i_b[0, 2] * omega[2]
             iw1 = i_b[1, 0] * w0 + i_b[1, 1] * omega[1] + i_b[1, 2] * omega[2]
@@ -307,7 +321,6 @@ def mass_matrix_and_bias(m, theta, v, r_wb):
             # α⁰ = ω_B × (Ω e_x) = (0, ω_z Ω, −ω_y Ω)
             al1 = omega[2] * big_omega
             al2 = -omega[1] * big_omega
-            tau = np.empty(3)
             for k in range(3):
                 tau[k] = i_b[k, 1] * al1 + i_b[k, 2] * al2 + t1[k]
             n_th = 2 if seg == 1 else 1
@@ -449,21 +462,13 @@ def aero_forces(m, theta, v, r_wb, q_out):
     chord = m.s[S_CHORD]
     rho = m.s[S_RHO]
     v_inf = m.vec[V_V_INF]
-    kin0 = np.empty((4, 3))
-    kin1 = np.empty((4, 3))
-    zero = np.zeros(3)
-    v0 = np.empty(3)
-    v1 = np.empty(3)
-    dv = np.empty(3)
-    w_c = np.empty(3)
-    v_w = np.empty(3)
-    f = np.zeros(3)
-    n_w = np.empty(3)
-    e_s_w = np.empty(3)
-    e_c_w = np.empty(3)
-    s_f = np.empty(3)  # Σ df
-    s_ff = np.empty(3)  # Σ f df
-    s_fx = np.empty(3)  # Σ x df
+    work = np.zeros((21, 3))  # one allocation for every small vector below
+    kin0 = work[0:4]
+    kin1 = work[4:8]
+    zero = work[8]
+    v0, v1, dv, w_c, v_w, f = work[9], work[10], work[11], work[12], work[13], work[14]
+    n_w, e_s_w, e_c_w = work[15], work[16], work[17]
+    s_f, s_ff, s_fx = work[18], work[19], work[20]  # Σ df, Σ f df, Σ x df
     for k in range(3):
         e_c_w[k] = r_wb[k, 0]
     # velocity of a chord offset x: R (ω × x e_x) = x R (0, ω_z, −ω_y)
@@ -546,9 +551,8 @@ def aero_forces(m, theta, v, r_wb, q_out):
 @nb.njit(cache=True)
 def _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out):
     """q_out += Σ_k J_p(f_k, x_k)ᵀ df_k from the sums Σ df, Σ f df, Σ x df (W)."""
-    fb = np.empty(3)
-    fbf = np.empty(3)
-    fbx = np.empty(3)
+    fbs = np.empty((3, 3))
+    fb, fbf, fbx = fbs[0], fbs[1], fbs[2]
     for k in range(3):
         fb[k] = r_wb[0, k] * s_f[0] + r_wb[1, k] * s_f[1] + r_wb[2, k] * s_f[2]
         fbf[k] = r_wb[0, k] * s_ff[0] + r_wb[1, k] * s_ff[1] + r_wb[2, k] * s_ff[2]

@@ -175,7 +175,7 @@ def state_derivative(m, y, r_wb, q1):
         ydot[lo_rate : lo_rate + n_f] = u_p
     if stretch > m.s[S_ROD_LIMIT]:
         status = STATUS_ROD
-    elif det == 0.0 or not np.all(np.isfinite(ydot)):
+    elif det == 0.0 or not math.isfinite(det):
         status = STATUS_NAN
     return ydot, v[7:10].copy(), q1_new, qd1, status, aero_w
 
@@ -189,6 +189,7 @@ def rk4_step(m, y, r_wb, q1, dt):
     y_new : (n_y,) array
     r_new : (3, 3) array
     q1_new : (2, n_q) array
+        The warm start for the next step (not a closed assembly: see observe()).
     status : int
     """
     k_y = np.empty((4, y.shape[0]))
@@ -220,7 +221,9 @@ def rk4_step(m, y, r_wb, q1, dt):
         y_new += dt * RK4_B[i] * k_y[i]
         xi += dt * RK4_B[i] * k_xi[i]
     r_new = r_wb @ expm_so3(xi)
-    q1_new, _, status = solve_ks(m, y_new, q1 + dt * qd1_start)
-    if status != STATUS_OK or not np.all(np.isfinite(y_new)):
-        return y, r_wb, q1, STATUS_KS if status != STATUS_OK else STATUS_NAN
-    return y_new, r_new, q1_new, STATUS_OK
+    for k in range(y_new.shape[0]):
+        if not math.isfinite(y_new[k]):
+            return y, r_wb, q1, STATUS_NAN
+    # the next warm start: the tangent predictor (the next step's first stage closes the
+    # loops at y_new; observe() closes them for every saved sample)
+    return y_new, r_new, q1 + dt * qd1_start, STATUS_OK
