@@ -11,6 +11,7 @@ The results are recorded in docs/performance.md.
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
 
 import numpy as np
@@ -53,7 +54,7 @@ def main() -> None:
         runs[dt] = traj
         print(f"dt {dt:.3e} s: {traj.status} {traj.reason} ({time.perf_counter() - t0:.1f} s)")
     dts = sorted(runs, reverse=True)
-    for coarse, fine in zip(dts, dts[1:], strict=False):
+    for coarse, fine in itertools.pairwise(dts):
         a, b = runs[coarse], runs[fine]
         if not (a.ok and b.ok):
             continue
