@@ -39,7 +39,7 @@ def main() -> None:
     parser.add_argument("--no-aero", action="store_true")
     args = parser.parse_args()
     runs = {}
-    for dt in (4e-4, 2e-4, 1e-4, 5e-5, 2.5e-5, 1.25e-5):
+    for dt in (2e-4, 1e-4, 5e-5, 2.5e-5, 1.25e-5):  # 1 ms is a whole number of steps
         settings = Settings().with_overrides(
             sim={
                 "t_end_s": args.t_end,

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import sys
 from pathlib import Path
 
 __version__ = "0.1.0"
+KEEP_CACHES = 3  # numba caches of older source versions kept (see _numba_cache_dir)
 
 
 def _numba_cache_dir() -> str:
@@ -21,8 +23,17 @@ def _numba_cache_dir() -> str:
     digest = hashlib.sha256(__version__.encode())
     for path in sorted(Path(__file__).parent.rglob("*.py")):
         digest.update(path.read_bytes())
-    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
-    return str(base / "aerobat" / "numba" / digest.hexdigest()[:16])
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "aerobat" / "numba"
+    here = base / digest.hexdigest()[:16]
+    if not here.exists() and base.is_dir():
+        # a new version of the sources: keep the caches of the few most recent others only
+        try:
+            old = sorted(base.iterdir(), key=lambda p: p.stat().st_mtime, reverse=True)
+            for stale in old[KEEP_CACHES - 1 :]:
+                shutil.rmtree(stale, ignore_errors=True)
+        except OSError:
+            pass
+    return str(here)
 
 
 if "NUMBA_CACHE_DIR" not in os.environ:
