@@ -86,7 +86,7 @@ def solve_ks(m, y, q1):
             q_new[1] = q_new[0]
             qd[1] = qd[0]
             break
-        q, qdot, status = solve_with_rates(
+        q, qdot, status, _ = solve_with_rates(
             m.ks,
             q1[side],
             y[Y_CRANK + side],

@@ -464,65 +464,17 @@ def loop_residual(pk, q):
 
 
 @nb.njit(cache=True)
-def newton(pk, q0, crank, fdc):
-    """Newton on F(q1) = 0 from q0 with clipped steps.
-
-    Returns
-    -------
-    q : (n_q,) array
-    status : int
-        STATUS_OK, STATUS_NO_CLOSURE or STATUS_SINGULAR.
-    det : float
-        det(M1) at the last iterate.
-    """
-    n_q = q0.shape[0]
-    q = q0.copy()
-    n = n_q - fdc.shape[0]
-    f = np.empty(n_q)
-    m1 = np.empty((n_q, n_q))
-    for _ in range(NEWTON_MAX_ITER):
-        assembly_residual_into(pk, q, crank, fdc, f)
-        inputs_ok = True
-        r = 2 * pk.loop_a.shape[0] + pk.crank_link.shape[0] - 1
-        for k in range(r, n_q):
-            if f[k] != 0.0:
-                inputs_ok = False
-        if inputs_ok and _loop_gap(pk, f) <= RESIDUAL_TOL_M:
-            for k in range(r):
-                if abs(f[k]) > 1e-12:
-                    inputs_ok = False
-            if inputs_ok:
-                m1_into(pk, q, m1)
-                det = lu_solve_inplace(m1, f)
-                ok = det != 0.0
-                for k in range(n_q):
-                    if not math.isfinite(q[k]):
-                        ok = False
-                if ok:
-                    return q, STATUS_OK, det
-        m1_into(pk, q, m1)
-        det = lu_solve_inplace(m1, f)
-        if det == 0.0:
-            return q, STATUS_SINGULAR, 0.0
-        biggest = 0.0
-        for k in range(n):
-            biggest = max(biggest, abs(f[k]))
-        scale = 1.0 if biggest <= MAX_NEWTON_STEP_RAD else MAX_NEWTON_STEP_RAD / biggest
-        for k in range(n_q):
-            q[k] -= scale * f[k]
-    return q, STATUS_NO_CLOSURE, 0.0
-
-
-@nb.njit(cache=True)
 def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
-    """Newton from q0 to the assembly at (crank, fdc), then q̇1 from M1 q̇1 = [0; θ̇; l̇].
-
-    The hot-path form of :func:`newton` + :func:`velocities` (one M1 factorisation fewer).
+    """Newton (steps clipped to keep the branch) from q0 to the assembly at (crank, fdc), then
+    q̇1 from M1 q̇1 = [0; θ̇; l̇] with the last factorisation of M1.
 
     Returns
     -------
     q, qd : (n_q,) arrays
     status : int
+        STATUS_OK, STATUS_NO_CLOSURE or STATUS_SINGULAR.
+    det : float
+        det(M1) at q (0.0 unless STATUS_OK).
     """
     n_q = q0.shape[0]
     n = n_q - fdc.shape[0]
@@ -542,17 +494,35 @@ def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
             f[r_in] = crank_rate
             f[r_in + 1 :] = fdc_rate
             det = lu_solve_inplace(m1, f)
-            return q, f, STATUS_OK if det != 0.0 else STATUS_SINGULAR
+            if det == 0.0 or not math.isfinite(det):
+                return q, f, STATUS_SINGULAR, 0.0
+            return q, f, STATUS_OK, det
         det = lu_solve_inplace(m1, f)
         if det == 0.0 or not math.isfinite(det):
-            return q, f, STATUS_SINGULAR
+            return q, f, STATUS_SINGULAR, 0.0
         biggest = 0.0
         for k in range(n):
             biggest = max(biggest, abs(f[k]))
         scale = 1.0 if biggest <= MAX_NEWTON_STEP_RAD else MAX_NEWTON_STEP_RAD / biggest
         for k in range(n_q):
             q[k] -= scale * f[k]
-    return q, f, STATUS_NO_CLOSURE
+    return q, f, STATUS_NO_CLOSURE, 0.0
+
+
+@nb.njit(cache=True)
+def newton(pk, q0, crank, fdc):
+    """Newton on F(q1) = 0 from q0 (see :func:`solve_with_rates`).
+
+    Returns
+    -------
+    q : (n_q,) array
+    status : int
+        STATUS_OK, STATUS_NO_CLOSURE or STATUS_SINGULAR.
+    det : float
+        det(M1) at q.
+    """
+    q, _, status, det = solve_with_rates(pk, q0, crank, fdc, 0.0, np.zeros(fdc.shape[0]))
+    return q, status, det
 
 
 @nb.njit(cache=True)
