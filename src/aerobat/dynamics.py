@@ -516,12 +516,7 @@ def aero_forces(m, theta, v, r_wb, q_out):
                 x = -0.25 * chord if vt >= 0.0 else -0.75 * chord
                 for k in range(3):
                     v_w[k] += x * w_c[k]
-                f[:] = 0.0
-                strip_force(v_w, n_w, e_c_w, rho, area, f)
-                for k in range(3):
-                    s_f[k] += f[k]
-                    s_ff[k] += frac * f[k]
-                    s_fx[k] += x * f[k]
+                _add_strip(v_w, n_w, e_c_w, rho, area, frac, x, f, s_f, s_ff, s_fx)
             if seg == 1 and m.ints[F_CHORDWISE] != 0:
                 area = chord * span / n_chord * m.s[S_AERO_SCALE]
                 for i in range(n_chord):
@@ -535,17 +530,23 @@ def aero_forces(m, theta, v, r_wb, q_out):
                         frac = 0.75
                         for k in range(3):
                             v_w[k] += 0.5 * dv[k]
-                    f[:] = 0.0
-                    strip_force(v_w, n_w, e_s_w, rho, area, f)
-                    for k in range(3):
-                        s_f[k] += f[k]
-                        s_ff[k] += frac * f[k]
-                        s_fx[k] += x * f[k]
+                    _add_strip(v_w, n_w, e_s_w, rho, area, frac, x, f, s_f, s_ff, s_fx)
             # project: J_p is affine in (f, x); kin0 at the pivot, kin1 at the end (x = 0)
             _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out)
             for k in range(3):
                 total[k] += s_f[k]
     return total
+
+
+@nb.njit(cache=True)
+def _add_strip(v_w, n, t, rho, area, frac, x, f, s_f, s_ff, s_fx):
+    """One strip's force into the sums Σ df, Σ f·df, Σ x·df (f: span fraction, x: chord)."""
+    f[:] = 0.0
+    strip_force(v_w, n, t, rho, area, f)
+    for k in range(3):
+        s_f[k] += f[k]
+        s_ff[k] += frac * f[k]
+        s_fx[k] += x * f[k]
 
 
 @nb.njit(cache=True)
