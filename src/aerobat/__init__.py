@@ -22,7 +22,9 @@ def _numba_cache_dir() -> str:
     """
     digest = hashlib.sha256(__version__.encode())
     for path in sorted(Path(__file__).parent.rglob("*.py")):
-        digest.update(path.read_bytes())
+        text = path.read_bytes()
+        if b"njit" in text:  # only the modules with compiled code (edits elsewhere keep the cache)
+            digest.update(path.name.encode() + text)
     base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "aerobat" / "numba"
     here = base / digest.hexdigest()[:16]
     if not here.exists() and base.is_dir():

@@ -463,6 +463,172 @@ def simulate_cmd(
         raise typer.Exit(1)
 
 
+optimize_app = typer.Typer(
+    help="Gait and pitch-gain optimisation (seed §IV-A, IV-B) with CMA-ES.",
+    no_args_is_help=True,
+    rich_markup_mode="markdown",
+)
+app.add_typer(optimize_app, name="optimize")
+
+OutDirOpt = Annotated[
+    Path,
+    typer.Option(
+        "--out",
+        "-o",
+        metavar="DIR",
+        help="Folder for result.json, history.jsonl, checkpoint.pkl and best.h5 (created).",
+        show_default=False,
+    ),
+]
+ConfigOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--config",
+        metavar="FILE.toml",
+        help="Settings file (see aerobat simulate).",
+        show_default=False,
+    ),
+]
+BudgetOpt = Annotated[int, typer.Option("--budget", min=2, metavar="N", help="Rollouts at most.")]
+SeedOpt = Annotated[int, typer.Option("--seed", metavar="S", help="CMA-ES seed.")]
+WorkersOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--workers",
+        min=1,
+        metavar="N",
+        help="Local processes [all cores]; 1: serial.",
+        show_default=False,
+    ),
+]
+RayOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--ray",
+        metavar="ADDR",
+        help="Evaluate on Ray: 'auto', 'local' or an address (needs the optional ray package).",
+        show_default=False,
+    ),
+]
+ResumeOpt = Annotated[bool, typer.Option("--resume", help="Continue from DIR/checkpoint.pkl.")]
+
+
+def _run_optimisation(problem, out: Path, budget: int, seed: int, workers, ray, resume) -> dict:
+    """CMA-ES with a progress bar; Ctrl-C stops after the last saved generation (exit 130)."""
+    from rich.progress import BarColumn, Progress, TextColumn
+
+    from aerobat.flight import simulate
+    from aerobat.optimize import Budget, make_evaluator, run_cmaes
+
+    evaluator = make_evaluator(workers, ray)
+    columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"))
+    try:
+        with Progress(*columns, console=_console(stderr=True), transient=True) as bar:
+            task = bar.add_task(f"optimising {problem.kind}", total=budget, info="")
+
+            def show(p):
+                bar.update(
+                    task,
+                    completed=p["evaluations"],
+                    info=(
+                        f"generation {p['generation']}, best {p['best_cost']:.4g}, "
+                        f"{p['evaluations_per_s']:.1f} evals/s"
+                    ),
+                )
+
+            result = run_cmaes(
+                problem,
+                evaluator,
+                out,
+                Budget(evaluations=budget),
+                seed=seed,
+                resume=resume,
+                progress=show,
+            )
+    except KeyboardInterrupt:
+        _console(stderr=True).print(
+            f"interrupted: the last full generation is saved in {out}/checkpoint.pkl; "
+            "continue with --resume"
+        )
+        raise typer.Exit(130) from None
+    finally:
+        evaluator.close()
+    best = simulate(problem.design, problem.settings(list(result["parameters"].values())))
+    best.save(out / "best.h5", overwrite=True)
+    return result
+
+
+@optimize_app.command("gait")
+def optimize_gait_cmd(
+    design: DesignOpt,
+    out: OutDirOpt,
+    config: ConfigOpt = None,
+    budget: BudgetOpt = 300,
+    seed: SeedOpt = 1,
+    workers: WorkersOpt = None,
+    ray: RayOpt = None,
+    resume: ResumeOpt = False,
+) -> None:
+    """Seed eq. 21: the constant FDC references l_ref (within the design's bounds) and the
+    initial pitch θ_y (0–60°) that minimise Σ (w1 Π·Π + w2 ẋ·ẋ) Δt over a 1-s rollout (the
+    config's t_end) from rest in the seed's wind. Writes DIR/result.json (l_ref in mm, θ_y in
+    deg), the history and the best rollout DIR/best.h5."""
+    from aerobat.design.settings import load_settings
+    from aerobat.optimize import gait_problem
+
+    with _bad_input_exits():
+        d = load_design(design)
+        problem = gait_problem(
+            str(design), load_settings(config).with_overrides(control={"controller": "open"})
+        )
+        del d
+        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume)
+    _print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})
+
+
+@optimize_app.command("pitch")
+def optimize_pitch_cmd(
+    design: DesignOpt,
+    out: OutDirOpt,
+    gait: Annotated[
+        Path,
+        typer.Option(
+            "--gait",
+            metavar="DIR/result.json",
+            help="A gait result: its l_ref is l_ref,zp and its θ_y the initial pitch and θ_y,ref.",
+            show_default=False,
+        ),
+    ],
+    config: ConfigOpt = None,
+    budget: BudgetOpt = 200,
+    seed: SeedOpt = 1,
+    workers: WorkersOpt = None,
+    ray: RayOpt = None,
+    resume: ResumeOpt = False,
+    kc_bound: Annotated[
+        float,
+        typer.Option("--kc-bound-mm-per-deg", min=0.0, metavar="B", help="|K_c| bound, mm/deg."),
+    ] = 1.0,
+) -> None:
+    """Seed eq. 23: the pitch-stabiliser gains K_c (mm of FDC per degree of pitch error) that
+    minimise the gait cost plus w3 (θ_y,ref − θ_y)², FDC references saturated to the bounds."""
+    from aerobat.design.settings import load_settings
+    from aerobat.optimize import pitch_problem
+
+    with _bad_input_exits(KeyError, json.JSONDecodeError):
+        if not gait.is_file():
+            raise BadInput(f"--gait {gait}: no such result file (run aerobat optimize gait)")
+        g = json.loads(gait.read_text())
+        params = dict(g["parameters"])
+        pitch = params.pop("pitch_deg")
+        base = load_settings(config).with_overrides(
+            control={"fdc_ref_mm": params, "pitch_ref_deg": pitch}, sim={"pitch_deg": pitch}
+        )
+        problem = pitch_problem(str(design), base, kc_bound)
+        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume)
+    _print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})
+
+
 def main() -> None:
     """Entry point of the ``aerobat`` script and ``python -m aerobat``."""
     app(prog_name="aerobat")

@@ -1,0 +1,88 @@
+"""Evaluators: run a population of parameter vectors through a problem, behind one interface.
+
+``evaluator.map(problem, xs) -> list[Evaluation]`` in the order of xs. Three kinds:
+
+- :class:`SerialEvaluator`: in this process (tests, debugging);
+- :class:`PoolEvaluator`: a local process pool on all cores (the default);
+- :class:`RayEvaluator`: Ray tasks on a cluster (``ray`` is an optional extra).
+
+Every evaluation is a pure function of (problem, x), so every evaluator gives the same numbers
+and an optimiser with a fixed seed reaches the same result on each.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+from aerobat.optimize.problems import Evaluation, Problem
+
+
+def _evaluate(problem: Problem, x) -> Evaluation:
+    return problem.evaluate(x)
+
+
+class SerialEvaluator:
+    """Evaluate in this process, one after another."""
+
+    workers = 1
+
+    def map(self, problem: Problem, xs) -> list[Evaluation]:
+        return [_evaluate(problem, x) for x in xs]
+
+    def close(self) -> None:
+        pass
+
+
+class PoolEvaluator:
+    """A local process pool (spawned workers; each loads the numba cache once)."""
+
+    def __init__(self, workers: int | None = None):
+        self.workers = workers or os.cpu_count() or 1
+        if self.workers < 1:
+            raise ValueError(f"--workers {workers}: need at least 1")
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"))
+
+    def map(self, problem: Problem, xs) -> list[Evaluation]:
+        return list(self._pool.map(_evaluate, [problem] * len(xs), xs))
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class RayEvaluator:
+    """Ray remote tasks: ``address="auto"`` joins a running cluster, ``"local"`` starts one."""
+
+    def __init__(self, address: str = "auto", num_cpus: int | None = None):
+        try:
+            import ray
+        except ImportError:
+            raise ValueError(
+                "the Ray evaluator needs the optional 'ray' package: pip install 'aerobat[ray]'"
+            ) from None
+        self._ray = ray
+        if not ray.is_initialized():
+            if address == "local":
+                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(address=address, log_to_driver=False)
+        self._task = ray.remote(_evaluate)
+        self.workers = int(ray.cluster_resources().get("CPU", 1))
+
+    def map(self, problem: Problem, xs) -> list[Evaluation]:
+        ref = self._ray.put(problem)
+        return self._ray.get([self._task.remote(ref, x) for x in xs])
+
+    def close(self) -> None:
+        pass
+
+
+def make_evaluator(workers: int | None = None, ray_address: str | None = None):
+    """The evaluator the CLI asks for: Ray when an address is given, else serial for one
+    worker, else a local pool."""
+    if ray_address:
+        return RayEvaluator(ray_address)
+    if workers == 1:
+        return SerialEvaluator()
+    return PoolEvaluator(workers)

@@ -1,0 +1,178 @@
+"""The seed's optimisation problems (§IV-A, IV-B) as picklable objects: parameters -> cost.
+
+Gait (seed eq. 21): minimise J = Σ (w1 Π·Π + w2 ẋ_B·ẋ_B) Δt over the constant FDC references
+l_ref (n_f, within the design's bounds) and the initial pitch θ_y, from rest in the seed's wind.
+
+Pitch gains (seed eq. 23): the same cost plus w3 (θ_y,ref − θ_y)² over K_c (n_f, mm of FDC per
+degree of pitch error), with l_ref,zp and θ_y from a gait result and the FDC references
+saturated to the design's bounds (seed eq. 22).
+
+A rollout that blows up costs a finite penalty, larger the earlier it failed, and keeps its
+reason: an optimiser never crashes on it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aerobat.design import load_design
+from aerobat.design.settings import Settings, settings_from_dict
+
+FAIL_PENALTY = 1.0e3  # cost of a rollout that fails at t = 0; it falls linearly to half at t_end
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Cost weights of seed eqs. 21 and 23 (SI: Π in kg m²/s, ẋ in m/s, pitch in rad)."""
+
+    w1: float = 1.0e4  # Π·Π is ~1e-4 (kg m²/s)²: weight it to the scale of ẋ·ẋ
+    w2: float = 1.0
+    w3: float = 1.0
+
+
+def seed_cost(data: dict, weights: Weights, pitch_ref: float | None = None) -> float:
+    """J of a trajectory's named arrays (seed eq. 21; eq. 23 with ``pitch_ref`` in rad).
+
+    The sum runs over the saved samples with Δt their spacing (the run's dt × save_every).
+    """
+    t = data["t"]
+    if t.size < 2:
+        return float("inf")
+    dt = float(t[1] - t[0])
+    pi = data["angular_momentum_W"]
+    v = data["v_W"]
+    integrand = weights.w1 * np.einsum("ij,ij->i", pi, pi) + weights.w2 * np.einsum(
+        "ij,ij->i", v, v
+    )
+    if pitch_ref is not None:
+        integrand = integrand + weights.w3 * (pitch_ref - data["pitch"]) ** 2
+    return float(np.sum(integrand[1:]) * dt)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One rollout's outcome, as recorded in the history."""
+
+    x: tuple[float, ...]
+    cost: float
+    status: str
+    reason: str
+    wall_s: float
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Parameters -> settings -> rollout -> cost. Picklable (it travels to worker processes).
+
+    Attributes
+    ----------
+    kind : str
+        ``"gait"`` (x = l_ref in mm, then θ_y in deg) or ``"pitch"`` (x = K_c in mm/deg).
+    design : str
+        Shipped design name or path.
+    base : dict
+        The settings (``Settings.model_dump()``) every rollout starts from.
+    lower, upper : tuple of float
+        Box bounds of x (the units of x).
+    """
+
+    kind: str
+    design: str
+    base: dict
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    names: tuple[str, ...]
+    weights: Weights = field(default_factory=Weights)
+
+    def settings(self, x) -> Settings:
+        """The rollout settings for a parameter vector x."""
+        base = settings_from_dict(self.base, where="problem")
+        x = [float(v) for v in x]
+        if self.kind == "gait":
+            fdc = {n: v for n, v in zip(self.names[:-1], x[:-1], strict=True)}
+            return base.with_overrides(control={"fdc_ref_mm": fdc}, sim={"pitch_deg": x[-1]})
+        if self.kind == "pitch":
+            return base.with_overrides(control={"controller": "pitch", "kc_mm_per_deg": tuple(x)})
+        raise ValueError(f"unknown problem kind {self.kind!r}: use 'gait' or 'pitch'")
+
+    def evaluate(self, x) -> Evaluation:
+        """Simulate and cost one parameter vector; failures get a finite penalty."""
+        from aerobat.flight import simulate
+
+        start = time.perf_counter()
+        settings = self.settings(x)
+        pitch_ref = None
+        if self.kind == "pitch":
+            pitch_ref = np.radians(settings.control.pitch_ref_deg)
+        try:
+            traj = simulate(self.design, settings)
+        except ValueError as err:  # settings the design cannot assemble: a failed rollout
+            return Evaluation(tuple(x), FAIL_PENALTY, "failed", str(err), 0.0)
+        cost = seed_cost(traj.data, self.weights, pitch_ref)
+        if not traj.ok or not np.isfinite(cost):
+            done = float(traj["t"][-1]) / settings.sim.t_end_s if traj["t"].size else 0.0
+            cost = FAIL_PENALTY * (1.0 - 0.5 * done)
+        return Evaluation(
+            tuple(float(v) for v in x),
+            cost,
+            traj.status,
+            traj.reason,
+            time.perf_counter() - start,
+        )
+
+
+def gait_problem(design: str, base: Settings, weights: Weights | None = None) -> Problem:
+    """Seed eq. 21: x = [l_ref (mm) for every FDC, θ_y (deg)], bounds: the design's FDC bounds
+    and θ_y in [0°, 60°]."""
+    d = load_design(design)
+    names = (*d.fdcs, "pitch_deg")
+    lower = (*(f.min_mm for f in d.fdcs.values()), 0.0)
+    upper = (*(f.max_mm for f in d.fdcs.values()), 60.0)
+    return Problem("gait", design, base.model_dump(), lower, upper, names, weights or Weights())
+
+
+def pitch_problem(
+    design: str, base: Settings, kc_bound_mm_per_deg: float = 1.0, weights: Weights | None = None
+) -> Problem:
+    """Seed eq. 23: x = K_c (mm/deg) for every FDC within ±kc_bound; ``base`` carries
+    l_ref,zp, θ_y and θ_y,ref."""
+    d = load_design(design)
+    names = tuple(f"kc_{n}" for n in d.fdcs)
+    n = len(names)
+    return Problem(
+        "pitch",
+        design,
+        base.model_dump(),
+        (-kc_bound_mm_per_deg,) * n,
+        (kc_bound_mm_per_deg,) * n,
+        names,
+        weights or Weights(),
+    )
+
+
+@dataclass(frozen=True)
+class SphereProblem:
+    """A cheap analytic problem with the :class:`Problem` interface: cost |x − centre|²
+    (for testing evaluators and the optimiser without rollouts)."""
+
+    centre: tuple[float, ...]
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    kind: str = "sphere"
+    design: str = "-"
+    base: dict = field(default_factory=dict)
+    weights: Weights = field(default_factory=Weights)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(f"x{i}" for i in range(len(self.centre)))
+
+    def evaluate(self, x) -> Evaluation:
+        x = tuple(float(v) for v in x)
+        if any(np.isnan(x)):
+            return Evaluation(x, FAIL_PENALTY, "failed", "NaN parameter", 0.0)
+        cost = float(np.sum((np.asarray(x) - np.asarray(self.centre)) ** 2))
+        return Evaluation(x, cost, "ok", "", 0.0)

@@ -1,0 +1,108 @@
+"""CMA-ES with every evaluator on a cheap analytic problem, resume equivalence, and failed
+rollouts recorded in the history instead of crashing the run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from aerobat.design.settings import Settings
+from aerobat.optimize import (
+    FAIL_PENALTY,
+    Budget,
+    PoolEvaluator,
+    SerialEvaluator,
+    SphereProblem,
+    gait_problem,
+    run_cmaes,
+    seed_cost,
+)
+
+SPHERE = SphereProblem(centre=(0.3, -0.2, 0.7), lower=(-1.0, -1.0, -1.0), upper=(1.0, 1.0, 1.0))
+BUDGET = Budget(evaluations=120, popsize=6)
+
+
+def test_cmaes_finds_the_sphere_minimum(tmp_path):
+    result = run_cmaes(SPHERE, SerialEvaluator(), tmp_path, BUDGET, seed=3)
+    best = np.array(list(result["parameters"].values()))
+    assert np.abs(best - SPHERE.centre).max() < 0.05
+    assert result["evaluations"] >= 100
+    lines = (tmp_path / "history.jsonl").read_text().splitlines()
+    assert len(lines) == result["evaluations"]
+    assert json.loads((tmp_path / "result.json").read_text())["cost"] == result["cost"]
+
+
+def test_pool_evaluator_gives_the_serial_result(tmp_path):
+    serial = run_cmaes(SPHERE, SerialEvaluator(), tmp_path / "s", BUDGET, seed=5)
+    pool = PoolEvaluator(2)
+    try:
+        pooled = run_cmaes(SPHERE, pool, tmp_path / "p", BUDGET, seed=5)
+    finally:
+        pool.close()
+    assert pooled["parameters"] == serial["parameters"]
+    assert pooled["cost"] == serial["cost"]
+
+
+class Interrupt(Exception):
+    pass
+
+
+class StopAfter(SerialEvaluator):
+    """Evaluates k generations, then raises (a Ctrl-C in the middle of generation k + 1)."""
+
+    def __init__(self, k):
+        self.left = k
+
+    def map(self, problem, xs):
+        if self.left == 0:
+            raise Interrupt
+        self.left -= 1
+        return super().map(problem, xs)
+
+
+def test_resume_reaches_the_uninterrupted_result(tmp_path):
+    whole = run_cmaes(SPHERE, SerialEvaluator(), tmp_path / "whole", BUDGET, seed=9)
+    with pytest.raises(Interrupt):
+        run_cmaes(SPHERE, StopAfter(4), tmp_path / "cut", BUDGET, seed=9)
+    resumed = run_cmaes(SPHERE, SerialEvaluator(), tmp_path / "cut", BUDGET, seed=9, resume=True)
+    assert resumed["parameters"] == whole["parameters"]
+    assert resumed["evaluations"] == whole["evaluations"]
+    a = (tmp_path / "whole" / "history.jsonl").read_text().splitlines()
+    b = (tmp_path / "cut" / "history.jsonl").read_text().splitlines()
+    strip = [{k: v for k, v in json.loads(x).items() if k != "wall_s"} for x in a]
+    strip_b = [{k: v for k, v in json.loads(x).items() if k != "wall_s"} for x in b]
+    assert strip == strip_b
+
+
+def test_resume_without_a_checkpoint_says_so(tmp_path):
+    with pytest.raises(ValueError, match="no checkpoint"):
+        run_cmaes(SPHERE, SerialEvaluator(), tmp_path, BUDGET, resume=True)
+
+
+def test_failed_rollouts_get_a_penalty_and_their_reason(tmp_path):
+    # rod damping far past what RK4 at 1e-4 s can take: every rollout blows up early
+    base = Settings().with_overrides(sim={"t_end_s": 0.02}, springs={"rod_b_ns_m": 400.0})
+    problem = gait_problem("mimic", base)
+    result = run_cmaes(problem, SerialEvaluator(), tmp_path, Budget(evaluations=4, popsize=2))
+    rows = [json.loads(x) for x in (tmp_path / "history.jsonl").read_text().splitlines()]
+    assert rows and all(r["status"] == "failed" for r in rows)
+    assert all("rod" in r["reason"] for r in rows)
+    assert all(FAIL_PENALTY / 2 <= r["cost"] <= FAIL_PENALTY for r in rows)
+    assert np.isfinite(result["cost"])
+
+
+def test_seed_cost_sums_the_weighted_integrand():
+    t = np.linspace(0, 1, 11)
+    data = {
+        "t": t,
+        "angular_momentum_W": np.tile([0.0, 1e-2, 0.0], (11, 1)),
+        "v_W": np.tile([2.0, 0.0, 0.0], (11, 1)),
+        "pitch": np.full(11, 0.5),
+    }
+    from aerobat.optimize import Weights
+
+    w = Weights(w1=10.0, w2=1.0, w3=4.0)
+    assert seed_cost(data, w) == pytest.approx((10 * 1e-4 + 4.0) * 1.0)
+    assert seed_cost(data, w, pitch_ref=0.0) == pytest.approx((1e-3 + 4.0 + 4 * 0.25) * 1.0)
