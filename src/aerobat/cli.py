@@ -629,6 +629,38 @@ def optimize_pitch_cmd(
     _print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})
 
 
+@app.command("reproduce")
+def reproduce_cmd(
+    design: Annotated[
+        str, typer.Option("--design", "-d", metavar="NAME|PATH", help="KS design.")
+    ] = "mimic",
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out", "-o", metavar="DIR", help="Folder for the report, figures and results."
+        ),
+    ] = Path("results/reproduce"),
+    quick: Annotated[
+        bool,
+        typer.Option("--quick", help="Small budgets (a smoke run of the same pipeline, minutes)."),
+    ] = False,
+    workers: WorkersOpt = None,
+    ray: RayOpt = None,
+    seed: SeedOpt = 1,
+) -> None:
+    """The seed's whole MIMIC pipeline: gait optimisation -> 4-s open-loop flight -> pitch-gain
+    optimisation -> 4-s and 10-s closed-loop flights -> figures (seed Figs. 2C, 2D, 4, 5) ->
+    DIR/report.md with the seed's numbers beside ours."""
+    from aerobat.report import QUICK, Budgets, run_pipeline
+
+    with _bad_input_exits():
+        load_design(design)
+        summary = run_pipeline(
+            out, design, QUICK if quick else Budgets(), workers, ray, seed, log=_note
+        )
+    _note(f"wrote {out / 'report.md'} ({sum(summary['wall_time_s'].values()):.0f} s)")
+
+
 def main() -> None:
     """Entry point of the ``aerobat`` script and ``python -m aerobat``."""
     app(prog_name="aerobat")

@@ -1,0 +1,44 @@
+"""``aerobat reproduce --quick`` end to end: the report is written, parsed and checked."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+from typer.testing import CliRunner
+
+from aerobat.cli import app
+
+
+@pytest.mark.slow
+def test_reproduce_quick_writes_a_complete_report(tmp_path):
+    out = tmp_path / "repro"
+    result = CliRunner().invoke(app, ["reproduce", "--quick", "--workers", "2", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    report = (out / "report.md").read_text()
+    rows = dict(re.findall(r"^\| ([^|]+?) \| [^|]+ \| ([^|]+?) \|$", report, flags=re.M))
+    for key in (
+        "l_ref (mm)",
+        "initial pitch θ_y (deg)",
+        "K_c (mm/deg)",
+        "open-loop pitch drift over 4 s (deg)",
+        "mean velocity, last 10 wingbeats, open loop (m/s)",
+    ):
+        assert key in rows, key
+    l_ref = json.loads(rows["l_ref (mm)"])
+    assert len(l_ref) == 4
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["gait"]["evaluations"] >= 16 and summary["pitch"]["evaluations"] >= 16
+    assert [round(v, 2) for v in summary["gait"]["parameters"].values()][:4] == l_ref
+    for name in (
+        "fig2c_wingbeat.png",
+        "fig2d_sensitivity.png",
+        "fig4_open_loop.png",
+        "fig5_closed_loop.png",
+        "open_loop_4s.h5",
+        "closed_loop_10s.h5",
+    ):
+        assert (out / name).stat().st_size > 0
+    assert set(summary["wall_time_s"]) >= {"gait optimisation", "pitch-gain optimisation"}
+    assert "## Wall time" in report
