@@ -4,17 +4,22 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: all wingbeat figures test lint format bench clean
+.PHONY: all reproduce wingbeat figures test lint format bench clean
 
-all: wingbeat
+# The main job: the seed's whole MIMIC pipeline (gait and pitch-gain optimisation, flights,
+# figures, report) -> results/reproduce/report.md
+all: reproduce
+
+reproduce: $(STAMP)
+	$(BIN)/aerobat reproduce --design mimic --out results/reproduce
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,ray]'
 	touch $(STAMP)
 
-# The main job that exists so far: the wingbeat cycle of the mimic design (seed Fig. 2C).
+# The wingbeat cycle of the mimic design (seed Fig. 2C).
 wingbeat: $(STAMP)
 	$(BIN)/aerobat plot wingbeat --design mimic --out results/wingbeat_mimic.png
 

@@ -22,6 +22,9 @@ def test_every_number_has_a_source(name):
     assert all(v.source for v in d.lengths.values())
     assert all(f.source and f.bounds_source for f in d.fdcs.values())
     assert all(s.source for s in d.stationary.values())
+    assert all(link.source for link in d.links.values())
+    assert all(c.source for c in d.cranks) and d.assembly.source
+    assert all(r.source for r in d.rods)
 
 
 def test_ks7_keeps_the_source_names_and_fdcs():

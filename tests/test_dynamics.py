@@ -142,10 +142,39 @@ def test_mirror_symmetric_flapping_gives_no_side_force_roll_or_yaw():
 
 
 def test_zero_relative_airspeed_gives_zero_aero_force():
-    p = packed("mimic", aero={"wind_m_s": (0.0, 0.0, 0.0)})
+    """The body drifting with the wind, wings still: no strip moves through the air."""
+    wind = (-2.0, 0.5, 0.3)
+    p = packed("mimic", aero={"wind_m_s": wind})
+    v = np.zeros(10)
+    v[4:7] = wind
     q = np.zeros(10)
-    total = dyn.aero_forces(p.model, p.y0[3:7], np.zeros(10), p.r0, q)
-    assert np.all(total == 0.0) and np.all(q == 0.0)
+    total = dyn.aero_forces(p.model, p.y0[3:7], v, p.r0, q)
+    assert np.abs(total).max() < 1e-15 and np.abs(q).max() < 1e-15
+
+
+def test_ks7_massed_wing_takes_the_shape_of_its_fdc_references():
+    """ks7's FDCs L3b, L3c shape its humerus: the massed copy is built at the references, so a
+    run started at rest with L3b away from nominal starts with unstretched rods."""
+    p = packed(
+        "ks7",
+        control={"fdc_ref_mm": {"L3b": 15.0}},
+        aero={"enabled": False},
+        sim={"gravity": False},
+    )
+    ydot, *_ = state_derivative(p.model, p.y0, p.r0, p.q1_0)
+    assert np.abs(ydot[dyn.Y_V : dyn.Y_V + 10]).max() < 1e-3
+
+
+def test_long_runs_keep_closing_the_loops_at_large_crank_angles():
+    p = packed("mimic", aero={"enabled": False})
+    y = p.y0.copy()
+    turns = 2 * math.pi * 2000  # 200 s of flapping at 10 Hz
+    y[dyn.Y_CRANK : dyn.Y_CRANK + 2] += turns
+    q1 = p.q1_0.copy()
+    for k in p.model.ks.crank_link:
+        q1[:, k] += turns
+    _, _, _, _, status, _ = state_derivative(p.model, y, p.r0, q1)
+    assert status == dyn.STATUS_OK
 
 
 def test_aero_force_scales_with_rho_and_speed_squared():
@@ -248,7 +277,11 @@ def test_batch_equals_single_rollouts():
     from aerobat.flight import simulate_batch
 
     base = Settings().with_overrides(sim={"t_end_s": 0.03})
-    settings = [base.with_overrides(sim={"pitch_deg": a}) for a in (0.0, 20.0, 33.0)]
+    settings = [
+        base.with_overrides(sim={"pitch_deg": 0.0}),
+        base.with_overrides(sim={"pitch_deg": 20.0}, physical={"radius_mass_kg": 0.006}),
+        base.with_overrides(sim={"pitch_deg": 33.0}, physical={"chord_m": 0.15}),
+    ]
     batch = simulate_batch("mimic", settings)
     for s, traj in zip(settings, batch, strict=True):
         single = simulate("mimic", s)

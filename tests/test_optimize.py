@@ -106,3 +106,19 @@ def test_seed_cost_sums_the_weighted_integrand():
     w = Weights(w1=10.0, w2=1.0, w3=4.0)
     assert seed_cost(data, w) == pytest.approx((10 * 1e-4 + 4.0) * 1.0)
     assert seed_cost(data, w, pitch_ref=0.0) == pytest.approx((1e-3 + 4.0 + 4 * 0.25) * 1.0)
+
+
+@pytest.mark.slow
+def test_ray_evaluator_gives_the_serial_result(tmp_path):
+    ray = pytest.importorskip("ray")
+    from aerobat.optimize import RayEvaluator
+
+    serial = run_cmaes(SPHERE, SerialEvaluator(), tmp_path / "s", BUDGET, seed=5)
+    evaluator = RayEvaluator("local", num_cpus=2)  # a local Ray instance started by the test
+    try:
+        assert ray.is_initialized()
+        remote = run_cmaes(SPHERE, evaluator, tmp_path / "r", BUDGET, seed=5)
+    finally:
+        ray.shutdown()
+    assert remote["parameters"] == serial["parameters"]
+    assert remote["cost"] == serial["cost"]

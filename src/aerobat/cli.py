@@ -326,7 +326,7 @@ def plot_flight(
     from aerobat.plots.common import FigureFormatError, save_figure
     from aerobat.plots.flight import flight_figure
 
-    with _bad_input_exits(FigureFormatError, KeyError):
+    with _bad_input_exits(FigureFormatError, KeyError, ValueError):
         if not trajectory.is_file():
             raise BadInput(f"{trajectory}: no such trajectory file")
         traj = Trajectory.load(trajectory)
@@ -511,9 +511,20 @@ RayOpt = Annotated[
     ),
 ]
 ResumeOpt = Annotated[bool, typer.Option("--resume", help="Continue from DIR/checkpoint.pkl.")]
+RefineOpt = Annotated[
+    int,
+    typer.Option(
+        "--refine",
+        min=0,
+        metavar="N",
+        help="Then N rollouts of a bounded local search (Powell) from the CMA-ES best.",
+    ),
+]
 
 
-def _run_optimisation(problem, out: Path, budget: int, seed: int, workers, ray, resume) -> dict:
+def _run_optimisation(
+    problem, out: Path, budget: int, seed: int, workers, ray, resume, refine: int = 0
+) -> dict:
     """CMA-ES with a progress bar; Ctrl-C stops after the last saved generation (exit 130)."""
     from rich.progress import BarColumn, Progress, TextColumn
 
@@ -568,6 +579,7 @@ def optimize_gait_cmd(
     workers: WorkersOpt = None,
     ray: RayOpt = None,
     resume: ResumeOpt = False,
+    refine: RefineOpt = 0,
 ) -> None:
     """Seed eq. 21: the constant FDC references l_ref (within the design's bounds) and the
     initial pitch θ_y (0–60°) that minimise Σ (w1 Π·Π + w2 ẋ·ẋ) Δt over a 1-s rollout (the
@@ -582,7 +594,7 @@ def optimize_gait_cmd(
             str(design), load_settings(config).with_overrides(control={"controller": "open"})
         )
         del d
-        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume)
+        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume, refine)
     _print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})
 
 
@@ -609,6 +621,7 @@ def optimize_pitch_cmd(
         float,
         typer.Option("--kc-bound-mm-per-deg", min=0.0, metavar="B", help="|K_c| bound, mm/deg."),
     ] = 1.0,
+    refine: RefineOpt = 0,
 ) -> None:
     """Seed eq. 23: the pitch-stabiliser gains K_c (mm of FDC per degree of pitch error) that
     minimise the gait cost plus w3 (θ_y,ref − θ_y)², FDC references saturated to the bounds."""
@@ -625,7 +638,7 @@ def optimize_pitch_cmd(
             control={"fdc_ref_mm": params, "pitch_ref_deg": pitch}, sim={"pitch_deg": pitch}
         )
         problem = pitch_problem(str(design), base, kc_bound)
-        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume)
+        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume, refine)
     _print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})
 
 

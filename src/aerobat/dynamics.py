@@ -25,7 +25,6 @@ import numpy as np
 
 from aerobat.aero import strip_force
 from aerobat.linkage import PackedLinkage, point_kinematics
-from aerobat.so3 import rot_x
 
 # scalar parameters: indices into Model.s
 S_G, S_RHO, S_M_BODY, S_M_HUM, S_M_RAD, S_CHORD = 0, 1, 2, 3, 4, 5
@@ -83,21 +82,6 @@ STATUS_OK = 0
 STATUS_NAN = 1
 STATUS_KS = 2
 STATUS_ROD = 3
-
-
-@nb.njit(cache=True)
-def _cross_x(v, out):
-    """out = e_x × v = (0, −v_z, v_y)."""
-    out[0] = 0.0
-    out[1] = -v[2]
-    out[2] = v[1]
-
-
-@nb.njit(cache=True)
-def mirror(v, sigma):
-    out = v.copy()
-    out[1] *= sigma
-    return out
 
 
 @nb.njit(cache=True)
@@ -202,14 +186,6 @@ def point_velocity(r_wb, xd, omega, side, kin, thetad, out):
     u2 = omega[0] * r[1] - omega[1] * r[0] + kin[1, 2] * tsd + kin[2, 2] * ted
     for k in range(3):
         out[k] = xd[k] + r_wb[k, 0] * u0 + r_wb[k, 1] * u1 + r_wb[k, 2] * u2
-
-
-@nb.njit(cache=True)
-def segment_rotation(side, seg, theta):
-    """R_Bi of a segment: R_x(σ θs) or R_x(σ (θs + θe))."""
-    sigma = 1.0 if side == 0 else -1.0
-    phi = theta[2 * side] + (theta[2 * side + 1] if seg == 1 else 0.0)
-    return rot_x(sigma * phi)
 
 
 @nb.njit(cache=True)
@@ -425,22 +401,6 @@ def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out):
             q_out[2 * side] += kin[1, 0] * fb[0] + kin[1, 1] * fb[1] + kin[1, 2] * fb[2]
             q_out[2 * side + 1] += kin[2, 0] * fb[0] + kin[2, 1] * fb[1] + kin[2, 2] * fb[2]
     return worst, energy
-
-
-@nb.njit(cache=True)
-def _apply_point_force(r_wb, side, kin, f, q_out):
-    """q_out += J_pᵀ f for a force f (W) at a segment point."""
-    fb0 = r_wb[0, 0] * f[0] + r_wb[1, 0] * f[1] + r_wb[2, 0] * f[2]
-    fb1 = r_wb[0, 1] * f[0] + r_wb[1, 1] * f[1] + r_wb[2, 1] * f[2]
-    fb2 = r_wb[0, 2] * f[0] + r_wb[1, 2] * f[1] + r_wb[2, 2] * f[2]
-    q_out[2 * side] += kin[1, 0] * fb0 + kin[1, 1] * fb1 + kin[1, 2] * fb2
-    q_out[2 * side + 1] += kin[2, 0] * fb0 + kin[2, 1] * fb1 + kin[2, 2] * fb2
-    for k in range(3):
-        q_out[4 + k] += f[k]
-    r = kin[0]
-    q_out[7] += r[1] * fb2 - r[2] * fb1
-    q_out[8] += r[2] * fb0 - r[0] * fb2
-    q_out[9] += r[0] * fb1 - r[1] * fb0
 
 
 @nb.njit(cache=True)

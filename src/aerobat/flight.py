@@ -228,7 +228,11 @@ def simulate_batch(design: Design | str, settings: list[Settings]) -> list[Traje
     first = packs[0]
     for i, p in enumerate(packs):
         same = (p.dt, p.n_steps, p.save_every) == (first.dt, first.n_steps, first.save_every)
-        if not same or not np.array_equal(p.model.ints, first.model.ints):
+        if (
+            not same
+            or not np.array_equal(p.model.ints, first.model.ints)
+            or not np.array_equal(p.model.ks.lengths0, first.model.ks.lengths0)
+        ):
             raise ValueError(
                 f"settings[{i}] differs from settings[0] in dt, t_end, save_every, strip counts "
                 "or switches; a batch shares these (run it separately)"
@@ -238,7 +242,7 @@ def simulate_batch(design: Design | str, settings: list[Settings]) -> list[Traje
         first.model.ks,
         np.stack([p.model.s for p in packs]),
         np.stack([p.model.vec for p in packs]),
-        first.model.inertia,
+        np.stack([p.model.inertia for p in packs]),
         np.stack([p.model.fdc for p in packs]),
         first.model.ints,
         np.stack([p.y0 for p in packs]),

@@ -195,12 +195,13 @@ def rk4_step(m, y, r_wb, q1, dt):
     k_y = np.empty((4, y.shape[0]))
     k_xi = np.empty((4, 3))
     q1_stage = q1
+    q1_base = q1
     qd1_start = np.zeros_like(q1)
     xi = np.zeros(3)
     for i in range(4):
         if i > 0:
-            # tangent predictor for the KS warm start: Newton then needs about one iteration
-            q1_stage = q1 + (RK4_C[i] * dt) * qd1_start
+            # tangent predictor from the closed stage-0 assembly: about one Newton iteration
+            q1_stage = q1_base + (RK4_C[i] * dt) * qd1_start
         y_i = y.copy()
         xi[:] = 0.0
         for j in range(i):
@@ -212,6 +213,7 @@ def rk4_step(m, y, r_wb, q1, dt):
         if status != STATUS_OK:
             return y, r_wb, q1, status
         if i == 0:
+            q1_base = q1_stage
             qd1_start = qd1
         k_y[i] = ydot
         k_xi[i] = dexpinv_body(xi, omega)
@@ -226,4 +228,4 @@ def rk4_step(m, y, r_wb, q1, dt):
             return y, r_wb, q1, STATUS_NAN
     # the next warm start: the tangent predictor (the next step's first stage closes the
     # loops at y_new; observe() closes them for every saved sample)
-    return y_new, r_new, q1 + dt * qd1_start, STATUS_OK
+    return y_new, r_new, q1_base + dt * qd1_start, STATUS_OK

@@ -486,7 +486,8 @@ def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
         assembly_residual_into(pk, q, crank, fdc, f)
         converged = _loop_gap(pk, f) <= RESIDUAL_TOL_M
         for k in range(2 * pk.loop_a.shape[0], n_q):
-            if abs(f[k]) > 1e-13:
+            # crank rows compare angles that grow without bound in a long run: relative test
+            if abs(f[k]) > 1e-13 * max(1.0, abs(crank)):
                 converged = False
         m1_into(pk, q, m1)
         if converged:
@@ -796,6 +797,12 @@ class Linkage:
             f"{n} = {m_to_mm(v):.3f} mm" for n, v in zip(self.index.fdcs, fdc, strict=True)
         )
         bounds = ", ".join(f"{n} {f.min_mm:g}–{f.max_mm:g}" for n, f in self.design.fdcs.items())
+        nominal = np.allclose(fdc, self.fdc_nominal_m, rtol=0.0, atol=1e-12)
+        advice = (
+            "the geometry itself does not revolve: check the design's lengths"
+            if nominal
+            else f"keep the FDCs inside the design's bounds ({bounds} mm)"
+        )
         crank_deg = rad_to_deg(wrap_angle(crank_target))
         if status == STATUS_SINGULAR or gaps[worst] < 1e-6:
             worst = singular_loop(self, q_last)
@@ -803,13 +810,12 @@ class Linkage:
                 f"design {self.design.name}: {self.index.loops[worst]} (closing at "
                 f"{self.index.loop_joints[worst]}) reaches a lock/toggle point near crank "
                 f"{rad_to_deg(wrap_angle(crank_last)):.2f}° with {settings}; past it the assembly "
-                f"would jump branch. Keep the FDCs inside the design's bounds ({bounds} mm)"
+                f"would jump branch; {advice}"
             )
         raise LinkageError(
             f"design {self.design.name}: {self.index.loops[worst]} (closing at "
             f"{self.index.loop_joints[worst]}) cannot close at crank {crank_deg:.2f}°: the gap is "
-            f"at least {m_to_mm(gaps[worst]):.3f} mm with {settings}. Keep the FDCs inside the "
-            f"design's bounds ({bounds} mm)"
+            f"at least {m_to_mm(gaps[worst]):.3f} mm with {settings}; {advice}"
         )
 
 

@@ -16,7 +16,7 @@ import numba as nb
 import numpy as np
 
 from aerobat import dynamics as dyn
-from aerobat.design import GROUND, Design
+from aerobat.design import GROUND, Design, DesignError
 from aerobat.design.settings import Settings
 from aerobat.integrate import pitch_angle, rk4_step, solve_ks
 from aerobat.linkage import build, loop_residual
@@ -56,7 +56,12 @@ STATUS_TEXT = {
 
 @nb.njit(cache=True)
 def observe(m, t, y, r_wb, q1, row):
-    """Fill one saved sample (see the C_* columns) from the state."""
+    """Fill one saved sample (see the C_* columns) from the state.
+
+    The angular momentum about the CoM is seed eq. 20 with the standard sign,
+    Π = Σ_i (R_WB I_i ω_i + m_i (x_i − x_com) × ẋ_i): the seed prints a minus before the orbital
+    term, a typo (with it Π would not be conserved by a free robot; DESIGN.md §1).
+    """
     n_f = m.fdc.shape[1]
     theta = y[dyn.Y_TH : dyn.Y_TH + 4]
     v = y[dyn.Y_V : dyn.Y_V + 10]
@@ -177,9 +182,9 @@ def rollout_batch(ks, s, vec, inertia, fdc, ints, y0, r0, q1_0, dt, n_steps, sav
 
     Parameters
     ----------
-    s : (B, N_S), vec : (B, N_V, 3), fdc : (B, 4, n_f), y0 : (B, n_y), r0 : (B, 3, 3),
-    q1_0 : (B, 2, n_q)
-        Per-rollout packed parameters and initial states (ks, inertia, ints shared).
+    s : (B, N_S), vec : (B, N_V, 3), inertia : (B, 3, 3, 3), fdc : (B, 4, n_f),
+    y0 : (B, n_y), r0 : (B, 3, 3), q1_0 : (B, 2, n_q)
+        Per-rollout packed parameters and initial states (ks and ints shared).
 
     Returns
     -------
@@ -193,7 +198,7 @@ def rollout_batch(ks, s, vec, inertia, fdc, ints, y0, r0, q1_0, dt, n_steps, sav
     status = np.zeros(n_b, dtype=np.int64)
     n_done = np.zeros(n_b, dtype=np.int64)
     for b in nb.prange(n_b):
-        m = dyn.Model(ks, s[b], vec[b], inertia, fdc[b], ints)
+        m = dyn.Model(ks, s[b], vec[b], inertia[b], fdc[b], ints)
         samples, st, nd, _, _, _ = rollout(
             m, y0[b], r0[b], q1_0[b], dt, n_steps, save_every, 0.0, True
         )
@@ -207,11 +212,15 @@ def rollout_batch(ks, s, vec, inertia, fdc, ints, y0, r0, q1_0, dt, n_steps, sav
 # Packing (Python, once)
 
 
-def _link_point_seg(design: Design, link: str, point: str) -> np.ndarray:
-    """A link-frame point (u, w) of the design as the segment point (0, u, w), m."""
+def _link_point_seg(
+    design: Design, link: str, point: str, fdc_mm: dict[str, float] | None = None
+) -> np.ndarray:
+    """A link-frame point (u, w) of the design as the segment point (0, u, w), m, with the FDC
+    lengths ``fdc_mm`` (default nominal)."""
     u = w = 0.0
     lengths = {n: v.value_mm for n, v in design.lengths.items()}
     lengths.update({n: f.nominal_mm for n, f in design.fdcs.items()})
+    lengths.update(fdc_mm or {})
     for name, phi_deg in design.links[link].points[point]:
         u += lengths[name] * math.cos(math.radians(phi_deg))
         w += lengths[name] * math.sin(math.radians(phi_deg))
@@ -224,7 +233,7 @@ def wing_joints(design: Design) -> tuple[str, str]:
     shoulder = [j for j, ms in design.joints.items() if hum in ms and GROUND in ms]
     elbow = [j for j, ms in design.joints.items() if hum in ms and rad in ms]
     if len(shoulder) != 1 or len(elbow) != 1:
-        raise ValueError(
+        raise DesignError(
             f"design {design.name}: the humerus {hum} needs one stationary joint (the shoulder) "
             f"and one joint with the radius {rad} (the elbow); found {shoulder} and {elbow}"
         )
@@ -277,11 +286,28 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     hum, rad = design.wing.humerus, design.wing.radius
     st = design.stationary[shoulder]
     p_shoulder = np.array([ph.ks_offset_x_m, mm_to_m(st.y_mm), mm_to_m(st.z_mm)])
-    l_elbow = _link_point_seg(design, hum, elbow)
-    l_tip = _link_point_seg(design, rad, design.wing.tip)
+    fdc_names = tuple(design.fdcs)
+    l_zp = rigid.fdc_vector(ct.fdc_ref_mm)  # bounds-checked
+    # the massed humerus and radius are rigid: their shape is taken at the FDC references
+    fdc_mm = {n: 1000.0 * v for n, v in zip(fdc_names, l_zp, strict=True)}
+    massed_fdcs = {
+        ln
+        for link in (hum, rad)
+        for segs in design.links[link].points.values()
+        for ln, _ in segs
+        if ln in design.fdcs
+    }
+    if massed_fdcs and ct.controller == "pitch":
+        raise DesignError(
+            f"design {design.name}: FDCs {sorted(massed_fdcs)} change the shape of the massed "
+            f"humerus/radius ({hum}, {rad}); the closed loop would reshape a rigid body, which "
+            "the model does not support yet. Use the open loop for this design"
+        )
+    l_elbow = _link_point_seg(design, hum, elbow, fdc_mm)
+    l_tip = _link_point_seg(design, rad, design.wing.tip, fdc_mm)
     rods = {r.massed_link: r for r in design.rods}
     if set(rods) != {hum, rad}:
-        raise ValueError(
+        raise DesignError(
             f"design {design.name}: [[rods]] must drive the humerus {hum} and the radius {rad} "
             f"(one each); it drives {sorted(rods)}"
         )
@@ -298,13 +324,12 @@ def pack_model(design: Design, settings: Settings) -> Packed:
             )
         )
 
-    fdc_names = tuple(design.fdcs)
     n_f = len(fdc_names)
-    l_zp = rigid.fdc_vector(ct.fdc_ref_mm)  # bounds-checked
     kc = np.zeros(n_f) if ct.kc_mm_per_deg is None else np.asarray(ct.kc_mm_per_deg, float)
     if kc.shape != (n_f,):
-        raise ValueError(
-            f"K_c needs {n_f} values (one per FDC: {', '.join(fdc_names)}), got {kc.size}"
+        raise DesignError(
+            f"K_c (kc_mm_per_deg) needs {n_f} values, one per FDC ({', '.join(fdc_names)}); "
+            f"got {kc.size}"
         )
     kc_si = kc * 1e-3 * (180.0 / math.pi)  # mm/deg -> m/rad
     fdc = np.array(
@@ -345,8 +370,8 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     vec[dyn.V_L_TIP] = l_tip
     vec[dyn.V_C_HUM] = 0.5 * l_elbow + np.array([com_x, 0.0, 0.0])
     vec[dyn.V_C_RAD] = 0.5 * l_tip + np.array([com_x, 0.0, 0.0])
-    vec[dyn.V_Q_ROD_H] = _link_point_seg(design, hum, rod_h.massed_point)
-    vec[dyn.V_Q_ROD_R] = _link_point_seg(design, rad, rod_r.massed_point)
+    vec[dyn.V_Q_ROD_H] = _link_point_seg(design, hum, rod_h.massed_point, fdc_mm)
+    vec[dyn.V_Q_ROD_R] = _link_point_seg(design, rad, rod_r.massed_point, fdc_mm)
     vec[dyn.V_V_INF] = ae.wind_m_s
     inertia = np.zeros((3, 3, 3))
     inertia[dyn.I_BODY] = np.diag(ph.body_inertia_kgm2)

@@ -63,17 +63,6 @@ def rot_x(phi):
     return out
 
 
-@nb.njit(cache=True)
-def orthonormalize(r):
-    """The nearest rotation to r (polar factor by SVD): a guard, not part of the integrator."""
-    u, _, vt = np.linalg.svd(r)
-    out = u @ vt
-    if np.linalg.det(out) < 0.0:
-        u[:, 2] = -u[:, 2]
-        out = u @ vt
-    return out
-
-
 def rot_y(theta: float) -> np.ndarray:
     """R_y(θ) (numpy)."""
     c, s = math.cos(theta), math.sin(theta)

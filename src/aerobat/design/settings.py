@@ -14,7 +14,7 @@ import tomllib
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, model_validator
 
 from aerobat.design.schema import DesignError
 
@@ -29,7 +29,7 @@ class Physical(_Section):
     g_m_s2: float = Field(9.81, gt=0, description="gravity")
     rho_kg_m3: float = Field(1.225, gt=0, description="air density (ISA sea level)")
     body_mass_kg: float = Field(0.016, gt=0, description="body; seed-era estimate 15–20 g")
-    body_inertia_kgm2: tuple[float, float, float] = Field(
+    body_inertia_kgm2: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = Field(
         (5.0e-6, 1.58e-5, 1.58e-5),
         description="principal inertia in B: a 16 g cylinder, r 25 mm, length 100 mm (lab 2020)",
     )
@@ -99,6 +99,14 @@ class Sim(_Section):
     pitch_deg: float = Field(0.0, ge=-89, le=89, description="initial pitch θ_y, nose up")
     gravity: bool = True
 
+    @model_validator(mode="after")
+    def _at_least_one_step(self):
+        if self.t_end_s < self.dt_s:
+            raise ValueError(
+                f"t_end_s = {self.t_end_s} is shorter than one step dt_s = {self.dt_s}"
+            )
+        return self
+
 
 class Settings(_Section):
     physical: Physical = Physical()
@@ -137,6 +145,8 @@ def load_settings(path: str | Path | None) -> Settings:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise DesignError(f"{path}: no such config file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise DesignError(f"{path}: cannot read the config file: {err}") from None
     except tomllib.TOMLDecodeError as err:
         raise DesignError(f"{path}: not valid TOML: {err}") from None
     return settings_from_dict(raw, where=str(path))

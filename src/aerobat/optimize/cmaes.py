@@ -33,6 +33,7 @@ class Budget:
     evaluations: int = 200
     popsize: int | None = None  # None: cma's default 4 + 3 ln n
     sigma0: float = 0.25  # initial step, as a fraction of each parameter's range
+    refine: int = 0  # evaluations of a bounded local search (Powell) from the CMA-ES best
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
@@ -146,13 +147,20 @@ def run_cmaes(
                 }
             )
     best = to_x(es.result.xbest)
+    best_cost = float(es.result.fbest)
+    n_evals = int(es.countevals)
+    if budget.refine > 0:
+        best, best_cost, n_refine = _refine(
+            problem, evaluator, history, es.result.xbest, best_cost, budget.refine, to_x, generation
+        )
+        n_evals += n_refine
     result = {
         "kind": problem.kind,
         "design": problem.design,
         "parameters": dict(zip(problem.names, (float(v) for v in best), strict=True)),
         "units": "mm and deg" if problem.kind == "gait" else "mm of FDC per deg of pitch",
-        "cost": float(es.result.fbest),
-        "evaluations": int(es.countevals),
+        "cost": best_cost,
+        "evaluations": n_evals,
         "generations": generation,
         "wall_time_s": wall_before + time.perf_counter() - start,
         "seed": seed,
@@ -161,3 +169,32 @@ def run_cmaes(
     }
     _atomic_write(out / "result.json", json.dumps(result, indent=2).encode())
     return result
+
+
+def _refine(problem, evaluator, history: Path, z_best, cost_best, n: int, to_x, generation):
+    """A bounded Powell search in the scaled box from the CMA-ES best, n evaluations at most,
+    each recorded in the history (generation number: the one after CMA-ES)."""
+    from scipy.optimize import minimize
+
+    best = {"z": np.asarray(z_best, float), "cost": cost_best}
+    count = 0
+
+    def f(z):
+        nonlocal count
+        count += 1
+        (e,) = evaluator.map(problem, [tuple(to_x(z))])
+        with history.open("a") as fh:
+            fh.write(json.dumps({"generation": generation, "refine": True, **asdict(e)}) + "\n")
+        if e.cost < best["cost"]:
+            best.update(z=np.asarray(z, float), cost=e.cost)
+        return e.cost
+
+    n_dim = len(best["z"])
+    minimize(
+        f,
+        best["z"],
+        method="Powell",
+        bounds=[(0.0, 1.0)] * n_dim,
+        options={"maxfev": n, "xtol": 1e-4, "ftol": 1e-8},
+    )
+    return to_x(best["z"]), float(best["cost"]), count
