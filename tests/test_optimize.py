@@ -122,3 +122,21 @@ def test_ray_evaluator_gives_the_serial_result(tmp_path):
         ray.shutdown()
     assert remote["parameters"] == serial["parameters"]
     assert remote["cost"] == serial["cost"]
+
+
+def test_local_refinement_improves_on_cmaes_and_is_recorded(tmp_path):
+    short = Budget(evaluations=12, popsize=6)
+    plain = run_cmaes(SPHERE, SerialEvaluator(), tmp_path / "plain", short, seed=2)
+    refined = run_cmaes(
+        SPHERE,
+        SerialEvaluator(),
+        tmp_path / "refined",
+        Budget(evaluations=12, popsize=6, refine=60),
+        seed=2,
+    )
+    assert refined["cost"] < plain["cost"]
+    assert refined["evaluations"] > plain["evaluations"]
+    rows = [
+        json.loads(x) for x in (tmp_path / "refined" / "history.jsonl").read_text().splitlines()
+    ]
+    assert sum(1 for r in rows if r.get("refine")) == refined["evaluations"] - plain["evaluations"]

@@ -71,6 +71,9 @@ def test_trajectory_load_round_trips(run_file):
     assert traj.fdc_names == ("l3b", "l3c", "l8b", "l10b")
     assert traj.settings.sim.t_end_s == 0.05
     assert traj["x_W"].shape[1] == 3
+    from aerobat.design import Design, load_design
+
+    assert Design.model_validate_json(traj.design_json) == load_design("mimic")
 
 
 def test_plot_flight_draws_a_png(run_file, tmp_path):

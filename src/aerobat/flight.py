@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -69,6 +70,7 @@ class Trajectory:
     status: str = "ok"
     reason: str = ""
     wall_time_s: float = 0.0
+    design_json: str = ""  # the whole validated design, so a file is self-contained
     extra: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -96,6 +98,7 @@ class Trajectory:
             "status": self.status,
             "reason": self.reason,
             "wall_time_s": self.wall_time_s,
+            "design_json": self.design_json,
         }
         return write_h5(path, signals, attrs, overwrite=overwrite)
 
@@ -114,6 +117,7 @@ class Trajectory:
             status=str(attrs["status"]),
             reason=str(attrs.get("reason", "")),
             wall_time_s=float(attrs.get("wall_time_s", 0.0)),
+            design_json=str(attrs.get("design_json", "")),
         )
 
     def plot(self, out: str | Path | None = None):
@@ -175,8 +179,6 @@ def simulate(
         With status ``"failed"`` and the reason when the run blew up (NaN, a KS loop that
         could not close, a rod past its stretch limit); the samples up to then are kept.
     """
-    import time
-
     design = _as_design(design)
     settings = Settings() if settings is None else settings
     packed = S.pack_model(design, settings)
@@ -210,6 +212,7 @@ def simulate(
         status="ok" if status == STATUS_OK else "failed",
         reason=reason,
         wall_time_s=time.perf_counter() - start,
+        design_json=design.model_dump_json(),
     )
 
 
@@ -219,8 +222,6 @@ def simulate_batch(design: Design | str, settings: list[Settings]) -> list[Traje
     Every settings object must share the numerics (dt, t_end, save_every) and the strip
     counts; the physical parameters, control references and initial pitch may differ.
     """
-    import time
-
     design = _as_design(design)
     if not settings:
         return []
@@ -269,6 +270,7 @@ def simulate_batch(design: Design | str, settings: list[Settings]) -> list[Traje
                 if st == STATUS_OK
                 else f"stopped at t = {n_done[b] * p.dt:.4f} s: {S.STATUS_TEXT[st]}",
                 wall_time_s=wall,
+                design_json=design.model_dump_json(),
             )
         )
     return trajs
