@@ -136,11 +136,17 @@ def _masses(model: dict) -> np.ndarray:
 def _inertias(model: dict) -> np.ndarray:
     """(5, 3, 3) inertias about each CoM in the body's own (proper) frame.
 
-    A diagonal I is unchanged by the mirror, M_σ I M_σ = I, so both sides share it.
+    Each inertia is a (3,) diagonal or a full (3, 3) matrix given for the left side; the right
+    side's is its mirror image M_σ I M_σ (unchanged for a diagonal I).
     """
-    diagonals = [model["I_body"], model["I_humerus"], model["I_radius"]]
-    diagonals += [model["I_humerus"], model["I_radius"]]
-    return np.array([np.diag(np.asarray(d, dtype=float)) for d in diagonals])
+
+    def full(i):
+        i = np.asarray(i, dtype=float)
+        return np.diag(i) if i.ndim == 1 else i
+
+    mirror = np.diag([1.0, -1.0, 1.0])
+    hum, rad = full(model["I_humerus"]), full(model["I_radius"])
+    return np.array([full(model["I_body"]), hum, rad, mirror @ hum @ mirror, mirror @ rad @ mirror])
 
 
 # --- complex-analytic differentiation --------------------------------------------------------

@@ -29,8 +29,8 @@ def model_dict(p: sim.Packed) -> dict:
         "I_body": np.diag(m.inertia[dyn.I_BODY]),
         "m_humerus": s[dyn.S_M_HUM],
         "m_radius": s[dyn.S_M_RAD],
-        "I_humerus": np.diag(m.inertia[dyn.I_HUM]),
-        "I_radius": np.diag(m.inertia[dyn.I_RAD]),
+        "I_humerus": m.inertia[dyn.I_HUM],  # full (3, 3): ks7's humerus is tilted
+        "I_radius": m.inertia[dyn.I_RAD],
         "c_humerus": vec[dyn.V_C_HUM],
         "c_radius": vec[dyn.V_C_RAD],
         "p_shoulder_B": vec[dyn.V_P_SHOULDER],
@@ -53,10 +53,11 @@ def model_dict(p: sim.Packed) -> dict:
     }
 
 
-@pytest.fixture(scope="module")
-def mimic():
+@pytest.fixture(scope="module", params=["mimic", "ks7"])
+def packed_design(request):
+    """Packed model of a design (ks7: tilted humerus inertia and zero-length bushings)."""
     p = sim.pack_model(
-        load_design("mimic"), Settings().with_overrides(aero={"n_span": 4, "n_chord": 3})
+        load_design(request.param), Settings().with_overrides(aero={"n_span": 4, "n_chord": 3})
     )
     # a stiffer joint spring and a tilted wind so every term is exercised
     p.model.s[dyn.S_K_S] = 0.02
@@ -77,8 +78,8 @@ def states(p, n, seed=11):
         yield y, r
 
 
-def test_kernel_matches_reference_at_random_states(mimic):
-    p = mimic
+def test_kernel_matches_reference_at_random_states(packed_design):
+    p = packed_design
     model = model_dict(p)
     for y, r in states(p, 4):
         # the KS solved by the kernel's own solver; both sides get the same rod points
@@ -118,8 +119,8 @@ def test_kernel_matches_reference_at_random_states(mimic):
             assert np.abs(got - want).max() <= TOL * scale, name
 
 
-def test_observed_momenta_and_energy_match_reference(mimic):
-    p = mimic
+def test_observed_momenta_and_energy_match_reference(packed_design):
+    p = packed_design
     model = model_dict(p)
     row = np.empty(sim.n_columns(len(p.fdc_names)))
     for y, r in states(p, 3, seed=5):

@@ -445,29 +445,6 @@ def x_l5a() -> float:
     return FIXED["l5a"][0]
 
 
-def _unused_find_branch(x: dict, stage: str, rng) -> dict | None:
-    """Search assembly guesses for the branch with the humerus and radius pointing outwards."""
-    base = template(x, {}, stage)
-    names = sorted(base["assembly"]["guess_deg"])
-    for _ in range(300):
-        guess = dict(zip(names, rng.uniform(-180, 180, len(names)), strict=True))
-        try:
-            design = design_from_dict(template(x, guess, stage))
-            lk = build(design, "rigid")
-        except (LinkageError, DesignError):
-            continue
-        ang = dict(zip(lk.index.angles, np.degrees(lk.q_ref), strict=False))
-        s = ang["theta7"]
-        e = ang.get("theta8", s) - s
-        if -60 < s < 40 and abs(e) < 60:
-            try:
-                lk.sweep(points=N_POINTS)
-            except LinkageError:
-                continue
-            return ang
-    return None
-
-
 def search_stage_b(x: dict, target: dict, rng, samples: int) -> tuple[dict, dict]:
     """Random search over the elbow drive (loop 3, rod L11 and the radius arm) for a start that
     revolves on the outward branch; the best of ``samples`` by the fit residual."""
@@ -503,6 +480,7 @@ def main() -> None:
     parser.add_argument("--target", action="store_true", help="regenerate the target from ks7")
     parser.add_argument("--seed", type=int, default=2)
     parser.add_argument("--samples", type=int, default=300, help="stage B random starts")
+    parser.add_argument("--out", type=Path, default=OUT, help="where to write the design")
     args = parser.parse_args()
     if args.target or not TARGET.exists():
         TARGET.write_text(json.dumps(make_target(), indent=1) + "\n")
@@ -550,8 +528,8 @@ def main() -> None:
     bad = failing_corners(design)
     print(f"bounds {bounds}; failing FDC corners: {len(bad)} of 81")
     header = "The mimic KS design, written by tools/fit_mimic.py: regenerate it, do not edit.\n"
-    OUT.write_text(dump_design_toml(raw, header=header + __doc__.split("\n\n")[0]))
-    print(f"wrote {OUT}")
+    args.out.write_text(dump_design_toml(raw, header=header + __doc__.split("\n\n")[0]))
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

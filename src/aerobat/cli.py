@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -346,6 +347,29 @@ def _floats(text: str | None, n: int, flag: str, unit: str) -> tuple[float, ...]
     return values
 
 
+#: settings keys and the simulate flags that set them (for error messages)
+FLAG_OF_KEY = {
+    "sim.t_end_s": "--t-end",
+    "sim.dt_s": "--dt",
+    "sim.pitch_deg": "--pitch-deg",
+    "sim.save_every": "--save-every",
+    "aero.wind_m_s": "--wind-ms",
+    "control.flap_hz": "--flap-hz",
+    "control.pitch_ref_deg": "--pitch-ref-deg",
+    "control.kc_mm_per_deg": "--kc-mm-per-deg",
+    "control.fdc_ref_mm": "--fdc",
+}
+
+
+def _name_flags(message: str) -> str:
+    """An override error in the words of the command line: '--t-end (sim.t_end_s)'."""
+    for key, flag in FLAG_OF_KEY.items():
+        message = re.sub(
+            rf"key '{re.escape(key)}[^']*' = (.*?): ", rf"{flag} \1 (settings key {key}): ", message
+        )
+    return message.replace("overrides: ", "")
+
+
 @app.command("simulate")
 def simulate_cmd(
     design: DesignOpt,
@@ -440,17 +464,20 @@ def simulate_cmd(
         }
         if fdc_mm:
             control["fdc_ref_mm"] = {**settings.control.fdc_ref_mm, **fdc_mm}
-        settings = settings.with_overrides(
-            sim={
-                "t_end_s": t_end,
-                "dt_s": dt,
-                "pitch_deg": pitch_deg,
-                "save_every": save_every,
-                "gravity": False if no_gravity else None,
-            },
-            aero={"enabled": False if no_aero else None, "wind_m_s": wind},
-            control=control,
-        )
+        try:
+            settings = settings.with_overrides(
+                sim={
+                    "t_end_s": t_end,
+                    "dt_s": dt,
+                    "pitch_deg": pitch_deg,
+                    "save_every": save_every,
+                    "gravity": False if no_gravity else None,
+                },
+                aero={"enabled": False if no_aero else None, "wind_m_s": wind},
+                control=control,
+            )
+        except DesignError as err:
+            raise BadInput(_name_flags(str(err))) from None
         with Progress(console=_console(stderr=True), transient=True) as bar:
             task = bar.add_task(f"simulating {d.name}", total=1.0)
             traj = simulate(d, settings, progress=lambda f: bar.update(task, completed=f))
