@@ -140,3 +140,89 @@ def test_local_refinement_improves_on_cmaes_and_is_recorded(tmp_path):
         json.loads(x) for x in (tmp_path / "refined" / "history.jsonl").read_text().splitlines()
     ]
     assert sum(1 for r in rows if r.get("refine")) == refined["evaluations"] - plain["evaluations"]
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_the_checkpoint_and_resume_finishes(tmp_path):
+    """SIGINT to `aerobat optimize gait` after a generation: exit 130, the checkpoint stays
+    and --resume completes the run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "gait"
+    cfg = tmp_path / "short.toml"
+    cfg.write_text("[sim]\nt_end_s = 0.02\n")
+    cmd = [
+        sys.executable,
+        "-m",
+        "aerobat",
+        "optimize",
+        "gait",
+        "--design",
+        "mimic",
+        "--config",
+        str(cfg),
+        "--budget",
+        "400",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while not (out / "checkpoint.pkl").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    assert (out / "checkpoint.pkl").exists(), proc.stderr.read() if proc.poll() else "timeout"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "--resume" in err
+    done = subprocess.run(
+        [*cmd[:-2], "--budget", "24", "--out", str(out), "--resume"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ},
+    )
+    assert done.returncode == 0, done.stderr
+    assert json.loads((out / "result.json").read_text())["evaluations"] >= 16
+
+
+def test_cli_gait_writes_result_history_and_best_rollout_with_refinement(tmp_path):
+    from typer.testing import CliRunner
+
+    from aerobat.cli import app
+
+    cfg = tmp_path / "short.toml"
+    cfg.write_text("[sim]\nt_end_s = 0.02\n")
+    out = tmp_path / "gait"
+    result = CliRunner().invoke(
+        app,
+        [
+            "optimize",
+            "gait",
+            "--design",
+            "mimic",
+            "--config",
+            str(cfg),
+            "--budget",
+            "8",
+            "--refine",
+            "5",
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    saved = json.loads((out / "result.json").read_text())
+    rows = [json.loads(x) for x in (out / "history.jsonl").read_text().splitlines()]
+    n_refine = sum(1 for r in rows if r.get("refine"))
+    assert 1 <= n_refine <= 6 and saved["evaluations"] == len(rows)
+    assert set(saved["parameters"]) == {"l3b", "l3c", "l8b", "l10b", "pitch_deg"}
+    assert (out / "best.h5").stat().st_size > 0

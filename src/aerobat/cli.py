@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -557,9 +558,18 @@ def _run_optimisation(
 
     from aerobat.flight import simulate
     from aerobat.optimize import Budget, make_evaluator, run_cmaes
+    from aerobat.optimize.cmaes import Interrupted
 
     evaluator = make_evaluator(workers, ray)
     columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"))
+    stop = {"asked": False}
+
+    def on_sigint(signum, frame):
+        # first Ctrl-C: finish this generation, save, stop; a second one stops at once
+        stop["asked"] = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
     try:
         with Progress(*columns, console=_console(stderr=True), transient=True) as bar:
             task = bar.add_task(f"optimising {problem.kind}", total=budget, info="")
@@ -578,18 +588,20 @@ def _run_optimisation(
                 problem,
                 evaluator,
                 out,
-                Budget(evaluations=budget),
+                Budget(evaluations=budget, refine=refine),
                 seed=seed,
                 resume=resume,
                 progress=show,
+                should_stop=lambda: stop["asked"],
             )
-    except KeyboardInterrupt:
+    except (Interrupted, KeyboardInterrupt):
         _console(stderr=True).print(
             f"interrupted: the last full generation is saved in {out}/checkpoint.pkl; "
             "continue with --resume"
         )
         raise typer.Exit(130) from None
     finally:
+        signal.signal(signal.SIGINT, previous)
         evaluator.close()
     best = simulate(problem.design, problem.settings(list(result["parameters"].values())))
     best.save(out / "best.h5", overwrite=True)

@@ -36,6 +36,10 @@ class Budget:
     refine: int = 0  # evaluations of a bounded local search (Powell) from the CMA-ES best
 
 
+class Interrupted(Exception):
+    """The run was asked to stop; the checkpoint of the last full generation is on disk."""
+
+
 def _atomic_write(path: Path, data: bytes) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_bytes(data)
@@ -51,6 +55,7 @@ def run_cmaes(
     x0=None,
     resume: bool = False,
     progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> dict:
     """Minimise a problem's cost with CMA-ES in the scaled box [0, 1]^n.
 
@@ -69,6 +74,9 @@ def run_cmaes(
     progress
         Called after each generation with a dict: generation, best_cost, evaluations,
         evaluations_per_s.
+    should_stop
+        Asked after each generation (once its checkpoint is written); True raises
+        :class:`Interrupted` (how Ctrl-C stops a run after saving).
 
     Returns
     -------
@@ -146,6 +154,8 @@ def run_cmaes(
                     "evaluations_per_s": len(evals) / max(time.perf_counter() - t_gen, 1e-9),
                 }
             )
+        if should_stop is not None and should_stop():
+            raise Interrupted(f"stopped after generation {generation}; resume from {checkpoint}")
     best = to_x(es.result.xbest)
     best_cost = float(es.result.fbest)
     n_evals = int(es.countevals)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 from concurrent.futures import ProcessPoolExecutor
 
 from aerobat.optimize.problems import Evaluation, Problem
@@ -35,6 +36,11 @@ class SerialEvaluator:
         pass
 
 
+def _ignore_sigint() -> None:
+    # Ctrl-C is the parent's to handle: it finishes the generation and saves (cmaes.py)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class PoolEvaluator:
     """A local process pool (spawned workers; each loads the numba cache once)."""
 
@@ -42,7 +48,9 @@ class PoolEvaluator:
         self.workers = workers or os.cpu_count() or 1
         if self.workers < 1:
             raise ValueError(f"--workers {workers}: need at least 1")
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"))
+        self._pool = ProcessPoolExecutor(
+            self.workers, mp_context=mp.get_context("spawn"), initializer=_ignore_sigint
+        )
 
     def map(self, problem: Problem, xs) -> list[Evaluation]:
         return list(self._pool.map(_evaluate, [problem] * len(xs), xs))
