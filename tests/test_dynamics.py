@@ -9,7 +9,14 @@ import pytest
 
 from aerobat import dynamics as dyn
 from aerobat import sim
-from aerobat.aero import drag_coefficient, lift_coefficient, strip_force_np
+from aerobat.aero import (
+    BETA_ROUNDOFF,
+    drag_coefficient,
+    drag_coefficient_fit,
+    lift_coefficient,
+    lift_coefficient_fit,
+    strip_force_np,
+)
 from aerobat.design import load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import simulate
@@ -206,6 +213,16 @@ def test_strip_force_is_lift_and_drag_of_the_fits():
     assert np.allclose(f, lift + drag, atol=1e-15)
     assert f[2] > 0  # the downstroke lifts
     assert lift_coefficient(math.radians(45.6)) == pytest.approx(1.805, abs=1e-3)
+
+
+def test_compiled_coefficients_equal_the_fit_formulas_over_the_measured_range():
+    """The kernel's piecewise polynomials in tan(β/2) against seed eq. 17 as printed."""
+    for beta in np.linspace(0.0, math.pi / 2, 20001):
+        assert abs(lift_coefficient(beta) - lift_coefficient_fit(beta)) < 3e-14
+        assert abs(drag_coefficient(beta) - drag_coefficient_fit(beta)) < 3e-14
+        assert lift_coefficient(-beta) == (
+            -lift_coefficient(beta) if beta > BETA_ROUNDOFF else lift_coefficient(beta)
+        )
 
 
 def test_strip_sum_converges_to_the_analytic_rotating_plate_force():

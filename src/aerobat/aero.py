@@ -19,6 +19,9 @@ mirrored right wing would feel a side force in symmetric flapping. A flat plate 
 face, so the fits are extended to negative β as a flat plate's are, C_L odd and C_D even: the
 force is the same whichever way n points, and every β used lies in the measured 0…90°. The force
 goes to zero with v_r² smoothly: below ``V_EPS`` it is exactly zero (no direction is defined).
+
+The compiled code evaluates the fits as piecewise polynomials in tan(|β|/2) = |v_n|/(v_r + |v_t|),
+equal to the formulas above to 1e-14 (:func:`coefficients_of_half_tan`), not by atan2, sin, cos.
 """
 
 from __future__ import annotations
@@ -27,22 +30,76 @@ import math
 
 import numba as nb
 import numpy as np
+from numpy.polynomial import chebyshev
 
 V_EPS = 1e-9  # m/s: below this relative speed the strip carries no force
 DEG = math.pi / 180.0
 BETA_ROUNDOFF = 1e-12  # rad
 
 
-@nb.njit(cache=True)
-def lift_coefficient_fit(beta_rad):
+def _fit_lift(beta_rad):
+    return 0.225 + 1.58 * np.sin((2.13 * beta_rad / DEG - 7.2) * DEG)
+
+
+def _fit_drag(beta_rad):
+    return 1.92 - 1.55 * np.cos((2.04 * beta_rad / DEG - 9.82) * DEG)
+
+
+def lift_coefficient_fit(beta_rad: float) -> float:
     """C_L of seed eq. 17 as fitted (β in radians; the fit is in degrees), valid 0 ≤ β ≤ 90°."""
-    return 0.225 + 1.58 * math.sin((2.13 * beta_rad / DEG - 7.2) * DEG)
+    return float(_fit_lift(beta_rad))
 
 
-@nb.njit(cache=True)
-def drag_coefficient_fit(beta_rad):
+def drag_coefficient_fit(beta_rad: float) -> float:
     """C_D of seed eq. 17 as fitted (β in radians; the fit is in degrees), valid 0 ≤ β ≤ 90°."""
-    return 1.92 - 1.55 * math.cos((2.04 * beta_rad / DEG - 9.82) * DEG)
+    return float(_fit_drag(beta_rad))
+
+
+N_PIECES = 16
+PIECE_DEGREE = 8
+
+
+def _piecewise_fit_table() -> np.ndarray:
+    """Polynomials (N_PIECES, PIECE_DEGREE + 1, 2) of [C_L,fit, C_D,fit] in u = tan(β/2).
+
+    0 ≤ β ≤ 90° is 0 ≤ u ≤ 1, cut into N_PIECES equal pieces; on piece j each fit is the
+    Chebyshev interpolant of degree PIECE_DEGREE in x = 2 N_PIECES (u − u_j) ∈ [−1, 1] (u_j the
+    piece's centre), stored as monomial coefficients in x (lowest first) for Horner's rule.
+    β(u) = 2 atan(u) is analytic on [0, 1], and these reproduce both fits to 1e-14
+    (tests/test_dynamics.py checks it on a dense grid).
+    """
+    table = np.empty((N_PIECES, PIECE_DEGREE + 1, 2))
+    half = 0.5 / N_PIECES
+    for j in range(N_PIECES):
+        centre = (j + 0.5) / N_PIECES
+        for col, fit in enumerate((_fit_lift, _fit_drag)):
+            series = chebyshev.chebinterpolate(
+                lambda x, fit=fit, centre=centre: fit(2.0 * np.arctan(centre + half * x)),
+                PIECE_DEGREE,
+            )
+            table[j, :, col] = chebyshev.cheb2poly(series)
+    return table
+
+
+# a constant of the compiled code (numba freezes global arrays when it compiles)
+_FIT_TABLE = _piecewise_fit_table()
+
+
+@nb.njit(cache=True, inline="always")
+def coefficients_of_half_tan(u):
+    """(C_L,fit, C_D,fit) at β = 2 atan(u), 0 ≤ u ≤ 1 (0 ≤ β ≤ 90°), from _FIT_TABLE.
+
+    No atan, sin or cos: they were most of a strip's cost (docs/performance.md).
+    """
+    j = int(u * N_PIECES)
+    j = min(max(j, 0), N_PIECES - 1)
+    x = (u - (j + 0.5) / N_PIECES) * (2.0 * N_PIECES)
+    cl = _FIT_TABLE[j, PIECE_DEGREE, 0]
+    cd = _FIT_TABLE[j, PIECE_DEGREE, 1]
+    for k in range(PIECE_DEGREE - 1, -1, -1):
+        cl = cl * x + _FIT_TABLE[j, k, 0]
+        cd = cd * x + _FIT_TABLE[j, k, 1]
+    return cl, cd
 
 
 @nb.njit(cache=True)
@@ -51,14 +108,48 @@ def lift_coefficient(beta_rad):
 
     |β| below BETA_ROUNDOFF counts as 0 (positive branch), so flow along the plate is not
     flipped by rounding in v_n."""
-    c = lift_coefficient_fit(abs(beta_rad))
+    c, _ = coefficients_of_half_tan(math.tan(0.5 * abs(beta_rad)))
     return c if beta_rad >= -BETA_ROUNDOFF else -c
 
 
 @nb.njit(cache=True)
 def drag_coefficient(beta_rad):
     """C_D(β) for −90° ≤ β ≤ 90°: the fit, extended as an even function (flat plate)."""
-    return drag_coefficient_fit(abs(beta_rad))
+    _, c = coefficients_of_half_tan(math.tan(0.5 * abs(beta_rad)))
+    return c
+
+
+@nb.njit(cache=True, inline="always")
+def strip_force_components(vn, vt, k_area):
+    """The strip force as ``a t + b n`` from the relative velocity's components.
+
+    Parameters
+    ----------
+    vn, vt : float
+        v_w·n and v_w·t, m/s.
+    k_area : float
+        ½ ρ dS, kg/m.
+
+    Returns
+    -------
+    a, b : float
+        N: the force is a t + b n. With e_D = −(v_n n + v_t t)/v_r and
+        e_L = sgn(v_t)(v_n t − v_t n)/v_r, q (C_L e_L + C_D e_D) is
+        ½ ρ dS v_r (C_L sgn(v_t) (v_n t − v_t n) − C_D (v_n n + v_t t)).
+    """
+    vr2 = vn * vn + vt * vt
+    if vr2 < V_EPS * V_EPS:
+        return 0.0, 0.0
+    vr = math.sqrt(vr2)
+    avt = abs(vt)
+    # tan(|β|/2) = |v_n| / (v_r + |v_t|), β = atan2(v_n, |v_t|)
+    cl, cd = coefficients_of_half_tan(abs(vn) / (vr + avt))
+    if vn < -BETA_ROUNDOFF * avt:  # β < −BETA_ROUNDOFF: C_L is odd (tan β ≈ β there)
+        cl = -cl
+    if vt < 0.0:
+        cl = -cl  # sgn(v_t) of e_L
+    k_q = k_area * vr
+    return k_q * (cl * vn - cd * vt), -k_q * (cl * vt + cd * vn)
 
 
 @nb.njit(cache=True)
@@ -78,19 +169,9 @@ def strip_force(v_w, n, t, rho, area, out):
     """
     vn = v_w[0] * n[0] + v_w[1] * n[1] + v_w[2] * n[2]
     vt = v_w[0] * t[0] + v_w[1] * t[1] + v_w[2] * t[2]
-    vr2 = vn * vn + vt * vt
-    if vr2 < V_EPS * V_EPS:
-        return
-    vr = math.sqrt(vr2)
-    beta = math.atan2(vn, abs(vt))
-    q = 0.5 * rho * vr2 * area
-    cl = lift_coefficient(beta)
-    cd = drag_coefficient(beta)
-    s = 1.0 if vt >= 0.0 else -1.0
+    a, b = strip_force_components(vn, vt, 0.5 * rho * area)
     for k in range(3):
-        e_d = -(vn * n[k] + vt * t[k]) / vr
-        e_l = s * (vn * t[k] - vt * n[k]) / vr
-        out[k] += q * (cl * e_l + cd * e_d)
+        out[k] += a * t[k] + b * n[k]
 
 
 def strip_force_np(v_w, n, t, rho, area) -> np.ndarray:

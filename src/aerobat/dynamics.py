@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from aerobat.aero import strip_force
+from aerobat.aero import strip_force_components
 from aerobat.linkage import PackedLinkage, point_kinematics
 
 # scalar parameters: indices into Model.s
@@ -422,13 +422,13 @@ def aero_forces(m, theta, v, r_wb, q_out):
     chord = m.s[S_CHORD]
     rho = m.s[S_RHO]
     v_inf = m.vec[V_V_INF]
-    work = np.zeros((21, 3))  # one allocation for every small vector below
+    work = np.zeros((19, 3))  # one allocation for every small vector below
     kin0 = work[0:4]
     kin1 = work[4:8]
     zero = work[8]
-    v0, v1, dv, w_c, v_w, f = work[9], work[10], work[11], work[12], work[13], work[14]
-    n_w, e_s_w, e_c_w = work[15], work[16], work[17]
-    s_f, s_ff, s_fx = work[18], work[19], work[20]  # Σ df, Σ f df, Σ x df
+    v0, v1, dv, w_c = work[9], work[10], work[11], work[12]
+    n_w, e_s_w, e_c_w = work[13], work[14], work[15]
+    s_f, s_ff, s_fx = work[16], work[17], work[18]  # Σ df, Σ f df, Σ x df
     for k in range(3):
         e_c_w[k] = r_wb[k, 0]
     # velocity of a chord offset x: R (ω × x e_x) = x R (0, ω_z, −ω_y)
@@ -463,34 +463,58 @@ def aero_forces(m, theta, v, r_wb, q_out):
             for k in range(3):
                 e_s_w[k] = r_wb[k, 1] * esb1 + r_wb[k, 2] * esb2
                 n_w[k] = r_wb[k, 1] * nb1 + r_wb[k, 2] * nb2
-            s_f[:] = 0.0
-            s_ff[:] = 0.0
-            s_fx[:] = 0.0
-            area = chord * span / n_span * m.s[S_AERO_SCALE]
+            # a strip point's air-relative velocity is v0 + f dv + x w_c (f the span fraction,
+            # x the chord offset), so its components along n, e_c and e_s are affine in (f, x);
+            # w_c ⊥ e_c, so v_t of a spanwise strip is the same all along the chord
+            vn0 = _dot(v0, n_w)
+            dvn = _dot(dv, n_w)
+            wn = _dot(w_c, n_w)
+            vt0 = _dot(v0, e_c_w)
+            dvt = _dot(dv, e_c_w)
+            # a strip's force is a t + b n: sums of a, b and of their f- and x-moments
+            sa = sb = sfa = sfb = sxa = sxb = 0.0
+            k_area = 0.5 * rho * chord * span / n_span * m.s[S_AERO_SCALE]
             for i in range(n_span):
                 frac = (i + 0.5) / n_span
-                for k in range(3):
-                    v_w[k] = v0[k] + frac * dv[k]
-                # the quarter chord behind whichever edge leads (v_t is the same all along x)
-                vt = v_w[0] * e_c_w[0] + v_w[1] * e_c_w[1] + v_w[2] * e_c_w[2]
+                vt = vt0 + frac * dvt
+                # the quarter chord behind whichever edge leads
                 x = -0.25 * chord if vt >= 0.0 else -0.75 * chord
-                for k in range(3):
-                    v_w[k] += x * w_c[k]
-                _add_strip(v_w, n_w, e_c_w, rho, area, frac, x, f, s_f, s_ff, s_fx)
+                a_t, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vt, k_area)
+                sa += a_t
+                sb += b_n
+                sfa += frac * a_t
+                sfb += frac * b_n
+                sxa += x * a_t
+                sxb += x * b_n
+            for k in range(3):
+                s_f[k] = sa * e_c_w[k] + sb * n_w[k]
+                s_ff[k] = sfa * e_c_w[k] + sfb * n_w[k]
+                s_fx[k] = sxa * e_c_w[k] + sxb * n_w[k]
             if seg == 1 and m.ints[F_CHORDWISE] != 0:
-                area = chord * span / n_chord * m.s[S_AERO_SCALE]
+                vs0 = _dot(v0, e_s_w) + 0.25 * _dot(dv, e_s_w)
+                dvs = _dot(dv, e_s_w)
+                ws = _dot(w_c, e_s_w)
+                sa = sb = sfa = sfb = sxa = sxb = 0.0
+                k_area = 0.5 * rho * chord * span / n_chord * m.s[S_AERO_SCALE]
                 for i in range(n_chord):
                     x = -(i + 0.5) / n_chord * chord
                     # a quarter span from the leading end: the elbow when moving inwards
-                    for k in range(3):
-                        v_w[k] = v0[k] + 0.25 * dv[k] + x * w_c[k]
-                    vs = v_w[0] * e_s_w[0] + v_w[1] * e_s_w[1] + v_w[2] * e_s_w[2]
+                    vs = vs0 + x * ws
                     frac = 0.25
                     if vs >= 0.0:
                         frac = 0.75
-                        for k in range(3):
-                            v_w[k] += 0.5 * dv[k]
-                    _add_strip(v_w, n_w, e_s_w, rho, area, frac, x, f, s_f, s_ff, s_fx)
+                        vs += 0.5 * dvs
+                    a_s, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vs, k_area)
+                    sa += a_s
+                    sb += b_n
+                    sfa += frac * a_s
+                    sfb += frac * b_n
+                    sxa += x * a_s
+                    sxb += x * b_n
+                for k in range(3):
+                    s_f[k] += sa * e_s_w[k] + sb * n_w[k]
+                    s_ff[k] += sfa * e_s_w[k] + sfb * n_w[k]
+                    s_fx[k] += sxa * e_s_w[k] + sxb * n_w[k]
             # project: J_p is affine in (f, x); kin0 at the pivot, kin1 at the end (x = 0)
             _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out)
             for k in range(3):
@@ -498,15 +522,9 @@ def aero_forces(m, theta, v, r_wb, q_out):
     return total
 
 
-@nb.njit(cache=True)
-def _add_strip(v_w, n, t, rho, area, frac, x, f, s_f, s_ff, s_fx):
-    """One strip's force into the sums Σ df, Σ f·df, Σ x·df (f: span fraction, x: chord)."""
-    f[:] = 0.0
-    strip_force(v_w, n, t, rho, area, f)
-    for k in range(3):
-        s_f[k] += f[k]
-        s_ff[k] += frac * f[k]
-        s_fx[k] += x * f[k]
+@nb.njit(cache=True, inline="always")
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 @nb.njit(cache=True)
