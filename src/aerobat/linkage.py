@@ -75,6 +75,7 @@ class PackedLinkage(NamedTuple):
     crank_link: np.ndarray  # (c,) int, link index of each crank; crank 0 is the input
     crank_phase: np.ndarray  # (c,) rad, θ_ck = θ_input + phase_k
     len_col: np.ndarray  # (L,) int, the q1 column of each sub-length (its FDC), or −1
+    dep_col: np.ndarray  # (2K,) int, the q1 columns Newton solves for: link angles but cranks
 
 
 @dataclass(frozen=True)
@@ -169,6 +170,13 @@ def pack(design: Design, system: str = "ks") -> tuple[PackedLinkage, LinkageInde
         loop_a.append(points.index((a, lp.closes_at)))
         loop_b.append(points.index((b, lp.closes_at)))
     cranks = [c for c in design.cranks if c.link in link_ix]
+    crank_ix = {link_ix[c.link] for c in cranks}
+    dep_col = [k for k in range(len(links)) if k not in crank_ix]
+    if len(dep_col) != 2 * len(loops):
+        raise ValueError(
+            f"{system} linkage of {design.name!r}: {len(dep_col)} non-crank link angles but "
+            f"{2 * len(loops)} loop equations; the design checks should have refused this"
+        )
     packed = PackedLinkage(
         lengths0=lengths0,
         fdc_len=fdc_len,
@@ -189,6 +197,7 @@ def pack(design: Design, system: str = "ks") -> tuple[PackedLinkage, LinkageInde
             ],
             dtype=np.int64,
         ),
+        dep_col=np.array(dep_col, dtype=np.int64),
     )
     index = LinkageIndex(
         system=system,
@@ -464,9 +473,45 @@ def loop_residual(pk, q):
 
 
 @nb.njit(cache=True)
+def _loop_rows_into(pk, q, f, jac):
+    """Loop gaps f (2K,) m and their Jacobian jac (2K, n_q) = ∂f/∂q1, in one pass over the
+    chain terms (each term's cos and sin once)."""
+    jac[:, :] = 0.0
+    for i in range(pk.loop_a.shape[0]):
+        r = 2 * i
+        f[r] = 0.0
+        f[r + 1] = 0.0
+        for side in range(2):
+            pt = pk.loop_a[i] if side == 0 else pk.loop_b[i]
+            sign = 1.0 if side == 0 else -1.0
+            f[r] += sign * pk.point_ground[pt, 0]
+            f[r + 1] += sign * pk.point_ground[pt, 1]
+            for t in range(pk.term_ptr[pt], pk.term_ptr[pt + 1]):
+                k = pk.term_link[t]
+                s = sign * pk.term_sign[t]
+                col = pk.len_col[pk.term_len[t]]
+                ln = q[col] if col >= 0 else pk.lengths0[pk.term_len[t]]
+                a = q[k] + pk.term_phi[t]
+                c = math.cos(a)
+                sn = math.sin(a)
+                f[r] += s * ln * c
+                f[r + 1] += s * ln * sn
+                jac[r, k] -= s * ln * sn
+                jac[r + 1, k] += s * ln * c
+                if col >= 0:
+                    jac[r, col] += s * c
+                    jac[r + 1, col] += s * sn
+
+
+@nb.njit(cache=True)
 def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
     """Newton (steps clipped to keep the branch) from q0 to the assembly at (crank, fdc), then
-    q̇1 from M1 q̇1 = [0; θ̇; l̇] with the last factorisation of M1.
+    q̇1 from M1 q̇1 = [0; θ̇; l̇] with the last factorisation.
+
+    The inputs fix their columns of q1 exactly (the input crank, the cranks geared to it, the
+    FDCs), so Newton runs on the 2K loop equations in the 2K other link angles (``dep_col``):
+    the Schur complement of M1's input rows, whose determinant is ±det(M1) with a sign fixed
+    by the design. The rates solve the same block: J_d q̇_d = −J_k q̇_k.
 
     Returns
     -------
@@ -474,40 +519,54 @@ def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
     status : int
         STATUS_OK, STATUS_NO_CLOSURE or STATUS_SINGULAR.
     det : float
-        det(M1) at q (0.0 unless STATUS_OK).
+        det(J_d) = ±det(M1) at q (0.0 unless STATUS_OK): its sign tracks the branch.
     """
     n_q = q0.shape[0]
     n = n_q - fdc.shape[0]
+    n_r = pk.dep_col.shape[0]
     q = q0.copy()
-    f = np.empty(n_q)
-    m1 = np.empty((n_q, n_q))
-    r_in = 2 * pk.loop_a.shape[0] + pk.crank_link.shape[0] - 1
+    qd = np.zeros(n_q)
+    c0 = pk.crank_link[0]
+    q[c0] = crank
+    qd[c0] = crank_rate
+    for k in range(1, pk.crank_link.shape[0]):
+        q[pk.crank_link[k]] = crank + pk.crank_phase[k]
+        qd[pk.crank_link[k]] = crank_rate
+    for j in range(fdc.shape[0]):
+        q[n + j] = fdc[j]
+        qd[n + j] = fdc_rate[j]
+    f = np.empty(n_r)
+    jac = np.empty((n_r, n_q))
+    jd = np.empty((n_r, n_r))
     for _ in range(NEWTON_MAX_ITER):
-        assembly_residual_into(pk, q, crank, fdc, f)
+        _loop_rows_into(pk, q, f, jac)
         converged = _loop_gap(pk, f) <= RESIDUAL_TOL_M
-        for k in range(2 * pk.loop_a.shape[0], n_q):
-            # crank rows compare angles that grow without bound in a long run: relative test
-            if abs(f[k]) > 1e-13 * max(1.0, abs(crank)):
-                converged = False
-        m1_into(pk, q, m1)
+        for r in range(n_r):
+            for c in range(n_r):
+                jd[r, c] = jac[r, pk.dep_col[c]]
         if converged:
-            f[:r_in] = 0.0
-            f[r_in] = crank_rate
-            f[r_in + 1 :] = fdc_rate
-            det = lu_solve_inplace(m1, f)
+            # rhs = −J_k q̇_k over the input columns (q̇ is zero in the others so far)
+            for r in range(n_r):
+                acc = 0.0
+                for c in range(n_q):
+                    acc -= jac[r, c] * qd[c]
+                f[r] = acc
+            det = lu_solve_inplace(jd, f)
             if det == 0.0 or not math.isfinite(det):
-                return q, f, STATUS_SINGULAR, 0.0
-            return q, f, STATUS_OK, det
-        det = lu_solve_inplace(m1, f)
+                return q, qd, STATUS_SINGULAR, 0.0
+            for c in range(n_r):
+                qd[pk.dep_col[c]] = f[c]
+            return q, qd, STATUS_OK, det
+        det = lu_solve_inplace(jd, f)
         if det == 0.0 or not math.isfinite(det):
-            return q, f, STATUS_SINGULAR, 0.0
+            return q, qd, STATUS_SINGULAR, 0.0
         biggest = 0.0
-        for k in range(n):
-            biggest = max(biggest, abs(f[k]))
+        for c in range(n_r):
+            biggest = max(biggest, abs(f[c]))
         scale = 1.0 if biggest <= MAX_NEWTON_STEP_RAD else MAX_NEWTON_STEP_RAD / biggest
-        for k in range(n_q):
-            q[k] -= scale * f[k]
-    return q, f, STATUS_NO_CLOSURE, 0.0
+        for c in range(n_r):
+            q[pk.dep_col[c]] -= scale * f[c]
+    return q, qd, STATUS_NO_CLOSURE, 0.0
 
 
 @nb.njit(cache=True)
@@ -520,7 +579,7 @@ def newton(pk, q0, crank, fdc):
     status : int
         STATUS_OK, STATUS_NO_CLOSURE or STATUS_SINGULAR.
     det : float
-        det(M1) at q.
+        det(J_d) = ±det(M1) at q (see :func:`solve_with_rates`).
     """
     q, _, status, det = solve_with_rates(pk, q0, crank, fdc, 0.0, np.zeros(fdc.shape[0]))
     return q, status, det
@@ -577,7 +636,7 @@ def continue_to(pk, q0, crank0, fdc0, crank1, fdc1, max_step):
     ds = min(1.0, max_step / span)
     ds_min = MIN_CONTINUATION_STEP_RAD / span
     s = 0.0
-    det0 = lu_solve_inplace(m1_matrix(pk, q), np.zeros(q.shape[0]))
+    _, _, _, det0 = solve_with_rates(pk, q, crank0, fdc0, 0.0, np.zeros(n_f))
     while s < 1.0:
         step = min(ds, 1.0 - s)
         tangent = velocities(pk, q, d_crank, d_fdc)
