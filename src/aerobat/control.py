@@ -36,7 +36,7 @@ def fdc_reference(l_zp, k_c, l_min, l_max, pitch_ref, pitch, closed_loop):
 
 @nb.njit(cache=True)
 def fdc_acceleration(kp2, kd2, l_ref, length, rate):
-    """u_p (n_f,) m/s² tracking l_ref with a PD law."""
+    """u_p (m/s²) tracking l_ref with a PD law: one FDC (floats) or all of them ((n_f,) arrays)."""
     return kp2 * (l_ref - length) - kd2 * rate
 
 

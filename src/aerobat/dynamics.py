@@ -85,7 +85,30 @@ STATUS_ROD = 3
 
 
 @nb.njit(cache=True)
+def segment_trig(theta, out):
+    """cos and sin of every segment's rotation about x into out (2 sides, 2 segments, 2):
+    φ_H = σ θs and φ_R = σ (θs + θe), σ = +1 left, −1 right. Computed once per evaluation and
+    shared by the mass matrix, rods and strips."""
+    for side in range(2):
+        sigma = 1.0 if side == 0 else -1.0
+        phi_h = sigma * theta[2 * side]
+        phi_r = sigma * (theta[2 * side] + theta[2 * side + 1])
+        out[side, 0, 0] = math.cos(phi_h)
+        out[side, 0, 1] = math.sin(phi_h)
+        out[side, 1, 0] = math.cos(phi_r)
+        out[side, 1, 1] = math.sin(phi_r)
+
+
+@nb.njit(cache=True)
 def segment_point(m, side, seg, theta, thetad, c, kin):
+    """:func:`segment_point_trig` from the joint angles theta (4,), rad."""
+    trig = np.empty((2, 2, 2))
+    segment_trig(theta, trig)
+    segment_point_trig(m, side, seg, trig, thetad, c, kin)
+
+
+@nb.njit(cache=True)
+def segment_point_trig(m, side, seg, trig, thetad, c, kin):
     """A point fixed on a segment: its place in B and derivatives by the side's joint angles.
 
     Parameters
@@ -94,8 +117,10 @@ def segment_point(m, side, seg, theta, thetad, c, kin):
         0 left (σ = +1), 1 right (σ = −1).
     seg : int
         0 humerus, 1 radius.
-    theta, thetad : (4,) arrays
-        [θsL, θeL, θsR, θeR] and their rates, rad and rad/s.
+    trig : (2, 2, 2) array
+        :func:`segment_trig` of the joint angles [θsL, θeL, θsR, θeR].
+    thetad : (4,) array
+        The joint rates, rad/s.
     c : (3,) array
         The point in its (left) segment frame, m.
     kin : (4, 3) array
@@ -108,8 +133,6 @@ def segment_point(m, side, seg, theta, thetad, c, kin):
     x axes, so ∂/∂φ R_x(φ)v = e_x × R_x(φ)v and d²/dt² R_x(φ)v = −φ̇² (0, v_y, v_z) at φ̈ = 0.
     """
     sigma = 1.0 if side == 0 else -1.0
-    ts = theta[2 * side]
-    te = theta[2 * side + 1]
     tsd = thetad[2 * side]
     ted = thetad[2 * side + 1]
     p_s = m.vec[V_P_SHOULDER]
@@ -126,10 +149,10 @@ def segment_point(m, side, seg, theta, thetad, c, kin):
         a0 = le[0] + c[0]
         b1 = sigma * c[1]
         b2 = c[2]
-    ch = math.cos(sigma * ts)
-    sh = math.sin(sigma * ts)
-    cr = math.cos(sigma * (ts + te))
-    sr = math.sin(sigma * (ts + te))
+    ch = trig[side, 0, 0]
+    sh = trig[side, 0, 1]
+    cr = trig[side, 1, 0]
+    sr = trig[side, 1, 1]
     ay = ch * a1 - sh * a2
     az = sh * a1 + ch * a2
     by = cr * b1 - sr * b2
@@ -192,18 +215,19 @@ def point_velocity(r_wb, xd, omega, side, kin, thetad, out):
 def segment_inertia_b(m, side, seg, theta):
     """A segment's inertia about its CoM in B (3, 3): R_x(φ) M_σ I M_σ R_x(φ)ᵀ."""
     out = np.empty((3, 3))
-    segment_inertia_into(m, side, seg, theta, out)
+    trig = np.empty((2, 2, 2))
+    segment_trig(theta, trig)
+    segment_inertia_into(m, side, seg, trig, out)
     return out
 
 
 @nb.njit(cache=True)
-def segment_inertia_into(m, side, seg, theta, out):
-    """:func:`segment_inertia_b` written into out (3, 3)."""
+def segment_inertia_into(m, side, seg, trig, out):
+    """:func:`segment_inertia_b` written into out (3, 3), from :func:`segment_trig`."""
     sigma = 1.0 if side == 0 else -1.0
-    phi = sigma * (theta[2 * side] + (theta[2 * side + 1] if seg == 1 else 0.0))
     i_s = m.inertia[I_HUM + seg]
-    c = math.cos(phi)
-    s = math.sin(phi)
+    c = trig[side, seg, 0]
+    s = trig[side, seg, 1]
     # M_σ I M_σ flips the sign of the xy and yz products
     i00 = i_s[0, 0]
     i01 = sigma * i_s[0, 1]
@@ -234,6 +258,8 @@ def mass_matrix_and_bias(m, theta, v, r_wb):
         mass[4 + k, 4 + k] += mb
     bias[6] += -mb * g_z
     work = np.empty((17, 3))  # one allocation for the small vectors and matrices below
+    trig = np.empty((2, 2, 2))
+    segment_trig(theta, trig)
     kin = work[0:4]
     jv_t = np.empty((10, 3))  # J_vᵀ, rows by generalised coordinate
     t1, t2, acc_b, a0, iw, gyro, tau = (
@@ -263,7 +289,7 @@ def mass_matrix_and_bias(m, theta, v, r_wb):
             cols[2 + k] = 4 + k
         for seg in range(2):
             mass_i = m.s[S_M_HUM + seg]
-            segment_point(m, side, seg, theta, thetad, m.vec[V_C_HUM + seg], kin)
+            segment_point_trig(m, side, seg, trig, thetad, m.vec[V_C_HUM + seg], kin)
             point_jacobian(r_wb, side, kin, jv)
             r = kin[0]
             rd0 = kin[1, 0] * thetad[2 * side] + kin[2, 0] * thetad[2 * side + 1]
@@ -288,7 +314,7 @@ def mass_matrix_and_bias(m, theta, v, r_wb):
                     )
             # angular: ω_i = ω_B + Ω e_x, J_ω = [σ e_x in θ columns | 0 | I]
             big_omega = sigma * (thetad[2 * side] + (thetad[2 * side + 1] if seg == 1 else 0.0))
-            segment_inertia_into(m, side, seg, theta, i_b)
+            segment_inertia_into(m, side, seg, trig, i_b)
             w0 = omega[0] + big_omega
             iw0 = i_b[0, 0] * w0 + i_b[0, 1] * omega[1] + i_b[0, 2] * omega[2]
             iw1 = i_b[1, 0] * w0 + i_b[1, 1] * omega[1] + i_b[1, 2] * omega[2]
@@ -334,8 +360,9 @@ def ks_rod_points(m, q1, qd1, side):
     """The KS rod joints of one side in B: positions and velocities relative to B (2, 2, 3)."""
     sigma = 1.0 if side == 0 else -1.0
     out = np.zeros((2, 2, 3))
-    zero = np.zeros_like(q1)
-    tmp = np.empty((3, 2))
+    buf = np.zeros(q1.shape[0] + 6)
+    zero = buf[: q1.shape[0]]
+    tmp = buf[q1.shape[0] :].reshape((3, 2))
     for rod in range(2):
         point_kinematics(m.ks, q1, qd1, zero, m.ints[ROD_PT_H + rod], tmp)
         out[rod, 0, 0] = m.s[S_X_KS]
@@ -353,17 +380,16 @@ def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out):
     thetad = v[0:4]
     xd = v[4:7]
     omega = v[7:10]
-    kin = np.empty((4, 3))
-    v_q = np.empty(3)
-    d = np.empty(3)
-    dd = np.empty(3)
-    f = np.empty(3)
-    fb = np.empty(3)
+    work = np.empty((9, 3))  # one allocation for the small vectors below
+    kin = work[0:4]
+    v_q, d, dd, f, fb = work[4], work[5], work[6], work[7], work[8]
+    trig = np.empty((2, 2, 2))
+    segment_trig(theta, trig)
     worst = 0.0
     energy = 0.0
     for side in range(2):
         for rod in range(2):
-            segment_point(m, side, rod, theta, thetad, m.vec[V_Q_ROD_H + rod], kin)
+            segment_point_trig(m, side, rod, trig, thetad, m.vec[V_Q_ROD_H + rod], kin)
             point_velocity(r_wb, xd, omega, side, kin, thetad, v_q)
             r_p = ks_pts[side, rod, 0]
             rd_p = ks_pts[side, rod, 1]
@@ -422,7 +448,9 @@ def aero_forces(m, theta, v, r_wb, q_out):
     chord = m.s[S_CHORD]
     rho = m.s[S_RHO]
     v_inf = m.vec[V_V_INF]
-    work = np.zeros((19, 3))  # one allocation for every small vector below
+    work = np.zeros((22, 3))  # one allocation for every small vector below
+    trig = np.empty((2, 2, 2))
+    segment_trig(theta, trig)
     kin0 = work[0:4]
     kin1 = work[4:8]
     zero = work[8]
@@ -441,17 +469,16 @@ def aero_forces(m, theta, v, r_wb, q_out):
         for seg in range(2):
             span_vec = m.vec[V_L_ELBOW + seg]
             span = math.sqrt(span_vec[1] ** 2 + span_vec[2] ** 2)
-            segment_point(m, side, seg, theta, thetad, zero, kin0)
-            segment_point(m, side, seg, theta, thetad, span_vec, kin1)
+            segment_point_trig(m, side, seg, trig, thetad, zero, kin0)
+            segment_point_trig(m, side, seg, trig, thetad, span_vec, kin1)
             point_velocity(r_wb, xd, omega, side, kin0, thetad, v0)
             point_velocity(r_wb, xd, omega, side, kin1, thetad, v1)
             for k in range(3):
                 v0[k] -= v_inf[k]
                 dv[k] = v1[k] - v_inf[k] - v0[k]
             # span and normal (e_x × e_s) in W: the mirrored segment vectors rotated by R_x(φ)
-            phi = sigma * (theta[2 * side] + (theta[2 * side + 1] if seg == 1 else 0.0))
-            cp = math.cos(phi)
-            sp = math.sin(phi)
+            cp = trig[side, seg, 0]
+            sp = trig[side, seg, 1]
             es1 = sigma * span_vec[1] / span
             es2 = span_vec[2] / span
             n1 = -sigma * span_vec[2] / span
@@ -516,7 +543,7 @@ def aero_forces(m, theta, v, r_wb, q_out):
                     s_ff[k] += sfa * e_s_w[k] + sfb * n_w[k]
                     s_fx[k] += sxa * e_s_w[k] + sxb * n_w[k]
             # project: J_p is affine in (f, x); kin0 at the pivot, kin1 at the end (x = 0)
-            _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out)
+            _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, work[19:22], q_out)
             for k in range(3):
                 total[k] += s_f[k]
     return total
@@ -528,9 +555,9 @@ def _dot(a, b):
 
 
 @nb.njit(cache=True)
-def _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out):
-    """q_out += Σ_k J_p(f_k, x_k)ᵀ df_k from the sums Σ df, Σ f df, Σ x df (W)."""
-    fbs = np.empty((3, 3))
+def _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, fbs, q_out):
+    """q_out += Σ_k J_p(f_k, x_k)ᵀ df_k from the sums Σ df, Σ f df, Σ x df (W); fbs (3, 3) is
+    scratch."""
     fb, fbf, fbx = fbs[0], fbs[1], fbs[2]
     for k in range(3):
         fb[k] = r_wb[0, k] * s_f[0] + r_wb[1, k] * s_f[1] + r_wb[2, k] * s_f[2]

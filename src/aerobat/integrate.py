@@ -150,8 +150,16 @@ def state_derivative(m, y, r_wb, q1):
     ydot[Y_X : Y_X + 3] = v[4:7]
     ydot[Y_TH : Y_TH + 4] = v[0:4]
     ydot[Y_V : Y_V + 10] = vdot
-    pitch = pitch_angle(r_wb)
-    closed = m.ints[F_CLOSED_LOOP] != 0
+    # both sides track the same l_ref (the pitch stabiliser sees one pitch)
+    l_ref = fdc_reference(
+        m.fdc[FDC_ZP],
+        m.fdc[FDC_KC],
+        m.fdc[FDC_MIN],
+        m.fdc[FDC_MAX],
+        m.s[S_PITCH_REF],
+        pitch_angle(r_wb),
+        m.ints[F_CLOSED_LOOP] != 0,
+    )
     for side in range(2):
         ydot[Y_CRANK + side] = y[Y_CRANK_RATE + side]
         ydot[Y_CRANK_RATE + side] = crank_acceleration(
@@ -159,20 +167,11 @@ def state_derivative(m, y, r_wb, q1):
         )
         lo = Y_FDC + side * n_f
         lo_rate = Y_FDC + (2 + side) * n_f
-        l_ref = fdc_reference(
-            m.fdc[FDC_ZP],
-            m.fdc[FDC_KC],
-            m.fdc[FDC_MIN],
-            m.fdc[FDC_MAX],
-            m.s[S_PITCH_REF],
-            pitch,
-            closed,
-        )
-        u_p = fdc_acceleration(
-            m.s[S_KP2], m.s[S_KD2], l_ref, y[lo : lo + n_f], y[lo_rate : lo_rate + n_f]
-        )
-        ydot[lo : lo + n_f] = y[lo_rate : lo_rate + n_f]
-        ydot[lo_rate : lo_rate + n_f] = u_p
+        for j in range(n_f):
+            ydot[lo + j] = y[lo_rate + j]
+            ydot[lo_rate + j] = fdc_acceleration(
+                m.s[S_KP2], m.s[S_KD2], l_ref[j], y[lo + j], y[lo_rate + j]
+            )
     if stretch > m.s[S_ROD_LIMIT]:
         status = STATUS_ROD
     elif det == 0.0 or not math.isfinite(det):
