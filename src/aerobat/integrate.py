@@ -49,7 +49,7 @@ from aerobat.dynamics import (
 )
 from aerobat.linkage import STATUS_OK as KS_OK
 from aerobat.linkage import solve_dense, solve_with_rates
-from aerobat.so3 import dexpinv_body, expm_so3
+from aerobat.so3 import dexpinv_body_into, expm_so3_into, matmul3_into
 
 # classical RK4 (Butcher tableau); C is derived from A
 RK4_A = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0]])
@@ -191,23 +191,31 @@ def rk4_step(m, y, r_wb, q1, dt):
         The warm start for the next step (not a closed assembly: see observe()).
     status : int
     """
-    k_y = np.empty((4, y.shape[0]))
+    n_y = y.shape[0]
+    k_y = np.empty((4, n_y))
     k_xi = np.empty((4, 3))
+    y_i = np.empty(n_y)
+    xi = np.empty(3)
+    e_xi = np.empty((3, 3))
+    r_i = np.empty((3, 3))
     q1_stage = q1
     q1_base = q1
     qd1_start = np.zeros_like(q1)
-    xi = np.zeros(3)
     for i in range(4):
         if i > 0:
             # tangent predictor from the closed stage-0 assembly: about one Newton iteration
             q1_stage = q1_base + (RK4_C[i] * dt) * qd1_start
-        y_i = y.copy()
+        y_i[:] = y
         xi[:] = 0.0
         for j in range(i):
-            if RK4_A[i, j] != 0.0:
-                y_i += dt * RK4_A[i, j] * k_y[j]
-                xi += dt * RK4_A[i, j] * k_xi[j]
-        r_i = r_wb @ expm_so3(xi)
+            a_ij = dt * RK4_A[i, j]
+            if a_ij != 0.0:
+                for k in range(n_y):
+                    y_i[k] += a_ij * k_y[j, k]
+                for k in range(3):
+                    xi[k] += a_ij * k_xi[j, k]
+        expm_so3_into(xi, e_xi)
+        matmul3_into(r_wb, e_xi, r_i)
         ydot, omega, q1_stage, qd1, status, _ = state_derivative(m, y_i, r_i, q1_stage)
         if status != STATUS_OK:
             return y, r_wb, q1, status
@@ -215,14 +223,19 @@ def rk4_step(m, y, r_wb, q1, dt):
             q1_base = q1_stage
             qd1_start = qd1
         k_y[i] = ydot
-        k_xi[i] = dexpinv_body(xi, omega)
+        dexpinv_body_into(xi, omega, k_xi[i])
     y_new = y.copy()
     xi[:] = 0.0
     for i in range(4):
-        y_new += dt * RK4_B[i] * k_y[i]
-        xi += dt * RK4_B[i] * k_xi[i]
-    r_new = r_wb @ expm_so3(xi)
-    for k in range(y_new.shape[0]):
+        b_i = dt * RK4_B[i]
+        for k in range(n_y):
+            y_new[k] += b_i * k_y[i, k]
+        for k in range(3):
+            xi[k] += b_i * k_xi[i, k]
+    expm_so3_into(xi, e_xi)
+    r_new = np.empty((3, 3))
+    matmul3_into(r_wb, e_xi, r_new)
+    for k in range(n_y):
         if not math.isfinite(y_new[k]):
             return y, r_wb, q1, STATUS_NAN
     # the next warm start: the tangent predictor (the next step's first stage closes the

@@ -55,6 +55,16 @@ STATUS_TEXT = {
 
 
 @nb.njit(cache=True)
+def _mv(a, x):
+    """a x for a small matrix a and vector x (explicit loops: no BLAS call per product)."""
+    out = np.zeros(a.shape[0])
+    for i in range(a.shape[0]):
+        for j in range(x.shape[0]):
+            out[i] += a[i, j] * x[j]
+    return out
+
+
+@nb.njit(cache=True)
 def observe(m, t, y, r_wb, q1, row):
     """Fill one saved sample (see the C_* columns) from the state.
 
@@ -89,7 +99,7 @@ def observe(m, t, y, r_wb, q1, row):
     xs = np.empty((5, 3))
     vs = np.empty((5, 3))
     ms = np.empty(5)
-    spin = r_wb @ (m.inertia[dyn.I_BODY] @ omega)
+    spin = _mv(r_wb, _mv(m.inertia[dyn.I_BODY], omega))
     xs[0] = x_b
     vs[0] = v[4:7]
     ms[0] = mb
@@ -102,15 +112,15 @@ def observe(m, t, y, r_wb, q1, row):
             mi = m.s[dyn.S_M_HUM + seg]
             dyn.segment_point(m, side, seg, theta, v[0:4], m.vec[dyn.V_C_HUM + seg], kin)
             dyn.point_jacobian(r_wb, side, kin, jv)
-            xs[k] = x_b + r_wb @ kin[0]
-            vs[k] = jv @ v
+            xs[k] = x_b + _mv(r_wb, kin[0])
+            vs[k] = _mv(jv, v)
             ms[k] = mi
             total_m += mi
             com += mi * xs[k]
             mom += mi * vs[k]
             w_i = omega.copy()
             w_i[0] += sigma * (v[2 * side] + (v[2 * side + 1] if seg else 0.0))
-            spin += r_wb @ (dyn.segment_inertia_b(m, side, seg, theta) @ w_i)
+            spin += _mv(r_wb, _mv(dyn.segment_inertia_b(m, side, seg, theta), w_i))
             k += 1
     com /= total_m
     ang = spin.copy()
@@ -122,7 +132,7 @@ def observe(m, t, y, r_wb, q1, row):
     row[C_P : C_P + 3] = mom
     row[C_PI : C_PI + 3] = ang
     mass, _ = dyn.mass_matrix_and_bias(m, theta, v, r_wb)
-    kinetic = 0.5 * (v @ (mass @ v))
+    kinetic = 0.5 * np.sum(v * _mv(mass, v))
     springs = 0.0
     for side in range(2):
         springs += 0.5 * m.s[dyn.S_K_S] * (theta[2 * side] - m.s[dyn.S_TH0_S]) ** 2
