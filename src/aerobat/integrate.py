@@ -48,7 +48,7 @@ from aerobat.dynamics import (
     rod_forces,
 )
 from aerobat.linkage import STATUS_OK as KS_OK
-from aerobat.linkage import solve_dense, solve_with_rates
+from aerobat.linkage import lu_solve_inplace, solve_with_rates_into
 from aerobat.so3 import dexpinv_body_into, expm_so3_into, matmul3_into
 
 # classical RK4 (Butcher tableau); C is derived from A
@@ -79,6 +79,9 @@ def solve_ks(m, y, q1):
     n_f = m.fdc.shape[1]
     q_new = np.empty_like(q1)
     qd = np.empty_like(q1)
+    n_r = m.ks.dep_col.shape[0]
+    f = np.empty(n_r)
+    jac = np.empty((n_r, q1.shape[1]))
     for side in range(2):
         lo = Y_FDC + side * n_f
         lo_rate = Y_FDC + (2 + side) * n_f
@@ -86,18 +89,20 @@ def solve_ks(m, y, q1):
             q_new[1] = q_new[0]
             qd[1] = qd[0]
             break
-        q, qdot, status, _ = solve_with_rates(
+        status, _ = solve_with_rates_into(
             m.ks,
             q1[side],
             y[Y_CRANK + side],
             y[lo : lo + n_f],
             y[Y_CRANK_RATE + side],
             y[lo_rate : lo_rate + n_f],
+            q_new[side],
+            qd[side],
+            f,
+            jac,
         )
         if status != KS_OK:
             return q_new, qd, STATUS_KS
-        q_new[side] = q
-        qd[side] = qdot
     return q_new, qd, STATUS_OK
 
 
@@ -112,6 +117,14 @@ def _same_inputs(y, q1, n_f):
             return False
     for k in range(q1.shape[1]):
         if q1[0, k] != q1[1, k]:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _same_assembly(q1, qd1):
+    for k in range(q1.shape[1]):
+        if q1[0, k] != q1[1, k] or qd1[0, k] != qd1[1, k]:
             return False
     return True
 
@@ -140,13 +153,19 @@ def state_derivative(m, y, r_wb, q1):
     if status != STATUS_OK:
         return ydot, v[7:10].copy(), q1, qd1, status, aero_w
     ks_pts = np.empty((2, 2, 2, 3))
-    for side in range(2):
-        ks_pts[side] = ks_rod_points(m, q1_new[side], qd1[side], side)
+    ks_pts[0] = ks_rod_points(m, q1_new[0], qd1[0], 0)
+    if _same_assembly(q1_new, qd1):
+        # the right KS is the left one's copy (solve_ks): its rod joints are the mirror image
+        ks_pts[1] = ks_pts[0]
+        ks_pts[1, :, :, 1] = -ks_pts[0, :, :, 1]
+    else:
+        ks_pts[1] = ks_rod_points(m, q1_new[1], qd1[1], 1)
     mass, bias = mass_matrix_and_bias(m, theta, v, r_wb)
     q = joint_forces(m, theta, v[0:4])
     stretch, _ = rod_forces(m, theta, v, r_wb, y[Y_X : Y_X + 3], ks_pts, q)
     aero_w = aero_forces(m, theta, v, r_wb, q)
-    vdot, det = solve_dense(mass, q - bias)
+    vdot = q - bias
+    det = lu_solve_inplace(mass, vdot)  # mass and vdot are this evaluation's own arrays
     ydot[Y_X : Y_X + 3] = v[4:7]
     ydot[Y_TH : Y_TH + 4] = v[0:4]
     ydot[Y_V : Y_V + 10] = vdot

@@ -522,10 +522,24 @@ def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
         det(J_d) = ±det(M1) at q (0.0 unless STATUS_OK): its sign tracks the branch.
     """
     n_q = q0.shape[0]
+    n_r = pk.dep_col.shape[0]
+    q = np.empty(n_q)
+    qd = np.empty(n_q)
+    status, det = solve_with_rates_into(
+        pk, q0, crank, fdc, crank_rate, fdc_rate, q, qd, np.empty(n_r), np.empty((n_r, n_q))
+    )
+    return q, qd, status, det
+
+
+@nb.njit(cache=True)
+def solve_with_rates_into(pk, q0, crank, fdc, crank_rate, fdc_rate, q, qd, f, jac):
+    """:func:`solve_with_rates` into q, qd (n_q,) with scratch f (2K,) and jac (2K, n_q);
+    returns (status, det). q0 may be q."""
+    n_q = q0.shape[0]
     n = n_q - fdc.shape[0]
     n_r = pk.dep_col.shape[0]
-    q = q0.copy()
-    qd = np.zeros(n_q)
+    q[:] = q0
+    qd[:] = 0.0
     c0 = pk.crank_link[0]
     q[c0] = crank
     qd[c0] = crank_rate
@@ -535,8 +549,6 @@ def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
     for j in range(fdc.shape[0]):
         q[n + j] = fdc[j]
         qd[n + j] = fdc_rate[j]
-    f = np.empty(n_r)
-    jac = np.empty((n_r, n_q))
     jd = np.empty((n_r, n_r))
     for _ in range(NEWTON_MAX_ITER):
         _loop_rows_into(pk, q, f, jac)
@@ -553,20 +565,20 @@ def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
                 f[r] = acc
             det = lu_solve_inplace(jd, f)
             if det == 0.0 or not math.isfinite(det):
-                return q, qd, STATUS_SINGULAR, 0.0
+                return STATUS_SINGULAR, 0.0
             for c in range(n_r):
                 qd[pk.dep_col[c]] = f[c]
-            return q, qd, STATUS_OK, det
+            return STATUS_OK, det
         det = lu_solve_inplace(jd, f)
         if det == 0.0 or not math.isfinite(det):
-            return q, qd, STATUS_SINGULAR, 0.0
+            return STATUS_SINGULAR, 0.0
         biggest = 0.0
         for c in range(n_r):
             biggest = max(biggest, abs(f[c]))
         scale = 1.0 if biggest <= MAX_NEWTON_STEP_RAD else MAX_NEWTON_STEP_RAD / biggest
         for c in range(n_r):
             q[pk.dep_col[c]] -= scale * f[c]
-    return q, qd, STATUS_NO_CLOSURE, 0.0
+    return STATUS_NO_CLOSURE, 0.0
 
 
 @nb.njit(cache=True)
