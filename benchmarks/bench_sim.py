@@ -7,6 +7,10 @@ segment, 10 chordwise strips per radius) at dt = 1e-4 s:
 
 - µs per RK4 step and simulated seconds per wall second, one rollout on one core;
 - one-second rollouts per second for a batch of 32 on all cores;
+
+both for the symmetric (longitudinal) flights of the seed, where the mirror fast path computes
+one wing and mirrors it (Settings.sim.mirror_fast_path), and with it off, which is what any
+asymmetric flight (side wind, roll, yaw, unequal wings) costs;
 - first-call compile time (a fresh numba cache) and cached start-up time (new process:
   import, pack, first step);
 - peak memory (max RSS) of a process that runs a 4-s simulation.
@@ -81,26 +85,38 @@ def main() -> None:
     from aerobat.design.settings import Settings
     from aerobat.flight import simulate_batch
 
-    settings = Settings().with_overrides(sim={"t_end_s": sim_s, "pitch_deg": 33.0})
-    p = sim.pack_model(load_design("mimic"), settings)
-    sim.rollout(p.model, p.y0, p.r0, p.q1_0, p.dt, 10, 10, 0.0, True)
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        _, status, n_done, *_ = sim.rollout(
-            p.model, p.y0, p.r0, p.q1_0, p.dt, p.n_steps, p.save_every, 0.0, True
+    def single_us_per_step(mirror: bool) -> float:
+        settings = Settings().with_overrides(
+            sim={"t_end_s": sim_s, "pitch_deg": 33.0, "mirror_fast_path": mirror}
         )
-        best = min(best, time.perf_counter() - t0)
-        assert status == 0 and n_done == p.n_steps
-    us_per_step = best / p.n_steps * 1e6
+        p = sim.pack_model(load_design("mimic"), settings)
+        sim.rollout(p.model, p.y0, p.r0, p.q1_0, p.dt, 10, 10, 0.0, True)
+        best = float("inf")
+        for _ in range(3):
+            t0 = time.perf_counter()
+            _, status, n_done, *_ = sim.rollout(
+                p.model, p.y0, p.r0, p.q1_0, p.dt, p.n_steps, p.save_every, 0.0, True
+            )
+            best = min(best, time.perf_counter() - t0)
+            assert status == 0 and n_done == p.n_steps
+        return best / p.n_steps * 1e6
 
-    base = Settings().with_overrides(sim={"t_end_s": batch_t})
-    population = [base.with_overrides(sim={"pitch_deg": 20.0 + i}) for i in range(batch)]
-    simulate_batch("mimic", population[:2])
-    t0 = time.perf_counter()
-    trajs = simulate_batch("mimic", population)
-    batch_wall = time.perf_counter() - t0
-    assert all(t.ok for t in trajs)
+    def batch_rollouts_per_s(mirror: bool) -> float:
+        base = Settings().with_overrides(sim={"t_end_s": batch_t, "mirror_fast_path": mirror})
+        population = [base.with_overrides(sim={"pitch_deg": 20.0 + i}) for i in range(batch)]
+        simulate_batch("mimic", population[:2])
+        t0 = time.perf_counter()
+        trajs = simulate_batch("mimic", population)
+        wall = time.perf_counter() - t0
+        assert all(t.ok for t in trajs)
+        return batch / wall * batch_t
+
+    # symmetric flapping in still symmetric air: the seed's longitudinal flights, where the
+    # mirror fast path computes one wing; "general" computes both, as any asymmetric flight
+    figures = {
+        mirror: (single_us_per_step(mirror), batch_rollouts_per_s(mirror))
+        for mirror in (True, False)
+    }
 
     memory_mb = run_python(SNIPPET_MEMORY, env)
 
@@ -112,14 +128,17 @@ def main() -> None:
     )
     print(
         "model: mimic, both wings, aero on (10 spanwise strips/segment, 10 chordwise/radius), "
-        "dt = 1e-4 s, symmetric flapping"
+        "dt = 1e-4 s, flapping from pitch 33° (single) and 20–51° (batch), wind [−2, 0, 0] m/s"
     )
-    print(f"µs per RK4 step (one core):          {us_per_step:8.1f}")
-    print(f"simulated s per wall s (one core):   {1e6 / us_per_step / 1e4:8.2f}   target ≥ 5")
-    print(
-        f"{batch_t:g}-s rollouts per second, batch {batch}:  "
-        f"{batch / batch_wall * batch_t:8.2f}   target ≥ 10 (one-second rollouts)"
-    )
+    for mirror, label in ((True, "symmetric flight (mirror fast path)"), (False, "general")):
+        us_per_step, batch_rate = figures[mirror]
+        print(f"{label}:")
+        print(f"  µs per RK4 step (one core):          {us_per_step:8.1f}")
+        print(f"  simulated s per wall s (one core):   {1e6 / us_per_step / 1e4:8.2f}   target ≥ 5")
+        print(
+            f"  {batch_t:g}-s rollouts per second, batch {batch}:  "
+            f"{batch_rate:8.2f}   target ≥ 10 (one-second rollouts)"
+        )
     print(
         f"first-call compile (fresh cache), s: {compile_s:8.1f}  (+ batch kernel "
         f"{batch_compile_s:.1f})"

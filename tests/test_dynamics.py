@@ -20,7 +20,16 @@ from aerobat.aero import (
 from aerobat.design import load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import simulate
-from aerobat.integrate import RK4_A, RK4_B, RK4_C, RK4_ORDER, rk4_step, state_derivative
+from aerobat.integrate import (
+    RK4_A,
+    RK4_B,
+    RK4_C,
+    RK4_ORDER,
+    mirror_symmetric,
+    rk4_step,
+    solve_ks,
+    state_derivative,
+)
 
 G = 9.81
 
@@ -146,6 +155,49 @@ def test_mirror_symmetric_flapping_gives_no_side_force_roll_or_yaw():
     assert np.abs(out[:, sim.C_W]).max() < 1e-10  # roll rate
     assert np.abs(out[:, sim.C_W + 2]).max() < 1e-10  # yaw rate
     assert np.abs(out[:, sim.C_AERO + 2]).max() > 1e-3  # and there were aero forces
+
+
+def _flight(mirror_fast_path, **aero):
+    settings = Settings().with_overrides(
+        sim={"t_end_s": 0.1, "pitch_deg": 33.0, "mirror_fast_path": mirror_fast_path},
+        aero=aero,
+    )
+    return simulate("mimic", settings)
+
+
+FLIGHT_ARRAYS = ("x_W", "v_W", "pitch", "theta_shoulder", "theta_elbow", "aero_force_W", "energy")
+
+
+def test_mirror_fast_path_equals_the_flight_with_both_wings_computed():
+    """One wing mirrored, solved in the 5 symmetric unknowns, against both wings in 10."""
+    fast, full = _flight(True), _flight(False)
+    assert fast.ok and full.ok
+    for name in FLIGHT_ARRAYS:
+        a, b = getattr(fast, name), getattr(full, name)
+        assert np.abs(a - b).max() <= 1e-11 * np.abs(b).max(), name
+
+
+def test_mirror_fast_path_keeps_a_symmetric_flight_exactly_symmetric():
+    fast = _flight(True)
+    assert np.array_equal(fast.theta_shoulder[:, 0], fast.theta_shoulder[:, 1])
+    assert np.array_equal(fast.theta_elbow[:, 0], fast.theta_elbow[:, 1])
+    assert np.all(fast.v_W[:, 1] == 0.0)
+    # the saved aero force is observed with both wings: their side forces cancel to rounding
+    assert np.abs(fast.aero_force_W[:, 1]).max() < 1e-15
+    assert np.all(fast.omega_B[:, 0] == 0.0) and np.all(fast.omega_B[:, 2] == 0.0)
+    assert np.ptp(fast.pitch) > 0.1  # it did pitch
+
+
+def test_mirror_fast_path_is_not_taken_in_an_asymmetric_flight():
+    """A side wind breaks the symmetry: the flag then changes nothing, bit for bit."""
+    fast, full = _flight(True, wind_m_s=(-2.0, 0.3, 0.0)), _flight(False, wind_m_s=(-2.0, 0.3, 0.0))
+    for name in FLIGHT_ARRAYS:
+        assert np.array_equal(getattr(fast, name), getattr(full, name)), name
+    p = packed("mimic", sim={"pitch_deg": 33.0})
+    q1, qd1, _ = solve_ks(p.model, p.y0, p.q1_0)
+    assert mirror_symmetric(p.model, p.y0, p.r0, q1, qd1)
+    rolled = p.r0 @ np.array([[1.0, 0.0, 0.0], [0.0, 0.8, -0.6], [0.0, 0.6, 0.8]])
+    assert not mirror_symmetric(p.model, p.y0, rolled, q1, qd1)
 
 
 def test_zero_relative_airspeed_gives_zero_aero_force():

@@ -49,7 +49,8 @@ I_BODY, I_HUM, I_RAD = 0, 1, 2
 # integer parameters: Model.ints
 N_SPAN, N_CHORD, F_AERO, F_CHORDWISE, F_CLOSED_LOOP, F_GRAVITY = 0, 1, 2, 3, 4, 5
 ROD_PT_H, ROD_PT_R = 6, 7  # packed KS point indices of the rod joints
-N_INT = 8
+F_MIRROR = 8  # allow the mirror-symmetric fast path (integrate.state_derivative)
+N_INT = 9
 # rows of Model.fdc (columns: the FDCs)
 FDC_ZP, FDC_KC, FDC_MIN, FDC_MAX = 0, 1, 2, 3
 
@@ -244,8 +245,11 @@ def segment_inertia_into(m, side, seg, trig, out):
 
 
 @nb.njit(cache=True)
-def mass_matrix_and_bias(m, theta, v, r_wb):
-    """M2 (10, 10) and h2 (10,) of seed eq. 10 (docs/model.md)."""
+def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0):
+    """M2 (10, 10) and h2 (10,) of seed eq. 10 (docs/model.md).
+
+    n_sides = 1 with side_weight = 2 gives the body plus twice the left wing: what the
+    mirror-symmetric fast path projects (integrate.state_derivative)."""
     mass = np.zeros((10, 10))
     bias = np.zeros(10)
     thetad = v[0:4]
@@ -281,14 +285,14 @@ def mass_matrix_and_bias(m, theta, v, r_wb):
             mass[7 + a, 7 + b] += ib[a, b]
         bias[7 + a] += gyro[a]
     cols = np.empty(8, dtype=np.int64)
-    for side in range(2):
+    for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
         cols[0] = 2 * side
         cols[1] = 2 * side + 1
         for k in range(6):
             cols[2 + k] = 4 + k
         for seg in range(2):
-            mass_i = m.s[S_M_HUM + seg]
+            mass_i = side_weight * m.s[S_M_HUM + seg]
             segment_point_trig(m, side, seg, trig, thetad, m.vec[V_C_HUM + seg], kin)
             point_jacobian(r_wb, side, kin, jv)
             r = kin[0]
@@ -315,6 +319,9 @@ def mass_matrix_and_bias(m, theta, v, r_wb):
             # angular: ω_i = ω_B + Ω e_x, J_ω = [σ e_x in θ columns | 0 | I]
             big_omega = sigma * (thetad[2 * side] + (thetad[2 * side + 1] if seg == 1 else 0.0))
             segment_inertia_into(m, side, seg, trig, i_b)
+            for a in range(3):
+                for b in range(3):
+                    i_b[a, b] *= side_weight
             w0 = omega[0] + big_omega
             iw0 = i_b[0, 0] * w0 + i_b[0, 1] * omega[1] + i_b[0, 2] * omega[2]
             iw1 = i_b[1, 0] * w0 + i_b[1, 1] * omega[1] + i_b[1, 2] * omega[2]
@@ -342,10 +349,11 @@ def mass_matrix_and_bias(m, theta, v, r_wb):
 
 
 @nb.njit(cache=True)
-def joint_forces(m, theta, thetad):
-    """Q_joint (10,): shoulder and elbow torsion spring-dampers (seed u_i)."""
+def joint_forces(m, theta, thetad, n_sides=2):
+    """Q_joint (10,): shoulder and elbow torsion spring-dampers (seed u_i), of the first
+    n_sides sides."""
     q = np.zeros(10)
-    for side in range(2):
+    for side in range(n_sides):
         q[2 * side] = -(
             m.s[S_K_S] * (theta[2 * side] - m.s[S_TH0_S]) + m.s[S_B_S] * thetad[2 * side]
         )
@@ -374,9 +382,10 @@ def ks_rod_points(m, q1, qd1, side):
 
 
 @nb.njit(cache=True)
-def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out):
-    """Add Q_rod (seed eqs. 11–13) to q_out; return the largest rod stretch (m) and the rod
-    spring energy (J). ks_pts: (2 sides, 2 rods, 2 [p, ṗ], 3) KS rod joints in B."""
+def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out, n_sides=2):
+    """Add Q_rod (seed eqs. 11–13) of the first n_sides sides to q_out; return the largest rod
+    stretch (m) and the rod spring energy (J). ks_pts: (2 sides, 2 rods, 2 [p, ṗ], 3) KS rod
+    joints in B."""
     thetad = v[0:4]
     xd = v[4:7]
     omega = v[7:10]
@@ -387,7 +396,7 @@ def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out):
     segment_trig(theta, trig)
     worst = 0.0
     energy = 0.0
-    for side in range(2):
+    for side in range(n_sides):
         for rod in range(2):
             segment_point_trig(m, side, rod, trig, thetad, m.vec[V_Q_ROD_H + rod], kin)
             point_velocity(r_wb, xd, omega, side, kin, thetad, v_q)
@@ -430,8 +439,9 @@ def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out):
 
 
 @nb.njit(cache=True)
-def aero_forces(m, theta, v, r_wb, q_out):
-    """Add Q_aero (seed eqs. 14–19) to q_out and return the total aero force (3,) in W.
+def aero_forces(m, theta, v, r_wb, q_out, n_sides=2):
+    """Add Q_aero (seed eqs. 14–19) of the first n_sides sides to q_out and return their total
+    aero force (3,) in W.
 
     A segment is rigid and every strip point is ``pivot + f·span + x·e_x`` (f the span
     fraction, x the chord offset), so strip velocities, point Jacobians and moments are affine
@@ -464,7 +474,7 @@ def aero_forces(m, theta, v, r_wb, q_out):
         w_c[k] = r_wb[k, 1] * omega[2] - r_wb[k, 2] * omega[1]
     n_span = m.ints[N_SPAN]
     n_chord = m.ints[N_CHORD]
-    for side in range(2):
+    for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
             span_vec = m.vec[V_L_ELBOW + seg]

@@ -21,10 +21,12 @@ import numpy as np
 from aerobat.control import crank_acceleration, fdc_acceleration, fdc_reference
 from aerobat.dynamics import (
     F_CLOSED_LOOP,
+    F_MIRROR,
     FDC_KC,
     FDC_MAX,
     FDC_MIN,
     FDC_ZP,
+    I_BODY,
     S_KD1,
     S_KD2,
     S_KP2,
@@ -35,6 +37,7 @@ from aerobat.dynamics import (
     STATUS_NAN,
     STATUS_OK,
     STATUS_ROD,
+    V_V_INF,
     Y_CRANK,
     Y_CRANK_RATE,
     Y_FDC,
@@ -130,6 +133,71 @@ def _same_assembly(q1, qd1):
 
 
 @nb.njit(cache=True)
+def mirror_symmetric(m, y, r_wb, q1_new, qd1):
+    """Whether the state is exactly (bitwise) mirror-symmetric about the body x–z plane.
+
+    That is: the right wing's angles and rates equal the left's, no lateral velocity, roll or
+    yaw rate, R_WB a pure pitch (no roll or yaw), no side wind, a body inertia without xy or
+    yz products, and the right KS the left's copy. Then the right wing's forces and inertia
+    are the mirror images of the left's, and the motion stays in the symmetric subspace; the
+    fast path (Settings.sim.mirror_fast_path) computes the left wing only.
+    """
+    if m.ints[F_MIRROR] == 0:
+        return False
+    if y[Y_TH] != y[Y_TH + 2] or y[Y_TH + 1] != y[Y_TH + 3]:
+        return False
+    if y[Y_V] != y[Y_V + 2] or y[Y_V + 1] != y[Y_V + 3]:
+        return False
+    if y[Y_V + 5] != 0.0 or y[Y_V + 7] != 0.0 or y[Y_V + 9] != 0.0:  # ẏ_B (W), ω_x, ω_z
+        return False
+    if r_wb[0, 1] != 0.0 or r_wb[1, 0] != 0.0 or r_wb[1, 2] != 0.0 or r_wb[2, 1] != 0.0:
+        return False
+    if m.vec[V_V_INF, 1] != 0.0:
+        return False
+    ib = m.inertia[I_BODY]
+    if ib[0, 1] != 0.0 or ib[1, 0] != 0.0 or ib[1, 2] != 0.0 or ib[2, 1] != 0.0:
+        return False
+    return _same_assembly(q1_new, qd1)
+
+
+# the symmetric motions: v = P w, w = [θ̇s, θ̇e, ẋ, ż, ω_y]; column i of P has ones at
+# rows _SYM_ROWS[i] (and _SYM_ROWS_R[i] when ≥ 0: the right wing's copy)
+_SYM_ROWS = np.array([0, 1, 4, 6, 8])
+_SYM_ROWS_R = np.array([2, 3, -1, -1, -1])
+
+
+@nb.njit(cache=True)
+def _solve_mirrored(mass, rhs):
+    """v̇ = P w with (Pᵀ M P) w = Pᵀ rhs (5 × 5).
+
+    M and rhs here are the body's plus twice the left wing's terms. With Π the mirror map
+    (swap the wings' angles, flip ẏ, ω_x, ω_z), the right wing's terms are Π (left) Π and
+    Π P = P, so Pᵀ (M_L + M_R) P = 2 Pᵀ M_L P: the projection of the full equations. Their
+    solution lies in the symmetric subspace, so this is the full solve, in 5 unknowns.
+    """
+    a = np.zeros((5, 5))
+    r = np.zeros(5)
+    for i in range(5):
+        for ki in range(2):
+            k = _SYM_ROWS[i] if ki == 0 else _SYM_ROWS_R[i]
+            if k < 0:
+                continue
+            r[i] += rhs[k]
+            for j in range(5):
+                for li in range(2):
+                    col = _SYM_ROWS[j] if li == 0 else _SYM_ROWS_R[j]
+                    if col >= 0:
+                        a[i, j] += mass[k, col]
+    det = lu_solve_inplace(a, r)
+    vdot = np.zeros(10)
+    for i in range(5):
+        vdot[_SYM_ROWS[i]] = r[i]
+        if _SYM_ROWS_R[i] >= 0:
+            vdot[_SYM_ROWS_R[i]] = r[i]
+    return vdot, det
+
+
+@nb.njit(cache=True)
 def state_derivative(m, y, r_wb, q1):
     """ẏ and ω_B of the whole system (seed eqs. 5, 10, 21, 22).
 
@@ -160,12 +228,24 @@ def state_derivative(m, y, r_wb, q1):
         ks_pts[1, :, :, 1] = -ks_pts[0, :, :, 1]
     else:
         ks_pts[1] = ks_rod_points(m, q1_new[1], qd1[1], 1)
-    mass, bias = mass_matrix_and_bias(m, theta, v, r_wb)
-    q = joint_forces(m, theta, v[0:4])
-    stretch, _ = rod_forces(m, theta, v, r_wb, y[Y_X : Y_X + 3], ks_pts, q)
-    aero_w = aero_forces(m, theta, v, r_wb, q)
-    vdot = q - bias
-    det = lu_solve_inplace(mass, vdot)  # mass and vdot are this evaluation's own arrays
+    mirror = mirror_symmetric(m, y, r_wb, q1_new, qd1)
+    n_sides = 1 if mirror else 2
+    # mirrored: the body plus twice the left wing, whose projection onto the symmetric
+    # motions is that of both wings (see _solve_mirrored)
+    mass, bias = mass_matrix_and_bias(m, theta, v, r_wb, n_sides, 2.0 if mirror else 1.0)
+    q = joint_forces(m, theta, v[0:4], n_sides)
+    stretch, _ = rod_forces(m, theta, v, r_wb, y[Y_X : Y_X + 3], ks_pts, q, n_sides)
+    aero_w = aero_forces(m, theta, v, r_wb, q, n_sides)
+    if mirror:
+        for k in range(10):
+            q[k] *= 2.0
+        aero_w[0] *= 2.0
+        aero_w[1] = 0.0
+        aero_w[2] *= 2.0
+        vdot, det = _solve_mirrored(mass, q - bias)
+    else:
+        vdot = q - bias
+        det = lu_solve_inplace(mass, vdot)  # mass and vdot are this evaluation's own arrays
     ydot[Y_X : Y_X + 3] = v[4:7]
     ydot[Y_TH : Y_TH + 4] = v[0:4]
     ydot[Y_V : Y_V + 10] = vdot

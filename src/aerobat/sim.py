@@ -394,6 +394,7 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     ints[dyn.F_CHORDWISE] = int(ae.chordwise)
     ints[dyn.F_CLOSED_LOOP] = int(ct.controller == "pitch")
     ints[dyn.F_GRAVITY] = int(sm.gravity)
+    ints[dyn.F_MIRROR] = int(sm.mirror_fast_path)
     ints[dyn.ROD_PT_H] = ks.index.point(rod_h.ks_link, rod_h.ks_point)
     ints[dyn.ROD_PT_R] = ks.index.point(rod_r.ks_link, rod_r.ks_point)
     model = dyn.Model(ks.packed, s, vec, inertia, fdc, ints)

@@ -98,6 +98,13 @@ class Sim(_Section):
     save_every: int = Field(10, ge=1, description="keep every k-th step")
     pitch_deg: float = Field(0.0, ge=-89, le=89, description="initial pitch θ_y, nose up")
     gravity: bool = True
+    mirror_fast_path: bool = Field(
+        True,
+        description=(
+            "while the state is exactly mirror-symmetric (longitudinal flight), compute one wing "
+            "and mirror it: the same equations, about 1.6× faster (docs/performance.md)"
+        ),
+    )
 
     @model_validator(mode="after")
     def _at_least_one_step(self):
