@@ -22,12 +22,14 @@ def crank_acceleration(kd1, omega_ref, crank_rate):
 
 
 @nb.njit(cache=True)
-def fdc_reference(l_zp, k_c, l_min, l_max, pitch_ref, pitch, closed_loop):
+def fdc_reference(l_zp, k_c, l_min, l_max, pitch_ref, pitch, closed_loop, out=None):
     """l_ref (n_f,) m: constant (open loop) or the saturated pitch stabiliser (seed eq. 22).
 
-    k_c is in m of FDC length per rad of pitch error.
+    k_c is in m of FDC length per rad of pitch error. Written into out when given.
     """
-    out = l_zp.copy()
+    if out is None:
+        out = np.empty_like(l_zp)
+    out[:] = l_zp
     if closed_loop:
         for j in range(out.shape[0]):
             out[j] = min(max(l_zp[j] + k_c[j] * (pitch_ref - pitch), l_min[j]), l_max[j])

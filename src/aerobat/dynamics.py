@@ -79,6 +79,39 @@ class Model(NamedTuple):
     ints: np.ndarray  # (N_INT,)
 
 
+class Scratch(NamedTuple):
+    """Work arrays of one state evaluation (:func:`new_scratch`): the compiled loop allocates
+    them once per rollout, not at every RK stage. ``trig`` is the caller's: functions given a
+    Scratch read the segment angles' cos and sin from it (:func:`segment_trig`)."""
+
+    trig: np.ndarray  # (2, 2, 2)
+    mass: np.ndarray  # (10, 10)
+    bias: np.ndarray  # (10,)
+    q: np.ndarray  # (10,) generalised forces
+    work_m: np.ndarray  # (17, 3) mass matrix
+    jv_t: np.ndarray  # (10, 3)
+    cols: np.ndarray  # (8,) int
+    work_r: np.ndarray  # (9, 3) rods
+    work_a: np.ndarray  # (22, 3) strips
+    total: np.ndarray  # (3,) aero force, W
+
+
+@nb.njit(cache=True)
+def new_scratch():
+    return Scratch(
+        np.empty((2, 2, 2)),
+        np.empty((10, 10)),
+        np.empty(10),
+        np.empty(10),
+        np.empty((17, 3)),
+        np.empty((10, 3)),
+        np.empty(8, dtype=np.int64),
+        np.empty((9, 3)),
+        np.empty((22, 3)),
+        np.empty(3),
+    )
+
+
 STATUS_OK = 0
 STATUS_NAN = 1
 STATUS_KS = 2
@@ -245,13 +278,19 @@ def segment_inertia_into(m, side, seg, trig, out):
 
 
 @nb.njit(cache=True)
-def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0):
+def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None):
     """M2 (10, 10) and h2 (10,) of seed eq. 10 (docs/model.md).
 
     n_sides = 1 with side_weight = 2 gives the body plus twice the left wing: what the
-    mirror-symmetric fast path projects (integrate.state_derivative)."""
-    mass = np.zeros((10, 10))
-    bias = np.zeros(10)
+    mirror-symmetric fast path projects (integrate.state_derivative). With a
+    :class:`Scratch` the result is written into (and returned as) ``sc.mass``, ``sc.bias``."""
+    if sc is None:
+        sc = new_scratch()
+        segment_trig(theta, sc.trig)
+    mass = sc.mass
+    bias = sc.bias
+    mass[:, :] = 0.0
+    bias[:] = 0.0
     thetad = v[0:4]
     omega = v[7:10]
     g_z = -m.s[S_G] if m.ints[F_GRAVITY] != 0 else 0.0
@@ -261,11 +300,10 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0):
     for k in range(3):
         mass[4 + k, 4 + k] += mb
     bias[6] += -mb * g_z
-    work = np.empty((17, 3))  # one allocation for the small vectors and matrices below
-    trig = np.empty((2, 2, 2))
-    segment_trig(theta, trig)
+    work = sc.work_m
+    trig = sc.trig
     kin = work[0:4]
-    jv_t = np.empty((10, 3))  # J_vᵀ, rows by generalised coordinate
+    jv_t = sc.jv_t  # J_vᵀ, rows by generalised coordinate
     t1, t2, acc_b, a0, iw, gyro, tau = (
         work[4],
         work[5],
@@ -284,7 +322,7 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0):
         for b in range(3):
             mass[7 + a, 7 + b] += ib[a, b]
         bias[7 + a] += gyro[a]
-    cols = np.empty(8, dtype=np.int64)
+    cols = sc.cols
     for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
         cols[0] = 2 * side
@@ -349,10 +387,11 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0):
 
 
 @nb.njit(cache=True)
-def joint_forces(m, theta, thetad, n_sides=2):
+def joint_forces(m, theta, thetad, n_sides=2, out=None):
     """Q_joint (10,): shoulder and elbow torsion spring-dampers (seed u_i), of the first
-    n_sides sides."""
-    q = np.zeros(10)
+    n_sides sides (written into out when given)."""
+    q = np.zeros(10) if out is None else out
+    q[:] = 0.0
     for side in range(n_sides):
         q[2 * side] = -(
             m.s[S_K_S] * (theta[2 * side] - m.s[S_TH0_S]) + m.s[S_B_S] * thetad[2 * side]
@@ -364,11 +403,16 @@ def joint_forces(m, theta, thetad, n_sides=2):
 
 
 @nb.njit(cache=True)
-def ks_rod_points(m, q1, qd1, side):
-    """The KS rod joints of one side in B: positions and velocities relative to B (2, 2, 3)."""
+def ks_rod_points(m, q1, qd1, side, out=None, buf=None):
+    """The KS rod joints of one side in B: positions and velocities relative to B (2, 2, 3),
+    written into out when given; buf (n_q + 6,) is scratch."""
     sigma = 1.0 if side == 0 else -1.0
-    out = np.zeros((2, 2, 3))
-    buf = np.zeros(q1.shape[0] + 6)
+    if out is None:
+        out = np.zeros((2, 2, 3))
+    if buf is None:
+        buf = np.zeros(q1.shape[0] + 6)
+    out[:, :, :] = 0.0
+    buf[:] = 0.0
     zero = buf[: q1.shape[0]]
     tmp = buf[q1.shape[0] :].reshape((3, 2))
     for rod in range(2):
@@ -382,18 +426,20 @@ def ks_rod_points(m, q1, qd1, side):
 
 
 @nb.njit(cache=True)
-def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out, n_sides=2):
+def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out, n_sides=2, sc=None):
     """Add Q_rod (seed eqs. 11–13) of the first n_sides sides to q_out; return the largest rod
     stretch (m) and the rod spring energy (J). ks_pts: (2 sides, 2 rods, 2 [p, ṗ], 3) KS rod
     joints in B."""
     thetad = v[0:4]
     xd = v[4:7]
     omega = v[7:10]
-    work = np.empty((9, 3))  # one allocation for the small vectors below
+    if sc is None:
+        sc = new_scratch()
+        segment_trig(theta, sc.trig)
+    work = sc.work_r
     kin = work[0:4]
     v_q, d, dd, f, fb = work[4], work[5], work[6], work[7], work[8]
-    trig = np.empty((2, 2, 2))
-    segment_trig(theta, trig)
+    trig = sc.trig
     worst = 0.0
     energy = 0.0
     for side in range(n_sides):
@@ -439,7 +485,7 @@ def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out, n_sides=2):
 
 
 @nb.njit(cache=True)
-def aero_forces(m, theta, v, r_wb, q_out, n_sides=2):
+def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
     """Add Q_aero (seed eqs. 14–19) of the first n_sides sides to q_out and return their total
     aero force (3,) in W.
 
@@ -449,7 +495,11 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2):
     force is summed as Σ df, Σ f·df and Σ x·df before one projection per segment. Exact, not an
     approximation: it is the strip-by-strip J_pᵀ df regrouped.
     """
-    total = np.zeros(3)
+    if sc is None:
+        sc = new_scratch()
+        segment_trig(theta, sc.trig)
+    total = sc.total
+    total[:] = 0.0
     if m.ints[F_AERO] == 0:
         return total
     thetad = v[0:4]
@@ -458,9 +508,9 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2):
     chord = m.s[S_CHORD]
     rho = m.s[S_RHO]
     v_inf = m.vec[V_V_INF]
-    work = np.zeros((22, 3))  # one allocation for every small vector below
-    trig = np.empty((2, 2, 2))
-    segment_trig(theta, trig)
+    work = sc.work_a
+    work[:, :] = 0.0
+    trig = sc.trig
     kin0 = work[0:4]
     kin1 = work[4:8]
     zero = work[8]

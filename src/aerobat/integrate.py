@@ -14,6 +14,7 @@ on SO(3) and R stays a rotation to rounding error.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -44,11 +45,14 @@ from aerobat.dynamics import (
     Y_TH,
     Y_V,
     Y_X,
+    Scratch,
     aero_forces,
     joint_forces,
     ks_rod_points,
     mass_matrix_and_bias,
+    new_scratch,
     rod_forces,
+    segment_trig,
 )
 from aerobat.linkage import STATUS_OK as KS_OK
 from aerobat.linkage import lu_solve_inplace, solve_with_rates_into
@@ -67,8 +71,65 @@ def pitch_angle(r_wb):
     return math.asin(min(1.0, max(-1.0, r_wb[2, 0])))
 
 
+class Workspace(NamedTuple):
+    """Every array of one RK4 step and its state evaluations (:func:`new_workspace`): a rollout
+    allocates it once, so no stage allocates. State evaluations return views into it."""
+
+    sc: Scratch  # the massed subsystem's work arrays
+    q1_new: np.ndarray  # (2, n_q) the KS solution of the last evaluation
+    qd1: np.ndarray  # (2, n_q) its rates
+    ks_f: np.ndarray  # (2K,)
+    ks_jac: np.ndarray  # (2K, n_q)
+    ks_pts: np.ndarray  # (2, 2, 2, 3)
+    ks_buf: np.ndarray  # (n_q + 6,)
+    ydot: np.ndarray  # (n_y,)
+    omega: np.ndarray  # (3,)
+    l_ref: np.ndarray  # (n_f,)
+    sym_a: np.ndarray  # (5, 5)
+    sym_r: np.ndarray  # (5,)
+    vdot: np.ndarray  # (10,)
+    k_y: np.ndarray  # (4, n_y) RK4 stage derivatives
+    k_xi: np.ndarray  # (4, 3)
+    y_i: np.ndarray  # (n_y,)
+    xi: np.ndarray  # (3,)
+    e_xi: np.ndarray  # (3, 3)
+    r_i: np.ndarray  # (3, 3)
+    q1_pred: np.ndarray  # (2, n_q) predictor of the later stages
+    q1_base: np.ndarray  # (2, n_q) stage 0's assembly
+    qd1_base: np.ndarray  # (2, n_q) and its rates
+
+
 @nb.njit(cache=True)
-def solve_ks(m, y, q1):
+def new_workspace(m, n_y, n_q):
+    n_r = m.ks.dep_col.shape[0]
+    return Workspace(
+        new_scratch(),
+        np.empty((2, n_q)),
+        np.empty((2, n_q)),
+        np.empty(n_r),
+        np.empty((n_r, n_q)),
+        np.empty((2, 2, 2, 3)),
+        np.empty(n_q + 6),
+        np.empty(n_y),
+        np.empty(3),
+        np.empty(m.fdc.shape[1]),
+        np.empty((5, 5)),
+        np.empty(5),
+        np.empty(10),
+        np.empty((4, n_y)),
+        np.empty((4, 3)),
+        np.empty(n_y),
+        np.empty(3),
+        np.empty((3, 3)),
+        np.empty((3, 3)),
+        np.empty((2, n_q)),
+        np.empty((2, n_q)),
+        np.empty((2, n_q)),
+    )
+
+
+@nb.njit(cache=True)
+def solve_ks(m, y, q1, ws=None):
     """Close both sides' KS at the state's cranks and FDCs, warm-started from q1 (2, n_q).
 
     When both sides have bitwise-equal inputs and guesses (symmetric flapping) the right side
@@ -77,14 +138,16 @@ def solve_ks(m, y, q1):
     Returns
     -------
     q1_new, qd1 : (2, n_q) arrays
+        ``ws.q1_new`` and ``ws.qd1`` when a :class:`Workspace` is given.
     status : int
     """
+    if ws is None:
+        ws = new_workspace(m, y.shape[0], q1.shape[1])
     n_f = m.fdc.shape[1]
-    q_new = np.empty_like(q1)
-    qd = np.empty_like(q1)
-    n_r = m.ks.dep_col.shape[0]
-    f = np.empty(n_r)
-    jac = np.empty((n_r, q1.shape[1]))
+    q_new = ws.q1_new
+    qd = ws.qd1
+    f = ws.ks_f
+    jac = ws.ks_jac
     for side in range(2):
         lo = Y_FDC + side * n_f
         lo_rate = Y_FDC + (2 + side) * n_f
@@ -167,16 +230,16 @@ _SYM_ROWS_R = np.array([2, 3, -1, -1, -1])
 
 
 @nb.njit(cache=True)
-def _solve_mirrored(mass, rhs):
-    """v̇ = P w with (Pᵀ M P) w = Pᵀ rhs (5 × 5).
+def _solve_mirrored(mass, rhs, a, r):
+    """rhs ← v̇ = P w with (Pᵀ M P) w = Pᵀ rhs (5 × 5; a and r are scratch). Returns det.
 
     M and rhs here are the body's plus twice the left wing's terms. With Π the mirror map
     (swap the wings' angles, flip ẏ, ω_x, ω_z), the right wing's terms are Π (left) Π and
     Π P = P, so Pᵀ (M_L + M_R) P = 2 Pᵀ M_L P: the projection of the full equations. Their
     solution lies in the symmetric subspace, so this is the full solve, in 5 unknowns.
     """
-    a = np.zeros((5, 5))
-    r = np.zeros(5)
+    a[:, :] = 0.0
+    r[:] = 0.0
     for i in range(5):
         for ki in range(2):
             k = _SYM_ROWS[i] if ki == 0 else _SYM_ROWS_R[i]
@@ -189,16 +252,16 @@ def _solve_mirrored(mass, rhs):
                     if col >= 0:
                         a[i, j] += mass[k, col]
     det = lu_solve_inplace(a, r)
-    vdot = np.zeros(10)
+    rhs[:] = 0.0
     for i in range(5):
-        vdot[_SYM_ROWS[i]] = r[i]
+        rhs[_SYM_ROWS[i]] = r[i]
         if _SYM_ROWS_R[i] >= 0:
-            vdot[_SYM_ROWS_R[i]] = r[i]
-    return vdot, det
+            rhs[_SYM_ROWS_R[i]] = r[i]
+    return det
 
 
 @nb.njit(cache=True)
-def state_derivative(m, y, r_wb, q1):
+def state_derivative(m, y, r_wb, q1, ws=None):
     """ẏ and ω_B of the whole system (seed eqs. 5, 10, 21, 22).
 
     Returns
@@ -211,41 +274,52 @@ def state_derivative(m, y, r_wb, q1):
     status : int
     aero_w : (3,) array
         Total aerodynamic force, N, W.
+
+    With a :class:`Workspace` the returned arrays are views into it, overwritten by the next
+    evaluation; without one they are new.
     """
+    if ws is None:
+        ws = new_workspace(m, y.shape[0], q1.shape[1])
+    sc = ws.sc
     n_f = m.fdc.shape[1]
-    ydot = np.zeros_like(y)
+    ydot = ws.ydot
+    ydot[:] = 0.0
     theta = y[Y_TH : Y_TH + 4]
     v = y[Y_V : Y_V + 10]
-    q1_new, qd1, status = solve_ks(m, y, q1)
-    aero_w = np.zeros(3)
+    omega = ws.omega
+    omega[:] = v[7:10]
+    q1_new, qd1, status = solve_ks(m, y, q1, ws)
     if status != STATUS_OK:
-        return ydot, v[7:10].copy(), q1, qd1, status, aero_w
-    ks_pts = np.empty((2, 2, 2, 3))
-    ks_pts[0] = ks_rod_points(m, q1_new[0], qd1[0], 0)
+        sc.total[:] = 0.0
+        return ydot, omega, q1, qd1, status, sc.total
+    ks_pts = ws.ks_pts
+    ks_rod_points(m, q1_new[0], qd1[0], 0, ks_pts[0], ws.ks_buf)
     if _same_assembly(q1_new, qd1):
         # the right KS is the left one's copy (solve_ks): its rod joints are the mirror image
         ks_pts[1] = ks_pts[0]
         ks_pts[1, :, :, 1] = -ks_pts[0, :, :, 1]
     else:
-        ks_pts[1] = ks_rod_points(m, q1_new[1], qd1[1], 1)
+        ks_rod_points(m, q1_new[1], qd1[1], 1, ks_pts[1], ws.ks_buf)
     mirror = mirror_symmetric(m, y, r_wb, q1_new, qd1)
     n_sides = 1 if mirror else 2
+    segment_trig(theta, sc.trig)
     # mirrored: the body plus twice the left wing, whose projection onto the symmetric
     # motions is that of both wings (see _solve_mirrored)
-    mass, bias = mass_matrix_and_bias(m, theta, v, r_wb, n_sides, 2.0 if mirror else 1.0)
-    q = joint_forces(m, theta, v[0:4], n_sides)
-    stretch, _ = rod_forces(m, theta, v, r_wb, y[Y_X : Y_X + 3], ks_pts, q, n_sides)
-    aero_w = aero_forces(m, theta, v, r_wb, q, n_sides)
+    mass, bias = mass_matrix_and_bias(m, theta, v, r_wb, n_sides, 2.0 if mirror else 1.0, sc)
+    q = joint_forces(m, theta, v[0:4], n_sides, sc.q)
+    stretch, _ = rod_forces(m, theta, v, r_wb, y[Y_X : Y_X + 3], ks_pts, q, n_sides, sc)
+    aero_w = aero_forces(m, theta, v, r_wb, q, n_sides, sc)
+    vdot = ws.vdot
+    q_scale = 2.0 if mirror else 1.0  # mirrored: q is the left wing's, h already doubled
+    for k in range(10):
+        vdot[k] = q_scale * q[k] - bias[k]
     if mirror:
-        for k in range(10):
-            q[k] *= 2.0
         aero_w[0] *= 2.0
         aero_w[1] = 0.0
         aero_w[2] *= 2.0
-        vdot, det = _solve_mirrored(mass, q - bias)
+        det = _solve_mirrored(mass, vdot, ws.sym_a, ws.sym_r)
     else:
-        vdot = q - bias
-        det = lu_solve_inplace(mass, vdot)  # mass and vdot are this evaluation's own arrays
+        det = lu_solve_inplace(mass, vdot)  # mass is this evaluation's own
     ydot[Y_X : Y_X + 3] = v[4:7]
     ydot[Y_TH : Y_TH + 4] = v[0:4]
     ydot[Y_V : Y_V + 10] = vdot
@@ -258,6 +332,7 @@ def state_derivative(m, y, r_wb, q1):
         m.s[S_PITCH_REF],
         pitch_angle(r_wb),
         m.ints[F_CLOSED_LOOP] != 0,
+        ws.l_ref,
     )
     for side in range(2):
         ydot[Y_CRANK + side] = y[Y_CRANK_RATE + side]
@@ -275,35 +350,40 @@ def state_derivative(m, y, r_wb, q1):
         status = STATUS_ROD
     elif det == 0.0 or not math.isfinite(det):
         status = STATUS_NAN
-    return ydot, v[7:10].copy(), q1_new, qd1, status, aero_w
+    return ydot, omega, q1_new, qd1, status, aero_w
 
 
 @nb.njit(cache=True)
-def rk4_step(m, y, r_wb, q1, dt):
-    """One RK4 (RKMK4 on SO(3)) step of length dt.
+def rk4_step(m, y, r_wb, q1, dt, ws=None):
+    """One RK4 (RKMK4 on SO(3)) step of length dt (ws: a :class:`Workspace`, or a new one).
 
     Returns
     -------
     y_new : (n_y,) array
     r_new : (3, 3) array
     q1_new : (2, n_q) array
-        The warm start for the next step (not a closed assembly: see observe()).
+        The warm start for the next step (closed at stage 3's inputs, not y_new's: see
+        observe()).
     status : int
     """
+    if ws is None:
+        ws = new_workspace(m, y.shape[0], q1.shape[1])
     n_y = y.shape[0]
-    k_y = np.empty((4, n_y))
-    k_xi = np.empty((4, 3))
-    y_i = np.empty(n_y)
-    xi = np.empty(3)
-    e_xi = np.empty((3, 3))
-    r_i = np.empty((3, 3))
-    q1_stage = q1
-    q1_base = q1
-    qd1_start = np.zeros_like(q1)
+    k_y = ws.k_y
+    k_xi = ws.k_xi
+    y_i = ws.y_i
+    xi = ws.xi
+    e_xi = ws.e_xi
+    r_i = ws.r_i
     for i in range(4):
+        q1_in = q1
         if i > 0:
             # tangent predictor from the closed stage-0 assembly: about one Newton iteration
-            q1_stage = q1_base + (RK4_C[i] * dt) * qd1_start
+            q1_in = ws.q1_pred
+            h = RK4_C[i] * dt
+            for side in range(2):
+                for k in range(q1.shape[1]):
+                    q1_in[side, k] = ws.q1_base[side, k] + h * ws.qd1_base[side, k]
         y_i[:] = y
         xi[:] = 0.0
         for j in range(i):
@@ -315,12 +395,12 @@ def rk4_step(m, y, r_wb, q1, dt):
                     xi[k] += a_ij * k_xi[j, k]
         expm_so3_into(xi, e_xi)
         matmul3_into(r_wb, e_xi, r_i)
-        ydot, omega, q1_stage, qd1, status, _ = state_derivative(m, y_i, r_i, q1_stage)
+        ydot, omega, q1_stage, qd1, status, _ = state_derivative(m, y_i, r_i, q1_in, ws)
         if status != STATUS_OK:
             return y, r_wb, q1, status
         if i == 0:
-            q1_base = q1_stage
-            qd1_start = qd1
+            ws.q1_base[:, :] = q1_stage
+            ws.qd1_base[:, :] = qd1
         k_y[i] = ydot
         dexpinv_body_into(xi, omega, k_xi[i])
     y_new = y.copy()
@@ -337,6 +417,7 @@ def rk4_step(m, y, r_wb, q1, dt):
     for k in range(n_y):
         if not math.isfinite(y_new[k]):
             return y, r_wb, q1, STATUS_NAN
-    # the next warm start: the tangent predictor (the next step's first stage closes the
-    # loops at y_new; observe() closes them for every saved sample)
-    return y_new, r_new, q1_base + dt * qd1_start, STATUS_OK
+    # the next warm start: stage 3's assembly, closed at t + dt with inputs within O(dt²) of
+    # y_new's (the next step's first stage closes the loops at y_new, usually in no Newton
+    # iteration; observe() closes them for every saved sample)
+    return y_new, r_new, ws.q1_new.copy(), STATUS_OK

@@ -18,7 +18,7 @@ import numpy as np
 from aerobat import dynamics as dyn
 from aerobat.design import GROUND, Design, DesignError
 from aerobat.design.settings import Settings
-from aerobat.integrate import pitch_angle, rk4_step, solve_ks
+from aerobat.integrate import new_workspace, pitch_angle, rk4_step, solve_ks
 from aerobat.linkage import build, loop_residual
 from aerobat.so3 import rot_y
 from aerobat.units import deg_to_rad, mm_to_m
@@ -175,8 +175,9 @@ def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0=0.0, observe_first=True
     if observe_first:
         observe(m, t0, y, r, q1, samples[0])
         k = 1
+    ws = new_workspace(m, y.shape[0], q1.shape[1])
     for step in range(1, n_steps + 1):
-        y_new, r_new, q1_new, status = rk4_step(m, y, r, q1, dt)
+        y_new, r_new, q1_new, status = rk4_step(m, y, r, q1, dt, ws)
         if status != dyn.STATUS_OK:
             return samples[:k], status, step - 1, y, r, q1
         y, r, q1 = y_new, r_new, q1_new
