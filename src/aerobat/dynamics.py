@@ -89,8 +89,6 @@ class Scratch(NamedTuple):
     bias: np.ndarray  # (10,)
     q: np.ndarray  # (10,) generalised forces
     work_m: np.ndarray  # (17, 3) mass matrix
-    jv_t: np.ndarray  # (10, 3)
-    cols: np.ndarray  # (8,) int
     work_r: np.ndarray  # (9, 3) rods
     work_a: np.ndarray  # (22, 3) strips
     total: np.ndarray  # (3,) aero force, W
@@ -104,8 +102,6 @@ def new_scratch():
         np.empty(10),
         np.empty(10),
         np.empty((17, 3)),
-        np.empty((10, 3)),
-        np.empty(8, dtype=np.int64),
         np.empty((9, 3)),
         np.empty((22, 3)),
         np.empty(3),
@@ -303,7 +299,6 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None)
     work = sc.work_m
     trig = sc.trig
     kin = work[0:4]
-    jv_t = sc.jv_t  # J_vᵀ, rows by generalised coordinate
     t1, t2, acc_b, a0, iw, gyro, tau = (
         work[4],
         work[5],
@@ -314,7 +309,6 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None)
         work[10],
     )
     i_b = work[11:14]
-    jv = jv_t.T
     for a in range(3):
         iw[a] = ib[a, 0] * omega[0] + ib[a, 1] * omega[1] + ib[a, 2] * omega[2]
     _cross(omega[0], omega[1], omega[2], iw[0], iw[1], iw[2], gyro)
@@ -322,38 +316,62 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None)
         for b in range(3):
             mass[7 + a, 7 + b] += ib[a, b]
         bias[7 + a] += gyro[a]
-    cols = sc.cols
     for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
-        cols[0] = 2 * side
-        cols[1] = 2 * side + 1
-        for k in range(6):
-            cols[2 + k] = 4 + k
         for seg in range(2):
             mass_i = side_weight * m.s[S_M_HUM + seg]
             segment_point_trig(m, side, seg, trig, thetad, m.vec[V_C_HUM + seg], kin)
-            point_jacobian(r_wb, side, kin, jv)
             r = kin[0]
             rd0 = kin[1, 0] * thetad[2 * side] + kin[2, 0] * thetad[2 * side + 1]
             rd1 = kin[1, 1] * thetad[2 * side] + kin[2, 1] * thetad[2 * side + 1]
             rd2 = kin[1, 2] * thetad[2 * side] + kin[2, 2] * thetad[2 * side + 1]
-            # a⁰ = R (ω × (ω × r) + 2 ω × ṙ + r̈⁰)
+            # a⁰ − g in B: ω × (ω × r) + 2 ω × ṙ + r̈⁰ − Rᵀ g
             _cross(omega[0], omega[1], omega[2], r[0], r[1], r[2], t1)
             _cross(omega[0], omega[1], omega[2], t1[0], t1[1], t1[2], t2)
             _cross(omega[0], omega[1], omega[2], rd0, rd1, rd2, t1)
             for k in range(3):
-                acc_b[k] = t2[k] + 2.0 * t1[k] + kin[3, k]
-            for k in range(3):
-                a0[k] = r_wb[k, 0] * acc_b[0] + r_wb[k, 1] * acc_b[1] + r_wb[k, 2] * acc_b[2]
-            a0[2] -= g_z
-            for ia in range(8):
-                ca = cols[ia]
-                bias[ca] += mass_i * (jv[0, ca] * a0[0] + jv[1, ca] * a0[1] + jv[2, ca] * a0[2])
-                for ib_ in range(8):
-                    cb = cols[ib_]
-                    mass[ca, cb] += mass_i * (
-                        jv[0, ca] * jv[0, cb] + jv[1, ca] * jv[1, cb] + jv[2, ca] * jv[2, cb]
+                acc_b[k] = t2[k] + 2.0 * t1[k] + kin[3, k] - r_wb[2, k] * g_z
+            # J_v = [R d_s, R d_e | I | −R [r]×] (d = ∂r/∂θ in B), so m J_vᵀ J_v and
+            # m J_vᵀ (a⁰ − g) by blocks: θθ d_a·d_b, θx R d_a, θω r × d_a, xx I, xω −R [r]×,
+            # ωω |r|² I − r rᵀ; bias θ d_a·a_B, x R a_B, ω r × a_B
+            for ja in range(2):
+                ca = 2 * side + ja
+                d_a = kin[1 + ja]
+                bias[ca] += mass_i * (d_a[0] * acc_b[0] + d_a[1] * acc_b[1] + d_a[2] * acc_b[2])
+                for jb in range(2):
+                    d_b = kin[1 + jb]
+                    mass[ca, 2 * side + jb] += mass_i * (
+                        d_a[0] * d_b[0] + d_a[1] * d_b[1] + d_a[2] * d_b[2]
                     )
+                for k in range(3):
+                    rda = r_wb[k, 0] * d_a[0] + r_wb[k, 1] * d_a[1] + r_wb[k, 2] * d_a[2]
+                    mass[ca, 4 + k] += mass_i * rda
+                    mass[4 + k, ca] += mass_i * rda
+                _cross(r[0], r[1], r[2], d_a[0], d_a[1], d_a[2], a0)
+                for k in range(3):
+                    mass[ca, 7 + k] += mass_i * a0[k]
+                    mass[7 + k, ca] += mass_i * a0[k]
+            for k in range(3):
+                mass[4 + k, 4 + k] += mass_i
+                bias[4 + k] += mass_i * (
+                    r_wb[k, 0] * acc_b[0] + r_wb[k, 1] * acc_b[1] + r_wb[k, 2] * acc_b[2]
+                )
+                # column j of −R [r]× is R (e_j × r)
+                x0 = -r_wb[k, 1] * r[2] + r_wb[k, 2] * r[1]
+                x1 = r_wb[k, 0] * r[2] - r_wb[k, 2] * r[0]
+                x2 = -r_wb[k, 0] * r[1] + r_wb[k, 1] * r[0]
+                mass[4 + k, 7] += mass_i * x0
+                mass[7, 4 + k] += mass_i * x0
+                mass[4 + k, 8] += mass_i * x1
+                mass[8, 4 + k] += mass_i * x1
+                mass[4 + k, 9] += mass_i * x2
+                mass[9, 4 + k] += mass_i * x2
+            r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+            _cross(r[0], r[1], r[2], acc_b[0], acc_b[1], acc_b[2], a0)
+            for a in range(3):
+                bias[7 + a] += mass_i * a0[a]
+                for b in range(3):
+                    mass[7 + a, 7 + b] += mass_i * ((r2 if a == b else 0.0) - r[a] * r[b])
             # angular: ω_i = ω_B + Ω e_x, J_ω = [σ e_x in θ columns | 0 | I]
             big_omega = sigma * (thetad[2 * side] + (thetad[2 * side + 1] if seg == 1 else 0.0))
             segment_inertia_into(m, side, seg, trig, i_b)

@@ -377,7 +377,11 @@ def rk4_step(m, y, r_wb, q1, dt, ws=None):
     r_i = ws.r_i
     for i in range(4):
         q1_in = q1
-        if i > 0:
+        if i == 2:
+            # stage 1's assembly: the same time, inputs within O(dt²): usually no iteration
+            q1_in = ws.q1_pred
+            q1_in[:, :] = ws.q1_new
+        elif i > 0:
             # tangent predictor from the closed stage-0 assembly: about one Newton iteration
             q1_in = ws.q1_pred
             h = RK4_C[i] * dt
