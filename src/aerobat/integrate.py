@@ -65,7 +65,7 @@ RK4_C = RK4_A.sum(axis=1)
 RK4_ORDER = 4
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def pitch_angle(r_wb):
     """Pitch (rad): elevation of the body x axis, positive nose up (docs/model.md)."""
     return math.asin(min(1.0, max(-1.0, r_wb[2, 0])))
@@ -128,7 +128,7 @@ def new_workspace(m, n_y, n_q):
     )
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def solve_ks(m, y, q1, ws=None):
     """Close both sides' KS at the state's cranks and FDCs, warm-started from q1 (2, n_q).
 
@@ -172,7 +172,7 @@ def solve_ks(m, y, q1, ws=None):
     return q_new, qd, STATUS_OK
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _same_inputs(y, q1, n_f):
     if y[Y_CRANK] != y[Y_CRANK + 1] or y[Y_CRANK_RATE] != y[Y_CRANK_RATE + 1]:
         return False
@@ -187,7 +187,7 @@ def _same_inputs(y, q1, n_f):
     return True
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _same_assembly(q1, qd1):
     for k in range(q1.shape[1]):
         if q1[0, k] != q1[1, k] or qd1[0, k] != qd1[1, k]:
@@ -195,7 +195,7 @@ def _same_assembly(q1, qd1):
     return True
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def mirror_symmetric(m, y, r_wb, q1_new, qd1):
     """Whether the state is exactly (bitwise) mirror-symmetric about the body x–z plane.
 
@@ -229,7 +229,7 @@ _SYM_ROWS = np.array([0, 1, 4, 6, 8])
 _SYM_ROWS_R = np.array([2, 3, -1, -1, -1])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _solve_mirrored(mass, rhs, a, r):
     """rhs ← v̇ = P w with (Pᵀ M P) w = Pᵀ rhs (5 × 5; a and r are scratch). Returns det.
 
@@ -260,7 +260,7 @@ def _solve_mirrored(mass, rhs, a, r):
     return det
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def state_derivative(m, y, r_wb, q1, ws=None):
     """ẏ and ω_B of the whole system (seed eqs. 5, 10, 21, 22).
 
@@ -353,7 +353,7 @@ def state_derivative(m, y, r_wb, q1, ws=None):
     return ydot, omega, q1_new, qd1, status, aero_w
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def rk4_step(m, y, r_wb, q1, dt, ws=None):
     """One RK4 (RKMK4 on SO(3)) step of length dt (ws: a :class:`Workspace`, or a new one).
 

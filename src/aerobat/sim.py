@@ -65,7 +65,7 @@ def _mv(a, x):
 
 
 @nb.njit(cache=True)
-def observe(m, t, y, r_wb, q1, row):
+def observe(m, t, y, r_wb, q1, row, ws=None):
     """Fill one saved sample (see the C_* columns) from the state.
 
     The angular momentum about the CoM is seed eq. 20 with the standard sign,
@@ -131,22 +131,25 @@ def observe(m, t, y, r_wb, q1, row):
     row[C_COM : C_COM + 3] = com
     row[C_P : C_P + 3] = mom
     row[C_PI : C_PI + 3] = ang
-    mass, _ = dyn.mass_matrix_and_bias(m, theta, v, r_wb)
+    if ws is None:
+        ws = new_workspace(m, y.shape[0], q1.shape[1])
+    dyn.segment_trig(theta, ws.sc.trig)
+    mass, _ = dyn.mass_matrix_and_bias(m, theta, v, r_wb, 2, 1.0, ws.sc)
     kinetic = 0.5 * np.sum(v * _mv(mass, v))
     springs = 0.0
     for side in range(2):
         springs += 0.5 * m.s[dyn.S_K_S] * (theta[2 * side] - m.s[dyn.S_TH0_S]) ** 2
         springs += 0.5 * m.s[dyn.S_K_E] * (theta[2 * side + 1] - m.s[dyn.S_TH0_E]) ** 2
-    q1_new, qd1, _ = solve_ks(m, y, q1)
+    q1_new, qd1, _ = solve_ks(m, y, q1, ws)
     ks_pts = np.empty((2, 2, 2, 3))
     for side in range(2):
         ks_pts[side] = dyn.ks_rod_points(m, q1_new[side], qd1[side], side)
     scratch = np.zeros(10)
-    _, rod_energy = dyn.rod_forces(m, theta, v, r_wb, x_b, ks_pts, scratch)
+    _, rod_energy = dyn.rod_forces(m, theta, v, r_wb, x_b, ks_pts, scratch, 2, ws.sc)
     row[C_E] = kinetic + potential + springs + rod_energy
     row[C_RES] = max(loop_residual(m.ks, q1_new[0]), loop_residual(m.ks, q1_new[1]))
     scratch[:] = 0.0
-    row[C_AERO : C_AERO + 3] = dyn.aero_forces(m, theta, v, r_wb, scratch)
+    row[C_AERO : C_AERO + 3] = dyn.aero_forces(m, theta, v, r_wb, scratch, 2, ws.sc)
 
 
 @nb.njit(cache=True)
@@ -172,17 +175,17 @@ def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0=0.0, observe_first=True
     r = r0.copy()
     q1 = q1_0.copy()
     k = 0
-    if observe_first:
-        observe(m, t0, y, r, q1, samples[0])
-        k = 1
     ws = new_workspace(m, y.shape[0], q1.shape[1])
+    if observe_first:
+        observe(m, t0, y, r, q1, samples[0], ws)
+        k = 1
     for step in range(1, n_steps + 1):
         y_new, r_new, q1_new, status = rk4_step(m, y, r, q1, dt, ws)
         if status != dyn.STATUS_OK:
             return samples[:k], status, step - 1, y, r, q1
         y, r, q1 = y_new, r_new, q1_new
         if step % save_every == 0:
-            observe(m, t0 + step * dt, y, r, q1, samples[k])
+            observe(m, t0 + step * dt, y, r, q1, samples[k], ws)
             k += 1
     return samples[:k], dyn.STATUS_OK, n_steps, y, r, q1
 
