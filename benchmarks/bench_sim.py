@@ -6,7 +6,7 @@ Prints, for the full two-wing ``mimic`` model with aerodynamics on (10 spanwise 
 segment, 10 chordwise strips per radius) at dt = 1e-4 s:
 
 - µs per RK4 step and simulated seconds per wall second, one rollout on one core;
-- one-second rollouts per second for a batch of 32 on all cores;
+- one-second rollouts per second for a batch of 32 on all cores (best of 3 batches);
 
 both for the symmetric (longitudinal) flights of the seed, where the mirror fast path computes
 one wing and mirrors it (Settings.sim.mirror_fast_path), and with it off, which is what any
@@ -105,10 +105,12 @@ def main() -> None:
         base = Settings().with_overrides(sim={"t_end_s": batch_t, "mirror_fast_path": mirror})
         population = [base.with_overrides(sim={"pitch_deg": 20.0 + i}) for i in range(batch)]
         simulate_batch("mimic", population[:2])
-        t0 = time.perf_counter()
-        trajs = simulate_batch("mimic", population)
-        wall = time.perf_counter() - t0
-        assert all(t.ok for t in trajs)
+        wall = float("inf")
+        for _ in range(3):  # best of 3, as for the single rollout: the machine is shared
+            t0 = time.perf_counter()
+            trajs = simulate_batch("mimic", population)
+            wall = min(wall, time.perf_counter() - t0)
+            assert all(t.ok for t in trajs)
         return batch / wall * batch_t
 
     # symmetric flapping in still symmetric air: the seed's longitudinal flights, where the

@@ -56,7 +56,7 @@ def drag_coefficient_fit(beta_rad: float) -> float:
 
 
 N_PIECES = 16
-PIECE_DEGREE = 8
+PIECE_DEGREE = 8  # coefficients_of_half_tan evaluates exactly this degree
 
 
 def _piecewise_fit_table() -> np.ndarray:
@@ -64,7 +64,7 @@ def _piecewise_fit_table() -> np.ndarray:
 
     0 ≤ β ≤ 90° is 0 ≤ u ≤ 1, cut into N_PIECES equal pieces; on piece j each fit is the
     Chebyshev interpolant of degree PIECE_DEGREE in x = 2 N_PIECES (u − u_j) ∈ [−1, 1] (u_j the
-    piece's centre), stored as monomial coefficients in x (lowest first) for Horner's rule.
+    piece's centre), stored as monomial coefficients in x (lowest first).
     β(u) = 2 atan(u) is analytic on [0, 1], and these reproduce both fits to 1e-14
     (tests/test_dynamics.py checks it on a dense grid).
     """
@@ -89,17 +89,29 @@ _FIT_TABLE = _piecewise_fit_table()
 def coefficients_of_half_tan(u):
     """(C_L,fit, C_D,fit) at β = 2 atan(u), 0 ≤ u ≤ 1 (0 ≤ β ≤ 90°), from _FIT_TABLE.
 
-    No atan, sin or cos: they were most of a strip's cost (docs/performance.md).
+    No atan, sin or cos: they were most of a strip's cost (docs/performance.md). The degree-8
+    polynomials are evaluated by Estrin's scheme (pairs, then x², x⁴, x⁸), a shorter chain of
+    dependent operations than Horner's.
     """
     j = int(u * N_PIECES)
     j = min(max(j, 0), N_PIECES - 1)
     x = (u - (j + 0.5) / N_PIECES) * (2.0 * N_PIECES)
-    cl = _FIT_TABLE[j, PIECE_DEGREE, 0]
-    cd = _FIT_TABLE[j, PIECE_DEGREE, 1]
-    for k in range(PIECE_DEGREE - 1, -1, -1):
-        cl = cl * x + _FIT_TABLE[j, k, 0]
-        cd = cd * x + _FIT_TABLE[j, k, 1]
-    return cl, cd
+    x2 = x * x
+    x4 = x2 * x2
+    c = _FIT_TABLE[j]
+    out_l = 0.0
+    out_d = 0.0
+    for col in range(2):
+        p01 = c[0, col] + x * c[1, col]
+        p23 = c[2, col] + x * c[3, col]
+        p45 = c[4, col] + x * c[5, col]
+        p67 = c[6, col] + x * c[7, col]
+        value = (p01 + x2 * p23) + x4 * ((p45 + x2 * p67) + x4 * c[8, col])
+        if col == 0:
+            out_l = value
+        else:
+            out_d = value
+    return out_l, out_d
 
 
 @nb.njit(cache=True)

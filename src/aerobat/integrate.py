@@ -9,6 +9,12 @@ loop residual stays at the Newton tolerance (1e-12 m) over any run.
 RK4 is the classical tableau; R moves by the Runge–Kutta–Munthe-Kaas form of it: each stage
 is ``R0 exp([ξ_i]×)`` and ξ is integrated with ξ̇ = dexp⁻¹_ξ(ω_B), so the step is fourth order
 on SO(3) and R stays a rotation to rounding error.
+
+Speed (docs/performance.md): a rollout allocates one :class:`Workspace` and no stage allocates;
+the per-stage functions are ``inline="always"`` (numba increfs every array of a non-inlined
+call's arguments, about 0.25 µs for a ``Model``); while the state is exactly mirror-symmetric
+only the left wing is evaluated and the 5 symmetric equations are solved (:func:`mirror_symmetric`,
+docs/model.md).
 """
 
 from __future__ import annotations

@@ -66,7 +66,8 @@ def _mv(a, x):
 
 @nb.njit(cache=True)
 def observe(m, t, y, r_wb, q1, row, ws=None):
-    """Fill one saved sample (see the C_* columns) from the state.
+    """Fill one saved sample (see the C_* columns) from the state (ws: scratch, e.g. the
+    rollout's :class:`aerobat.integrate.Workspace`, whose contents it overwrites).
 
     The angular momentum about the CoM is seed eq. 20 with the standard sign,
     Π = Σ_i (R_WB I_i ω_i + m_i (x_i − x_com) × ẋ_i): the seed prints a minus before the orbital
