@@ -120,6 +120,8 @@ def main() -> None:
         for mirror in (True, False)
     }
 
+    # the first run may compile (its peak is LLVM's); the figure is a run with the kernel cached
+    compile_memory_mb = run_python(SNIPPET_MEMORY, env)
     memory_mb = run_python(SNIPPET_MEMORY, env)
 
     import numba
@@ -147,6 +149,7 @@ def main() -> None:
     )
     print(f"cached start-up, s:                  {startup_s:8.2f}   target ≤ 2")
     print(f"peak memory, 4-s run, MB:            {memory_mb:8.1f}   target ≤ 500")
+    print(f"  (its first run, compiling if the cache was cold: {compile_memory_mb:.0f} MB)")
 
 
 if __name__ == "__main__":
