@@ -85,7 +85,7 @@ def _piecewise_fit_table() -> np.ndarray:
 _FIT_TABLE = _piecewise_fit_table()
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def coefficients_of_half_tan(u):
     """(C_L,fit, C_D,fit) at β = 2 atan(u), 0 ≤ u ≤ 1 (0 ≤ β ≤ 90°), from _FIT_TABLE.
 
@@ -131,7 +131,7 @@ def drag_coefficient(beta_rad):
     return c
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def strip_force_components(vn, vt, k_area):
     """The strip force as ``a t + b n`` from the relative velocity's components.
 

@@ -114,7 +114,7 @@ STATUS_KS = 2
 STATUS_ROD = 3
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def segment_trig(theta, out):
     """cos and sin of every segment's rotation about x into out (2 sides, 2 segments, 2):
     φ_H = σ θs and φ_R = σ (θs + θe), σ = +1 left, −1 right. Computed once per evaluation and
@@ -137,7 +137,7 @@ def segment_point(m, side, seg, theta, thetad, c, kin):
     segment_point_trig(m, side, seg, trig, thetad, c, kin)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def segment_point_trig(m, side, seg, trig, thetad, c, kin):
     """A point fixed on a segment: its place in B and derivatives by the side's joint angles.
 
@@ -221,14 +221,14 @@ def point_jacobian(r_wb, side, kin, jac):
         jac[k, 9] = -r_wb[k, 0] * r1 + r_wb[k, 1] * r0
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _cross(a0, a1, a2, b0, b1, b2, out):
     out[0] = a1 * b2 - a2 * b1
     out[1] = a2 * b0 - a0 * b2
     out[2] = a0 * b1 - a1 * b0
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def point_velocity(r_wb, xd, omega, side, kin, thetad, out):
     """W velocity of a segment point into out: ẋ_B + R (ω × r + ṙ)."""
     tsd = thetad[2 * side]
@@ -251,7 +251,7 @@ def segment_inertia_b(m, side, seg, theta):
     return out
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def segment_inertia_into(m, side, seg, trig, out):
     """:func:`segment_inertia_b` written into out (3, 3), from :func:`segment_trig`."""
     sigma = 1.0 if side == 0 else -1.0
@@ -273,7 +273,7 @@ def segment_inertia_into(m, side, seg, trig, out):
     out[1, 2] = out[2, 1] = c * s * (i11 - i22) + (c * c - s * s) * i12
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None):
     """M2 (10, 10) and h2 (10,) of seed eq. 10 (docs/model.md).
 
@@ -404,7 +404,7 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None)
     return mass, bias
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def joint_forces(m, theta, thetad, n_sides=2, out=None):
     """Q_joint (10,): shoulder and elbow torsion spring-dampers (seed u_i), of the first
     n_sides sides (written into out when given)."""
@@ -420,7 +420,7 @@ def joint_forces(m, theta, thetad, n_sides=2, out=None):
     return q
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def ks_rod_points(m, q1, qd1, side, out=None, buf=None):
     """The KS rod joints of one side in B: positions and velocities relative to B (2, 2, 3),
     written into out when given; buf (n_q + 6,) is scratch."""
@@ -443,7 +443,7 @@ def ks_rod_points(m, q1, qd1, side, out=None, buf=None):
     return out
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out, n_sides=2, sc=None):
     """Add Q_rod (seed eqs. 11–13) of the first n_sides sides to q_out; return the largest rod
     stretch (m) and the rod spring energy (J). ks_pts: (2 sides, 2 rods, 2 [p, ṗ], 3) KS rod
@@ -502,7 +502,7 @@ def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out, n_sides=2, sc=None):
     return worst, energy
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
     """Add Q_aero (seed eqs. 14–19) of the first n_sides sides to q_out and return their total
     aero force (3,) in W.
@@ -627,12 +627,12 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
     return total
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, fbs, q_out):
     """q_out += Σ_k J_p(f_k, x_k)ᵀ df_k from the sums Σ df, Σ f df, Σ x df (W); fbs (3, 3) is
     scratch."""

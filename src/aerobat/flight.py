@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -216,61 +218,25 @@ def simulate(
     )
 
 
-def simulate_batch(design: Design | str, settings: list[Settings]) -> list[Trajectory]:
-    """Many rollouts of one design in parallel on all cores (numba ``prange``).
+def simulate_batch(
+    design: Design | str, settings: list[Settings], workers: int | None = None
+) -> list[Trajectory]:
+    """Many rollouts of one design in parallel, one thread per core.
 
-    Every settings object must share the numerics (dt, t_end, save_every) and the strip
-    counts; the physical parameters, control references and initial pitch may differ.
+    The compiled rollout releases the GIL, so the threads run the very kernel
+    :func:`simulate` runs (no second compiled copy): each result equals ``simulate(design, s)``
+    bit for bit. The settings may differ in anything.
+
+    Parameters
+    ----------
+    settings
+        One :class:`Settings` per rollout.
+    workers
+        Threads (default: the number of cores).
     """
     design = _as_design(design)
     if not settings:
         return []
-    packs = [S.pack_model(design, s) for s in settings]
-    first = packs[0]
-    for i, p in enumerate(packs):
-        same = (p.dt, p.n_steps, p.save_every) == (first.dt, first.n_steps, first.save_every)
-        if (
-            not same
-            or not np.array_equal(p.model.ints, first.model.ints)
-            or not np.array_equal(p.model.ks.lengths0, first.model.ks.lengths0)
-        ):
-            raise ValueError(
-                f"settings[{i}] differs from settings[0] in dt, t_end, save_every, strip counts "
-                "or switches; a batch shares these (run it separately)"
-            )
-    start = time.perf_counter()
-    out, status, n_done = S.rollout_batch(
-        first.model.ks,
-        np.stack([p.model.s for p in packs]),
-        np.stack([p.model.vec for p in packs]),
-        np.stack([p.model.inertia for p in packs]),
-        np.stack([p.model.fdc for p in packs]),
-        first.model.ints,
-        np.stack([p.y0 for p in packs]),
-        np.stack([p.r0 for p in packs]),
-        np.stack([p.q1_0 for p in packs]),
-        first.dt,
-        first.n_steps,
-        first.save_every,
-    )
-    wall = time.perf_counter() - start
-    trajs = []
-    n_f = len(first.fdc_names)
-    for b, (p, s) in enumerate(zip(packs, settings, strict=True)):
-        keep = ~np.isnan(out[b, :, S.C_T])
-        st = int(status[b])
-        trajs.append(
-            Trajectory(
-                data=_split(out[b][keep], n_f),
-                design=design.name,
-                settings=s,
-                fdc_names=p.fdc_names,
-                status="ok" if st == STATUS_OK else "failed",
-                reason=""
-                if st == STATUS_OK
-                else f"stopped at t = {n_done[b] * p.dt:.4f} s: {S.STATUS_TEXT[st]}",
-                wall_time_s=wall,
-                design_json=design.model_dump_json(),
-            )
-        )
-    return trajs
+    workers = workers or os.cpu_count() or 1
+    with ThreadPoolExecutor(min(workers, len(settings))) as pool:
+        return list(pool.map(lambda s: simulate(design, s, chunks=1), settings))

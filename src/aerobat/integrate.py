@@ -11,10 +11,11 @@ is ``R0 exp([ξ_i]×)`` and ξ is integrated with ξ̇ = dexp⁻¹_ξ(ω_B), so 
 on SO(3) and R stays a rotation to rounding error.
 
 Speed (docs/performance.md): a rollout allocates one :class:`Workspace` and no stage allocates;
-the per-stage functions are ``inline="always"`` (numba increfs every array of a non-inlined
-call's arguments, about 0.25 µs for a ``Model``); while the state is exactly mirror-symmetric
-only the left wing is evaluated and the 5 symmetric equations are solved (:func:`mirror_symmetric`,
-docs/model.md).
+while the state is exactly mirror-symmetric only the left wing is evaluated and the 5 symmetric
+equations are solved (:func:`mirror_symmetric`, docs/model.md). The stage functions are plain
+compiled functions, not inlined at numba's IR level: LLVM inlines what pays, and numba's own
+inlining tripled the compile time and memory without a measurable gain (measured:
+docs/performance.md).
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ RK4_C = RK4_A.sum(axis=1)
 RK4_ORDER = 4
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def pitch_angle(r_wb):
     """Pitch (rad): elevation of the body x axis, positive nose up (docs/model.md)."""
     return math.asin(min(1.0, max(-1.0, r_wb[2, 0])))
@@ -134,7 +135,7 @@ def new_workspace(m, n_y, n_q):
     )
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def solve_ks(m, y, q1, ws=None):
     """Close both sides' KS at the state's cranks and FDCs, warm-started from q1 (2, n_q).
 
@@ -178,7 +179,7 @@ def solve_ks(m, y, q1, ws=None):
     return q_new, qd, STATUS_OK
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _same_inputs(y, q1, n_f):
     if y[Y_CRANK] != y[Y_CRANK + 1] or y[Y_CRANK_RATE] != y[Y_CRANK_RATE + 1]:
         return False
@@ -193,7 +194,7 @@ def _same_inputs(y, q1, n_f):
     return True
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _same_assembly(q1, qd1):
     for k in range(q1.shape[1]):
         if q1[0, k] != q1[1, k] or qd1[0, k] != qd1[1, k]:
@@ -201,7 +202,7 @@ def _same_assembly(q1, qd1):
     return True
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def mirror_symmetric(m, y, r_wb, q1_new, qd1):
     """Whether the state is exactly (bitwise) mirror-symmetric about the body x–z plane.
 
@@ -235,7 +236,7 @@ _SYM_ROWS = np.array([0, 1, 4, 6, 8])
 _SYM_ROWS_R = np.array([2, 3, -1, -1, -1])
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _solve_mirrored(mass, rhs, a, r):
     """rhs ← v̇ = P w with (Pᵀ M P) w = Pᵀ rhs (5 × 5; a and r are scratch). Returns det.
 
@@ -266,7 +267,7 @@ def _solve_mirrored(mass, rhs, a, r):
     return det
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def state_derivative(m, y, r_wb, q1, ws=None):
     """ẏ and ω_B of the whole system (seed eqs. 5, 10, 21, 22).
 
@@ -359,7 +360,7 @@ def state_derivative(m, y, r_wb, q1, ws=None):
     return ydot, omega, q1_new, qd1, status, aero_w
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def rk4_step(m, y, r_wb, q1, dt, ws=None):
     """One RK4 (RKMK4 on SO(3)) step of length dt (ws: a :class:`Workspace`, or a new one).
 

@@ -255,7 +255,7 @@ def point_position(pk, q, i, out):
     out[1] = y
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def point_kinematics(pk, q, qd, qdd, i, out):
     """Position, velocity and acceleration of packed point i (seed eq. 1 and its derivatives).
 
@@ -458,7 +458,7 @@ def assembly_residual(pk, q, crank, fdc):
     return f
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _loop_gap(pk, f):
     worst = 0.0
     for i in range(pk.loop_a.shape[0]):
@@ -472,7 +472,7 @@ def loop_residual(pk, q):
     return _loop_gap(pk, constraint(pk, q))
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _loop_rows_into(pk, q, f, jac):
     """Loop gaps f (2K,) m and their Jacobian jac (2K, n_q) = ∂f/∂q1, in one pass over the
     chain terms (each term's cos and sin once)."""
@@ -531,7 +531,7 @@ def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
     return q, qd, status, det
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def solve_with_rates_into(pk, q0, crank, fdc, crank_rate, fdc_rate, q, qd, f, jac):
     """:func:`solve_with_rates` into q, qd (n_q,) with scratch f (2K,) and jac (2K, n_q);
     returns (status, det). q0 may be q."""

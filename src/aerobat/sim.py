@@ -1,10 +1,12 @@
 """Compiled rollouts and batches, and the ``simulate`` API for notebooks.
 
-The whole rollout runs inside numba (:func:`rollout`): no Python call per step. A batch of
-rollouts of one design with different parameters runs in parallel on all cores
-(:func:`rollout_batch`). :func:`pack_model` turns a design and settings into the flat arrays of
-:class:`aerobat.dynamics.Model`, once; :func:`simulate` returns a :class:`Trajectory` of named
-arrays (the ``aerobat simulate`` HDF5 layout).
+The whole rollout runs inside numba (:func:`rollout`): no Python call per step. It releases
+the GIL, so a batch of rollouts runs the same compiled kernel on threads, one per core
+(:func:`aerobat.flight.simulate_batch`): one specialization serves single rollouts, batches and
+the tests, which keeps the first-call compilation short (docs/performance.md).
+:func:`pack_model` turns a design and settings into the flat arrays of
+:class:`aerobat.dynamics.Model`, once; :func:`aerobat.flight.simulate` returns a
+:class:`~aerobat.flight.Trajectory` of named arrays (the ``aerobat simulate`` HDF5 layout).
 """
 
 from __future__ import annotations
@@ -153,7 +155,7 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
     row[C_AERO : C_AERO + 3] = dyn.aero_forces(m, theta, v, r_wb, scratch, 2, ws.sc)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0=0.0, observe_first=True):
     """Integrate n_steps RK4 steps from time t0, saving every save_every-th step (and the
     first state when observe_first).
@@ -189,38 +191,6 @@ def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0=0.0, observe_first=True
             observe(m, t0 + step * dt, y, r, q1, samples[k], ws)
             k += 1
     return samples[:k], dyn.STATUS_OK, n_steps, y, r, q1
-
-
-@nb.njit(cache=True, parallel=True)
-def rollout_batch(ks, s, vec, inertia, fdc, ints, y0, r0, q1_0, dt, n_steps, save_every):
-    """Rollouts of one design with per-rollout parameters, in parallel (numba prange).
-
-    Parameters
-    ----------
-    s : (B, N_S), vec : (B, N_V, 3), inertia : (B, 3, 3, 3), fdc : (B, 4, n_f),
-    y0 : (B, n_y), r0 : (B, 3, 3), q1_0 : (B, 2, n_q)
-        Per-rollout packed parameters and initial states (ks and ints shared).
-
-    Returns
-    -------
-    samples : (B, n_save, n_columns) array (NaN past a failure)
-    status, n_done : (B,) int arrays
-    """
-    n_b = y0.shape[0]
-    n_f = fdc.shape[2]
-    n_save = n_steps // save_every + 1
-    out = np.full((n_b, n_save, C_FDC + 2 * n_f), np.nan)
-    status = np.zeros(n_b, dtype=np.int64)
-    n_done = np.zeros(n_b, dtype=np.int64)
-    for b in nb.prange(n_b):
-        m = dyn.Model(ks, s[b], vec[b], inertia[b], fdc[b], ints)
-        samples, st, nd, _, _, _ = rollout(
-            m, y0[b], r0[b], q1_0[b], dt, n_steps, save_every, 0.0, True
-        )
-        out[b, : samples.shape[0]] = samples
-        status[b] = st
-        n_done[b] = nd
-    return out, status, n_done
 
 
 # ---------------------------------------------------------------------------------------------
