@@ -476,49 +476,98 @@ def strip_force(v_w: np.ndarray, n: np.ndarray, t: np.ndarray, rho: float, dS: f
     return 0.5 * rho * v_r**2 * dS * (C_L * e_L + C_D * e_D)
 
 
+def _edges(outline: dict, f: float) -> tuple[float, float]:
+    """(LE, TE) of a segment outline at span fraction f (piecewise linear between stations)."""
+    return (
+        float(np.interp(f, outline["f"], outline["le"])),
+        float(np.interp(f, outline["f"], outline["te"])),
+    )
+
+
+def _covered_span(outline: dict, x: float) -> tuple[float, float]:
+    """The span fractions [f_in, f_out] where the membrane covers chord offset x.
+
+    Each piece between stations is a trapezoid-like strip whose edges are linear in f; on it
+    the covered fractions solve TE(f) ≤ x ≤ LE(f): two linear inequalities, each giving a
+    half-line through its crossing point.
+    """
+    f_st, le, te = (np.asarray(outline[k], float) for k in ("f", "le", "te"))
+    lo, hi = math.inf, -math.inf
+    for k in range(len(f_st) - 1):
+        f0, f1 = f_st[k], f_st[k + 1]
+        a, b = f0, f1
+        # TE(f) = te0 + (f − f0) ste ≤ x  and  LE(f) = le0 + (f − f0) sle ≥ x
+        for edge, want_below in ((te, True), (le, False)):
+            slope = (edge[k + 1] - edge[k]) / (f1 - f0)
+            gap = x - edge[k]  # need (f − f0) slope ≤ gap (TE) or ≥ gap (LE)
+            if slope == 0.0:
+                if (want_below and gap < 0.0) or (not want_below and gap > 0.0):
+                    a, b = 1.0, 0.0
+                continue
+            cross = f0 + gap / slope
+            if (slope > 0.0) == want_below:
+                b = min(b, cross)
+            else:
+                a = max(a, cross)
+        if a <= b:
+            lo, hi = min(lo, a), max(hi, b)
+    return lo, hi
+
+
 def _add_strip_candidates(model: dict, points: _Points) -> list[dict]:
     """Both candidate application points of every strip (one per leading edge).
 
     Each strip is a dict with the body, the candidate point indices "ahead" (used when v_t ≥ 0)
-    and "behind" (v_t < 0), the left-frame normal and in-plane axis, and dS. Spanwise strips:
-    t = e_c = e_x, the point a quarter chord behind the leading edge (x = −c/4) or, when the
-    trailing edge leads, a quarter chord in front of it (x = −3c/4). Chordwise strips (radii):
-    t = e_s, the point a quarter span from the tip (v_w·e_s ≥ 0) or from the elbow (< 0).
+    and "behind" (v_t < 0), the left-frame normal and in-plane axis, and dS. The membrane of a
+    segment lies between its trailing and leading edges TE(f) ≤ x ≤ LE(f) ("planform": span
+    fraction stations "f" and edge offsets "le", "te" in m). Spanwise strips: t = e_c = e_x,
+    midpoint f, local chord c = LE − TE, the point a quarter chord behind the leading edge
+    (x = LE − c/4) or, when the trailing edge leads, a quarter chord in front of it
+    (x = TE + c/4). Chordwise strips (radii): t = e_s, equal depths across [min TE, max LE],
+    the local span the covered fractions, the point a quarter of it from the tip
+    (v_w·e_s ≥ 0) or from the elbow (< 0).
     """
-    c = float(model["chord"])
     n_span, n_chord = int(model["n_span"]), int(model["n_chord"])
     ends = (np.asarray(model["l_elbow"], float), np.asarray(model["l_tip"], float))
+    outlines = (model["planform"]["humerus"], model["planform"]["radius"])
     strips = []
     for side, sigma in SIDES:
         M = _mirror(sigma)
         for segment, end in enumerate(ends):
+            outline = outlines[segment]
             body = _body_of(side, segment)
             s = float(np.linalg.norm(end))
             e_s = end / s
             n = _plate_normal_left(end)
             for j in range(n_span):
-                mid = (j + 0.5) / n_span * end
+                f = (j + 0.5) / n_span
+                le, te = _edges(outline, f)
+                c = le - te
                 strips.append(
                     {
                         "body": body,
-                        "ahead": points.add(body, M @ (mid - 0.25 * c * E_X)),
-                        "behind": points.add(body, M @ (mid - 0.75 * c * E_X)),
+                        "ahead": points.add(body, M @ (f * end + (le - 0.25 * c) * E_X)),
+                        "behind": points.add(body, M @ (f * end + (te + 0.25 * c) * E_X)),
                         "n": M @ n,
                         "t": M @ E_X,
                         "dS": c * s / n_span,
                     }
                 )
             if segment == 1 and model["chordwise"]:
+                x_max, x_min = max(outline["le"]), min(outline["te"])
+                depth = (x_max - x_min) / n_chord
                 for j in range(n_chord):
-                    depth = -(j + 0.5) / n_chord * c * E_X
+                    x = x_max - (j + 0.5) * depth
+                    f_in, f_out = _covered_span(outline, x)
+                    quarter = 0.25 * (f_out - f_in)
                     strips.append(
                         {
                             "body": body,
-                            "ahead": points.add(body, M @ (0.75 * end + depth)),
-                            "behind": points.add(body, M @ (0.25 * end + depth)),
+                            "ahead": points.add(body, M @ ((f_out - quarter) * end + x * E_X)),
+                            "behind": points.add(body, M @ ((f_in + quarter) * end + x * E_X)),
                             "n": M @ n,
                             "t": M @ e_s,
-                            "dS": c * s / n_chord,
+                            "dS": depth * (f_out - f_in) * s,
                         }
                     )
     return strips
@@ -576,7 +625,8 @@ def reference_dynamics(model: dict, state: dict) -> dict:
         "l_tip" (3,) tip in the radius frame; "q_humerus_rod", "q_radius_rod" (3,) the massed rod
         points Q (segment frames, left); "rod_rest", "rod_k", "rod_b" (2,) l0 (m), k_g (N/m),
         b_g (N·s/m) for (humerus rod, radius rod); "k_joint", "b_joint", "theta0_joint" (2,)
-        for (shoulder, elbow), both sides; "chord" (m), "n_span", "n_chord" (int), "aero",
+        for (shoulder, elbow), both sides; "planform" {"humerus", "radius"} each {"f", "le",
+        "te"} (span-fraction stations, edge offsets along x, m); "n_span", "n_chord" (int), "aero",
         "chordwise" (bool), "v_inf_W" (3,) true wind (m/s, W).
     state : dict
         "x_B" (3,) body CoM (m, W); "R_WB" (3, 3); "theta" (4,) [θsL, θeL, θsR, θeR] (rad);

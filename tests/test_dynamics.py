@@ -25,10 +25,8 @@ from aerobat.integrate import (
     RK4_B,
     RK4_C,
     RK4_ORDER,
+    evaluate_terms,
     mirror_symmetric,
-    rk4_step,
-    solve_ks,
-    state_derivative,
 )
 
 G = 9.81
@@ -72,7 +70,7 @@ def test_mass_matrix_is_symmetric_positive_definite(design):
     rng = np.random.default_rng(3)
     for _ in range(5):
         y, r = random_state(p, rng)
-        mass, _ = dyn.mass_matrix_and_bias(p.model, y[3:7], y[7:17], r)
+        mass = evaluate_terms(p.model, y, r, p.q1_0).mass
         assert np.allclose(mass, mass.T, atol=1e-15)
         assert np.linalg.eigvalsh(mass).min() > 0
 
@@ -194,7 +192,8 @@ def test_mirror_fast_path_is_not_taken_in_an_asymmetric_flight():
     for name in FLIGHT_ARRAYS:
         assert np.array_equal(getattr(fast, name), getattr(full, name)), name
     p = packed("mimic", sim={"pitch_deg": 33.0})
-    q1, qd1, _ = solve_ks(p.model, p.y0, p.q1_0)
+    terms = evaluate_terms(p.model, p.y0, p.r0, p.q1_0)
+    q1, qd1 = terms.q1, terms.qd1
     assert mirror_symmetric(p.model, p.y0, p.r0, q1, qd1)
     rolled = p.r0 @ np.array([[1.0, 0.0, 0.0], [0.0, 0.8, -0.6], [0.0, 0.6, 0.8]])
     assert not mirror_symmetric(p.model, p.y0, rolled, q1, qd1)
@@ -204,11 +203,10 @@ def test_zero_relative_airspeed_gives_zero_aero_force():
     """The body drifting with the wind, wings still: no strip moves through the air."""
     wind = (-2.0, 0.5, 0.3)
     p = packed("mimic", aero={"wind_m_s": wind})
-    v = np.zeros(10)
-    v[4:7] = wind
-    q = np.zeros(10)
-    total = dyn.aero_forces(p.model, p.y0[3:7], v, p.r0, q)
-    assert np.abs(total).max() < 1e-15 and np.abs(q).max() < 1e-15
+    y = p.y0.copy()
+    y[dyn.Y_V + 4 : dyn.Y_V + 7] = wind
+    terms = evaluate_terms(p.model, y, p.r0, p.q1_0)
+    assert np.abs(terms.aero_force_W).max() < 1e-15 and np.abs(terms.q_aero).max() < 1e-15
 
 
 def test_ks7_massed_wing_takes_the_shape_of_its_fdc_references():
@@ -220,7 +218,7 @@ def test_ks7_massed_wing_takes_the_shape_of_its_fdc_references():
         aero={"enabled": False},
         sim={"gravity": False},
     )
-    ydot, *_ = state_derivative(p.model, p.y0, p.r0, p.q1_0)
+    ydot = evaluate_terms(p.model, p.y0, p.r0, p.q1_0).ydot
     assert np.abs(ydot[dyn.Y_V : dyn.Y_V + 10]).max() < 1e-3
 
 
@@ -232,22 +230,22 @@ def test_long_runs_keep_closing_the_loops_at_large_crank_angles():
     q1 = p.q1_0.copy()
     for k in p.model.ks.crank_link:
         q1[:, k] += turns
-    _, _, _, _, status, _ = state_derivative(p.model, y, p.r0, q1)
-    assert status == dyn.STATUS_OK
+    assert evaluate_terms(p.model, y, p.r0, q1).status == dyn.STATUS_OK
 
 
 def test_aero_force_scales_with_rho_and_speed_squared():
     rng = np.random.default_rng(5)
     p = packed("mimic")
     y, r = random_state(p, rng)
-    q = np.zeros(10)
-    f1 = dyn.aero_forces(p.model, y[3:7], y[7:17], r, q)
-    p.model.s[dyn.S_RHO] *= 2.0
-    f2 = dyn.aero_forces(p.model, y[3:7], y[7:17], r, np.zeros(10))
+    f1 = evaluate_terms(p.model, y, r, p.q1_0).aero_force_W
+    dense = packed("mimic", physical={"rho_kg_m3": 2 * 1.225})
+    f2 = evaluate_terms(dense.model, y, r, p.q1_0).aero_force_W
     assert np.allclose(f2, 2 * f1, rtol=1e-12)
-    p.model.s[dyn.S_RHO] /= 2.0
-    p.model.vec[dyn.V_V_INF] *= 3.0
-    f3 = dyn.aero_forces(p.model, y[3:7], 3.0 * y[7:17], r, np.zeros(10))
+    windy = packed("mimic", aero={"wind_m_s": (-6.0, 0.0, 0.0)})
+    fast = y.copy()
+    fast[dyn.Y_V : dyn.Y_V + 10] *= 3.0  # the KS rates too: every velocity three times
+    fast[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 2] *= 3.0
+    f3 = evaluate_terms(windy.model, fast, r, p.q1_0).aero_force_W
     assert np.allclose(f3, 9 * f1, rtol=1e-10)
 
 
@@ -312,10 +310,9 @@ def test_rk4_converges_at_fourth_order():
         )
         p.y0[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 2] = 2 * math.pi * 10
         p.y0[dyn.Y_V + 4 : dyn.Y_V + 10] = [1.0, 0.0, 0.5, 0.0, 2.0, 0.0]
-        y, r, q1 = p.y0, p.r0, p.q1_0
-        for _ in range(round(t_end / dt)):
-            y, r, q1, status = rk4_step(p.model, y, r, q1, dt)
-            assert status == 0
+        n = round(t_end / dt)
+        _, status, _, y, r, _ = sim.rollout(p.model, p.y0, p.r0, p.q1_0, dt, n, n, 0.0, False)
+        assert status == 0
         finals[dt] = np.concatenate([y[: dyn.Y_CRANK], r.ravel()])
     ref = finals.pop(1.25e-5)
     dts = np.array(sorted(finals))
@@ -326,7 +323,7 @@ def test_rk4_converges_at_fourth_order():
 
 def test_state_derivative_at_rest_is_zero_without_gravity():
     p = packed("mimic", sim={"gravity": False}, aero={"enabled": False})
-    ydot, *_ = state_derivative(p.model, p.y0, p.r0, p.q1_0)
+    ydot = evaluate_terms(p.model, p.y0, p.r0, p.q1_0).ydot
     assert np.abs(ydot[dyn.Y_V : dyn.Y_V + 10]).max() < 1e-4  # vs 3e3 rad/s² when flapping
 
 

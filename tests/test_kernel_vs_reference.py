@@ -13,10 +13,23 @@ from aerobat import dynamics as dyn
 from aerobat import sim
 from aerobat.design import load_design
 from aerobat.design.settings import Settings
-from aerobat.integrate import solve_ks
+from aerobat.integrate import evaluate_terms, new_workspace
 from aerobat.so3 import expm_so3
 
 TOL = 1e-9  # relative: the reference differentiates exact motions to ~1e-14
+
+
+def planform_dict(settings: Settings) -> dict:
+    """The settings' membrane outlines as the reference model takes them (m)."""
+    hum, rad = settings.planform.outlines_mm(1000.0 * settings.physical.chord_m)
+    return {
+        name: {
+            "f": list(seg.span_fraction),
+            "le": [1e-3 * v for v in seg.leading_edge_mm],
+            "te": [1e-3 * v for v in seg.trailing_edge_mm],
+        }
+        for name, seg in (("humerus", hum), ("radius", rad))
+    }
 
 
 def model_dict(p: sim.Packed) -> dict:
@@ -44,7 +57,7 @@ def model_dict(p: sim.Packed) -> dict:
         "k_joint": np.array([s[dyn.S_K_S], s[dyn.S_K_E]]),
         "b_joint": np.array([s[dyn.S_B_S], s[dyn.S_B_E]]),
         "theta0_joint": np.array([s[dyn.S_TH0_S], s[dyn.S_TH0_E]]),
-        "chord": s[dyn.S_CHORD],
+        "planform": planform_dict(p.settings),
         "n_span": int(m.ints[dyn.N_SPAN]),
         "n_chord": int(m.ints[dyn.N_CHORD]),
         "aero": True,
@@ -53,11 +66,18 @@ def model_dict(p: sim.Packed) -> dict:
     }
 
 
-@pytest.fixture(scope="module", params=["mimic", "ks7"])
+@pytest.fixture(
+    scope="module",
+    params=[("mimic", {"shape": "lab"}), ("ks7", {"mass_placement": "membrane"})],
+    ids=["mimic-lab-planform", "ks7-rectangle"],
+)
 def packed_design(request):
-    """Packed model of a design (ks7: tilted humerus inertia and zero-length bushings)."""
+    """Packed model of a design (ks7: tilted humerus inertia and zero-length bushings; mimic
+    with the lab's tapered polygons, whose plates have products of inertia)."""
+    name, planform = request.param
     p = sim.pack_model(
-        load_design(request.param), Settings().with_overrides(aero={"n_span": 4, "n_chord": 3})
+        load_design(name),
+        Settings().with_overrides(aero={"n_span": 4, "n_chord": 3}, planform=planform),
     )
     # a stiffer joint spring and a tilted wind so every term is exercised
     p.model.s[dyn.S_K_S] = 0.02
@@ -83,18 +103,12 @@ def test_kernel_matches_reference_at_random_states(packed_design):
     model = model_dict(p)
     for y, r in states(p, 4):
         # the KS solved by the kernel's own solver; both sides get the same rod points
-        q1, qd1, status = solve_ks(p.model, y, p.q1_0)
-        if status != 0:  # a crank jump too far for a warm start: assemble from scratch
+        terms = evaluate_terms(p.model, y, r, p.q1_0)
+        if terms.status == dyn.STATUS_KS:  # a crank jump too far for a warm start
             pytest.skip("warm start too far")
-        ks = np.array([dyn.ks_rod_points(p.model, q1[s], qd1[s], s) for s in range(2)])
+        ks = terms.ks_pts
         theta, v = y[dyn.Y_TH : dyn.Y_TH + 4], y[dyn.Y_V : dyn.Y_V + 10]
         x_b = y[dyn.Y_X : dyn.Y_X + 3]
-        mass, bias = dyn.mass_matrix_and_bias(p.model, theta, v, r)
-        q_joint = dyn.joint_forces(p.model, theta, v[0:4])
-        q_rod = np.zeros(10)
-        dyn.rod_forces(p.model, theta, v, r, x_b, ks, q_rod)
-        q_aero = np.zeros(10)
-        f_aero = dyn.aero_forces(p.model, theta, v, r, q_aero)
         ref = reference_dynamics(
             model,
             {
@@ -107,12 +121,12 @@ def test_kernel_matches_reference_at_random_states(packed_design):
             },
         )
         for name, got in (
-            ("M", mass),
-            ("h", bias),
-            ("Q_joint", q_joint),
-            ("Q_rod", q_rod),
-            ("Q_aero", q_aero),
-            ("aero_force_W", f_aero),
+            ("M", terms.mass),
+            ("h", terms.bias),
+            ("Q_joint", terms.q_joint),
+            ("Q_rod", terms.q_rod),
+            ("Q_aero", terms.q_aero),
+            ("aero_force_W", terms.aero_force_W),
         ):
             want = np.asarray(ref[name])
             scale = max(np.abs(want).max(), 1e-12)
@@ -124,11 +138,12 @@ def test_observed_momenta_and_energy_match_reference(packed_design):
     model = model_dict(p)
     row = np.empty(sim.n_columns(len(p.fdc_names)))
     for y, r in states(p, 3, seed=5):
-        q1, qd1, status = solve_ks(p.model, y, p.q1_0)
-        if status != 0:
+        terms = evaluate_terms(p.model, y, r, p.q1_0)
+        if terms.status == dyn.STATUS_KS:
             pytest.skip("warm start too far")
-        sim.observe(p.model, 0.0, y, r, q1, row)
-        ks = np.array([dyn.ks_rod_points(p.model, q1[s], qd1[s], s) for s in range(2)])
+        ws = new_workspace(p.model, y.shape[0], terms.q1.shape[1])
+        sim.observe(p.model, 0.0, y, r, terms.q1, row, ws)  # the rollout's own call
+        ks = terms.ks_pts
         ref = reference_dynamics(
             model,
             {

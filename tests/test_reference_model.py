@@ -57,7 +57,15 @@ def mimic_like_model() -> dict:
         "k_joint": np.array([2.0e-3, 1.0e-3]),
         "b_joint": np.array([1.0e-5, 5.0e-6]),
         "theta0_joint": np.array([0.1, -0.2]),
-        "chord": 0.2,
+        # a tapered, swept membrane straddling the bones (the radius polygon is the lab's shape)
+        "planform": {
+            "humerus": {"f": [0.0, 1.0], "le": [0.06, 0.08], "te": [-0.10, -0.11]},
+            "radius": {
+                "f": [0.0, 0.1, 0.6, 1.0],
+                "le": [0.08, 0.08, 0.12, 0.10],
+                "te": [-0.11, -0.115, 0.02, 0.10],
+            },
+        },
         "n_span": 5,
         "n_chord": 4,
         "aero": True,
@@ -485,7 +493,8 @@ def test_mirror_symmetric_state_gives_no_side_force_roll_or_yaw(model, seed):
 def test_uniform_axial_flow_matches_the_flat_plate_closed_form(model):
     """Pure translation along body x: every spanwise strip sees β = 0; chordwise strips nothing.
 
-    Total = ½ ρ V² c Σ_segments s (−C_D(0) e_x − C_L(0) n), with n the mirrored plate normals.
+    Total = ½ ρ V² Σ_segments A (−C_D(0) e_x − C_L(0) n), with n the mirrored plate normals
+    and A the spanwise strips' area, s/n Σ c(f_i) (the midpoint rule of the local chords).
     """
     V = 3.0
     rng = np.random.default_rng(4)
@@ -500,12 +509,19 @@ def test_uniform_axial_flow_matches_the_flat_plate_closed_form(model):
     expected_B = np.zeros(3)
     for geo in segment_points_B(model, state["theta"]).values():
         M = np.diag([1.0, geo["sigma"], 1.0])
-        for R_Bi, end in ((geo["R_BH"], model["l_elbow"]), (geo["R_BR"], model["l_tip"])):
+        for R_Bi, end, name in (
+            (geo["R_BH"], model["l_elbow"], "humerus"),
+            (geo["R_BR"], model["l_tip"], "radius"),
+        ):
             span = float(np.linalg.norm(end))
             n_B = R_Bi @ M @ np.cross(E_X, end / span)
-            expected_B += (
-                0.5 * model["rho"] * V**2 * model["chord"] * span * (-C_D * E_X - C_L * n_B)
+            outline = model["planform"][name]
+            f = (np.arange(model["n_span"]) + 0.5) / model["n_span"]
+            chords = np.interp(f, outline["f"], outline["le"]) - np.interp(
+                f, outline["f"], outline["te"]
             )
+            area = span * chords.mean()
+            expected_B += 0.5 * model["rho"] * V**2 * area * (-C_D * E_X - C_L * n_B)
     assert_close(out["aero_force_W"], R_WB @ expected_B, ROUTE_TOL)
 
 

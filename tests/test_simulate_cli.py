@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 
 from aerobat.cli import EXIT_BAD_INPUT, app
 from aerobat.flight import DATASETS, Trajectory
+from aerobat.so3 import rot_y
 
 runner = CliRunner()
 
@@ -55,6 +56,16 @@ def test_simulate_writes_every_named_dataset_with_units(run_file):
         assert f.attrs["version"]
         assert np.max(f["loop_residual"][:]) <= 1e-9
         assert f["pitch"][0] == pytest.approx(np.radians(33.0))
+
+
+def test_pitch_is_positive_nose_down_as_in_the_labs_simulators(run_file):
+    """--pitch-deg 33 starts the robot 33° nose-down: body x points below the horizon, and the
+    attitude is the right-handed rotation about body y (z up) by +33°."""
+    with h5py.File(run_file) as f:
+        r0 = f["R_WB"][0]
+    nose_W = r0[:, 0]
+    assert nose_W[2] == pytest.approx(-np.sin(np.radians(33.0)))
+    assert np.allclose(r0, rot_y(np.radians(33.0)), atol=1e-15)
 
 
 def test_simulate_refuses_to_overwrite_without_force(run_file):

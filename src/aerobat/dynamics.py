@@ -8,7 +8,8 @@ docs/model.md states the model precisely; this module is its compiled form. In s
             z_B                 left wing (σ = +1), the right one mirrored y → −y
             |     shoulder  elbow
             |        o--------o--------------o tip       humerus H, radius R: flat plates
-      CoM   +--- y_B  (KS plane at x = x_ks)          chord c behind the link (−x)
+      CoM   +--- y_B  (KS plane at x = x_ks)          whose membranes straddle the bones
+                                                      (aerobat.planform)
 
 M2 and h2 are Kane's form of the seed's Lagrangian (the SO(3) body equation, eq. 8): for every
 body i, M2 = Σ m J_vᵀ J_v + J_ωᵀ I^B J_ω and h2 = Σ m J_vᵀ (a⁰ − g) + J_ωᵀ (I^B α⁰ + ω × I^B ω),
@@ -27,8 +28,8 @@ from aerobat.aero import strip_force_components
 from aerobat.linkage import PackedLinkage, point_kinematics
 
 # scalar parameters: indices into Model.s
-S_G, S_RHO, S_M_BODY, S_M_HUM, S_M_RAD, S_CHORD = 0, 1, 2, 3, 4, 5
-S_X_KS = 6
+S_G, S_RHO, S_M_BODY, S_M_HUM, S_M_RAD = 0, 1, 2, 3, 4
+S_X_KS = 6  # (index 5 is unused)
 S_ROD_L0_H, S_ROD_L0_R, S_ROD_K_H, S_ROD_K_R, S_ROD_B_H, S_ROD_B_R = 7, 8, 9, 10, 11, 12
 S_K_S, S_B_S, S_TH0_S, S_K_E, S_B_E, S_TH0_E = 13, 14, 15, 16, 17, 18
 S_KD1, S_KP2, S_KD2, S_OMEGA_REF, S_PITCH_REF = 19, 20, 21, 22, 23
@@ -50,9 +51,17 @@ I_BODY, I_HUM, I_RAD = 0, 1, 2
 N_SPAN, N_CHORD, F_AERO, F_CHORDWISE, F_CLOSED_LOOP, F_GRAVITY = 0, 1, 2, 3, 4, 5
 ROD_PT_H, ROD_PT_R = 6, 7  # packed KS point indices of the rod joints
 F_MIRROR = 8  # allow the mirror-symmetric fast path (integrate.state_derivative)
-N_INT = 9
+F_CLAMP = 9  # the body clamped (a load cell): its six degrees of freedom removed
+N_INT = 10
 # rows of Model.fdc (columns: the FDCs)
 FDC_ZP, FDC_KC, FDC_MIN, FDC_MAX = 0, 1, 2, 3
+# Model.strips[family, field, i] (aerobat.planform): families: the humerus's and the radius's
+# spanwise strips, the radius's chordwise strips; fields of a spanwise strip: its span fraction,
+# its chord offset x (m) when the leading edge leads (v_t ≥ 0) and when the trailing edge leads,
+# ½ ρ dS (kg/m, times the aero scale); of a chordwise strip: its chord offset x (m), its span
+# fraction when the tip leads (v_s ≥ 0) and when the pivot end leads, ½ ρ dS
+STRIPS_HUM, STRIPS_RAD, STRIPS_CHORD = 0, 1, 2
+ST_AT, ST_LEAD, ST_TRAIL, ST_K = 0, 1, 2, 3
 
 # state vector y (R_WB is carried beside it): n_f FDCs per side
 Y_X = 0  # x_B (3)
@@ -77,6 +86,7 @@ class Model(NamedTuple):
     inertia: np.ndarray  # (3, 3, 3) body (B), humerus and radius (segment frames)
     fdc: np.ndarray  # (4, n_f): l_ref,zp, K_c (m/rad), l_min, l_max
     ints: np.ndarray  # (N_INT,)
+    strips: np.ndarray  # (3, 4, max(n_span, n_chord)): STRIPS_*, ST_*
 
 
 class Scratch(NamedTuple):
@@ -523,8 +533,6 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
     thetad = v[0:4]
     xd = v[4:7]
     omega = v[7:10]
-    chord = m.s[S_CHORD]
-    rho = m.s[S_RHO]
     v_inf = m.vec[V_V_INF]
     work = sc.work_a
     work[:, :] = 0.0
@@ -578,13 +586,13 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
             dvt = _dot(dv, e_c_w)
             # a strip's force is a t + b n: sums of a, b and of their f- and x-moments
             sa = sb = sfa = sfb = sxa = sxb = 0.0
-            k_area = 0.5 * rho * chord * span / n_span * m.s[S_AERO_SCALE]
+            st = m.strips[STRIPS_HUM + seg]
             for i in range(n_span):
-                frac = (i + 0.5) / n_span
+                frac = st[ST_AT, i]
                 vt = vt0 + frac * dvt
-                # the quarter chord behind whichever edge leads
-                x = -0.25 * chord if vt >= 0.0 else -0.75 * chord
-                a_t, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vt, k_area)
+                # the quarter chord behind whichever edge leads (aerobat.planform)
+                x = st[ST_LEAD, i] if vt >= 0.0 else st[ST_TRAIL, i]
+                a_t, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vt, st[ST_K, i])
                 sa += a_t
                 sb += b_n
                 sfa += frac * a_t
@@ -596,20 +604,17 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
                 s_ff[k] = sfa * e_c_w[k] + sfb * n_w[k]
                 s_fx[k] = sxa * e_c_w[k] + sxb * n_w[k]
             if seg == 1 and m.ints[F_CHORDWISE] != 0:
-                vs0 = _dot(v0, e_s_w) + 0.25 * _dot(dv, e_s_w)
-                dvs = _dot(dv, e_s_w)
+                # v_s: a rigid segment does not stretch, so dv·e_s = 0 and v_s varies with x only
+                vs0 = _dot(v0, e_s_w)
                 ws = _dot(w_c, e_s_w)
                 sa = sb = sfa = sfb = sxa = sxb = 0.0
-                k_area = 0.5 * rho * chord * span / n_chord * m.s[S_AERO_SCALE]
+                st = m.strips[STRIPS_CHORD]
                 for i in range(n_chord):
-                    x = -(i + 0.5) / n_chord * chord
-                    # a quarter span from the leading end: the elbow when moving inwards
+                    x = st[ST_AT, i]
                     vs = vs0 + x * ws
-                    frac = 0.25
-                    if vs >= 0.0:
-                        frac = 0.75
-                        vs += 0.5 * dvs
-                    a_s, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vs, k_area)
+                    # a quarter of the local span from the leading end: the tip when v_s ≥ 0
+                    frac = st[ST_LEAD, i] if vs >= 0.0 else st[ST_TRAIL, i]
+                    a_s, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vs, st[ST_K, i])
                     sa += a_s
                     sb += b_n
                     sfa += frac * a_s

@@ -33,7 +33,7 @@ DATASETS = {
     "v_W": ("m/s", "body CoM velocity, W"),
     "R_WB": ("1", "body rotation (B to W)"),
     "omega_B": ("rad/s", "body angular velocity, B"),
-    "pitch": ("rad", "elevation of body x above the horizontal, positive nose up"),
+    "pitch": ("rad", "pitch θ_y = asin(−R_WB[2, 0]), positive nose-down (the lab's convention)"),
     "theta_shoulder": ("rad", "shoulder angles (left, right), each in its own KS plane"),
     "theta_elbow": ("rad", "elbow angles (left, right), radius relative to humerus"),
     "crank_angle": ("rad", "input crank angles (left, right), continuous"),
@@ -44,6 +44,7 @@ DATASETS = {
     "energy": ("J", "kinetic + gravity + joint-spring + rod-spring energy"),
     "loop_residual": ("m", "largest KS loop gap of both wings"),
     "aero_force_W": ("N", "total aerodynamic force, W"),
+    "aero_moment_B": ("N m", "total aerodynamic moment about the body origin (its CoM), B"),
 }
 
 
@@ -151,6 +152,7 @@ def _split(samples: np.ndarray, n_f: int) -> dict[str, np.ndarray]:
         "energy": samples[:, S.C_E].copy(),
         "loop_residual": samples[:, S.C_RES].copy(),
         "aero_force_W": samples[:, S.C_AERO : S.C_AERO + 3].copy(),
+        "aero_moment_B": samples[:, S.C_AERO_M : S.C_AERO_M + 3].copy(),
     }
 
 

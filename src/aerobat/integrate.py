@@ -28,6 +28,7 @@ import numpy as np
 
 from aerobat.control import crank_acceleration, fdc_acceleration, fdc_reference
 from aerobat.dynamics import (
+    F_CLAMP,
     F_CLOSED_LOOP,
     F_MIRROR,
     FDC_KC,
@@ -74,8 +75,9 @@ RK4_ORDER = 4
 
 @nb.njit(cache=True)
 def pitch_angle(r_wb):
-    """Pitch (rad): elevation of the body x axis, positive nose up (docs/model.md)."""
-    return math.asin(min(1.0, max(-1.0, r_wb[2, 0])))
+    """Pitch θ_y (rad), positive nose-down: the rotation about body y (right-handed, z up) of the
+    ZYX attitude, θ_y = asin(−R_WB[2, 0]) (the lab's convention, docs/model.md)."""
+    return math.asin(min(1.0, max(-1.0, -r_wb[2, 0])))
 
 
 class Workspace(NamedTuple):
@@ -268,6 +270,22 @@ def _solve_mirrored(mass, rhs, a, r):
 
 
 @nb.njit(cache=True)
+def _solve_clamped(mass, rhs, mirror):
+    """rhs ← v̇ of the clamped model (a load cell): the body's six velocities are held at zero,
+    so only the wing rows remain, M_θθ θ̈ = (Q − h)_θ, and the body rows of M v̇ + h = Q are the
+    clamp's reaction (not needed: the load cell reports the aerodynamic loads). Mirrored, the
+    left wing's two rows (body plus twice the left wing, as in :func:`_solve_mirrored`) and the
+    right wing their copy. Returns det(M_θθ)."""
+    n = 2 if mirror else 4
+    det = lu_solve_inplace(mass, rhs[0:n])  # the leading n × n block of mass
+    if mirror:
+        rhs[2] = rhs[0]
+        rhs[3] = rhs[1]
+    rhs[4:10] = 0.0
+    return det
+
+
+@nb.njit(cache=True)
 def state_derivative(m, y, r_wb, q1, ws=None):
     """ẏ and ω_B of the whole system (seed eqs. 5, 10, 21, 22).
 
@@ -324,6 +342,9 @@ def state_derivative(m, y, r_wb, q1, ws=None):
         aero_w[0] *= 2.0
         aero_w[1] = 0.0
         aero_w[2] *= 2.0
+    if m.ints[F_CLAMP] != 0:
+        det = _solve_clamped(mass, vdot, mirror)
+    elif mirror:
         det = _solve_mirrored(mass, vdot, ws.sym_a, ws.sym_r)
     else:
         det = lu_solve_inplace(mass, vdot)  # mass is this evaluation's own
@@ -358,6 +379,64 @@ def state_derivative(m, y, r_wb, q1, ws=None):
     elif det == 0.0 or not math.isfinite(det):
         status = STATUS_NAN
     return ydot, omega, q1_new, qd1, status, aero_w
+
+
+class Terms(NamedTuple):
+    """Every term of one state evaluation, both wings computed (:func:`evaluate_terms`)."""
+
+    ydot: np.ndarray  # (n_y,) the state derivative (as state_derivative gives it)
+    mass: np.ndarray  # (10, 10) M2
+    bias: np.ndarray  # (10,) h2
+    q_joint: np.ndarray  # (10,) joint springs
+    q_rod: np.ndarray  # (10,) rods
+    q_aero: np.ndarray  # (10,) aerodynamics (rows 4–6: force, W; 7–9: moment about x_B, B)
+    aero_force_W: np.ndarray  # (3,) N
+    q1: np.ndarray  # (2, n_q) the closed KS of both sides
+    qd1: np.ndarray  # (2, n_q) its rates
+    ks_pts: np.ndarray  # (2, 2, 2, 3) KS rod joints: side, rod, [p, ṗ] (B)
+    status: int
+
+
+@nb.njit(cache=True)
+def evaluate_terms(m, y, r_wb, q1):
+    """The terms of seed eq. 10 at one state (M2, h2, Q_joint, Q_rod, Q_aero, the aero force)
+    and the state derivative, both wings computed: for tests, analysis and notebooks.
+
+    The same compiled stage functions with the same argument types as the rollout's, so this
+    entry point adds no compiled copy of them. q1 (2, n_q) warm-starts the KS solve.
+    """
+    ws = new_workspace(m, y.shape[0], q1.shape[1])
+    ydot, _, _, _, status, _ = state_derivative(m, y, r_wb, q1, ws)
+    ydot = ydot.copy()
+    sc = ws.sc
+    theta = y[Y_TH : Y_TH + 4]
+    v = y[Y_V : Y_V + 10]
+    q1_new, qd1, ks_status = solve_ks(m, y, q1, ws)
+    q1_new = q1_new.copy()
+    qd1 = qd1.copy()
+    ks_pts = ws.ks_pts
+    for side in range(2):
+        ks_rod_points(m, q1_new[side], qd1[side], side, ks_pts[side], ws.ks_buf)
+    segment_trig(theta, sc.trig)
+    mass, bias = mass_matrix_and_bias(m, theta, v, r_wb, 2, 1.0, sc)
+    q_joint = joint_forces(m, theta, v[0:4], 2, sc.q).copy()
+    q_rod = np.zeros(10)
+    rod_forces(m, theta, v, r_wb, y[Y_X : Y_X + 3], ks_pts, q_rod, 2, sc)
+    q_aero = np.zeros(10)
+    aero_w = aero_forces(m, theta, v, r_wb, q_aero, 2, sc)
+    return Terms(
+        ydot,
+        mass.copy(),
+        bias.copy(),
+        q_joint,
+        q_rod,
+        q_aero,
+        aero_w.copy(),
+        q1_new,
+        qd1,
+        ks_pts.copy(),
+        status if ks_status == STATUS_OK else ks_status,
+    )
 
 
 @nb.njit(cache=True)

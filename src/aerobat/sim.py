@@ -19,9 +19,16 @@ import numpy as np
 
 from aerobat import dynamics as dyn
 from aerobat.design import GROUND, Design, DesignError
-from aerobat.design.settings import Settings
+from aerobat.design.settings import SegmentPlanform, Settings
 from aerobat.integrate import new_workspace, pitch_angle, rk4_step, solve_ks
 from aerobat.linkage import build, loop_residual
+from aerobat.planform import (
+    Outline,
+    PlateProperties,
+    chordwise_strips,
+    plate_properties,
+    spanwise_strips,
+)
 from aerobat.so3 import rot_y
 from aerobat.units import deg_to_rad, mm_to_m
 
@@ -41,7 +48,8 @@ C_PI = 32  # angular momentum about the CoM (3)
 C_E = 35
 C_RES = 36
 C_AERO = 37  # (3)
-C_FDC = 40  # (2 × n_f) left then right
+C_AERO_M = 40  # (3) aero moment about the body origin, B
+C_FDC = 43  # (2 × n_f) left then right
 
 
 def n_columns(n_f: int) -> int:
@@ -153,6 +161,8 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
     row[C_RES] = max(loop_residual(m.ks, q1_new[0]), loop_residual(m.ks, q1_new[1]))
     scratch[:] = 0.0
     row[C_AERO : C_AERO + 3] = dyn.aero_forces(m, theta, v, r_wb, scratch, 2, ws.sc)
+    # the ω_B rows of Q_aero: Σ r × f about the body origin, in B (aero_forces)
+    row[C_AERO_M : C_AERO_M + 3] = scratch[7:10]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -225,13 +235,56 @@ def wing_joints(design: Design) -> tuple[str, str]:
     return shoulder[0], elbow[0]
 
 
-def _plate_inertia(mass: float, span_vec: np.ndarray, chord: float) -> np.ndarray:
-    """A thin uniform plate, span along span_vec (segment y–z), chord along x: about its CoM."""
-    span = float(np.hypot(span_vec[1], span_vec[2]))
-    diag = np.diag([mass * span**2 / 12, mass * chord**2 / 12, mass * (span**2 + chord**2) / 12])
-    a = math.atan2(span_vec[2], span_vec[1])
-    rot = np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
-    return rot @ diag @ rot.T
+def _outline(seg: SegmentPlanform) -> Outline:
+    return Outline(
+        np.asarray(seg.span_fraction, float),
+        mm_to_m(np.asarray(seg.leading_edge_mm, float)),
+        mm_to_m(np.asarray(seg.trailing_edge_mm, float)),
+    )
+
+
+def pack_planform(
+    settings: Settings, l_elbow: np.ndarray, l_tip: np.ndarray
+) -> tuple[np.ndarray, list[PlateProperties], np.ndarray]:
+    """The strips (Model.strips), plate properties and segment CoMs of the two segments.
+
+    Returns
+    -------
+    strips : (3, 4, max(n_span, n_chord)) array
+        ``dynamics.STRIPS_*`` × ``dynamics.ST_*`` (see :mod:`aerobat.planform`).
+    plates : list of PlateProperties
+        Humerus, radius (segment frames).
+    coms : (2, 3) array
+        Each segment's CoM in its frame, m: on the bone line under the membrane's area
+        centroid (``mass_placement = "bone"``) or at the centroid (``"membrane"``).
+    """
+    ph, pf, ae = settings.physical, settings.planform, settings.aero
+    outlines = [_outline(seg) for seg in pf.outlines_mm(1000.0 * ph.chord_m)]
+    ends = (l_elbow, l_tip)
+    k = 0.5 * ph.rho_kg_m3 * ae.scale
+    n = max(ae.n_span, ae.n_chord)
+    strips = np.zeros((3, 4, n))
+    plates, coms = [], np.zeros((2, 3))
+    for seg, (outline, end) in enumerate(zip(outlines, ends, strict=True)):
+        span = float(np.hypot(end[1], end[2]))
+        sp = spanwise_strips(outline, span, ae.n_span)
+        row = strips[dyn.STRIPS_HUM + seg]
+        row[dyn.ST_AT, : ae.n_span] = sp.f
+        row[dyn.ST_LEAD, : ae.n_span] = sp.x_le_leads
+        row[dyn.ST_TRAIL, : ae.n_span] = sp.x_te_leads
+        row[dyn.ST_K, : ae.n_span] = k * sp.area
+        plate = plate_properties(outline, end)
+        plates.append(plate)
+        coms[seg] = plate.centroid
+        if pf.mass_placement == "bone":
+            coms[seg, 0] = 0.0
+    ch = chordwise_strips(outlines[1], float(np.hypot(l_tip[1], l_tip[2])), ae.n_chord)
+    row = strips[dyn.STRIPS_CHORD]
+    row[dyn.ST_AT, : ae.n_chord] = ch.x
+    row[dyn.ST_LEAD, : ae.n_chord] = ch.f_tip_leads
+    row[dyn.ST_TRAIL, : ae.n_chord] = ch.f_pivot_leads
+    row[dyn.ST_K, : ae.n_chord] = k * ch.area
+    return strips, plates, coms
 
 
 @dataclass(frozen=True)
@@ -246,6 +299,7 @@ class Packed:
     n_steps: int
     save_every: int
     fdc_names: tuple[str, ...]
+    settings: Settings
     extra: dict = field(default_factory=dict)
 
 
@@ -335,7 +389,6 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     s[dyn.S_M_BODY] = ph.body_mass_kg
     s[dyn.S_M_HUM] = ph.humerus_mass_kg
     s[dyn.S_M_RAD] = ph.radius_mass_kg
-    s[dyn.S_CHORD] = ph.chord_m
     s[dyn.S_X_KS] = ph.ks_offset_x_m
     s[dyn.S_ROD_L0_H] = rod_rest(rod_h)
     s[dyn.S_ROD_L0_R] = rod_rest(rod_r)
@@ -348,20 +401,22 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     s[dyn.S_PITCH_REF] = deg_to_rad(ct.pitch_ref_deg)
     s[dyn.S_AERO_SCALE] = ae.scale
     s[dyn.S_ROD_LIMIT] = sp.rod_stretch_limit_m
-    com_x = -ph.com_chord_fraction * ph.chord_m
+    strips, plates, coms = pack_planform(settings, l_elbow, l_tip)
     vec = np.zeros((dyn.N_V, 3))
     vec[dyn.V_P_SHOULDER] = p_shoulder
     vec[dyn.V_L_ELBOW] = l_elbow
     vec[dyn.V_L_TIP] = l_tip
-    vec[dyn.V_C_HUM] = 0.5 * l_elbow + np.array([com_x, 0.0, 0.0])
-    vec[dyn.V_C_RAD] = 0.5 * l_tip + np.array([com_x, 0.0, 0.0])
+    vec[dyn.V_C_HUM] = coms[0]
+    vec[dyn.V_C_RAD] = coms[1]
     vec[dyn.V_Q_ROD_H] = _link_point_seg(design, hum, rod_h.massed_point, fdc_mm)
     vec[dyn.V_Q_ROD_R] = _link_point_seg(design, rad, rod_r.massed_point, fdc_mm)
     vec[dyn.V_V_INF] = ae.wind_m_s
     inertia = np.zeros((3, 3, 3))
     inertia[dyn.I_BODY] = np.diag(ph.body_inertia_kgm2)
-    inertia[dyn.I_HUM] = _plate_inertia(ph.humerus_mass_kg, l_elbow, ph.chord_m)
-    inertia[dyn.I_RAD] = _plate_inertia(ph.radius_mass_kg, l_tip, ph.chord_m)
+    # about the CoM, the membrane's central plate inertia (the lab's thin plates), wherever the
+    # mass placement puts the CoM
+    inertia[dyn.I_HUM] = ph.humerus_mass_kg * plates[0].inertia_per_kg
+    inertia[dyn.I_RAD] = ph.radius_mass_kg * plates[1].inertia_per_kg
     ints = np.zeros(dyn.N_INT, dtype=np.int64)
     ints[dyn.N_SPAN] = ae.n_span
     ints[dyn.N_CHORD] = ae.n_chord
@@ -370,14 +425,15 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     ints[dyn.F_CLOSED_LOOP] = int(ct.controller == "pitch")
     ints[dyn.F_GRAVITY] = int(sm.gravity)
     ints[dyn.F_MIRROR] = int(sm.mirror_fast_path)
+    ints[dyn.F_CLAMP] = int(sm.clamped)
     ints[dyn.ROD_PT_H] = ks.index.point(rod_h.ks_link, rod_h.ks_point)
     ints[dyn.ROD_PT_R] = ks.index.point(rod_r.ks_link, rod_r.ks_point)
-    model = dyn.Model(ks.packed, s, vec, inertia, fdc, ints)
+    model = dyn.Model(ks.packed, s, vec, inertia, fdc, ints, strips)
     y0 = np.zeros(dyn.n_state(n_f))
     y0[dyn.Y_TH : dyn.Y_TH + 4] = [th_s, th_e, th_s, th_e]
     y0[dyn.Y_CRANK : dyn.Y_CRANK + 2] = q_ks[ks.packed.crank_link[0]]
     y0[dyn.Y_FDC : dyn.Y_FDC + 2 * n_f] = np.concatenate([l_zp, l_zp])
-    r0 = rot_y(-deg_to_rad(sm.pitch_deg))
+    r0 = rot_y(deg_to_rad(sm.pitch_deg))  # R_y(θ_y): positive θ_y is nose-down
     n_steps = round(sm.t_end_s / sm.dt_s)
     return Packed(
         model=model,
@@ -388,5 +444,6 @@ def pack_model(design: Design, settings: Settings) -> Packed:
         n_steps=n_steps,
         save_every=sm.save_every,
         fdc_names=fdc_names,
+        settings=settings,
         extra={"rod_rest_m": (s[dyn.S_ROD_L0_H], s[dyn.S_ROD_L0_R])},
     )

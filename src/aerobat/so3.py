@@ -106,8 +106,9 @@ def rot_y(theta: float) -> np.ndarray:
 
 
 def pitch_of(r_wb: np.ndarray) -> np.ndarray:
-    """Pitch (rad): elevation of the body x axis above the horizontal, positive nose up.
+    """Pitch θ_y (rad), positive nose-down: asin(−R_WB[2, 0]), the rotation about body y of the
+    ZYX attitude (the lab's convention; research/aerobat-parameters.md §2.1).
 
     Works on (3, 3) or (N, 3, 3) arrays.
     """
-    return np.arcsin(np.clip(np.asarray(r_wb)[..., 2, 0], -1.0, 1.0))
+    return np.arcsin(np.clip(-np.asarray(r_wb)[..., 2, 0], -1.0, 1.0))

@@ -5,11 +5,12 @@ kernel. Every default is documented with its source; the seed's conditions are t
 wind [−2, 0, 0] m/s, chord 20 cm, 10 Hz, KS offset −10 cm, robot at rest, nominal FDCs, open
 loop. A TOML config file has the same sections as the classes below::
 
-    [physical]  [springs]  [aero]  [control]  [sim]
+    [physical]  [planform]  [springs]  [aero]  [control]  [sim]
 """
 
 from __future__ import annotations
 
+import itertools
 import tomllib
 from pathlib import Path
 from typing import Literal
@@ -35,11 +36,116 @@ class Physical(_Section):
     )
     humerus_mass_kg: float = Field(0.002, gt=0, description="humerus + membrane (lab 2021–22)")
     radius_mass_kg: float = Field(0.004, gt=0, description="radius + membrane (lab 2021–22)")
-    chord_m: float = Field(0.20, gt=0, description="wing chord (seed §IV-A)")
-    ks_offset_x_m: float = Field(-0.10, description="KS plane along body x from the CoM (seed)")
-    com_chord_fraction: float = Field(
-        0.5, ge=0, le=1, description="segment CoM behind the link, fraction of the chord (plate)"
+    chord_m: float = Field(
+        0.20, gt=0, description="wing chord of the rectangular planform (seed §IV-A)"
     )
+    ks_offset_x_m: float = Field(-0.10, description="KS plane along body x from the CoM (seed)")
+
+
+class SegmentPlanform(_Section):
+    """One segment's membrane (docs/model.md, Planform): leading- and trailing-edge offsets from
+    the bone line along body x (+ forward, mm) at span stations (fractions of the segment's span
+    from its pivot), piecewise linear in between."""
+
+    span_fraction: tuple[float, ...] = Field(min_length=2)
+    leading_edge_mm: tuple[float, ...] = Field(min_length=2)
+    trailing_edge_mm: tuple[float, ...] = Field(min_length=2)
+
+    @model_validator(mode="after")
+    def _an_outline(self):
+        f, le, te = self.span_fraction, self.leading_edge_mm, self.trailing_edge_mm
+        if not len(f) == len(le) == len(te):
+            raise ValueError(
+                f"span_fraction, leading_edge_mm and trailing_edge_mm need one value per station; "
+                f"got {len(f)}, {len(le)} and {len(te)}"
+            )
+        if f[0] != 0.0 or f[-1] != 1.0 or any(b <= a for a, b in itertools.pairwise(f)):
+            raise ValueError(f"span_fraction {list(f)} must increase from 0 to 1")
+        for fi, lei, tei in zip(f, le, te, strict=True):
+            if tei > lei:
+                raise ValueError(
+                    f"at span fraction {fi:g} the trailing edge ({tei:g} mm) lies ahead of the "
+                    f"leading edge ({lei:g} mm): the outline crosses itself"
+                )
+        if all(lei == tei for lei, tei in zip(le, te, strict=True)):
+            raise ValueError("the membrane has no area (leading edge = trailing edge everywhere)")
+        return self
+
+
+#: the lab's membrane polygons (research/aerobat-parameters.md §2.1: mintashkim/Flapping-Wing-
+#: UAV-PD-Control): stations y = 0, 50 mm (proximal) and 0, 8.5, 84, 132 mm (distal), taken as
+#: fractions of each segment's span so they fit any design's humerus and radius
+LAB_HUMERUS = SegmentPlanform(
+    span_fraction=(0.0, 1.0), leading_edge_mm=(63.5, 76.5), trailing_edge_mm=(-95.6, -111.0)
+)
+LAB_RADIUS = SegmentPlanform(
+    span_fraction=(0.0, 8.5 / 132.0, 84.0 / 132.0, 1.0),
+    leading_edge_mm=(76.5, 80.7, 118.0, 101.0),
+    trailing_edge_mm=(-111.0, -115.0, 17.05, 101.0),
+)
+#: leading edge of the seed's rectangle, as a fraction of its chord ahead of the bones, that
+#: puts its area centroid where the lab's polygons put theirs: 0.5 + x̄/c̄ with x̄ = 10.45 mm
+#: (the area centroid of both lab segments ahead of the bones) and c̄ = 131.4 mm (their area
+#: over their span) — computed exactly by aerobat.planform (docs/model.md, Planform)
+LAB_CENTROID_LE_FRACTION = 0.58
+
+
+class Planform(_Section):
+    """Where the membrane lies relative to the bones, and where the segment masses sit."""
+
+    shape: Literal["rectangle", "lab", "custom"] = Field(
+        "rectangle",
+        description=(
+            "rectangle: the seed's chord physical.chord_m on both segments, its leading edge "
+            "leading_edge_fraction of the chord ahead of the bones; lab: the lab's polygons "
+            "(research §2.1); custom: the humerus and radius outlines below"
+        ),
+    )
+    leading_edge_fraction: float = Field(
+        LAB_CENTROID_LE_FRACTION,
+        ge=0.0,
+        le=1.0,
+        description=(
+            "rectangle: leading edge ahead of the bones, fraction of the chord; 0.58 gives "
+            "the lab planform's area centroid (lab data: 64–118 mm ahead, 0.32–0.59 of 20 cm)"
+        ),
+    )
+    humerus: SegmentPlanform | None = None
+    radius: SegmentPlanform | None = None
+    mass_placement: Literal["bone", "membrane"] = Field(
+        "bone",
+        description=(
+            "bone: each segment's CoM on its bone line, under the membrane's area centroid "
+            "(as the lab's code); membrane: at the area centroid. The plate inertia about the "
+            "CoM is the membrane's either way"
+        ),
+    )
+
+    @model_validator(mode="after")
+    def _outlines_for_custom_only(self):
+        given = self.humerus is not None or self.radius is not None
+        if self.shape == "custom" and (self.humerus is None or self.radius is None):
+            raise ValueError("shape 'custom' needs both [planform.humerus] and [planform.radius]")
+        if self.shape != "custom" and given:
+            raise ValueError(
+                f"[planform.humerus]/[planform.radius] are used only with shape = 'custom' "
+                f"(shape is {self.shape!r})"
+            )
+        return self
+
+    def outlines_mm(self, chord_mm: float) -> tuple[SegmentPlanform, SegmentPlanform]:
+        """(humerus, radius) outlines; the rectangle's from its chord (mm)."""
+        if self.shape == "lab":
+            return LAB_HUMERUS, LAB_RADIUS
+        if self.shape == "custom":
+            return self.humerus, self.radius
+        le = self.leading_edge_fraction * chord_mm
+        rect = SegmentPlanform(
+            span_fraction=(0.0, 1.0),
+            leading_edge_mm=(le, le),
+            trailing_edge_mm=(le - chord_mm,) * 2,
+        )
+        return rect, rect
 
 
 class Springs(_Section):
@@ -77,7 +183,9 @@ class Control(_Section):
     """Crank and FDC PD loops and the pitch stabiliser (seed eqs. 21–22)."""
 
     controller: Literal["open", "pitch"] = "open"
-    flap_hz: float = Field(10.0, gt=0, description="ω_ref / 2π (seed: 10 Hz)")
+    flap_hz: float = Field(
+        10.0, ge=0, description="ω_ref / 2π (seed: 10 Hz); 0 holds the wings still"
+    )
     kd1_1_s: float = Field(50.0, gt=0, description="crank speed gain: settles in ≈0.1 s")
     kp2_1_s2: float = Field(4.0e4, gt=0, description="FDC gain: ω_n = 200 rad/s")
     kd2_1_s: float = Field(400.0, ge=0, description="FDC damping: ζ = 1, tracks in ≈20 ms")
@@ -87,7 +195,7 @@ class Control(_Section):
     kc_mm_per_deg: tuple[float, ...] | None = Field(
         None, description="K_c (mm of FDC per degree of pitch error), one per FDC; default 0"
     )
-    pitch_ref_deg: float = Field(33.0, description="θ_y,ref (seed: 33°)")
+    pitch_ref_deg: float = Field(33.0, description="θ_y,ref, positive nose-down (seed: 33°)")
 
 
 class Sim(_Section):
@@ -96,8 +204,20 @@ class Sim(_Section):
     t_end_s: float = Field(1.0, gt=0, le=600)
     dt_s: float = Field(1e-4, gt=0, le=1e-2, description="RK4 step (docs/performance.md study)")
     save_every: int = Field(10, ge=1, description="keep every k-th step")
-    pitch_deg: float = Field(0.0, ge=-89, le=89, description="initial pitch θ_y, nose up")
+    pitch_deg: float = Field(
+        0.0,
+        ge=-89,
+        le=89,
+        description="initial pitch θ_y, positive nose-down (the lab's convention: research §2.1)",
+    )
     gravity: bool = True
+    clamped: bool = Field(
+        False,
+        description=(
+            "hold the body fixed at its initial attitude (a load cell, aerobat.loadcell): its "
+            "six degrees of freedom removed, the wings flapping"
+        ),
+    )
     mirror_fast_path: bool = Field(
         True,
         description=(
@@ -117,6 +237,7 @@ class Sim(_Section):
 
 class Settings(_Section):
     physical: Physical = Physical()
+    planform: Planform = Planform()
     springs: Springs = Springs()
     aero: Aero = Aero()
     control: Control = Control()

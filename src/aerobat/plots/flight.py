@@ -32,7 +32,7 @@ def flight_figure(traj) -> Figure:
     ctrl = traj.settings.control
     if ctrl.controller == "pitch":
         axes[2].axhline(ctrl.pitch_ref_deg, color="tab:red", ls="--", label="reference")
-    axes[2].set_ylabel("pitch (deg, nose up)")
+    axes[2].set_ylabel("pitch θ_y (deg, nose-down)")
     axes[3].plot(t, rad_to_deg(d["theta_shoulder"][:, 0]), label="shoulder (left)")
     axes[3].plot(t, rad_to_deg(d["theta_elbow"][:, 0]), label="elbow (left)")
     axes[3].set_ylabel("wing angles (deg)")

@@ -1,0 +1,38 @@
+"""The ``aerobat`` command line: parsing and printing only, one module per command group.
+
+The work is done by the library (:mod:`aerobat.analysis`, :mod:`aerobat.flight`,
+:mod:`aerobat.loadcell`, :mod:`aerobat.optimize`, :mod:`aerobat.report`, :mod:`aerobat.plots`)
+with the same Python API. Degrees and millimetres live here, at the edge (STYLE.md). Bad input
+prints one paragraph to stderr and exits with code :data:`EXIT_BAD_INPUT`
+(:mod:`aerobat.cli.common`).
+"""
+
+from __future__ import annotations
+
+import typer
+
+from aerobat.cli import linkage, loadcell, optimize, plot, reproduce, simulate
+from aerobat.cli.common import EXIT_BAD_INPUT
+
+app = typer.Typer(
+    name="aerobat",
+    help="Simulate and analyse flapping-wing robots driven by kinetic sculptures (KS).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_show_locals=False,
+    # markdown: help paragraphs are re-flowed and "[assembly]", "[min, max]" stay literal
+    rich_markup_mode="markdown",
+)
+app.add_typer(linkage.app, name="linkage")
+app.add_typer(plot.app, name="plot")
+app.command("simulate")(simulate.simulate_cmd)
+app.command("loadcell")(loadcell.loadcell_cmd)
+app.add_typer(optimize.app, name="optimize")
+app.command("reproduce")(reproduce.reproduce_cmd)
+
+__all__ = ["EXIT_BAD_INPUT", "app", "main"]
+
+
+def main() -> None:
+    """Entry point of the ``aerobat`` script and ``python -m aerobat``."""
+    app(prog_name="aerobat")

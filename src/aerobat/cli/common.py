@@ -1,0 +1,218 @@
+"""What every ``aerobat`` command shares: options, input parsing, errors and printing.
+
+Bad input (unknown design, malformed design or config file, FDC out of bounds or malformed, a
+loop that cannot close, an existing output file) prints one paragraph to stderr and exits with
+code :data:`EXIT_BAD_INPUT`, never a traceback; click's own usage errors use the same code.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+
+from aerobat import analysis
+from aerobat.design import DesignError, load_design, shipped_designs
+from aerobat.io import OutputExistsError
+from aerobat.linkage import LinkageError
+
+EXIT_BAD_INPUT = 2  # as click's usage errors
+
+DesignOpt = Annotated[
+    str,
+    typer.Option(
+        "--design",
+        "-d",
+        metavar="NAME|PATH",
+        help=f"Shipped design name ({', '.join(shipped_designs())}) or path of a design TOML file.",
+        show_default=False,
+    ),
+]
+FdcOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--fdc",
+        metavar="NAME=MM",
+        help="Set one FDC length in mm, e.g. --fdc L3b=6.5; repeat for several. FDCs not set "
+        "take their nominal length; every value must lie within the design's bounds.",
+        show_default=False,
+    ),
+]
+PointsOpt = Annotated[
+    int,
+    typer.Option(
+        "--points", min=3, help="Samples per crank revolution (crank step 360°/N).", metavar="N"
+    ),
+]
+
+
+class BadInput(ValueError):
+    """A command-line value that is well-formed for click but not usable."""
+
+
+def console(stderr: bool = False) -> Console:
+    # soft_wrap: no hard line breaks inside messages, so they stay one paragraph when piped
+    return Console(stderr=stderr, soft_wrap=True, highlight=False)
+
+
+def fail(message: str) -> None:
+    console(stderr=True).print(f"[bold red]error:[/] {escape(message)}")
+    raise typer.Exit(EXIT_BAD_INPUT)
+
+
+@contextmanager
+def bad_input_exits(*more: type[Exception]) -> Iterator[None]:
+    """Turn the errors a user can cause (and ``more``) into one paragraph on stderr, exit 2."""
+    try:
+        yield
+    except OutputExistsError as err:
+        fail(f"{err.path} already exists; pass --force to overwrite it")
+    except (DesignError, LinkageError, BadInput, OSError, *more) as err:
+        fail(str(err))
+
+
+def parse_fdc(items: list[str] | None) -> dict[str, float]:
+    """``["L3b=6.5", ...]`` -> ``{"L3b": 6.5}`` (mm); raises BadInput."""
+    out: dict[str, float] = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        name, value = name.strip(), value.strip()
+        try:
+            mm = float(value)
+        except ValueError:
+            mm = math.nan
+        if not sep or not name or not math.isfinite(mm):
+            raise BadInput(
+                f"--fdc {item!r} is not of the form NAME=MM with a finite length in mm "
+                "(e.g. --fdc L3b=6.5)"
+            )
+        if name in out:
+            raise BadInput(
+                f"--fdc {name} is given twice ({out[name]:g} and {mm:g} mm); give it once"
+            )
+        out[name] = mm
+    return out
+
+
+def wing(design: str, fdc: list[str] | None):
+    """Load a design, build its linkages and resolve --fdc: (WingLinkages, fdc (m,) m)."""
+    fdc_mm = parse_fdc(fdc)
+    wl = analysis.wing_linkages(load_design(design))
+    return wl, wl.fdc_vector(fdc_mm)
+
+
+def print_json(obj: dict) -> None:
+    typer.echo(json.dumps(obj, indent=2))
+
+
+def note(message: str) -> None:
+    """A status line on stderr (stdout stays the command's result, e.g. pure JSON)."""
+    console(stderr=True).print(escape(message))
+
+
+OutOpt = Annotated[
+    Path,
+    typer.Option(
+        "--out",
+        "-o",
+        metavar="FILE.png",
+        help="Figure file (overwritten; parent folders are created).",
+        show_default=False,
+    ),
+]
+DpiOpt = Annotated[int, typer.Option("--dpi", min=30, max=1200, help="Resolution, dots per inch.")]
+
+
+def floats(text: str | None, n: int, flag: str, unit: str) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != n or not all(math.isfinite(v) for v in values):
+        raise BadInput(f"{flag} {text!r} needs {n} comma-separated finite numbers in {unit}")
+    return values
+
+
+#: settings keys and the simulate flags that set them (for error messages)
+FLAG_OF_KEY = {
+    "sim.t_end_s": "--t-end",
+    "sim.dt_s": "--dt",
+    "sim.pitch_deg": "--pitch-deg",
+    "sim.save_every": "--save-every",
+    "aero.wind_m_s": "--wind-ms",
+    "control.flap_hz": "--flap-hz",
+    "control.pitch_ref_deg": "--pitch-ref-deg",
+    "control.kc_mm_per_deg": "--kc-mm-per-deg",
+    "control.fdc_ref_mm": "--fdc",
+}
+
+
+def name_flags(message: str) -> str:
+    """An override error in the words of the command line: '--t-end (sim.t_end_s)'."""
+    for key, flag in FLAG_OF_KEY.items():
+        message = re.sub(
+            rf"key '{re.escape(key)}[^']*' = (.*?): ", rf"{flag} \1 (settings key {key}): ", message
+        )
+    return message.replace("overrides: ", "")
+
+
+OutDirOpt = Annotated[
+    Path,
+    typer.Option(
+        "--out",
+        "-o",
+        metavar="DIR",
+        help="Folder for result.json, history.jsonl, checkpoint.pkl and best.h5 (created).",
+        show_default=False,
+    ),
+]
+ConfigOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--config",
+        metavar="FILE.toml",
+        help="Settings file (see aerobat simulate).",
+        show_default=False,
+    ),
+]
+BudgetOpt = Annotated[int, typer.Option("--budget", min=2, metavar="N", help="Rollouts at most.")]
+SeedOpt = Annotated[int, typer.Option("--seed", metavar="S", help="CMA-ES seed.")]
+WorkersOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--workers",
+        min=1,
+        metavar="N",
+        help="Local processes [all cores]; 1: serial.",
+        show_default=False,
+    ),
+]
+RayOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--ray",
+        metavar="ADDR",
+        help="Evaluate on Ray: 'auto', 'local' or an address (needs the optional ray package).",
+        show_default=False,
+    ),
+]
+ResumeOpt = Annotated[bool, typer.Option("--resume", help="Continue from DIR/checkpoint.pkl.")]
+RefineOpt = Annotated[
+    int,
+    typer.Option(
+        "--refine",
+        min=0,
+        metavar="N",
+        help="Then N rollouts of a bounded local search (Powell) from the CMA-ES best.",
+    ),
+]

@@ -1,0 +1,149 @@
+"""``aerobat simulate``: one flight, written to an HDF5 trajectory file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.markup import escape
+
+from aerobat.cli.common import (
+    BadInput,
+    DesignOpt,
+    FdcOpt,
+    bad_input_exits,
+    console,
+    floats,
+    name_flags,
+    note,
+    parse_fdc,
+)
+from aerobat.design import DesignError, load_design
+from aerobat.io import OutputExistsError
+
+
+def simulate_cmd(
+    design: DesignOpt,
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out", "-o", metavar="FILE.h5", help="Trajectory file (HDF5).", show_default=False
+        ),
+    ],
+    config: Annotated[
+        Path | None,
+        typer.Option(
+            "--config",
+            metavar="FILE.toml",
+            help="Settings file ([physical] [springs] [aero] [control] [sim]); flags "
+            "below override it.",
+            show_default=False,
+        ),
+    ] = None,
+    t_end: Annotated[
+        float | None, typer.Option("--t-end", metavar="S", help="Simulated time, s [1].")
+    ] = None,
+    dt: Annotated[
+        float | None, typer.Option("--dt", metavar="S", help="RK4 step, s [1e-4].")
+    ] = None,
+    pitch_deg: Annotated[
+        float | None,
+        typer.Option(
+            "--pitch-deg",
+            metavar="DEG",
+            help="Initial pitch θ_y, positive nose-down (the lab's convention), deg [0].",
+        ),
+    ] = None,
+    fdc: FdcOpt = None,
+    wind_ms: Annotated[
+        str | None, typer.Option("--wind-ms", metavar="X,Y,Z", help="True wind in W, m/s [-2,0,0].")
+    ] = None,
+    flap_hz: Annotated[
+        float | None, typer.Option("--flap-hz", metavar="F", help="Flapping frequency, Hz [10].")
+    ] = None,
+    no_aero: Annotated[bool, typer.Option("--no-aero", help="Turn aerodynamics off.")] = False,
+    no_gravity: Annotated[bool, typer.Option("--no-gravity", help="Turn gravity off.")] = False,
+    controller: Annotated[
+        str | None,
+        typer.Option(
+            "--controller",
+            metavar="open|pitch",
+            help="Constant l_ref, or the pitch stabiliser (seed eq. 22) [open].",
+        ),
+    ] = None,
+    kc: Annotated[
+        str | None,
+        typer.Option(
+            "--kc-mm-per-deg",
+            metavar="a,b,c,d",
+            help="K_c: mm of FDC length per degree of pitch error, one per FDC [0].",
+        ),
+    ] = None,
+    pitch_ref_deg: Annotated[
+        float | None,
+        typer.Option(
+            "--pitch-ref-deg", metavar="DEG", help="θ_y,ref, positive nose-down, deg [33]."
+        ),
+    ] = None,
+    save_every: Annotated[
+        int | None,
+        typer.Option("--save-every", metavar="K", min=1, help="Keep every K-th step [10]."),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite an existing --out file.")
+    ] = False,
+) -> None:
+    """Simulate a flight (seed §III–IV) and write the trajectory to an HDF5 file.
+
+    Defaults are the seed's conditions: wind [-2, 0, 0] m/s, chord 20 cm, 10 Hz, KS offset
+    -10 cm, robot at rest, nominal FDC lengths (--fdc sets l_ref), open loop. A run that blows up
+    is still written, marked failed with the reason, and the command exits with code 1.
+    """
+    from rich.progress import Progress
+
+    from aerobat.design.settings import load_settings
+    from aerobat.flight import simulate
+
+    with bad_input_exits():
+        if out.exists() and not force:
+            raise OutputExistsError(out)
+        if controller not in (None, "open", "pitch"):
+            raise BadInput(f"--controller {controller!r}: use 'open' or 'pitch'")
+        d = load_design(design)
+        settings = load_settings(config)
+        wind = floats(wind_ms, 3, "--wind-ms", "m/s")
+        kc_values = floats(kc, len(d.fdcs), "--kc-mm-per-deg", "mm/deg")
+        fdc_mm = parse_fdc(fdc)
+        control = {
+            "controller": controller,
+            "flap_hz": flap_hz,
+            "kc_mm_per_deg": kc_values,
+            "pitch_ref_deg": pitch_ref_deg,
+        }
+        if fdc_mm:
+            control["fdc_ref_mm"] = {**settings.control.fdc_ref_mm, **fdc_mm}
+        try:
+            settings = settings.with_overrides(
+                sim={
+                    "t_end_s": t_end,
+                    "dt_s": dt,
+                    "pitch_deg": pitch_deg,
+                    "save_every": save_every,
+                    "gravity": False if no_gravity else None,
+                },
+                aero={"enabled": False if no_aero else None, "wind_m_s": wind},
+                control=control,
+            )
+        except DesignError as err:
+            raise BadInput(name_flags(str(err))) from None
+        with Progress(console=console(stderr=True), transient=True) as bar:
+            task = bar.add_task(f"simulating {d.name}", total=1.0)
+            traj = simulate(d, settings, progress=lambda f: bar.update(task, completed=f))
+        traj.save(out, overwrite=force)
+    note(
+        f"wrote {out} ({traj.status}, {traj['t'][-1]:.3f} s simulated in {traj.wall_time_s:.1f} s)"
+    )
+    if not traj.ok:
+        console(stderr=True).print(f"[bold red]failed:[/] {escape(traj.reason)}")
+        raise typer.Exit(1)

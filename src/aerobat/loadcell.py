@@ -1,0 +1,278 @@
+"""A virtual load cell: the bench test the lab runs on the real robot (issue "a wing that flaps
+like the lab's").
+
+The body is clamped at a given attitude (``Settings.sim.clamped``: the model with the body's
+six degrees of freedom removed, in the same compiled kernel as a free flight), the wings flap,
+the wind blows; after a spin-up the aerodynamic force and moment are averaged over whole
+wingbeats. In a periodic steady state the wings' inertial forces and the moment of their weight
+about the cycle-mean CoM average to zero over a wingbeat, so these means are what the clamp
+feels from the air, the numbers that decide whether the robot can carry and trim itself::
+
+    F̄_W  = mean of Σ df over N wingbeats                       (W; lift = F̄_z, thrust = F̄_x)
+    M̄_B  = mean of Σ r × df − c̄_B × F̄_B                         (B, about the cycle-mean CoM c̄)
+
+with r the strip points from the body origin and ``F̄_B = R_WBᵀ F̄_W``. Pitch moments are about
+body y: with pitch positive nose-down (docs/model.md), M̄_B[1] > 0 pitches the nose down.
+
+:func:`loadcell` measures one setting; :func:`loadcell_sweep` one variable over values, in
+parallel (threads over the one compiled kernel, as :func:`aerobat.flight.simulate_batch`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from aerobat import sim as S
+from aerobat.design import Design, DesignError, load_design
+from aerobat.design.settings import Settings
+from aerobat.dynamics import STATUS_OK
+from aerobat.so3 import rot_y
+
+SPINUP_BEATS = 5  # wingbeats before the measurement: the crank settles in ≈ 0.1 s (kd1 = 50/s)
+STILL_WING_PERIOD_S = 0.1  # the averaging "wingbeat" of wings that do not flap (flap_hz = 0)
+
+#: name -> (units, description) of every number of a load-cell result (its JSON keys)
+RESULTS = {
+    "design": ("", "design name"),
+    "pitch_deg": ("deg", "clamped pitch θ_y, positive nose-down"),
+    "wind_m_s": ("m/s", "true wind v_∞, W"),
+    "fdc_mm": ("mm", "FDC lengths by name (the references the FDC loops hold)"),
+    "flap_hz": ("Hz", "flapping frequency"),
+    "beats": ("1", "wingbeats averaged"),
+    "spinup_s": ("s", "time flapped before the average"),
+    "force_W": ("N", "cycle-mean aerodynamic force, W"),
+    "moment_B": ("N m", "cycle-mean aerodynamic moment about the cycle-mean CoM, B"),
+    "lift_N": ("N", "force_W z"),
+    "thrust_N": ("N", "force_W x"),
+    "weight_N": ("N", "robot weight, m g"),
+    "com_B_m": ("m", "cycle-mean robot CoM from the body origin, B"),
+}
+
+
+@dataclass(frozen=True)
+class LoadCell:
+    """One load-cell measurement (:data:`RESULTS`, SI units)."""
+
+    design: str
+    pitch_deg: float
+    wind_m_s: tuple[float, float, float]
+    fdc_mm: dict[str, float]
+    flap_hz: float
+    beats: int
+    spinup_s: float
+    force_W: np.ndarray
+    moment_B: np.ndarray
+    weight_N: float
+    com_B_m: np.ndarray
+
+    @property
+    def lift_N(self) -> float:
+        return float(self.force_W[2])
+
+    @property
+    def thrust_N(self) -> float:
+        return float(self.force_W[0])
+
+    def to_json(self) -> dict:
+        """The JSON object ``aerobat loadcell --json`` prints (keys: :data:`RESULTS`)."""
+        out = {}
+        for key in RESULTS:
+            value = getattr(self, key)
+            out[key] = value.tolist() if isinstance(value, np.ndarray) else value
+        out["wind_m_s"] = list(self.wind_m_s)
+        return out
+
+
+def clamped_settings(
+    settings: Settings,
+    pitch_deg: float | None = None,
+    wind_m_s=None,
+    fdc_mm: dict[str, float] | None = None,
+    flap_hz: float | None = None,
+) -> Settings:
+    """The settings of a clamped run: open loop at the FDC references, the given attitude,
+    wind and frequency (None keeps the settings' own)."""
+    control = {"controller": "open", "flap_hz": flap_hz}
+    if fdc_mm:
+        control["fdc_ref_mm"] = {**settings.control.fdc_ref_mm, **fdc_mm}
+    return settings.with_overrides(
+        sim={"clamped": True, "pitch_deg": pitch_deg},
+        aero={"wind_m_s": None if wind_m_s is None else tuple(float(w) for w in wind_m_s)},
+        control=control,
+    )
+
+
+def loadcell(
+    design: Design | str,
+    settings: Settings | None = None,
+    *,
+    pitch_deg: float | None = None,
+    wind_m_s=None,
+    fdc_mm: dict[str, float] | None = None,
+    flap_hz: float | None = None,
+    beats: int = 5,
+    spinup_beats: int = SPINUP_BEATS,
+) -> LoadCell:
+    """Clamp the body, flap, and average the aerodynamic loads over ``beats`` wingbeats.
+
+    Parameters
+    ----------
+    design
+        A :class:`Design` or a shipped name / path.
+    settings
+        Everything else (default: the seed's conditions); ``pitch_deg``, ``wind_m_s`` (3,) m/s
+        in W, ``fdc_mm`` ({name: mm}, within the design's bounds) and ``flap_hz`` override it.
+    beats, spinup_beats
+        Wingbeats averaged, after ``spinup_beats`` from rest.
+
+    Raises
+    ------
+    DesignError
+        For bad settings (an FDC outside its bounds, a non-positive beat count).
+    RuntimeError
+        If the clamped run fails (a KS loop that cannot close, a rod past its limit).
+    """
+    if beats < 1 or spinup_beats < 0:
+        raise DesignError(
+            f"beats = {beats}, spinup_beats = {spinup_beats}: average over at least one "
+            "wingbeat after a non-negative spin-up"
+        )
+    design = design if isinstance(design, Design) else load_design(design)
+    s = clamped_settings(settings or Settings(), pitch_deg, wind_m_s, fdc_mm, flap_hz)
+    f = s.control.flap_hz
+    period = 1.0 / f if f > 0 else STILL_WING_PERIOD_S
+    dt = s.sim.dt_s
+    n_spin = round(spinup_beats * period / dt)
+    n_avg = round(beats * period / dt)
+    packed = S.pack_model(design, s)
+    m = packed.model
+    _, status, _, y, r, q1 = S.rollout(
+        m, packed.y0, packed.r0, packed.q1_0, dt, n_spin, max(n_spin, 1), 0.0, False
+    )
+    if status == STATUS_OK:
+        samples, status, _, *_ = S.rollout(m, y, r, q1, dt, n_avg, 1, n_spin * dt, False)
+    if status != STATUS_OK:
+        raise RuntimeError(
+            f"the clamped run of {design.name} failed: {S.STATUS_TEXT[status]} "
+            f"(pitch {s.sim.pitch_deg:g}°, FDCs {s.control.fdc_ref_mm or 'nominal'})"
+        )
+    r_wb = rot_y(math.radians(s.sim.pitch_deg))
+    force_w = samples[:, S.C_AERO : S.C_AERO + 3].mean(axis=0)
+    force_b = r_wb.T @ force_w
+    com_b = r_wb.T @ (
+        samples[:, S.C_COM : S.C_COM + 3].mean(axis=0) - samples[0, S.C_X : S.C_X + 3]
+    )
+    moment_o = samples[:, S.C_AERO_M : S.C_AERO_M + 3].mean(axis=0)
+    ph = s.physical
+    mass = ph.body_mass_kg + 2 * (ph.humerus_mass_kg + ph.radius_mass_kg)
+    fdc_m = m.fdc[0]
+    return LoadCell(
+        design=design.name,
+        pitch_deg=float(s.sim.pitch_deg),
+        wind_m_s=tuple(float(w) for w in s.aero.wind_m_s),
+        fdc_mm={n: float(1e3 * v) for n, v in zip(packed.fdc_names, fdc_m, strict=True)},
+        flap_hz=float(f),
+        beats=int(beats),
+        spinup_s=n_spin * dt,
+        force_W=force_w,
+        moment_B=moment_o - np.cross(com_b, force_b),
+        weight_N=float(mass * ph.g_m_s2),
+        com_B_m=com_b,
+    )
+
+
+#: variables a sweep can change: pitch_deg, flap_hz, or any FDC of the design (mm)
+SWEEP_SCALARS = ("pitch_deg", "flap_hz")
+
+
+def loadcell_sweep(
+    design: Design | str,
+    settings: Settings | None,
+    variable: str,
+    values,
+    workers: int | None = None,
+    **kwargs,
+) -> list[LoadCell]:
+    """:func:`loadcell` at each value of one variable (``pitch_deg``, ``flap_hz`` or an FDC
+    name, mm), the others as given in ``kwargs``; in parallel, one thread per core.
+
+    Raises
+    ------
+    DesignError
+        For a variable that is neither a sweepable setting nor an FDC of the design.
+    """
+    design = design if isinstance(design, Design) else load_design(design)
+    if variable not in SWEEP_SCALARS and variable not in design.fdcs:
+        raise DesignError(
+            f"cannot sweep {variable!r}: use one of {', '.join(SWEEP_SCALARS)} or an FDC of "
+            f"{design.name} ({', '.join(design.fdcs)})"
+        )
+
+    def one(value: float) -> LoadCell:
+        kw = dict(kwargs)
+        if variable in SWEEP_SCALARS:
+            kw[variable] = float(value)
+        else:
+            kw["fdc_mm"] = {**(kw.get("fdc_mm") or {}), variable: float(value)}
+        return loadcell(design, settings, **kw)
+
+    values = [float(v) for v in values]
+    with ThreadPoolExecutor(min(workers or os.cpu_count() or 1, max(1, len(values)))) as pool:
+        return list(pool.map(one, values))
+
+
+def sweep_rows(variable: str, results: list[LoadCell]) -> list[dict]:
+    """One flat row per measurement (a table: the swept value, forces, moments; SI)."""
+    rows = []
+    for r in results:
+        value = r.fdc_mm[variable] if variable in r.fdc_mm else getattr(r, variable)
+        rows.append(
+            {
+                variable: float(value),
+                "lift_N": r.lift_N,
+                "thrust_N": r.thrust_N,
+                "side_N": float(r.force_W[1]),
+                "roll_moment_Nm": float(r.moment_B[0]),
+                "pitch_moment_Nm": float(r.moment_B[1]),
+                "yaw_moment_Nm": float(r.moment_B[2]),
+                "weight_N": r.weight_N,
+            }
+        )
+    return rows
+
+
+def write_sweep(path, variable: str, results: list[LoadCell], overwrite: bool = False):
+    """Write a sweep as CSV (``.csv``: :func:`sweep_rows`) or JSON (``.json``: every result's
+    :meth:`LoadCell.to_json` under ``results``), atomically.
+
+    Raises
+    ------
+    ValueError
+        For another suffix. :class:`aerobat.io.OutputExistsError` when the file exists and
+        ``overwrite`` is False.
+    """
+    import csv
+    import json
+    from pathlib import Path
+
+    from aerobat.io import atomic_output
+
+    path = Path(path)
+    if path.suffix.lower() not in (".csv", ".json"):
+        raise ValueError(f"{path}: write a sweep as .csv or .json")
+    rows = sweep_rows(variable, results)
+    with atomic_output(path, overwrite=overwrite) as tmp:
+        if path.suffix.lower() == ".csv":
+            with open(tmp, "w", newline="", encoding="utf-8") as fh:
+                writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+                writer.writeheader()
+                writer.writerows(rows)
+        else:
+            doc = {"variable": variable, "results": [r.to_json() for r in results]}
+            tmp.write_text(json.dumps(doc, indent=2), encoding="utf-8")
+    return path
