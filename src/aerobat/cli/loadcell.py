@@ -123,6 +123,7 @@ def loadcell_cmd(
     from aerobat.design import load_design
     from aerobat.design.settings import load_settings
     from aerobat.loadcell import loadcell, loadcell_sweep, write_sweep
+    from aerobat.plots.common import check_figure_path
 
     with bad_input_exits(ValueError), _failed_run_exits():
         if beats < 1:
@@ -133,6 +134,8 @@ def loadcell_cmd(
             raise BadInput(f"--pitch-deg {pitch_deg}: give a pitch within ±89°")
         if flap_hz is not None and not (math.isfinite(flap_hz) and flap_hz >= 0):
             raise BadInput(f"--flap-hz {flap_hz}: give a finite frequency ≥ 0 Hz")
+        if plot is not None:
+            check_figure_path(plot)
         if (out is not None or plot is not None) and sweep is None:
             raise BadInput("--out and --plot write a sweep's table and figure: add --sweep")
         if out is not None:

@@ -39,6 +39,26 @@ def new_figure(width_in: float, height_in: float) -> Figure:
     return fig
 
 
+def check_figure_path(path: str | os.PathLike) -> str:
+    """The format of a figure file from its suffix (``png`` when it has none), checked before
+    any long work.
+
+    Raises
+    ------
+    FigureFormatError
+        For a suffix matplotlib cannot write.
+    """
+    path = Path(path)
+    fmt = path.suffix.lstrip(".").lower() or "png"
+    supported = FigureCanvasAgg.get_supported_filetypes()
+    if fmt not in supported:
+        raise FigureFormatError(
+            f"{path}: cannot write figures as .{fmt}; use one of "
+            f"{', '.join('.' + s for s in sorted(supported))}"
+        )
+    return fmt
+
+
 def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = DPI) -> Path:
     """Write a figure atomically (temporary file + :func:`os.replace`); parents are created.
 
@@ -50,13 +70,7 @@ def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = DPI) -> Path:
         For a suffix matplotlib cannot write.
     """
     path = Path(path)
-    fmt = path.suffix.lstrip(".").lower() or "png"
-    supported = fig.canvas.get_supported_filetypes()
-    if fmt not in supported:
-        raise FigureFormatError(
-            f"{path}: cannot write figures as .{fmt}; use one of "
-            f"{', '.join('.' + s for s in sorted(supported))}"
-        )
+    fmt = check_figure_path(path)
     with atomic_output(path) as tmp:
         fig.savefig(tmp, format=fmt, dpi=dpi)
     return path
