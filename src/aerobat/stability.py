@@ -1,0 +1,422 @@
+"""Stability of the wingbeat: the robot's wingbeat map, its periodic orbit, Floquet multipliers,
+and the pitch stabiliser K_c designed on the linearised map.
+
+The section
+-----------
+The crank speed loop drives the crank to ω_ref = 2π f, so a flapping flight is a periodic
+system of period T = 1/f. The section is a fixed crank angle, and the wingbeat map P takes
+the state there to the state one crank revolution later (the flow until the crank has turned
+by exactly 2π: whole RK4 steps, then one shorter step onto the section, :meth:`WingbeatMap.flow_to_section`).
+On the section the crank angle is fixed, so a crank phase shift — neutral, the speed loop
+does not hold a phase — is not a state. One motor drives both wings (the seed's Aerobat), so
+both cranks share one rate. The state at the section, with the cyclic coordinates removed
+(:class:`WingbeatMap`):
+
+    attitude   yaw ψ, pitch θ_y, roll φ (ZYX angles; ψ dropped where the heading is cyclic:
+               no horizontal wind), rad
+    wings      θsL, θeL, θsR, θeR and their rates
+    body       ẋ_B (W; heading-relative where the heading is cyclic), ω_B (B)
+    KS inputs  the crank rate, FDC lengths and rates
+
+The position x_B is cyclic (nothing depends on it) and dropped. ``symmetric=True`` keeps only
+the mirror-symmetric motions (both wings alike, no lateral motion): the longitudinal problem of
+the seed, in half the dimension, for a symmetric orbit.
+
+One map evaluation is one wingbeat of the same compiled rollout as a flight
+(:func:`aerobat.sim.rollout`), a batch of them runs on threads (one per core).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aerobat import dynamics as dyn
+from aerobat import floquet
+from aerobat import sim as S
+from aerobat.design import Design, DesignError, load_design
+from aerobat.design.settings import Settings
+
+FD_STEP = 1e-4  # central-difference step, in scaled units (docs/stability.md)
+NEWTON_TOL = 1e-8  # scaled residual of the periodic orbit
+SETTLE_BEATS = 20  # the first guess of the orbit: the state after this many wingbeats
+
+
+def euler_zyx(r: np.ndarray) -> tuple[float, float, float]:
+    """(ψ, θ, φ) with R = R_z(ψ) R_y(θ) R_x(φ); θ is the pitch, positive nose-down."""
+    return (
+        math.atan2(r[1, 0], r[0, 0]),
+        math.asin(max(-1.0, min(1.0, -r[2, 0]))),
+        math.atan2(r[2, 1], r[2, 2]),
+    )
+
+
+def rotation_zyx(psi: float, theta: float, phi: float) -> np.ndarray:
+    """R_z(ψ) R_y(θ) R_x(φ)."""
+    cz, sz = math.cos(psi), math.sin(psi)
+    cy, sy = math.cos(theta), math.sin(theta)
+    cx, sx = math.cos(phi), math.sin(phi)
+    rz = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]])
+    return rz @ ry @ rx
+
+
+@dataclass
+class WingbeatMap:
+    """The map from one wingbeat to the next, for a design and settings (module docstring).
+
+    Attributes
+    ----------
+    packed : aerobat.sim.Packed
+    period_s : float
+    n_steps : int
+        RK4 steps per wingbeat.
+    names : list of str
+        The section state's components; ``scale`` (n,) their scales.
+    """
+
+    design: Design
+    settings: Settings
+    symmetric: bool = False
+    workers: int | None = None
+    packed: S.Packed = field(init=False)
+
+    def __post_init__(self):
+        s = self.settings
+        f = s.control.flap_hz
+        if f <= 0:
+            raise DesignError("the wingbeat map needs a flapping frequency > 0 Hz")
+        self.packed = S.pack_model(self.design, s)
+        self.period_s = 1.0 / f
+        steps = self.period_s / s.sim.dt_s
+        self.n_steps = round(steps)
+        if abs(steps - self.n_steps) > 1e-6 * steps:
+            raise DesignError(
+                f"a wingbeat of {self.period_s:g} s is not a whole number of steps of "
+                f"dt_s = {s.sim.dt_s:g} s: choose dt so that 1/(f dt) is an integer"
+            )
+        wind = s.aero.wind_m_s
+        self.heading_cyclic = wind[0] == 0.0 and wind[1] == 0.0
+        self.n_f = len(self.packed.fdc_names)
+        self.q1_ref = self.packed.q1_0.copy()
+        self.crank_ref = 0.0
+        self._build_names()
+
+    # -- the section coordinates ---------------------------------------------------------
+
+    def _build_names(self):
+        omega = 2 * math.pi / self.period_s
+        names, scale = [], []
+
+        def add(name, sc):
+            names.append(name)
+            scale.append(sc)
+
+        if self.symmetric:
+            add("pitch", 1.0)
+            for k in ("shoulder", "elbow"):
+                add(f"{k} angle", 1.0)
+            for k in ("shoulder", "elbow"):
+                add(f"{k} rate", omega)
+            add("forward speed", 1.0)
+            add("vertical speed", 1.0)
+            add("pitch rate", 0.1 * omega)
+            add("crank rate", omega)
+            for n in self.packed.fdc_names:
+                add(f"FDC {n}", 1e-3)
+            for n in self.packed.fdc_names:
+                add(f"FDC {n} rate", 1e-3 * omega)
+        else:
+            if not self.heading_cyclic:
+                add("yaw", 1.0)
+            add("pitch", 1.0)
+            add("roll", 1.0)
+            for side in ("left", "right"):
+                for k in ("shoulder", "elbow"):
+                    add(f"{k} angle {side}", 1.0)
+            for side in ("left", "right"):
+                for k in ("shoulder", "elbow"):
+                    add(f"{k} rate {side}", omega)
+            for k in ("forward speed", "lateral speed", "vertical speed"):
+                add(k, 1.0)
+            for k in ("roll rate", "pitch rate", "yaw rate"):
+                add(k, 0.1 * omega)
+            add("crank rate", omega)
+            for side in ("left", "right"):
+                for n in self.packed.fdc_names:
+                    add(f"FDC {n} {side}", 1e-3)
+            for side in ("left", "right"):
+                for n in self.packed.fdc_names:
+                    add(f"FDC {n} rate {side}", 1e-3 * omega)
+        self.names = names
+        self.scale = np.array(scale)
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    def to_section(self, y: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """The section state x (n,) of a kernel state (y, R_WB)."""
+        psi, theta, phi = euler_zyx(r)
+        v_w = y[dyn.Y_V + 4 : dyn.Y_V + 7].copy()
+        if self.heading_cyclic:
+            c, s = math.cos(-psi), math.sin(-psi)
+            v_w[0], v_w[1] = c * v_w[0] - s * v_w[1], s * v_w[0] + c * v_w[1]
+        th = y[dyn.Y_TH : dyn.Y_TH + 4]
+        rates = y[dyn.Y_V : dyn.Y_V + 4]
+        om = y[dyn.Y_V + 7 : dyn.Y_V + 10]
+        crank_rate = y[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 1]
+        nf = self.n_f
+        lengths = y[dyn.Y_FDC : dyn.Y_FDC + 2 * nf]
+        length_rates = y[dyn.Y_FDC + 2 * nf : dyn.Y_FDC + 4 * nf]
+        if self.symmetric:
+            return np.concatenate(
+                [
+                    [theta],
+                    th[0:2],
+                    rates[0:2],
+                    [v_w[0], v_w[2], om[1]],
+                    crank_rate,
+                    lengths[:nf],
+                    length_rates[:nf],
+                ]
+            )
+        att = [theta, phi] if self.heading_cyclic else [psi, theta, phi]
+        return np.concatenate([att, th, rates, v_w, om, crank_rate, lengths, length_rates])
+
+    def from_section(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel state (y, R_WB) of a section state x (position at the origin)."""
+        y = self.packed.y0.copy()
+        y[dyn.Y_X : dyn.Y_X + 3] = 0.0
+        nf = self.n_f
+        if self.symmetric:
+            theta = x[0]
+            r = rotation_zyx(0.0, theta, 0.0)
+            y[dyn.Y_TH : dyn.Y_TH + 4] = np.tile(x[1:3], 2)
+            y[dyn.Y_V : dyn.Y_V + 4] = np.tile(x[3:5], 2)
+            y[dyn.Y_V + 4 : dyn.Y_V + 7] = [x[5], 0.0, x[6]]
+            y[dyn.Y_V + 7 : dyn.Y_V + 10] = [0.0, x[7], 0.0]
+            y[dyn.Y_CRANK : dyn.Y_CRANK + 2] = self.crank_ref
+            y[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 2] = x[8]
+            y[dyn.Y_FDC : dyn.Y_FDC + 2 * nf] = np.tile(x[9 : 9 + nf], 2)
+            y[dyn.Y_FDC + 2 * nf : dyn.Y_FDC + 4 * nf] = np.tile(x[9 + nf : 9 + 2 * nf], 2)
+            return y, r
+        k = 2 if self.heading_cyclic else 3
+        psi, theta, phi = (0.0, x[0], x[1]) if self.heading_cyclic else (x[0], x[1], x[2])
+        r = rotation_zyx(psi, theta, phi)
+        y[dyn.Y_TH : dyn.Y_TH + 4] = x[k : k + 4]
+        y[dyn.Y_V : dyn.Y_V + 4] = x[k + 4 : k + 8]
+        y[dyn.Y_V + 4 : dyn.Y_V + 7] = x[k + 8 : k + 11]
+        y[dyn.Y_V + 7 : dyn.Y_V + 10] = x[k + 11 : k + 14]
+        y[dyn.Y_CRANK : dyn.Y_CRANK + 2] = self.crank_ref
+        y[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 2] = x[k + 14]
+        y[dyn.Y_FDC : dyn.Y_FDC + 4 * nf] = x[k + 15 : k + 15 + 4 * nf]
+        return y, r
+
+    # -- the map ---------------------------------------------------------------------------
+
+    def flow(self, y, r, q1, n_beats: int = 1, model: dyn.Model | None = None):
+        """(y, R, q1, status) after n_beats wingbeats of time from a kernel state."""
+        n = self.n_steps * n_beats
+        _, status, _, y1, r1, q11 = S.rollout(
+            model or self.packed.model, y, r, q1, self.packed.dt, n, n, 0.0, False
+        )
+        return y1, r1, q11, status
+
+    def flow_to_section(self, y, r, q1, model: dyn.Model | None = None):
+        """(y, R, q1, status) when the crank has turned by exactly 2π from y's crank angle:
+        whole steps while more than 1.5 steps remain, then steps of the remaining time by the
+        crank rate until the crank lies on the section (to 1e-13 rad)."""
+        m = model or self.packed.model
+        dt = self.packed.dt
+        target = y[dyn.Y_CRANK] + 2 * math.pi
+        n = max(1, self.n_steps - 2)
+        _, status, _, y, r, q1 = S.rollout(m, y, r, q1, dt, n, n, 0.0, False)
+        for _ in range(self.n_steps):
+            if status != dyn.STATUS_OK:
+                break
+            gap = target - y[dyn.Y_CRANK]
+            if abs(gap) < 1e-13:
+                break
+            h = gap / y[dyn.Y_CRANK_RATE]
+            h = dt if h > 1.5 * dt else h
+            _, status, _, y, r, q1 = S.rollout(m, y, r, q1, h, 1, 1, 0.0, False)
+        return y, r, q1, status
+
+    def _one(self, x: np.ndarray, model: dyn.Model | None = None) -> np.ndarray:
+        y, r = self.from_section(x)
+        y1, r1, _, status = self.flow_to_section(y, r, self.q1_ref, model)
+        if status != dyn.STATUS_OK:
+            return np.full(self.n, np.nan)
+        return self.to_section(y1, r1)
+
+    def __call__(self, xs: np.ndarray, models=None) -> np.ndarray:
+        """P on a batch (B, n) -> (B, n), in parallel; NaN rows for failed wingbeats."""
+        xs = np.atleast_2d(xs)
+        models = models or [None] * len(xs)
+        with ThreadPoolExecutor(min(self.workers or os.cpu_count() or 1, len(xs))) as pool:
+            return np.array(list(pool.map(self._one, xs, models)))
+
+    def settle(self, n_beats: int = SETTLE_BEATS) -> np.ndarray:
+        """The section state after n_beats wingbeats from the settings' initial state (the
+        orbit's first guess); it also fixes the KS warm start and the crank reference."""
+        p = self.packed
+        y, r, q1, status = self.flow(p.y0, p.r0, p.q1_0, n_beats)
+        if status != dyn.STATUS_OK:
+            raise RuntimeError(
+                f"the {n_beats}-wingbeat settling run failed: {S.STATUS_TEXT[status]}"
+            )
+        self.q1_ref = q1.copy()
+        self.crank_ref = float(y[dyn.Y_CRANK])
+        return self.to_section(y, r)
+
+
+# ---------------------------------------------------------------------------------------------
+# Results
+
+
+MODE_SHARE = 0.2  # a state names a mode when it holds this share of the eigenvector's norm
+
+
+def mode_label(vector: np.ndarray, names: list[str]) -> str:
+    """The states that dominate a (scaled) eigenvector, largest first: "pitch, forward speed"."""
+    share = np.abs(vector) ** 2
+    share = share / share.sum()
+    order = np.argsort(-share)
+    picked = [names[i] for i in order[:3] if share[i] >= MODE_SHARE] or [names[order[0]]]
+    return ", ".join(picked)
+
+
+#: JSON keys of a stability result -> (units, description)
+RESULTS = {
+    "design": ("", "design name"),
+    "controller": ("", "open or pitch"),
+    "period_s": ("s", "the wingbeat period T = 1/f"),
+    "orbit_residual": ("1", "max |P(x) − x| / scale at the periodic orbit"),
+    "converged": ("", "whether Newton shooting reached the tolerance"),
+    "multipliers": ("1", "Floquet multipliers [re, im], largest |λ| first"),
+    "max_abs": ("1", "the largest |λ| (< 1: the orbit attracts)"),
+    "modes": ("", "the dominant states of each multiplier's eigenvector"),
+    "orbit": ("", "the orbit at the section: pitch_deg, velocity_W_m_s"),
+    "state_names": ("", "the section state's components (symmetric: longitudinal only)"),
+    "wall_s": ("s", "wall time"),
+}
+
+
+@dataclass(frozen=True)
+class Stability:
+    """A periodic orbit and its Floquet multipliers (:data:`RESULTS`)."""
+
+    design: str
+    controller: str
+    period_s: float
+    orbit_residual: float
+    converged: bool
+    values: np.ndarray
+    vectors: np.ndarray
+    names: list[str]
+    x: np.ndarray
+    monodromy: np.ndarray
+    scale: np.ndarray
+    wall_s: float
+
+    @property
+    def max_abs(self) -> float:
+        return float(np.max(np.abs(self.values)))
+
+    @property
+    def modes(self) -> list[str]:
+        return [mode_label(self.vectors[:, k], self.names) for k in range(len(self.values))]
+
+    def mode(self, name: str) -> int:
+        """Index of the largest-|λ| multiplier whose eigenvector is led by state ``name``."""
+        for k in range(len(self.values)):
+            v = np.abs(self.vectors[:, k]) ** 2
+            if self.names[int(np.argmax(v))] == name:
+                return k
+        raise KeyError(f"no mode led by {name!r}")
+
+    def orbit(self) -> dict:
+        i_pitch = self.names.index("pitch")
+        speeds = [
+            n for n in ("forward speed", "lateral speed", "vertical speed") if n in self.names
+        ]
+        v = {n: float(self.x[self.names.index(n)]) for n in speeds}
+        return {
+            "pitch_deg": math.degrees(self.x[i_pitch]),
+            "velocity_W_m_s": [
+                v.get("forward speed", 0.0),
+                v.get("lateral speed", 0.0),
+                v.get("vertical speed", 0.0),
+            ],
+        }
+
+    def to_json(self) -> dict:
+        return {
+            "design": self.design,
+            "controller": self.controller,
+            "period_s": self.period_s,
+            "orbit_residual": self.orbit_residual,
+            "converged": self.converged,
+            "multipliers": [[float(v.real), float(v.imag)] for v in self.values],
+            "max_abs": self.max_abs,
+            "modes": self.modes,
+            "orbit": self.orbit(),
+            "state_names": self.names,
+            "wall_s": self.wall_s,
+        }
+
+
+def stability(
+    design: Design | str,
+    settings: Settings | None = None,
+    *,
+    symmetric: bool = False,
+    settle_beats: int = SETTLE_BEATS,
+    step: float = FD_STEP,
+    tol: float = NEWTON_TOL,
+    workers: int | None = None,
+) -> Stability:
+    """The periodic orbit (Newton shooting from the state after ``settle_beats`` wingbeats)
+    and its Floquet multipliers.
+
+    Parameters
+    ----------
+    symmetric
+        Only the mirror-symmetric (longitudinal) motions (a symmetric orbit: no side wind).
+    step
+        Central-difference step in scaled units.
+
+    Returns
+    -------
+    Stability
+        ``converged`` is False when Newton did not reach ``tol``: the multipliers are then
+        those at the best state found (a drifting orbit: see ``orbit_residual``).
+    """
+    start = time.perf_counter()
+    design = design if isinstance(design, Design) else load_design(design)
+    settings = settings or Settings()
+    wmap = WingbeatMap(design, settings, symmetric=symmetric, workers=workers)
+    x0 = wmap.settle(settle_beats)
+    fp = floquet.newton_fixed_point(wmap, x0, wmap.scale, step=step, tol=tol)
+    values, vectors = floquet.multipliers(fp.monodromy, wmap.scale)
+    return Stability(
+        design=design.name,
+        controller=settings.control.controller,
+        period_s=wmap.period_s,
+        orbit_residual=fp.residual,
+        converged=fp.converged,
+        values=values,
+        vectors=vectors,
+        names=wmap.names,
+        x=fp.x,
+        monodromy=fp.monodromy,
+        scale=wmap.scale,
+        wall_s=time.perf_counter() - start,
+    )

@@ -1,0 +1,85 @@
+"""Floquet analysis of return maps (aerobat.floquet) on time-periodic systems with known
+answers: the Mathieu equation, and a forced Duffing oscillator's periodic orbit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from aerobat.floquet import jacobian, multipliers, newton_fixed_point
+
+
+def mathieu(a: float, q: float):
+    """x'' + (a − 2 q cos 2t) x = 0, period π."""
+
+    def rhs(t, z):
+        return [z[1], -(a - 2 * q * math.cos(2 * t)) * z[0]]
+
+    return rhs
+
+
+def flow_map(rhs, period, rtol=1e-11):
+    """The batch return map of a periodic ODE (one solve_ivp per row)."""
+
+    def P(xs):
+        return np.array(
+            [
+                solve_ivp(rhs, (0, period), x, rtol=rtol, atol=1e-13, method="DOP853").y[:, -1]
+                for x in xs
+            ]
+        )
+
+    return P
+
+
+def fundamental_monodromy(a, q):
+    """The Mathieu monodromy from the fundamental solutions at tight tolerance (the reference)."""
+    rhs = mathieu(a, q)
+    cols = [
+        solve_ivp(rhs, (0, math.pi), e, rtol=1e-13, atol=1e-15, method="DOP853").y[:, -1]
+        for e in ([1.0, 0.0], [0.0, 1.0])
+    ]
+    return np.array(cols).T
+
+
+@pytest.mark.parametrize(
+    ("a", "q", "stable"),
+    # inside the first and second instability tongues (near a = 1 and a = 4) and between them
+    [(2.0, 0.5, True), (1.0, 0.3, False), (4.5, 1.2, False), (0.25, 0.6, True)],
+)
+def test_mathieu_multipliers_match_the_fundamental_solutions(a, q, stable):
+    P = flow_map(mathieu(a, q), math.pi)
+    mono = jacobian(P, np.zeros(2), np.array([1e-3, 1e-3]))  # linear: any step is exact
+    ref = fundamental_monodromy(a, q)
+    assert (abs(np.trace(ref)) < 2) == stable  # the classical criterion: |tr M| < 2
+    assert np.allclose(mono, ref, atol=1e-8)
+    values, vectors = multipliers(mono)
+    ref_values = np.linalg.eigvals(ref)
+    assert np.allclose(sorted(np.abs(values)), sorted(np.abs(ref_values)), atol=1e-8)
+    assert abs(values[0] * values[1] - 1.0) < 1e-8  # Liouville: det = 1 (no damping)
+    # the Floquet exponents μ = ln λ / T: a pair ±μ (real, unstable) or on the unit circle
+    mu = np.log(values.astype(complex)) / math.pi
+    assert abs(mu[0].real + mu[1].real) < 1e-8
+    assert (np.abs(values).max() <= 1 + 1e-8) == stable
+    assert np.allclose(np.linalg.norm(vectors, axis=0), 1.0)
+
+
+def test_newton_shooting_finds_the_forced_duffing_orbit():
+    """x'' + c x' + k x + ε x³ = F cos t: the 2π-periodic orbit, found by Newton shooting from
+    rest, equals the settled state of a long run, and its multipliers multiply to e^{−2πc}."""
+    c, k, eps, force = 0.3, 1.5, 0.4, 0.8
+
+    def rhs(t, z):
+        return [z[1], -c * z[1] - k * z[0] - eps * z[0] ** 3 + force * math.cos(t)]
+
+    P = flow_map(rhs, 2 * math.pi)
+    fp = newton_fixed_point(P, np.zeros(2), scale=np.ones(2), step=1e-5, tol=1e-9)
+    assert fp.converged and fp.residual < 1e-9
+    settled = solve_ivp(rhs, (0, 60 * 2 * math.pi), [0.0, 0.0], rtol=1e-11, atol=1e-13).y[:, -1]
+    assert np.allclose(fp.x, settled, atol=1e-7)
+    values, _ = multipliers(fp.monodromy)
+    assert np.prod(values).real == pytest.approx(math.exp(-2 * math.pi * c), rel=1e-5)
+    assert np.abs(values).max() < 1
