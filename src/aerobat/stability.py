@@ -6,7 +6,8 @@ The section
 The crank speed loop drives the crank to ω_ref = 2π f, so a flapping flight is a periodic
 system of period T = 1/f. The section is a fixed crank angle, and the wingbeat map P takes
 the state there to the state one crank revolution later (the flow until the crank has turned
-by exactly 2π: whole RK4 steps, then one shorter step onto the section, :meth:`WingbeatMap.flow_to_section`).
+by exactly 2π: whole RK4 steps, then one shorter step onto the section,
+:meth:`WingbeatMap.flow_to_section`).
 On the section the crank angle is fixed, so a crank phase shift — neutral, the speed loop
 does not hold a phase — is not a state. One motor drives both wings (the seed's Aerobat), so
 both cranks share one rate. The state at the section, with the cyclic coordinates removed
