@@ -84,7 +84,8 @@ def test_free_fall_com_accelerates_at_minus_g(design):
     expected = com[0] + np.outer(-0.5 * G * t**2, [0, 0, 1])
     assert np.allclose(com, expected, atol=1e-9)
     # momentum is a nonlinear function of the state: RK4 keeps it to its truncation error
-    assert np.allclose(out[:, sim.C_P + 2], -G * t * 0.028, rtol=0.0, atol=1e-8)
+    # (2e-8 kg m/s for ks7's stiff bushings at dt 1e-4, 1.4e-9 at dt/2)
+    assert np.allclose(out[:, sim.C_P + 2], -G * t * 0.028, rtol=0.0, atol=5e-8)
 
 
 def _momentum_drift(design, dt):
@@ -116,7 +117,13 @@ def _energy_drift(dt):
     p = packed(
         "mimic",
         aero={"enabled": False},
-        springs={"rod_b_ns_m": 0.0, "shoulder_b_nms_rad": 0.0, "elbow_b_nms_rad": 0.0},
+        # the rods of 3e4 N/m (not the default 3e5) keep the dt of this check affordable
+        springs={
+            "rod_k_n_m": 3e4,
+            "rod_b_ns_m": 0.0,
+            "shoulder_b_nms_rad": 0.0,
+            "elbow_b_nms_rad": 0.0,
+        },
         sim={"t_end_s": 0.02, "dt_s": dt},
     )
     p.model.s[dyn.S_OMEGA_REF] = 0.0  # the crank stays where it is

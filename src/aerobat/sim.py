@@ -392,8 +392,12 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     s[dyn.S_X_KS] = ph.ks_offset_x_m
     s[dyn.S_ROD_L0_H] = rod_rest(rod_h)
     s[dyn.S_ROD_L0_R] = rod_rest(rod_r)
-    s[dyn.S_ROD_K_H] = s[dyn.S_ROD_K_R] = sp.rod_k_n_m
-    s[dyn.S_ROD_B_H] = s[dyn.S_ROD_B_R] = sp.rod_b_ns_m
+    for rod, k_ix, b_ix in (
+        (rod_h, dyn.S_ROD_K_H, dyn.S_ROD_B_H),
+        (rod_r, dyn.S_ROD_K_R, dyn.S_ROD_B_R),
+    ):
+        s[k_ix] = rod.k_n_m if sp.rod_k_n_m is None else sp.rod_k_n_m
+        s[b_ix] = rod.b_ns_m if sp.rod_b_ns_m is None else sp.rod_b_ns_m
     s[dyn.S_K_S], s[dyn.S_B_S], s[dyn.S_TH0_S] = sp.shoulder_k_nm_rad, sp.shoulder_b_nms_rad, th_s
     s[dyn.S_K_E], s[dyn.S_B_E], s[dyn.S_TH0_E] = sp.elbow_k_nm_rad, sp.elbow_b_nms_rad, th_e
     s[dyn.S_KD1], s[dyn.S_KP2], s[dyn.S_KD2] = ct.kd1_1_s, ct.kp2_1_s2, ct.kd2_1_s

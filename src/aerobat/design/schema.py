@@ -118,6 +118,15 @@ class Wing(_Frozen):
     tip: Name
 
 
+#: a rod's default stiffness and damping (seed eq. 11; docs/designs.md): stiff enough that the
+#: massed wing follows the KS within a few degrees (torsional stiffness k (r sin γ)² ≥ 3 N·m/rad
+#: where the fit keeps r sin γ ≥ 3.2 mm), damped to ζ ≈ 0.45 on the fastest wing mode, which
+#: stays at |λ| dt ≈ 1.4 for RK4 at dt = 1e-4 s (docs/performance.md); research §4 gives
+#: 16–65 N·s/m for the damping
+ROD_K_N_M = 3.0e5
+ROD_B_NS_M = 20.0
+
+
 class Rod(_Frozen):
     name: Name
     ks_link: Name
@@ -125,6 +134,8 @@ class Rod(_Frozen):
     massed_link: Name
     massed_point: Name
     link: Name | None = None
+    k_n_m: float = Field(ROD_K_N_M, gt=0)
+    b_ns_m: float = Field(ROD_B_NS_M, ge=0)
     source: str = ""
 
 

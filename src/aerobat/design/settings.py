@@ -155,11 +155,15 @@ class Springs(_Section):
     shoulder_b_nms_rad: float = Field(1e-5, ge=0)
     elbow_k_nm_rad: float = Field(1e-3, ge=0)
     elbow_b_nms_rad: float = Field(1e-5, ge=0)
-    rod_k_n_m: float = Field(
-        3.0e4, gt=0, description="rod stiffness: wing modes well above 5× the flapping rate"
+    rod_k_n_m: float | None = Field(
+        None,
+        gt=0,
+        description="rod stiffness for every rod; None: each rod's own k_n_m in the design",
     )
-    rod_b_ns_m: float = Field(
-        5.0, ge=0, description="rod damping: ζ ≈ 0.1 (humerus); stable at dt 1e-4, both designs"
+    rod_b_ns_m: float | None = Field(
+        None,
+        ge=0,
+        description="rod damping for every rod; None: each rod's own b_ns_m in the design",
     )
     rod_stretch_limit_m: float = Field(
         0.01, gt=0, description="a rod stretched more than this fails the run"
