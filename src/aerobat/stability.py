@@ -336,12 +336,13 @@ class Stability:
         return [mode_label(self.vectors[:, k], self.names) for k in range(len(self.values))]
 
     def mode(self, name: str) -> int:
-        """Index of the largest-|λ| multiplier whose eigenvector is led by state ``name``."""
-        for k in range(len(self.values)):
-            v = np.abs(self.vectors[:, k]) ** 2
-            if self.names[int(np.argmax(v))] == name:
-                return k
-        raise KeyError(f"no mode led by {name!r}")
+        """Index of the multiplier whose eigenvector holds the largest share of state ``name``
+        (``mode("pitch")``: the pitch mode)."""
+        if name not in self.names:
+            raise KeyError(f"no state {name!r}: the states are {', '.join(self.names)}")
+        i = self.names.index(name)
+        share = np.abs(self.vectors[i, :]) ** 2 / np.sum(np.abs(self.vectors) ** 2, axis=0)
+        return int(np.argmax(share))
 
     def orbit(self) -> dict:
         i_pitch = self.names.index("pitch")
@@ -420,4 +421,147 @@ def stability(
         monodromy=fp.monodromy,
         scale=wmap.scale,
         wall_s=time.perf_counter() - start,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# K_c from the linearised wingbeat map
+
+
+def _model_with_fdc_ref(model: dyn.Model, l_zp: np.ndarray) -> dyn.Model:
+    fdc = model.fdc.copy()
+    fdc[dyn.FDC_ZP] = l_zp
+    return model._replace(fdc=fdc)
+
+
+def linearise(
+    wmap: WingbeatMap, x: np.ndarray, step: float = FD_STEP
+) -> tuple[np.ndarray, np.ndarray]:
+    """x⁺ = A x + B Δl_ref about a section state x: A = ∂P/∂x, B (n, n_f) = ∂P/∂l_ref,zp
+    (m), both by central differences in one batch.
+
+    The inputs are the FDC references, held over the wingbeat (both wings alike)."""
+    p = wmap.packed
+    n_f = wmap.n_f
+    h_l = step * 1e-3  # m: the scaled step of an FDC length (scale 1 mm)
+    xs = [x + step * wmap.scale[j] * e for j, e in enumerate(np.eye(wmap.n))]
+    xs += [x - step * wmap.scale[j] * e for j, e in enumerate(np.eye(wmap.n))]
+    models = [None] * len(xs)
+    l0 = p.model.fdc[dyn.FDC_ZP]
+    for sign in (1.0, -1.0):
+        for j in range(n_f):
+            xs.append(x)
+            models.append(_model_with_fdc_ref(p.model, l0 + sign * h_l * np.eye(n_f)[j]))
+    out = wmap(np.array(xs), models)
+    n = wmap.n
+    a = ((out[:n] - out[n : 2 * n]) / (2 * step * wmap.scale)).T
+    b = ((out[2 * n : 2 * n + n_f] - out[2 * n + n_f :]) / (2 * h_l)).T
+    return a, b
+
+
+#: JSON keys of a synthesis result -> (units, description)
+SYNTHESIS = {
+    "kc_mm_per_deg": ("mm/deg", "K_c of l_ref = l_ref,zp + K_c (θ_y,ref − θ_y), by FDC"),
+    "closed_loop_max_abs": ("1", "largest |λ| of the linear map closed by the pitch-only K_c"),
+    "open_loop_max_abs": ("1", "largest |λ| of the open-loop map"),
+    "lqr_max_abs": ("1", "largest |λ| with the full-state LQR gain"),
+    "pitch_ref_deg": ("deg", "θ_y,ref: the open-loop orbit's pitch at the section"),
+    "q_pitch": ("1", "LQR weight on pitch (rad²)"),
+    "r_fdc": ("1", "LQR weight on each FDC reference (mm²)"),
+    "wall_s": ("s", "wall time"),
+}
+
+
+@dataclass(frozen=True)
+class Synthesis:
+    """K_c designed on the linearised wingbeat map (:data:`SYNTHESIS`)."""
+
+    kc_mm_per_deg: dict[str, float]
+    closed_loop_max_abs: float
+    open_loop_max_abs: float
+    lqr_max_abs: float
+    pitch_ref_deg: float
+    q_pitch: float
+    r_fdc: float
+    wall_s: float
+    full_state_gain: np.ndarray = field(repr=False)
+
+    def to_json(self) -> dict:
+        return {k: getattr(self, k) for k in SYNTHESIS}
+
+
+def _rho(a: np.ndarray) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(a))))
+
+
+def synthesize_kc(
+    design: Design | str,
+    settings: Settings | None = None,
+    *,
+    q_pitch: float = 1.0,
+    r_fdc: float = 1e-3,
+    q_other: float = 1e-4,
+    kc_bound_mm_per_deg: float = 2.0,
+    settle_beats: int = SETTLE_BEATS,
+    step: float = FD_STEP,
+    workers: int | None = None,
+) -> Synthesis:
+    """K_c for the seed's pitch stabiliser from the linearised wingbeat map (longitudinal).
+
+    1. The open-loop orbit (Newton shooting on the symmetric wingbeat map) and x⁺ = A x + B u
+       about it, u = Δl_ref in mm, the state scaled (module docstring).
+    2. The discrete LQR gain K (scipy ``solve_discrete_are``) for the cost
+       Σ q_pitch δθ² + q_other |x_s|² + r_fdc |u|² per wingbeat: full state feedback u = −K x_s.
+    3. Projected onto the seed's structure u = K_c (θ_y,ref − θ_y): the pitch-only gain k that
+       minimises the same quadratic cost of the closed loop A − B k e_θᵀ (its discrete Lyapunov
+       equation), from K's pitch column, within ±kc_bound_mm_per_deg.
+
+    θ_y,ref is the orbit's section pitch. The law in the kernel acts at every RK stage, not
+    once per wingbeat: check the result with ``stability(..., controller="pitch")``.
+    """
+    from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
+    from scipy.optimize import minimize
+
+    start = time.perf_counter()
+    design = design if isinstance(design, Design) else load_design(design)
+    settings = (settings or Settings()).with_overrides(control={"controller": "open"})
+    wmap = WingbeatMap(design, settings, symmetric=True, workers=workers)
+    x0 = wmap.settle(settle_beats)
+    fp = floquet.newton_fixed_point(wmap, x0, wmap.scale, step=step)
+    a, b = linearise(wmap, fp.x, step)
+    sc = wmap.scale
+    a_s = a * sc[None, :] / sc[:, None]
+    b_s = b * 1e-3 / sc[:, None]  # u in mm
+    n, m = b_s.shape
+    i_pitch = wmap.names.index("pitch")
+    q = q_other * np.eye(n)
+    q[i_pitch, i_pitch] += q_pitch
+    r = r_fdc * np.eye(m)
+    p_are = solve_discrete_are(a_s, b_s, q, r)
+    k_full = np.linalg.solve(r + b_s.T @ p_are @ b_s, b_s.T @ p_are @ a_s)
+    e_p = np.zeros(n)
+    e_p[i_pitch] = 1.0
+    bound = kc_bound_mm_per_deg * 180.0 / math.pi  # mm/rad
+
+    def cost(k):
+        a_cl = a_s - np.outer(b_s @ k, e_p)
+        if _rho(a_cl) >= 1.0:
+            return 1e12 * _rho(a_cl)
+        q_cl = q + r_fdc * np.outer(e_p, e_p) * float(k @ k)
+        return float(np.trace(solve_discrete_lyapunov(a_cl.T, q_cl)))
+
+    k0 = np.clip(k_full[:, i_pitch], -bound, bound)
+    res = minimize(cost, k0, method="Powell", bounds=[(-bound, bound)] * m, options={"xtol": 1e-3})
+    k = res.x
+    kc = k * math.pi / 180.0  # mm/rad -> mm/deg: u = −k δθ = K_c (θ_ref − θ)
+    return Synthesis(
+        kc_mm_per_deg={nm: float(v) for nm, v in zip(wmap.packed.fdc_names, kc, strict=True)},
+        closed_loop_max_abs=_rho(a_s - np.outer(b_s @ k, e_p)),
+        open_loop_max_abs=_rho(a_s),
+        lqr_max_abs=_rho(a_s - b_s @ k_full),
+        pitch_ref_deg=math.degrees(fp.x[i_pitch]),
+        q_pitch=q_pitch,
+        r_fdc=r_fdc,
+        wall_s=time.perf_counter() - start,
+        full_state_gain=k_full,
     )

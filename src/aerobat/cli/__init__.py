@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import typer
 
-from aerobat.cli import linkage, loadcell, optimize, plot, reproduce, simulate, trim
+from aerobat.cli import linkage, loadcell, optimize, plot, reproduce, simulate, stability, trim
 from aerobat.cli.common import EXIT_BAD_INPUT
 
 app = typer.Typer(
@@ -28,6 +28,8 @@ app.add_typer(plot.app, name="plot")
 app.command("simulate")(simulate.simulate_cmd)
 app.command("loadcell")(loadcell.loadcell_cmd)
 app.command("trim")(trim.trim_cmd)
+app.command("stability")(stability.stability_cmd)
+app.add_typer(stability.app, name="synthesize")
 app.add_typer(optimize.app, name="optimize")
 app.command("reproduce")(reproduce.reproduce_cmd)
 
