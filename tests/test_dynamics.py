@@ -360,3 +360,41 @@ def test_batch_equals_single_rollouts():
         single = simulate("mimic", s)
         assert np.array_equal(single["x_W"], traj["x_W"])
         assert np.array_equal(single["R_WB"], traj["R_WB"])
+
+
+def _other_loop1_branch(p) -> np.ndarray:
+    """q1 of both sides with loop 1 assembled on its other branch (j3 reflected across the
+    line j2–j4): the loops close, but det(J_d) has the other sign."""
+    lk = p.ks_linkage
+    q = p.q1_0[0].copy()
+    pos = lk.joint_positions(q)
+    j2, j3, j4 = pos["j2"], pos["j3"], pos["j4"]
+    d = (j4 - j2) / np.linalg.norm(j4 - j2)
+    foot = j2 + d * ((j3 - j2) @ d)
+    j3_other = 2 * foot - j3
+    idx = lk.index.angles
+    q[idx.index("theta2")] = math.atan2(j3_other[1] - j2[1], j3_other[0] - j2[0])
+    # L3's j3 lies at 180° in its link frame (j4 -> j3 is l3a + l3b backwards)
+    q[idx.index("theta4")] = math.atan2(j3_other[1] - j4[1], j3_other[0] - j4[0]) + math.pi
+    assert lk.residual(q) < 1e-9  # the loops close there too
+    return np.array([q, q])
+
+
+def test_kernel_stops_when_the_ks_assembly_changes_branch():
+    """A warm start on loop 1's other branch closes the loops, but past a lock/toggle point:
+    the kernel fails the run with STATUS_BRANCH, and the reason names the loop and crank."""
+    p = packed("mimic", sim={"t_end_s": 0.01})
+    other = _other_loop1_branch(p)
+    assert evaluate_terms(p.model, p.y0, p.r0, other).status == dyn.STATUS_BRANCH
+    assert evaluate_terms(p.model, p.y0, p.r0, p.q1_0).status == dyn.STATUS_OK
+    _, status, n_done, y, _, _ = sim.rollout(p.model, p.y0, p.r0, other, p.dt, 10, 1, 0.0, True)
+    assert status == dyn.STATUS_BRANCH and n_done == 0
+    reason = sim.failure_reason(p, status, y, other)
+    assert "lock/toggle" in reason and "loop1 (closing at j3)" in reason and "crank" in reason
+
+
+def test_a_nan_fdc_reference_is_reported_as_nan_not_as_a_loop_that_cannot_close():
+    p = packed("mimic")
+    y = p.y0.copy()
+    y[dyn.Y_FDC] = np.nan
+    assert evaluate_terms(p.model, y, p.r0, p.q1_0).status == dyn.STATUS_NAN

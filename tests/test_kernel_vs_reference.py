@@ -95,17 +95,20 @@ def states(p, n, seed=11):
         y[dyn.Y_CRANK : dyn.Y_CRANK + 2] += rng.uniform(0, 2 * math.pi, 2)
         y[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 2] = rng.normal(scale=30, size=2)
         r = expm_so3(rng.normal(size=3))
-        yield y, r
+        # each side's KS assembled at its crank on the design's branch (the kernel's warm
+        # start is always a nearby state of the same branch)
+        fdc = p.model.fdc[dyn.FDC_ZP]
+        q1 = np.array([p.ks_linkage.assemble(y[dyn.Y_CRANK + s], fdc) for s in range(2)])
+        yield y, r, q1
 
 
 def test_kernel_matches_reference_at_random_states(packed_design):
     p = packed_design
     model = model_dict(p)
-    for y, r in states(p, 4):
+    for y, r, q1 in states(p, 4):
         # the KS solved by the kernel's own solver; both sides get the same rod points
-        terms = evaluate_terms(p.model, y, r, p.q1_0)
-        if terms.status == dyn.STATUS_KS:  # a crank jump too far for a warm start
-            pytest.skip("warm start too far")
+        terms = evaluate_terms(p.model, y, r, q1)
+        assert terms.status in (dyn.STATUS_OK, dyn.STATUS_ROD)  # rods may stretch: any state
         ks = terms.ks_pts
         theta, v = y[dyn.Y_TH : dyn.Y_TH + 4], y[dyn.Y_V : dyn.Y_V + 10]
         x_b = y[dyn.Y_X : dyn.Y_X + 3]
@@ -137,10 +140,9 @@ def test_observed_momenta_and_energy_match_reference(packed_design):
     p = packed_design
     model = model_dict(p)
     row = np.empty(sim.n_columns(len(p.fdc_names)))
-    for y, r in states(p, 3, seed=5):
-        terms = evaluate_terms(p.model, y, r, p.q1_0)
-        if terms.status == dyn.STATUS_KS:
-            pytest.skip("warm start too far")
+    for y, r, q1 in states(p, 3, seed=5):
+        terms = evaluate_terms(p.model, y, r, q1)
+        assert terms.status in (dyn.STATUS_OK, dyn.STATUS_ROD)
         ws = new_workspace(p.model, y.shape[0], terms.q1.shape[1])
         sim.observe(p.model, 0.0, y, r, terms.q1, row, ws)  # the rollout's own call
         ks = terms.ks_pts

@@ -29,7 +29,8 @@ from aerobat.linkage import PackedLinkage, point_kinematics
 
 # scalar parameters: indices into Model.s
 S_G, S_RHO, S_M_BODY, S_M_HUM, S_M_RAD = 0, 1, 2, 3, 4
-S_X_KS = 6  # (index 5 is unused)
+S_KS_DET_SIGN = 5  # sign of det(J_d) on the design's branch (integrate.solve_ks)
+S_X_KS = 6
 S_ROD_L0_H, S_ROD_L0_R, S_ROD_K_H, S_ROD_K_R, S_ROD_B_H, S_ROD_B_R = 7, 8, 9, 10, 11, 12
 S_K_S, S_B_S, S_TH0_S, S_K_E, S_B_E, S_TH0_E = 13, 14, 15, 16, 17, 18
 S_KD1, S_KP2, S_KD2, S_OMEGA_REF, S_PITCH_REF = 19, 20, 21, 22, 23
@@ -122,6 +123,7 @@ STATUS_OK = 0
 STATUS_NAN = 1
 STATUS_KS = 2
 STATUS_ROD = 3
+STATUS_BRANCH = 4  # the KS assembly changed branch (crossed a lock/toggle point)
 
 
 @nb.njit(cache=True)

@@ -207,7 +207,9 @@ def simulate(
     samples = np.concatenate(pieces, axis=0)
     reason = ""
     if status != STATUS_OK:
-        reason = f"stopped at t = {done * packed.dt:.4f} s: {S.STATUS_TEXT[status]}"
+        reason = (
+            f"stopped at t = {done * packed.dt:.4f} s: {S.failure_reason(packed, status, y, q1)}"
+        )
     return Trajectory(
         data=_split(samples, n_f),
         design=design.name,

@@ -39,9 +39,11 @@ from aerobat.dynamics import (
     S_KD1,
     S_KD2,
     S_KP2,
+    S_KS_DET_SIGN,
     S_OMEGA_REF,
     S_PITCH_REF,
     S_ROD_LIMIT,
+    STATUS_BRANCH,
     STATUS_KS,
     STATUS_NAN,
     STATUS_OK,
@@ -71,6 +73,9 @@ RK4_A = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 
 RK4_B = np.array([1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0])
 RK4_C = RK4_A.sum(axis=1)
 RK4_ORDER = 4
+# a dependent KS angle that moves by more than this from its warm start within one evaluation
+# has jumped to another assembly branch (a step moves the crank by 6 mrad at 10 Hz, dt 1e-4)
+KS_MAX_JUMP_RAD = 0.3
 
 
 @nb.njit(cache=True)
@@ -144,11 +149,17 @@ def solve_ks(m, y, q1, ws=None):
     When both sides have bitwise-equal inputs and guesses (symmetric flapping) the right side
     is a copy of the left: the same arithmetic would give the same numbers.
 
+    The assembly must stay on the design's branch: det(J_d) keeps the sign it has there
+    (``S_KS_DET_SIGN``) and no dependent angle moves by more than ``KS_MAX_JUMP_RAD`` from its
+    warm start (consecutive evaluations are microseconds of crank motion apart). Otherwise the
+    loops were closed past a lock/toggle point, on another branch: ``STATUS_BRANCH``.
+
     Returns
     -------
     q1_new, qd1 : (2, n_q) arrays
         ``ws.q1_new`` and ``ws.qd1`` when a :class:`Workspace` is given.
     status : int
+        STATUS_OK, STATUS_KS (a loop cannot close) or STATUS_BRANCH.
     """
     if ws is None:
         ws = new_workspace(m, y.shape[0], q1.shape[1])
@@ -164,7 +175,12 @@ def solve_ks(m, y, q1, ws=None):
             q_new[1] = q_new[0]
             qd[1] = qd[0]
             break
-        status, _ = solve_with_rates_into(
+        if not math.isfinite(y[Y_CRANK + side]):
+            return q_new, qd, STATUS_NAN
+        for j in range(n_f):
+            if not math.isfinite(y[lo + j]):  # e.g. a NaN FDC reference: not a KS failure
+                return q_new, qd, STATUS_NAN
+        status, det = solve_with_rates_into(
             m.ks,
             q1[side],
             y[Y_CRANK + side],
@@ -178,6 +194,11 @@ def solve_ks(m, y, q1, ws=None):
         )
         if status != KS_OK:
             return q_new, qd, STATUS_KS
+        if det * m.s[S_KS_DET_SIGN] <= 0.0:
+            return q_new, qd, STATUS_BRANCH
+        for c in m.ks.dep_col:
+            if abs(q_new[side, c] - q1[side, c]) > KS_MAX_JUMP_RAD:
+                return q_new, qd, STATUS_BRANCH
     return q_new, qd, STATUS_OK
 
 
@@ -403,7 +424,9 @@ def evaluate_terms(m, y, r_wb, q1):
     and the state derivative, both wings computed: for tests, analysis and notebooks.
 
     The same compiled stage functions with the same argument types as the rollout's, so this
-    entry point adds no compiled copy of them. q1 (2, n_q) warm-starts the KS solve.
+    entry point adds no compiled copy of them. q1 (2, n_q) warm-starts the KS solve: an
+    assembly near the state's crank and FDCs on the design's branch (``Linkage.assemble``),
+    else the status is STATUS_BRANCH (:func:`solve_ks`).
     """
     ws = new_workspace(m, y.shape[0], q1.shape[1])
     ydot, _, _, _, status, _ = state_derivative(m, y, r_wb, q1, ws)

@@ -155,10 +155,10 @@ def loadcell(
         m, packed.y0, packed.r0, packed.q1_0, dt, n_spin, max(n_spin, 1), 0.0, False
     )
     if status == STATUS_OK:
-        samples, status, _, *_ = S.rollout(m, y, r, q1, dt, n_avg, 1, n_spin * dt, False)
+        samples, status, _, y, r, q1 = S.rollout(m, y, r, q1, dt, n_avg, 1, n_spin * dt, False)
     if status != STATUS_OK:
         raise RuntimeError(
-            f"the clamped run of {design.name} failed: {S.STATUS_TEXT[status]} "
+            f"the clamped run of {design.name} failed: {S.failure_reason(packed, status, y, q1)} "
             f"(pitch {s.sim.pitch_deg:g}°, FDCs {s.control.fdc_ref_mm or 'nominal'})"
         )
     r_wb = rot_y(math.radians(s.sim.pitch_deg))

@@ -18,10 +18,17 @@ import numba as nb
 import numpy as np
 
 from aerobat import dynamics as dyn
-from aerobat.design import GROUND, Design, DesignError
+from aerobat.design import GROUND, Design, DesignError, tree_order
 from aerobat.design.settings import SegmentPlanform, Settings
 from aerobat.integrate import new_workspace, pitch_angle, rk4_step, solve_ks
-from aerobat.linkage import build, loop_residual
+from aerobat.linkage import (
+    Linkage,
+    build,
+    closest_gaps,
+    loop_residual,
+    solve_with_rates,
+    wrap_angle,
+)
 from aerobat.planform import (
     Outline,
     PlateProperties,
@@ -61,7 +68,53 @@ STATUS_TEXT = {
     dyn.STATUS_NAN: "the state became NaN/infinite or the mass matrix singular",
     dyn.STATUS_KS: "a KS loop could not close (FDC or crank outside what the geometry allows)",
     dyn.STATUS_ROD: "a rod stretched past the stretch limit: the wing no longer follows the KS",
+    dyn.STATUS_BRANCH: "the KS crossed a lock/toggle point: its assembly changed branch",
 }
+
+
+def loop_closures(lk: Linkage, q: np.ndarray) -> np.ndarray:
+    """Per loop (K,), the signed sine of the angle between the two links that meet at its
+    closing joint, each the vector from the link's parent joint to it: its magnitude is the
+    transmission angle's sine, its sign the loop's assembly branch."""
+    parent = tree_order(lk.design, lk.system)
+    pos = lk.joint_positions(q)
+    out = np.empty(len(lk.index.loops))
+    for k, joint in enumerate(lk.index.loop_joints):
+        a, b = (pos[joint] - pos[parent[link][1]] for link in lk.design.joints[joint][:2])
+        out[k] = (a[0] * b[1] - a[1] * b[0]) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return out
+
+
+def _branch_loop(packed: Packed, q: np.ndarray) -> int:
+    """The loop that left the design's branch: one whose closure changed sign from the
+    initial assembly, else the one nearest its toggle (smallest transmission angle)."""
+    lk = packed.ks_linkage
+    now, ref = loop_closures(lk, q), loop_closures(lk, packed.q1_0[0])
+    flipped = np.nonzero(np.sign(now) != np.sign(ref))[0]
+    return int(flipped[0]) if flipped.size else int(np.argmin(np.abs(now)))
+
+
+def failure_reason(packed: Packed, status: int, y: np.ndarray, q1: np.ndarray) -> str:
+    """Why a rollout stopped (:data:`STATUS_TEXT`), with the crank angle and the loop named
+    when the KS failed, from the last good state (y, q1) before the failing step."""
+    text = STATUS_TEXT[status]
+    if status not in (dyn.STATUS_KS, dyn.STATUS_BRANCH):
+        return text
+    lk = packed.ks_linkage
+    n_f = len(packed.fdc_names)
+    crank = float(y[dyn.Y_CRANK])
+    fdc = np.asarray(y[dyn.Y_FDC : dyn.Y_FDC + n_f], dtype=float)
+    if status == dyn.STATUS_BRANCH:
+        loop = _branch_loop(packed, q1[0])
+    else:
+        loop = int(np.argmax(closest_gaps(lk, q1[0], crank, fdc)))
+    lengths = ", ".join(
+        f"{n} = {1e3 * v:.3f} mm" for n, v in zip(packed.fdc_names, fdc, strict=True)
+    )
+    return (
+        f"{text}: {lk.index.loops[loop]} (closing at {lk.index.loop_joints[loop]}) near crank "
+        f"{math.degrees(wrap_angle(crank)):.1f}° with {lengths}"
+    )
 
 
 @nb.njit(cache=True)
@@ -300,6 +353,7 @@ class Packed:
     save_every: int
     fdc_names: tuple[str, ...]
     settings: Settings
+    ks_linkage: Linkage
     extra: dict = field(default_factory=dict)
 
 
@@ -381,9 +435,19 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     )
     crank0 = deg_to_rad(design.assembly.crank_deg)
     q_ks = ks.assemble(crank0, l_zp)
+    # the branch's sign of det(J_d), which the kernel keeps (integrate.solve_ks)
+    _, _, ks_status, ks_det = solve_with_rates(
+        ks.packed, q_ks, crank0, l_zp, 0.0, np.zeros(len(fdc_names))
+    )
+    if ks_status != 0 or ks_det == 0.0:
+        raise DesignError(
+            f"design {design.name}: the KS is singular at its initial assembly (crank "
+            f"{design.assembly.crank_deg:g}°); start it away from a lock/toggle point"
+        )
     q_rigid = rigid.assemble(crank0, l_zp)
     th_s, th_e = rigid.shoulder_elbow(q_rigid)
     s = np.zeros(dyn.N_S)
+    s[dyn.S_KS_DET_SIGN] = math.copysign(1.0, ks_det)
     s[dyn.S_G] = ph.g_m_s2
     s[dyn.S_RHO] = ph.rho_kg_m3
     s[dyn.S_M_BODY] = ph.body_mass_kg
@@ -449,5 +513,6 @@ def pack_model(design: Design, settings: Settings) -> Packed:
         save_every=sm.save_every,
         fdc_names=fdc_names,
         settings=settings,
+        ks_linkage=ks,
         extra={"rod_rest_m": (s[dyn.S_ROD_L0_H], s[dyn.S_ROD_L0_R])},
     )

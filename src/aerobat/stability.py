@@ -271,7 +271,8 @@ class WingbeatMap:
         y, r, q1, status = self.flow(p.y0, p.r0, p.q1_0, n_beats)
         if status != dyn.STATUS_OK:
             raise RuntimeError(
-                f"the {n_beats}-wingbeat settling run failed: {S.STATUS_TEXT[status]}"
+                f"the {n_beats}-wingbeat settling run failed: "
+                f"{S.failure_reason(self.packed, status, y, q1)}"
             )
         self.q1_ref = q1.copy()
         self.crank_ref = float(y[dyn.Y_CRANK])
