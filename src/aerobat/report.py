@@ -1,9 +1,13 @@
-"""``aerobat reproduce``: the seed's whole MIMIC pipeline, and its report.
+"""``aerobat reproduce``: the seed's whole MIMIC pipeline on the trimmed robot, and its report.
 
-gait optimisation (seed eq. 21) → 4-s open-loop flight → pitch-gain optimisation (eq. 23)
-→ 4-s and 10-s closed-loop flights → figures (seed Figs. 2C, 2D, 4, 5) → ``report.md`` with
-the seed's numbers beside ours. What the flights show is measured and reported, never asserted
-into the model.
+trim at the seed's gait (load cell) → gait optimisation (seed eq. 21) → 4-s open-loop flight
+→ its Floquet multipliers → pitch-gain optimisation (eq. 23) and K_c synthesis on the
+linearised wingbeat map → 4-s and 10-s closed-loop flights with each K_c and their multipliers
+→ figures (seed Figs. 2C, 2D, 4, 5; trim; multipliers) → ``report.md`` with the seed's numbers
+beside ours. What the flights show is measured and reported, never asserted into the model.
+
+Every stage writes its result into the output folder; ``resume=True`` reuses the stages that
+are there (``aerobat reproduce --resume``).
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,16 +32,34 @@ SEED = {
     "k_c": [0.42, -0.26, -0.38, -0.097],
     "settling_s": 2.0,
 }
-SETTLE_BAND_DEG = 5.0  # "settles within a few degrees of θ_y,ref"
+#: the seed's steady relative wind: its wind [−2, 0, 0] minus its mean velocity (m/s, W)
+SEED_RELATIVE_WIND = (-0.48, 0.0, 0.96)
+#: what the report checks (issue "Trim, and the seed's two results in kind")
+CRITERIA = {
+    "tumble_deg": 30.0,  # open loop: |θ − θ_y| stays below this all the way
+    "descent_m_s": -2.0,  # open loop: mean v_z over the last 10 wingbeats at least this
+    "periodic_m_s": 0.2,  # open loop: last 10 wingbeats' mean velocity vs the 10 before
+    "rms_after_2s_deg": 3.0,  # closed loop: pitch error rms from 2 s on
+    "max_after_3s_deg": 5.0,  # closed loop: wingbeat-mean pitch error from 3 s on
+}
+SETTLE_BAND_DEG = 5.0
 
 
 @dataclass(frozen=True)
 class Budgets:
-    gait: int = 600
-    pitch: int = 400
+    """Rollouts of each optimisation and the rollout lengths they cost."""
+
+    gait: int = 400
+    pitch: int = 240
+    gait_t_end_s: float = 1.0  # seed §IV-A: the gait is optimised over 1 s
+    pitch_t_end_s: float = 3.0  # long enough to see the transient settle (seed: ≈ 2 s)
 
 
-QUICK = Budgets(gait=16, pitch=16)
+QUICK = Budgets(gait=16, pitch=16, gait_t_end_s=0.5, pitch_t_end_s=1.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# What a flight shows
 
 
 def cycle_mean(t: np.ndarray, x: np.ndarray, period: float) -> np.ndarray:
@@ -60,33 +82,137 @@ def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float | None:
     return float(t[outside[-1] + 1])
 
 
-def flight_metrics(traj: Trajectory, pitch_ref_deg: float | None = None) -> dict:
-    """The numbers the report compares: mean velocity over the last ten wingbeats, pitch drift,
-    mean lift and thrust, and (closed loop) settling time and pitch error after it."""
+def _beats(traj: Trajectory, n: int, skip: int = 0) -> np.ndarray:
+    """Mask of the samples in the n wingbeats that end ``skip`` wingbeats before the end."""
     t = traj["t"]
     period = 1.0 / traj.settings.control.flap_hz
-    last = t >= t[-1] - 10 * period
+    end = t[-1] - skip * period
+    return (t > end - n * period + 1e-12) & (t <= end + 1e-12)
+
+
+def flight_metrics(traj: Trajectory, pitch_ref_deg: float | None = None) -> dict:
+    """What the report compares: mean velocity over the last ten wingbeats and the ten before,
+    lift and thrust, pitch excursion and drift, and (closed loop) the pitch error."""
+    t = traj["t"]
+    period = 1.0 / traj.settings.control.flap_hz
+    last, before = _beats(traj, 10), _beats(traj, 10, skip=10)
     pitch = np.degrees(traj["pitch"])
     smooth = cycle_mean(t, pitch, period)
     aero = traj["aero_force_W"]
+    v = traj["v_W"]
     out = {
         "t_end_s": float(t[-1]),
         "status": traj.status,
         "reason": traj.reason,
-        "mean_velocity_last_10_beats_m_s": traj["v_W"][last].mean(axis=0).tolist(),
+        "mean_velocity_last_10_beats_m_s": v[last].mean(axis=0).tolist(),
+        "mean_velocity_10_beats_before_m_s": v[before].mean(axis=0).tolist()
+        if before.any()
+        else None,
         "mean_lift_N": float(aero[last, 2].mean()),
         "mean_thrust_N": float(aero[last, 0].mean()),
         "pitch_start_deg": float(pitch[0]),
         "pitch_end_deg": float(smooth[last].mean()),
         "pitch_drift_deg": float(smooth[last].mean() - pitch[0]),
+        "max_pitch_excursion_deg": float(np.max(np.abs(pitch - pitch[0]))),
     }
+    if before.any():
+        out["periodicity_m_s"] = float(
+            np.linalg.norm(v[last].mean(axis=0) - v[before].mean(axis=0))
+        )
     if pitch_ref_deg is not None:
         err = np.abs(smooth - pitch_ref_deg)
         t_settle = settling_time(t, err, SETTLE_BAND_DEG)
-        after = t >= (t_settle if t_settle is not None else t[-1])
         out["settling_s"] = t_settle
-        out["pitch_error_after_transient_deg"] = float(np.sqrt(np.mean(err[after] ** 2)))
+        after2, after3 = t >= 2.0, t >= 3.0
+        out["pitch_rms_after_2s_deg"] = (
+            float(np.sqrt(np.mean((pitch[after2] - pitch_ref_deg) ** 2))) if after2.any() else None
+        )
+        out["pitch_max_after_3s_deg"] = float(err[after3].max()) if after3.any() else None
     return out
+
+
+def open_loop_verdict(m: dict) -> dict[str, bool]:
+    """The open-loop criteria (:data:`CRITERIA`) of a 4-s flight's metrics."""
+    return {
+        "no tumble": m["status"] == "ok" and m["max_pitch_excursion_deg"] <= CRITERIA["tumble_deg"],
+        "bounded descent": m["mean_velocity_last_10_beats_m_s"][2] >= CRITERIA["descent_m_s"],
+        "periodic": m.get("periodicity_m_s") is not None
+        and m["periodicity_m_s"] <= CRITERIA["periodic_m_s"],
+    }
+
+
+def closed_loop_verdict(m: dict) -> dict[str, bool]:
+    """The closed-loop criteria (:data:`CRITERIA`) of a 10-s flight's metrics."""
+    rms, worst = m.get("pitch_rms_after_2s_deg"), m.get("pitch_max_after_3s_deg")
+    return {
+        "within 3° rms from 2 s": m["status"] == "ok"
+        and rms is not None
+        and rms <= CRITERIA["rms_after_2s_deg"],
+        "within 5° from 3 s": m["status"] == "ok"
+        and worst is not None
+        and worst <= CRITERIA["max_after_3s_deg"],
+    }
+
+
+def drift_per_wingbeat(traj: Trajectory, pitch_orbit_deg: float, n: int = 10) -> dict:
+    """The pitch deviation from the orbit at the section (every wingbeat), and its ratio over
+    ``n`` wingbeats: what a multiplier λ predicts as λⁿ."""
+    t = traj["t"]
+    period = 1.0 / traj.settings.control.flap_hz
+    k = np.arange(1, int(t[-1] / period + 1e-9) + 1)
+    idx = np.searchsorted(t, k * period - 1e-9)
+    idx = idx[idx < len(t)]
+    dev = np.degrees(traj["pitch"][idx]) - pitch_orbit_deg
+    out = {"deviation_deg": dev.tolist()}
+    if len(dev) > n + 10:
+        start = 10  # after the first second's fast transients
+        out["ratio"] = float(dev[start + n] / dev[start]) if dev[start] != 0 else None
+        out["from_beat"] = start
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The pipeline
+
+
+def _stage(out: Path, name: str, resume: bool, compute: Callable[[], dict], log) -> dict:
+    """Run a stage, or reuse its saved result (``name``.json in out) when resuming."""
+    path = out / f"{name}.json"
+    if resume and path.is_file():
+        log(f"{name}: reusing {path}")
+        return json.loads(path.read_text())
+    start = time.perf_counter()
+    result = compute()
+    result["wall_s"] = time.perf_counter() - start
+    path.write_text(json.dumps(result, indent=2, default=float))
+    return result
+
+
+def _flight(out: Path, name: str, resume: bool, design: str, settings: Settings, log):
+    path = out / f"{name}.h5"
+    if resume and path.is_file():
+        log(f"{name}: reusing {path}")
+        return Trajectory.load(path), 0.0
+    start = time.perf_counter()
+    traj = simulate(design, settings)
+    traj.save(path, overwrite=True)
+    return traj, time.perf_counter() - start
+
+
+#: what the pipeline writes into its folder (a fresh run with --force removes these first)
+ARTEFACTS = ("gait", "pitch", "*.json", "*.h5", "*.png", "report.md")
+
+
+def clear_artefacts(out: Path) -> None:
+    """Remove a previous run's files from ``out`` (only those the pipeline writes)."""
+    import shutil
+
+    for pattern in ARTEFACTS:
+        for path in Path(out).glob(pattern):
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
 
 
 def run_pipeline(
@@ -98,95 +224,220 @@ def run_pipeline(
     seed: int = 1,
     base: Settings | None = None,
     log: Callable[[str], None] = print,
+    resume: bool = False,
 ) -> dict:
-    """Run every stage and write figures, results and ``report.md`` into ``out_dir``."""
+    """Run every stage (or reuse the saved ones when ``resume``) and write the figures, the
+    results and ``report.md`` into ``out_dir``."""
     from aerobat import analysis
-    from aerobat.plots import save_figure, sensitivity_figure, wingbeat_figure
-    from aerobat.plots.flight import flight_figure
+    from aerobat.stability import stability, synthesize_kc
+    from aerobat.trim import trim
 
     budgets = budgets or Budgets()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     base = base or Settings()
+    names = list(load_design(design).fdcs)
+    seed_gait = dict(zip(names, SEED["l_ref_mm"], strict=True))
     walls: dict[str, float] = {}
+
+    def timed(label, fn):
+        start = time.perf_counter()
+        value = fn()
+        walls[label] = time.perf_counter() - start
+        return value
+
+    log("trim at the seed's gait in the seed's relative wind (load cell)")
+    trim_seed = timed(
+        "trim (seed's gait)",
+        lambda: _stage(
+            out,
+            "trim_seed_gait",
+            resume,
+            lambda: trim(design, base, wind_m_s=SEED_RELATIVE_WIND, fdc_mm=seed_gait).to_json(),
+            log,
+        ),
+    )
     evaluator = make_evaluator(workers, ray)
     try:
-        start = time.perf_counter()
-        log(f"gait optimisation: {budgets.gait} rollouts")
-        gait = run_cmaes(
-            gait_problem(design, base.with_overrides(control={"controller": "open"})),
-            evaluator,
-            out / "gait",
-            Budget(evaluations=budgets.gait),
-            seed=seed,
+        log(f"gait optimisation: {budgets.gait} rollouts of {budgets.gait_t_end_s:g} s")
+        gait_base = base.with_overrides(
+            control={"controller": "open"}, sim={"t_end_s": budgets.gait_t_end_s}
         )
-        walls["gait optimisation"] = time.perf_counter() - start
+        gait_dir = out / "gait"
+        gait = timed(
+            "gait optimisation",
+            lambda: (
+                json.loads((gait_dir / "result.json").read_text())
+                if resume and (gait_dir / "result.json").is_file()
+                else run_cmaes(
+                    gait_problem(design, gait_base),
+                    evaluator,
+                    gait_dir,
+                    Budget(evaluations=budgets.gait),
+                    seed=seed,
+                )
+            ),
+        )
         params = dict(gait["parameters"])
         pitch0 = params.pop("pitch_deg")
         gait_settings = base.with_overrides(
             control={"controller": "open", "fdc_ref_mm": params}, sim={"pitch_deg": pitch0}
         )
-        start = time.perf_counter()
         log("open-loop flight, 4 s")
-        open4 = simulate(design, gait_settings.with_overrides(sim={"t_end_s": 4.0}))
-        open4.save(out / "open_loop_4s.h5", overwrite=True)
-        walls["open-loop flight (4 s)"] = time.perf_counter() - start
-        start = time.perf_counter()
-        log(f"pitch-gain optimisation: {budgets.pitch} rollouts")
-        pitch_base = gait_settings.with_overrides(control={"pitch_ref_deg": pitch0})
-        pitch = run_cmaes(
-            pitch_problem(design, pitch_base),
-            evaluator,
-            out / "pitch",
-            Budget(evaluations=budgets.pitch),
-            seed=seed,
+        open4, walls["open-loop flight (4 s)"] = _flight(
+            out,
+            "open_loop_4s",
+            resume,
+            design,
+            gait_settings.with_overrides(sim={"t_end_s": 4.0}),
+            log,
         )
-        walls["pitch-gain optimisation"] = time.perf_counter() - start
-        kc = tuple(pitch["parameters"].values())
-        closed = {}
-        for t_end in (4.0, 10.0):
-            start = time.perf_counter()
-            log(f"closed-loop flight, {t_end:g} s")
-            traj = simulate(
-                design,
-                pitch_base.with_overrides(
-                    control={"controller": "pitch", "kc_mm_per_deg": kc}, sim={"t_end_s": t_end}
-                ),
-            )
-            traj.save(out / f"closed_loop_{t_end:g}s.h5", overwrite=True)
-            closed[t_end] = traj
-            walls[f"closed-loop flight ({t_end:g} s)"] = time.perf_counter() - start
+        log("Floquet multipliers of the open-loop gait")
+        stab_open = timed(
+            "stability (open loop)",
+            lambda: _stage(
+                out,
+                "stability_open",
+                resume,
+                lambda: stability(design, gait_settings, symmetric=True).to_json(),
+                log,
+            ),
+        )
+        log(f"pitch-gain optimisation: {budgets.pitch} rollouts of {budgets.pitch_t_end_s:g} s")
+        pitch_base = gait_settings.with_overrides(control={"pitch_ref_deg": pitch0})
+        pitch_dir = out / "pitch"
+        pitch = timed(
+            "pitch-gain optimisation (CMA-ES)",
+            lambda: (
+                json.loads((pitch_dir / "result.json").read_text())
+                if resume and (pitch_dir / "result.json").is_file()
+                else run_cmaes(
+                    pitch_problem(
+                        design, pitch_base.with_overrides(sim={"t_end_s": budgets.pitch_t_end_s})
+                    ),
+                    evaluator,
+                    pitch_dir,
+                    Budget(evaluations=budgets.pitch),
+                    seed=seed,
+                )
+            ),
+        )
     finally:
         evaluator.close()
+    log("K_c synthesis on the linearised wingbeat map")
+    synth = timed(
+        "K_c synthesis (LQR)",
+        lambda: _stage(
+            out, "synthesis", resume, lambda: synthesize_kc(design, gait_settings).to_json(), log
+        ),
+    )
+    gains = {
+        "CMA-ES": tuple(pitch["parameters"].values()),
+        "synthesis": tuple(synth["kc_mm_per_deg"].values()),
+    }
+    closed: dict[str, dict] = {}
+    for label, kc in gains.items():
+        tag = "cmaes" if label == "CMA-ES" else "synth"
+        loop = pitch_base.with_overrides(control={"controller": "pitch", "kc_mm_per_deg": kc})
+        for t_end in (4.0, 10.0):
+            log(f"closed-loop flight, {t_end:g} s, K_c by {label}")
+            traj, walls[f"closed-loop flight ({t_end:g} s, {label})"] = _flight(
+                out,
+                f"closed_loop_{tag}_{t_end:g}s",
+                resume,
+                design,
+                loop.with_overrides(sim={"t_end_s": t_end}),
+                log,
+            )
+            closed[f"{tag}_{t_end:g}"] = {"traj": traj}
+        log(f"Floquet multipliers of the closed loop, K_c by {label}")
+        closed[f"{tag}_stability"] = timed(
+            f"stability (closed loop, {label})",
+            lambda loop=loop, tag=tag: _stage(
+                out,
+                f"stability_closed_{tag}",
+                resume,
+                lambda: stability(design, loop, symmetric=True).to_json(),
+                log,
+            ),
+        )
+    log("figures")
     start = time.perf_counter()
+    _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis)
+    walls["figures"] = time.perf_counter() - start
+    ph = base.physical
+    summary = {
+        "design": design,
+        "seed": seed,
+        "budgets": asdict(budgets),
+        "criteria": CRITERIA,
+        "settings": {
+            "body_mass_kg": ph.body_mass_kg,
+            "humerus_mass_kg": ph.humerus_mass_kg,
+            "radius_mass_kg": ph.radius_mass_kg,
+            "planform": base.planform.model_dump(exclude_none=True),
+        },
+        "trim_seed_gait": trim_seed,
+        "gait": gait,
+        "open_loop_4s": flight_metrics(open4),
+        "stability_open": stab_open,
+        "drift": drift_per_wingbeat(open4, stab_open["orbit"]["pitch_deg"]),
+        "pitch": pitch,
+        "synthesis": synth,
+        "closed_loop": {
+            tag: {
+                "k_c_mm_per_deg": list(gains[label]),
+                "flight_4s": flight_metrics(closed[f"{tag}_4"]["traj"], pitch0),
+                "flight_10s": flight_metrics(closed[f"{tag}_10"]["traj"], pitch0),
+                "stability": closed[f"{tag}_stability"],
+            }
+            for label, tag in (("CMA-ES", "cmaes"), ("synthesis", "synth"))
+        },
+        "pitch_ref_deg": pitch0,
+        "wall_time_s": walls,
+        "weight_N": float(
+            ph.g_m_s2 * (ph.body_mass_kg + 2 * (ph.humerus_mass_kg + ph.radius_mass_kg))
+        ),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    (out / "report.md").write_text(render_report(summary))
+    return summary
+
+
+def _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis) -> None:
+    from aerobat.plots import save_figure, sensitivity_figure, wingbeat_figure
+    from aerobat.plots.flight import flight_figure
+    from aerobat.plots.stability import multipliers_figure
+    from aerobat.plots.trim import trim_figure
+    from aerobat.trim import moment_curves
+
     wl = analysis.wing_linkages(load_design(design))
     save_figure(wingbeat_figure(analysis.sweep_wing(wl)), out / "fig2c_wingbeat.png")
     save_figure(sensitivity_figure(analysis.fdc_sensitivity(wl)), out / "fig2d_sensitivity.png")
     save_figure(flight_figure(open4), out / "fig4_open_loop.png")
-    save_figure(flight_figure(closed[10.0]), out / "fig5_closed_loop.png")
-    walls["figures"] = time.perf_counter() - start
-    summary = {
-        "design": design,
-        "seed": seed,
-        "budgets": {"gait": budgets.gait, "pitch": budgets.pitch},
-        "gait": gait,
-        "pitch": pitch,
-        "open_loop_4s": flight_metrics(open4),
-        "closed_loop_4s": flight_metrics(closed[4.0], pitch0),
-        "closed_loop_10s": flight_metrics(closed[10.0], pitch0),
-        "wall_time_s": walls,
-        "weight_N": float(
-            base.physical.g_m_s2
-            * (
-                base.physical.body_mass_kg
-                + 2 * base.physical.humerus_mass_kg
-                + 2 * base.physical.radius_mass_kg
-            )
+    save_figure(flight_figure(closed["cmaes_10"]["traj"]), out / "fig5_closed_loop.png")
+    save_figure(flight_figure(closed["synth_10"]["traj"]), out / "fig5_closed_loop_synthesis.png")
+    curves = moment_curves(design, base, wind_m_s=SEED_RELATIVE_WIND, fdc_mm=seed_gait)
+    save_figure(
+        trim_figure(
+            curves, f"{design}: the seed's gait, relative wind {list(SEED_RELATIVE_WIND)} m/s"
         ),
-    }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    (out / "report.md").write_text(render_report(summary))
-    return summary
+        out / "fig_trim.png",
+    )
+    save_figure(
+        multipliers_figure(
+            {
+                "open loop": stab_open,
+                "K_c by CMA-ES": closed["cmaes_stability"],
+                "K_c by synthesis": closed["synth_stability"],
+            }
+        ),
+        out / "fig_multipliers.png",
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# The report
 
 
 def _fmt(v, digits=2) -> str:
@@ -197,84 +448,171 @@ def _fmt(v, digits=2) -> str:
     return f"{v:.{digits}f}"
 
 
+def _yes(ok: bool) -> str:
+    return "yes" if ok else "**no**"
+
+
 def render_report(s: dict) -> str:
     """The markdown report of a pipeline summary."""
-    g, p = s["gait"]["parameters"], s["pitch"]["parameters"]
+    g = s["gait"]["parameters"]
     l_ref = [v for k, v in g.items() if k != "pitch_deg"]
-    o, c10 = s["open_loop_4s"], s["closed_loop_10s"]
+    o = s["open_loop_4s"]
+    cm, sy = s["closed_loop"]["cmaes"], s["closed_loop"]["synth"]
+    c10 = cm["flight_10s"]
+    tr = s["trim_seed_gait"]
     rows = [
         ("l_ref (mm)", _fmt(SEED["l_ref_mm"], 1), _fmt(l_ref, 2)),
-        ("initial pitch θ_y (deg)", f"{SEED['pitch_deg']:.0f}", _fmt(g["pitch_deg"], 1)),
+        ("initial pitch θ_y (deg, nose-down)", f"{SEED['pitch_deg']:.0f}", _fmt(g["pitch_deg"], 1)),
         (
             "mean velocity, last 10 wingbeats, open loop (m/s)",
             _fmt(SEED["mean_velocity_m_s"]),
             _fmt(o["mean_velocity_last_10_beats_m_s"]),
         ),
-        ("open-loop pitch drift over 4 s (deg)", "slowly upwards", _fmt(o["pitch_drift_deg"], 1)),
-        ("K_c (mm/deg)", _fmt(SEED["k_c"], 3), _fmt(list(p.values()), 3)),
+        ("open-loop pitch drift over 4 s (deg)", "slowly drifting", _fmt(o["pitch_drift_deg"], 1)),
+        ("K_c (mm/deg), CMA-ES", _fmt(SEED["k_c"], 3), _fmt(cm["k_c_mm_per_deg"], 3)),
+        ("K_c (mm/deg), synthesis", "—", _fmt(sy["k_c_mm_per_deg"], 3)),
         (
             "closed-loop settling time, 10 s (s)",
             f"≈ {SEED['settling_s']:.0f}",
             _fmt(c10.get("settling_s"), 2),
         ),
         (
-            "closed-loop pitch error after the transient (deg rms)",
+            "closed-loop pitch error from 2 s (deg rms)",
             "near 0 (pitch ≈ 33°)",
-            _fmt(c10.get("pitch_error_after_transient_deg"), 1),
+            _fmt(c10.get("pitch_rms_after_2s_deg"), 2),
         ),
     ]
     lines = [
         f"# MIMIC reproduction: {s['design']}",
         "",
-        "Made by `aerobat reproduce` (seed "
-        f"{s['seed']}; budgets: gait {s['budgets']['gait']}, pitch {s['budgets']['pitch']} "
-        "rollouts). Our KS geometry is a reconstruction (docs/designs.md), so our optimum differs "
-        "from the seed's in value; nothing in the model is tuned to print the seed's numbers.",
+        f"Made by `aerobat reproduce` (seed {s['seed']}; budgets: gait {s['budgets']['gait']} "
+        f"rollouts of {s['budgets']['gait_t_end_s']:g} s, pitch {s['budgets']['pitch']} rollouts "
+        f"of {s['budgets']['pitch_t_end_s']:g} s). Our KS geometry is a reconstruction "
+        "(docs/designs.md) and the masses and planform placement the seed leaves open are "
+        "calibrated to trim (below), so our optimum differs from the seed's in value; nothing "
+        "in the model is tuned to print the seed's numbers. Pitch is positive nose-down.",
         "",
         "| quantity | seed | ours |",
         "|---|---|---|",
         *[f"| {a} | {b} | {c} |" for a, b, c in rows],
         "",
+        "## Trim at the seed's gait (load cell)",
+        "",
+        f"Clamped, the seed's gait l_ref = {_fmt(SEED['l_ref_mm'], 1)} mm, in the seed's steady "
+        f"relative wind {list(SEED_RELATIVE_WIND)} m/s (its wind minus its mean velocity), "
+        "wingbeat-mean moments about the CoM (`aerobat trim`; fig_trim.png).",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| trim pitch θ* (deg, nose-down) | {_fmt(tr['trim_pitch_deg'], 2)} |",
+        f"| stiffness dM/dθ (N·m/deg, negative restores) | {_fmt(tr['dM_dpitch_Nm_per_deg'], 6)} |",
+        f"| lift / weight at θ* (N) | {_fmt(tr['lift_N'], 4)} / {tr['weight_N']:.4f} |",
+        f"| thrust at θ* (N) | {_fmt(tr['thrust_N'], 4)} |",
+    ]
+    for name, a in tr["dM_dfdc_Nm_per_mm"].items():
+        lo, hi = tr["trim_at_fdc_bounds_deg"].get(name, [None, None])
+        lines.append(
+            f"| FDC {name}: authority dM/dl (N·m/mm); trim at its min … max (deg) | "
+            f"{a:.3e}; {_fmt(lo, 1)} … {_fmt(hi, 1)} |"
+        )
+    st = s["settings"]
+    lines += [
+        "",
+        "Calibrated values (tools/calibrate_trim.py, docs/designs.md): "
+        f"body {1e3 * st['body_mass_kg']:.2f} g, "
+        f"humerus {1e3 * st['humerus_mass_kg']:.2f} g, radius {1e3 * st['radius_mass_kg']:.2f} g, "
+        f"planform {st['planform']}.",
+        "",
         "## What the flights show",
         "",
     ]
     weight = s["weight_N"]
+    ov = open_loop_verdict(o)
     lines += [
-        f"- Open loop, 4 s ({o['status']}): mean lift {o['mean_lift_N']:.3f} N against a weight "
-        f"of {weight:.3f} N, mean thrust (aero force along +x, W) {o['mean_thrust_N']:.3f} N; "
-        f"pitch from {o['pitch_start_deg']:.1f}° to {o['pitch_end_deg']:.1f}° (wingbeat mean).",
-        f"- Closed loop, 10 s ({c10['status']}): pitch settles within ±{SETTLE_BAND_DEG:g}° of "
-        f"θ_y,ref = {g['pitch_deg']:.1f}° "
-        + (
-            f"after {c10['settling_s']:.2f} s"
-            if c10.get("settling_s") is not None
-            else "— it does not settle"
-        )
-        + f"; rms error after that {_fmt(c10.get('pitch_error_after_transient_deg'), 1)}°.",
+        f"- **Open loop, 4 s** ({o['status']}): pitch from {o['pitch_start_deg']:.1f}° to "
+        f"{o['pitch_end_deg']:.1f}° (wingbeat mean), largest excursion "
+        f"{o['max_pitch_excursion_deg']:.1f}°; mean velocity over the last 10 wingbeats "
+        f"{_fmt(o['mean_velocity_last_10_beats_m_s'])} m/s, the 10 before "
+        f"{_fmt(o['mean_velocity_10_beats_before_m_s'])} m/s; mean lift {o['mean_lift_N']:.3f} N "
+        f"(weight {weight:.3f} N), thrust {o['mean_thrust_N']:.3f} N.",
+        f"  No tumble (|θ − θ_y| ≤ {CRITERIA['tumble_deg']:g}°): {_yes(ov['no tumble'])}; bounded "
+        f"descent (v_z ≥ {CRITERIA['descent_m_s']:g} m/s): {_yes(ov['bounded descent'])}; "
+        f"periodic (within {CRITERIA['periodic_m_s']:g} m/s): {_yes(ov['periodic'])}.",
     ]
-    verdicts = []
-    if o["mean_lift_N"] <= 0 or o["mean_thrust_N"] <= 0:
-        verdicts.append(
-            "the optimised open-loop gait does not give positive mean lift and "
-            "thrust in our reconstruction"
+    for label, c in (("CMA-ES", cm), ("synthesis", sy)):
+        f10 = c["flight_10s"]
+        cv = closed_loop_verdict(f10)
+        lines.append(
+            f"- **Closed loop, 10 s, K_c by {label}** ({f10['status']}): settles within "
+            f"±{SETTLE_BAND_DEG:g}° of θ_y,ref = {s['pitch_ref_deg']:.1f}° "
+            + (
+                f"after {f10['settling_s']:.2f} s"
+                if f10.get("settling_s") is not None
+                else "— never"
+            )
+            + f"; error from 2 s {_fmt(f10.get('pitch_rms_after_2s_deg'), 2)}° rms, "
+            f"from 3 s at most "
+            f"{_fmt(f10.get('pitch_max_after_3s_deg'), 2)}° (wingbeat mean). "
+            f"Within 3° rms from 2 s: {_yes(cv['within 3° rms from 2 s'])}; within 5° from 3 s: "
+            f"{_yes(cv['within 5° from 3 s'])}."
         )
-    if c10.get("settling_s") is None or c10["settling_s"] > 3.0:
-        verdicts.append(
-            "the closed loop does not hold the pitch within a few degrees of the "
-            "reference within about 2 s"
-        )
-    if verdicts:
-        lines += [
-            "",
-            "**Not reproduced:** " + "; ".join(verdicts) + ". These are reported as "
-            "measured, not bent into the model.",
-        ]
-    lines += ["", "## Wall time", "", "| stage | s |", "|---|---|"]
-    lines += [f"| {k} | {v:.1f} |" for k, v in s["wall_time_s"].items()]
+    so = s["stability_open"]
+    dr = s["drift"]
     lines += [
         "",
+        "## Stability of the wingbeat (Floquet multipliers)",
+        "",
+        "Longitudinal (symmetric) wingbeat map, periodic orbit by Newton shooting "
+        "(docs/stability.md; fig_multipliers.png).",
+        "",
+        "| | open loop | K_c by CMA-ES | K_c by synthesis |",
+        "|---|---|---|---|",
+        "| orbit residual (scaled) | "
+        + " | ".join(f"{x['orbit_residual']:.1e}" for x in (so, cm["stability"], sy["stability"]))
+        + " |",
+        "| max abs(λ) | "
+        + " | ".join(f"{x['max_abs']:.4f}" for x in (so, cm["stability"], sy["stability"]))
+        + " |",
+        "| pitch mode λ | "
+        + " | ".join(
+            f"{x['pitch_mode']['multiplier'][0]:+.4f} {x['pitch_mode']['multiplier'][1]:+.4f}i"
+            for x in (so, cm["stability"], sy["stability"])
+        )
+        + " |",
+        f"| wall time (s) | {so['wall_s']:.1f} | {cm['stability']['wall_s']:.1f} | "
+        f"{sy['stability']['wall_s']:.1f} |",
+        "",
+        f"Open loop, the pitch mode's multiplier has |λ| = {so['pitch_mode']['abs']:.4f}: a pitch "
+        f"deviation is multiplied by {so['pitch_mode']['abs'] ** 10:.3f} over 10 wingbeats. In the "
+        "4-s flight the deviation from the orbit's section pitch after "
+        f"{dr.get('from_beat', '—')} and 10 more wingbeats has the ratio "
+        f"{_fmt(dr.get('ratio'), 3)}.",
+        "",
+        "## K_c: synthesis against CMA-ES",
+        "",
+        "| | CMA-ES (`optimize pitch`) | synthesis (`synthesize kc`) |",
+        "|---|---|---|",
+        f"| K_c (mm/deg) | {_fmt(cm['k_c_mm_per_deg'], 3)} | {_fmt(sy['k_c_mm_per_deg'], 3)} |",
+        f"| closed-loop max abs(λ) (kernel) | {cm['stability']['max_abs']:.4f} | "
+        f"{sy['stability']['max_abs']:.4f} |",
+        f"| 10-s settling (s) | {_fmt(cm['flight_10s'].get('settling_s'))} | "
+        f"{_fmt(sy['flight_10s'].get('settling_s'))} |",
+        "| pitch error from 2 s (deg rms) | "
+        f"{_fmt(cm['flight_10s'].get('pitch_rms_after_2s_deg'))} | "
+        f"{_fmt(sy['flight_10s'].get('pitch_rms_after_2s_deg'))} |",
+        f"| wall time (s) | {s['pitch'].get('wall_time_s', 0.0):.1f} | "
+        f"{s['synthesis']['wall_s']:.1f} |",
+        "",
+        "## Wall time",
+        "",
+        "| stage | s |",
+        "|---|---|",
+        *[f"| {k} | {v:.1f} |" for k, v in s["wall_time_s"].items()],
+        "",
         "Figures: `fig2c_wingbeat.png`, `fig2d_sensitivity.png`, `fig4_open_loop.png`, "
-        "`fig5_closed_loop.png`; trajectories `*.h5`; optimiser folders `gait/`, `pitch/`.",
+        "`fig5_closed_loop.png` (K_c by CMA-ES), `fig5_closed_loop_synthesis.png`, "
+        "`fig_trim.png`, `fig_multipliers.png`; trajectories `*.h5`; optimiser folders "
+        "`gait/`, `pitch/`; every stage's numbers in `*.json` and `summary.json`.",
         "",
     ]
     return "\n".join(lines)

@@ -307,6 +307,7 @@ RESULTS = {
     "modes": ("", "the dominant states of each multiplier's eigenvector"),
     "orbit": ("", "the orbit at the section: pitch_deg, velocity_W_m_s"),
     "state_names": ("", "the section state's components (symmetric: longitudinal only)"),
+    "pitch_mode": ("", "the mode with the largest pitch share: multiplier, |λ|, |eigenvector|"),
     "wall_s": ("s", "wall time"),
 }
 
@@ -361,6 +362,7 @@ class Stability:
         }
 
     def to_json(self) -> dict:
+        k = self.mode("pitch")
         return {
             "design": self.design,
             "controller": self.controller,
@@ -372,6 +374,11 @@ class Stability:
             "modes": self.modes,
             "orbit": self.orbit(),
             "state_names": self.names,
+            "pitch_mode": {
+                "multiplier": [float(self.values[k].real), float(self.values[k].imag)],
+                "abs": float(abs(self.values[k])),
+                "eigenvector_abs": np.abs(self.vectors[:, k]).tolist(),
+            },
             "wall_s": self.wall_s,
         }
 

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from aerobat.cli.common import (
+    BadInput,
     RayOpt,
     SeedOpt,
     WorkersOpt,
@@ -34,15 +35,35 @@ def reproduce_cmd(
     workers: WorkersOpt = None,
     ray: RayOpt = None,
     seed: SeedOpt = 1,
+    resume: Annotated[
+        bool,
+        typer.Option("--resume", help="Reuse the stages already in DIR; run the rest."),
+    ] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Run afresh into a DIR that holds results.")
+    ] = False,
 ) -> None:
-    """The seed's whole MIMIC pipeline: gait optimisation -> 4-s open-loop flight -> pitch-gain
-    optimisation -> 4-s and 10-s closed-loop flights -> figures (seed Figs. 2C, 2D, 4, 5) ->
-    DIR/report.md with the seed's numbers beside ours."""
-    from aerobat.report import QUICK, Budgets, run_pipeline
+    """The seed's whole MIMIC pipeline on the trimmed robot: trim at the seed's gait -> gait
+    optimisation -> 4-s open-loop flight and its Floquet multipliers -> pitch-gain optimisation
+    and K_c synthesis -> 4-s and 10-s closed-loop flights and their multipliers -> figures
+    (seed Figs. 2C, 2D, 4, 5; trim; multipliers) -> DIR/report.md with the seed's numbers
+    beside ours."""
+    from aerobat.report import QUICK, Budgets, clear_artefacts, run_pipeline
 
     with bad_input_exits():
+        if resume and force:
+            raise BadInput("--resume reuses DIR's stages and --force discards them: give one")
+        if out.exists() and not out.is_dir():
+            raise BadInput(f"--out {out} is a file; give a folder")
+        if out.is_dir() and any(out.iterdir()) and not (resume or force):
+            raise BadInput(
+                f"--out {out} already holds results; --resume to continue them, --force to "
+                "run afresh"
+            )
         load_design(design)
+        if force and out.is_dir():
+            clear_artefacts(out)
         summary = run_pipeline(
-            out, design, QUICK if quick else Budgets(), workers, ray, seed, log=note
+            out, design, QUICK if quick else Budgets(), workers, ray, seed, log=note, resume=resume
         )
     note(f"wrote {out / 'report.md'} ({sum(summary['wall_time_s'].values()):.0f} s)")

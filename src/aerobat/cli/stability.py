@@ -129,7 +129,7 @@ def stability_cmd(
             from aerobat.plots.common import save_figure
             from aerobat.plots.stability import multipliers_figure
 
-            save_figure(multipliers_figure({settings.control.controller: result}), plot)
+            save_figure(multipliers_figure({settings.control.controller: result.to_json()}), plot)
     if as_json:
         print_json(result.to_json())
     else:

@@ -8,33 +8,32 @@ from matplotlib.figure import Figure
 from aerobat.plots.common import new_figure
 
 
-def multipliers_figure(results: dict) -> Figure:
-    """Left: every multiplier of each labelled :class:`aerobat.stability.Stability` on the
-    complex plane with the unit circle; right: each one's pitch-led eigenvector (|component|,
-    scaled states)."""
+def multipliers_figure(results: dict[str, dict]) -> Figure:
+    """Left: every multiplier of each labelled stability result (``Stability.to_json()``) on
+    the complex plane with the unit circle; right: each one's pitch-mode eigenvector
+    (|component|, scaled states)."""
     fig = new_figure(10.0, 4.4)
     ax, ax_v = fig.subplots(1, 2, width_ratios=[1, 1.3])
     t = np.linspace(0, 2 * np.pi, 400)
     ax.plot(np.cos(t), np.sin(t), color="0.4", lw=1)
     markers = ("o", "x", "s", "^")
-    for i, (label, st) in enumerate(results.items()):
-        v = st.values
+    width = 0.8 / max(1, len(results))
+    for i, (label, res) in enumerate(results.items()):
+        v = np.array(res["multipliers"])
         ax.plot(
-            v.real,
-            v.imag,
+            v[:, 0],
+            v[:, 1],
             markers[i % 4],
             ms=7,
             mfc="none",
-            label=f"{label} (max |λ| {st.max_abs:.3f})",
+            label=f"{label} (max |λ| {res['max_abs']:.3f})",
         )
-        try:
-            k = st.mode("pitch")
-        except KeyError:
-            continue
-        vec = np.abs(st.vectors[:, k])
-        x = np.arange(len(vec)) + 0.8 * (i - 0.5 * (len(results) - 1)) / max(1, len(results))
-        ax_v.bar(x, vec, width=0.8 / max(1, len(results)), label=f"{label}: λ = {st.values[k]:.3f}")
-        ax_v.set_xticks(np.arange(len(vec)), st.names, rotation=70, fontsize="x-small")
+        mode = res["pitch_mode"]
+        vec = np.array(mode["eigenvector_abs"])
+        x = np.arange(len(vec)) + width * (i - 0.5 * (len(results) - 1))
+        lam = complex(*mode["multiplier"])
+        ax_v.bar(x, vec, width=width, label=f"{label}: λ = {lam.real:.3f}{lam.imag:+.3f}i")
+        ax_v.set_xticks(np.arange(len(vec)), res["state_names"], rotation=70, fontsize="x-small")
     ax.set_aspect("equal")
     ax.axhline(0, color="0.8", lw=0.6)
     ax.axvline(0, color="0.8", lw=0.6)
