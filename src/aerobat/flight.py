@@ -131,6 +131,14 @@ class Trajectory:
             return flight_figure(self)
         return save_flight_figure(self, out)
 
+    def animate(self, out: str | Path, **options) -> Path:
+        """The flight as an MP4 or GIF (:func:`aerobat.plots.animation.animate_trajectory`:
+        ``fps``, ``speed``, ``view``, ``follow``, ``forces``, ``links``, ``t_start``,
+        ``t_end``, ``size_px``, ``progress``)."""
+        from aerobat.plots.animation import animate_trajectory
+
+        return animate_trajectory(self, out, **options)
+
 
 def _split(samples: np.ndarray, n_f: int) -> dict[str, np.ndarray]:
     """The kernel's sample columns (``sim.C_*``) as named arrays."""

@@ -11,7 +11,17 @@ from __future__ import annotations
 
 import typer
 
-from aerobat.cli import linkage, loadcell, optimize, plot, reproduce, simulate, stability, trim
+from aerobat.cli import (
+    animate,
+    linkage,
+    loadcell,
+    optimize,
+    plot,
+    reproduce,
+    simulate,
+    stability,
+    trim,
+)
 from aerobat.cli.common import EXIT_BAD_INPUT
 
 app = typer.Typer(
@@ -26,6 +36,7 @@ app = typer.Typer(
 app.add_typer(linkage.app, name="linkage")
 app.add_typer(plot.app, name="plot")
 app.command("simulate")(simulate.simulate_cmd)
+app.command("animate")(animate.animate_cmd)
 app.command("loadcell")(loadcell.loadcell_cmd)
 app.command("trim")(trim.trim_cmd)
 app.command("stability")(stability.stability_cmd)
