@@ -16,7 +16,7 @@ reproduce: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,ray,anim]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,ray,anim,gym]'
 	touch $(STAMP)
 
 # The wingbeat cycle of the mimic design (seed Fig. 2C).

@@ -1,0 +1,30 @@
+"""Gymnasium environments on the flight kernel; importing this package registers them.
+
+``aerobat/PitchHold-v0`` (:class:`~aerobat.envs.pitch_hold.PitchHoldEnv`): hold the body's pitch
+with the FDC length references. ``gymnasium.make("aerobat/PitchHold-v0", **kwargs)`` makes one;
+``gymnasium.make_vec("aerobat/PitchHold-v0", num_envs=N)`` makes N stepped on threads
+(:class:`~aerobat.envs.pitch_hold.PitchHoldVectorEnv`). Needs the optional ``gymnasium``
+package: ``pip install 'aerobat[gym]'``.
+"""
+
+from __future__ import annotations
+
+try:
+    import gymnasium as gym
+except ImportError as err:  # pragma: no cover - exercised only without the extra
+    raise ImportError(
+        "aerobat.envs needs the optional gymnasium package: pip install 'aerobat[gym]'"
+    ) from err
+
+from aerobat.envs.pitch_hold import OBSERVATION, PitchHoldEnv, PitchHoldVectorEnv
+
+PITCH_HOLD_ID = "aerobat/PitchHold-v0"
+
+if PITCH_HOLD_ID not in gym.envs.registry:
+    gym.register(
+        id=PITCH_HOLD_ID,
+        entry_point="aerobat.envs.pitch_hold:PitchHoldEnv",
+        vector_entry_point="aerobat.envs.pitch_hold:PitchHoldVectorEnv",
+    )
+
+__all__ = ["OBSERVATION", "PITCH_HOLD_ID", "PitchHoldEnv", "PitchHoldVectorEnv"]
