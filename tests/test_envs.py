@@ -88,7 +88,9 @@ def test_check_env_passes_with_rendering():
 def test_the_seed_kc_policy_flies_the_flight_of_simulate_pitch(simulated_pitch_loop):
     traj = simulated_pitch_loop
     settings = traj.settings
-    env = gym.make(PITCH_HOLD_ID, settings=settings, action_mode="gains", episode_s=4.0).unwrapped
+    env = gym.make(
+        PITCH_HOLD_ID, settings=settings, action_mode="gains", episode_s=4.0, tumble_deg=None
+    ).unwrapped
     policy = env.stabiliser_policy(SEED_KC_MM_PER_DEG)
     pitch, info = run_policy(
         env, policy, {"pitch_deg": PITCH_DEG, "wind_m_s": settings.aero.wind_m_s}
@@ -104,7 +106,7 @@ def test_the_seed_kc_policy_flies_the_flight_of_simulate_pitch(simulated_pitch_l
 def test_a_held_reference_is_the_open_loop_flight_exactly():
     settings = closed_loop(1.0).with_overrides(control={"controller": "open"})
     traj = simulate("mimic", settings)
-    env = PitchHoldEnv(settings=settings, episode_s=1.0)
+    env = PitchHoldEnv(settings=settings, episode_s=1.0, tumble_deg=None)
     action = env.action_from_lengths(env.l_zp)
     pitch, _ = run_policy(
         env, lambda obs: action, {"pitch_deg": PITCH_DEG, "wind_m_s": settings.aero.wind_m_s}
@@ -117,7 +119,10 @@ def test_the_kc_policy_on_the_references_at_every_step_tracks_simulate():
     settings = closed_loop(SAMPLED_WINDOW_S)
     traj = simulate("mimic", settings)
     env = PitchHoldEnv(
-        settings=settings, control_period_s=settings.sim.dt_s, episode_s=SAMPLED_WINDOW_S
+        settings=settings,
+        control_period_s=settings.sim.dt_s,
+        episode_s=SAMPLED_WINDOW_S,
+        tumble_deg=None,
     )
     pitch, _ = run_policy(
         env,
@@ -196,6 +201,20 @@ def test_a_tumble_terminates_with_the_reason_and_the_remaining_cost():
     assert terminated and not truncated
     assert info["status"] == "tumbled" and "θ_ref" in info["reason"]
     assert reward < -(env.max_steps - 1) * math.radians(0.5) ** 2
+
+
+def test_turning_over_is_a_tumble_that_the_pitch_alone_would_miss():
+    env = PitchHoldEnv()
+    env.reset(options={"pitch_deg": PITCH_DEG})
+    # upside down at the same asin pitch: R_WB = R_y(θ) R_x(π) (the state, set for the test)
+    env._r = np.ascontiguousarray(env._r @ np.diag([1.0, -1.0, -1.0]))
+    assert env.pitch == pytest.approx(math.radians(PITCH_DEG))
+    _, _, terminated, _, info = env.step(env.action_from_lengths(env.l_zp))
+    assert terminated and info["status"] == "tumbled" and "turned over" in info["reason"]
+    replay = PitchHoldEnv(tumble_deg=None)
+    replay.reset(options={"pitch_deg": PITCH_DEG})
+    replay._r = np.ascontiguousarray(replay._r @ np.diag([1.0, -1.0, -1.0]))
+    assert not replay.step(replay.action_from_lengths(replay.l_zp))[2]
 
 
 def test_a_failed_step_terminates_with_the_kernels_reason():

@@ -25,10 +25,13 @@ the action since the last step (penalises chattering FDCs)::
 
     r = −e² − w ‖Δa‖²                                      (w = ``action_weight``)
 
-An episode ends (``terminated``) on a tumble, |e| > ``tumble_deg``, or a failed step (a KS loop
-that cannot close, a rod past its limit, a NaN; the reason in ``info["reason"]``); the last
-reward then also carries the cost of the remaining steps at the tumble limit, −e_max² each, so
-that ending early never pays. It is ``truncated`` after ``episode_s`` seconds.
+An episode ends (``terminated``) on a tumble — |e| > ``tumble_deg``, or the body turned over
+(its z axis below the horizon, R_WB[2, 2] < 0: θ = asin(−R_WB[2, 0]) cannot tell a robot
+pitched past 90° from an upright one, so within an episode it is unambiguous) — or on a failed
+step (a KS loop that cannot close, a rod past its limit, a NaN); the reason is in
+``info["reason"]``. The last reward then also carries the cost of the remaining steps at the
+tumble limit, −e_max² each, so that ending early never pays. It is ``truncated`` after
+``episode_s`` seconds. ``tumble_deg=None`` never ends on a tumble (to replay whole flights).
 
 ``reset(seed=...)`` draws the initial pitch uniformly within ``pitch_range_deg`` (default θ_ref
 ± :data:`PITCH_HALF_RANGE_DEG`) and the wind within the settings' wind ± :data:`WIND_HALF_RANGE_M_S`
@@ -39,7 +42,7 @@ at rest at the settings' FDC references.
 A policy acting on the references holds them over its control period (a sampled-data
 controller), while the kernel's own stabiliser (``aerobat simulate --controller pitch``) acts
 at every RK stage: even at a control period of one step the two differ by O(dt), and a chaotic
-closed loop amplifies that (docs: README, "Learning on it"). The ``gains`` mode runs the
+closed loop amplifies that (README, "See it fly, and learn on it"). The ``gains`` mode runs the
 kernel's own law, so the seed's K_c through it is the simulated flight exactly.
 """
 
@@ -114,7 +117,8 @@ class PitchHoldEnv(gym.Env):
     action_weight
         w of the reward.
     tumble_deg
-        |θ − θ_ref| beyond which the episode ends, deg.
+        |θ − θ_ref| beyond which the episode ends, deg (None: no tumble ends it, neither does
+        turning over; the reward's terminal cost then uses 60°).
     pitch_range_deg
         (low, high) of the initial pitch, deg (default θ_ref ± 5°).
     wind_half_range_m_s
@@ -143,7 +147,7 @@ class PitchHoldEnv(gym.Env):
         action_mode: str = "references",
         kc_bound_mm_per_deg: float = KC_BOUND_MM_PER_DEG,
         action_weight: float = ACTION_WEIGHT,
-        tumble_deg: float = TUMBLE_DEG,
+        tumble_deg: float | None = TUMBLE_DEG,
         pitch_range_deg: tuple[float, float] | None = None,
         wind_half_range_m_s: tuple[float, float, float] = WIND_HALF_RANGE_M_S,
         render_mode: str | None = None,
@@ -185,7 +189,8 @@ class PitchHoldEnv(gym.Env):
         self.max_steps = max(1, round(episode_s / self.control_period_s))
         self.episode_s = self.max_steps * self.control_period_s
         self.action_weight = float(action_weight)
-        self.tumble = deg_to_rad(float(tumble_deg))
+        self.end_on_tumble = tumble_deg is not None
+        self.tumble = deg_to_rad(TUMBLE_DEG if tumble_deg is None else float(tumble_deg))
         self.pitch_ref = deg_to_rad(ctrl.pitch_ref_deg)
         ref_deg = ctrl.pitch_ref_deg
         self.pitch_range_deg = (
@@ -350,11 +355,17 @@ class PitchHoldEnv(gym.Env):
                 "failed",
                 f"stopped at t = {self._t:.4f} s: {S.failure_reason(self.packed, status, y, q1)}",
             )
-        elif abs(error) > self.tumble:
+        elif self.end_on_tumble and abs(error) > self.tumble:
             info = self._info(
                 "tumbled",
                 f"|θ − θ_ref| = {abs(rad_to_deg(error)):.1f}° > {rad_to_deg(self.tumble):g}° at "
                 f"t = {self._t:.4f} s",
+            )
+        elif self.end_on_tumble and r[2, 2] < 0.0:
+            info = self._info(
+                "tumbled",
+                f"the body turned over (its z axis {math.degrees(math.asin(-r[2, 2])):.0f}° "
+                f"below the horizon) at t = {self._t:.4f} s",
             )
         else:
             terminated = False

@@ -672,10 +672,12 @@ class RobotRenderer:
             self._set_limits((c[0] - half, c[0] + half), (c[1] - half, c[1] + half))
         speed = float(np.linalg.norm(s.v_W))
         ref = "" if self.pitch_ref is None else f" (ref {rad_to_deg(self.pitch_ref):.0f}°)"
+        # asin(−R[2, 0]) cannot tell a robot pitched past 90° from an upright one: say so
+        ref += ", body inverted" if r_wb[2, 2] < 0.0 else ", nose-down +"
         rate = "" if self.speed is None else f"   ×{self.speed:g} real time"
         self.text.set_text(
             f"t = {s.t:6.3f} s{rate}\n"
-            f"pitch θ = {rad_to_deg(s.pitch):6.1f}°{ref}, nose-down +\n"
+            f"pitch θ = {rad_to_deg(s.pitch):6.1f}°{ref}\n"
             f"|v| = {speed:5.2f} m/s  "
             f"(x {s.v_W[0]:+.2f}, y {s.v_W[1]:+.2f}, z {s.v_W[2]:+.2f})"
         )
