@@ -142,7 +142,10 @@ KC_MM_PER_DEG = (0.42, -0.26, -0.38, -0.097)  # the seed's gains
 closed = settings.with_overrides(
     control={"controller": "pitch", "kc_mm_per_deg": KC_MM_PER_DEG}, sim={"t_end_s": 1.0}
 )
-env = gym.make("aerobat/PitchHold-v0", settings=closed, action_mode="gains", episode_s=1.0)
+# tumble_deg=None: replay the whole flight, even if it tumbles (an episode would end there)
+env = gym.make(
+    "aerobat/PitchHold-v0", settings=closed, action_mode="gains", episode_s=1.0, tumble_deg=None
+)
 policy = env.unwrapped.stabiliser_policy(KC_MM_PER_DEG)
 obs, info = env.reset(options={"pitch_deg": 33.0, "wind_m_s": closed.aero.wind_m_s})
 pitch_env, total = [info["pitch_deg"]], 0.0  # the observation's pitch is float32, rad
