@@ -20,7 +20,10 @@ from aerobat.flight import Trajectory, simulate
 from aerobat.planform import plate_properties
 from aerobat.plots import animation as A
 
-imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+try:
+    import imageio_ffmpeg
+except ImportError:  # the optional extra 'anim': the GIF tests still run
+    imageio_ffmpeg = None
 
 runner = CliRunner()
 T_END_S = 0.1  # one wingbeat
@@ -86,6 +89,8 @@ def robot_region(frame: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("suffix", [".mp4", ".gif"])
 def test_animate_writes_a_playable_file_with_duration_times_fps_frames(run_file, tmp_path, suffix):
+    if suffix == ".mp4" and imageio_ffmpeg is None:
+        pytest.skip("MP4 needs the optional imageio-ffmpeg package (aerobat[anim])")
     out = tmp_path / f"run{suffix}"
     result = invoke(
         "animate", str(run_file), "--out", str(out), "--fps", str(FPS), "--speed", str(SPEED)
