@@ -20,8 +20,9 @@ def test_reproduce_quick_writes_a_complete_report(tmp_path):
     rows = dict(re.findall(r"^\| ([^|]+?) \| [^|]+ \| ([^|]+?) \|$", report, flags=re.M))
     for key in (
         "l_ref (mm)",
-        "initial pitch θ_y (deg)",
-        "K_c (mm/deg)",
+        "initial pitch θ_y (deg, nose-down)",
+        "K_c (mm/deg), CMA-ES",
+        "K_c (mm/deg), synthesis",
         "open-loop pitch drift over 4 s (deg)",
         "mean velocity, last 10 wingbeats, open loop (m/s)",
     ):
@@ -36,9 +37,20 @@ def test_reproduce_quick_writes_a_complete_report(tmp_path):
         "fig2d_sensitivity.png",
         "fig4_open_loop.png",
         "fig5_closed_loop.png",
+        "fig5_closed_loop_synthesis.png",
+        "fig_trim.png",
+        "fig_multipliers.png",
         "open_loop_4s.h5",
-        "closed_loop_10s.h5",
+        "closed_loop_cmaes_10s.h5",
+        "closed_loop_synth_10s.h5",
     ):
         assert (out / name).stat().st_size > 0
-    assert set(summary["wall_time_s"]) >= {"gait optimisation", "pitch-gain optimisation"}
-    assert "## Wall time" in report
+    assert set(summary["wall_time_s"]) >= {"gait optimisation", "pitch-gain optimisation (CMA-ES)"}
+    for heading in ("## Trim at the seed's gait", "## Stability of the wingbeat", "## Wall time"):
+        assert heading in report
+    # a second run into the same folder needs --resume (reusing every stage) or --force
+    again = CliRunner().invoke(app, ["reproduce", "--quick", "--out", str(out)])
+    assert again.exit_code == 2 and "--resume" in again.output
+    resumed = CliRunner().invoke(app, ["reproduce", "--quick", "--out", str(out), "--resume"])
+    assert resumed.exit_code == 0, resumed.output
+    assert json.loads((out / "summary.json").read_text())["gait"] == summary["gait"]

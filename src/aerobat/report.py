@@ -53,9 +53,20 @@ class Budgets:
     pitch: int = 240
     gait_t_end_s: float = 1.0  # seed §IV-A: the gait is optimised over 1 s
     pitch_t_end_s: float = 3.0  # long enough to see the transient settle (seed: ≈ 2 s)
+    trim_fdc_bounds: bool = True  # also trim with each FDC at its bounds (8 more trims)
+    trim_curves: bool = True  # the moment-against-pitch figure with each FDC at its bounds
+    settle_beats: int = 20  # wingbeats before the Floquet analysis's Newton shooting
 
 
-QUICK = Budgets(gait=16, pitch=16, gait_t_end_s=0.5, pitch_t_end_s=1.0)
+QUICK = Budgets(
+    gait=16,
+    pitch=16,
+    gait_t_end_s=0.5,
+    pitch_t_end_s=1.0,
+    trim_fdc_bounds=False,
+    trim_curves=False,
+    settle_beats=5,
+)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -253,7 +264,13 @@ def run_pipeline(
             out,
             "trim_seed_gait",
             resume,
-            lambda: trim(design, base, wind_m_s=SEED_RELATIVE_WIND, fdc_mm=seed_gait).to_json(),
+            lambda: trim(
+                design,
+                base,
+                wind_m_s=SEED_RELATIVE_WIND,
+                fdc_mm=seed_gait,
+                fdc_bounds=budgets.trim_fdc_bounds,
+            ).to_json(),
             log,
         ),
     )
@@ -299,7 +316,9 @@ def run_pipeline(
                 out,
                 "stability_open",
                 resume,
-                lambda: stability(design, gait_settings, symmetric=True).to_json(),
+                lambda: stability(
+                    design, gait_settings, symmetric=True, settle_beats=budgets.settle_beats
+                ).to_json(),
                 log,
             ),
         )
@@ -328,7 +347,13 @@ def run_pipeline(
     synth = timed(
         "K_c synthesis (LQR)",
         lambda: _stage(
-            out, "synthesis", resume, lambda: synthesize_kc(design, gait_settings).to_json(), log
+            out,
+            "synthesis",
+            resume,
+            lambda: synthesize_kc(
+                design, gait_settings, settle_beats=budgets.settle_beats
+            ).to_json(),
+            log,
         ),
     )
     gains = {
@@ -357,13 +382,15 @@ def run_pipeline(
                 out,
                 f"stability_closed_{tag}",
                 resume,
-                lambda: stability(design, loop, symmetric=True).to_json(),
+                lambda: stability(
+                    design, loop, symmetric=True, settle_beats=budgets.settle_beats
+                ).to_json(),
                 log,
             ),
         )
     log("figures")
     start = time.perf_counter()
-    _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis)
+    _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis, budgets)
     walls["figures"] = time.perf_counter() - start
     ph = base.physical
     summary = {
@@ -404,7 +431,7 @@ def run_pipeline(
     return summary
 
 
-def _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis) -> None:
+def _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis, budgets) -> None:
     from aerobat.plots import save_figure, sensitivity_figure, wingbeat_figure
     from aerobat.plots.flight import flight_figure
     from aerobat.plots.stability import multipliers_figure
@@ -417,7 +444,9 @@ def _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis) -
     save_figure(flight_figure(open4), out / "fig4_open_loop.png")
     save_figure(flight_figure(closed["cmaes_10"]["traj"]), out / "fig5_closed_loop.png")
     save_figure(flight_figure(closed["synth_10"]["traj"]), out / "fig5_closed_loop_synthesis.png")
-    curves = moment_curves(design, base, wind_m_s=SEED_RELATIVE_WIND, fdc_mm=seed_gait)
+    curves = moment_curves(
+        design, base, wind_m_s=SEED_RELATIVE_WIND, fdc_mm=seed_gait, bounds=budgets.trim_curves
+    )
     save_figure(
         trim_figure(
             curves, f"{design}: the seed's gait, relative wind {list(SEED_RELATIVE_WIND)} m/s"

@@ -249,10 +249,11 @@ def moment_curves(
     pitch_deg=None,
     beats: int = 5,
     spinup_beats: int = 5,
+    bounds: bool = True,
     workers: int | None = None,
 ) -> dict[str, np.ndarray]:
-    """The cycle-mean pitch moment against pitch for the gait and for each FDC alone at its
-    bounds (the picture of MIMIC's authority).
+    """The cycle-mean pitch moment against pitch for the gait and (``bounds``) for each FDC
+    alone at its bounds (the picture of MIMIC's authority).
 
     Returns
     -------
@@ -263,7 +264,7 @@ def moment_curves(
     moment = _Moment(design, settings or Settings(), wind_m_s, fdc_mm, beats, spinup_beats)
     pitch = np.arange(-60.0, 60.1, 10.0) if pitch_deg is None else np.asarray(pitch_deg, float)
     cases: dict[str, dict | None] = {"gait": None}
-    for name, f in design.fdcs.items():
+    for name, f in design.fdcs.items() if bounds else ():
         cases[f"{name} min"] = {name: f.min_mm}
         cases[f"{name} max"] = {name: f.max_mm}
     jobs = [(label, p) for label in cases for p in pitch]
