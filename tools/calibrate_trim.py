@@ -28,6 +28,7 @@ Writes ``tools/trim_calibration.json``; the calibrated value goes into the defau
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import time
 from pathlib import Path
@@ -88,7 +89,7 @@ def calibrate(base: Settings, grid_points: int = 7) -> dict:
         return np.nan if theta is None else theta - TARGET_DEG
 
     bracket = None
-    for lo, hi in zip(scan[:-1], scan[1:], strict=True):
+    for lo, hi in itertools.pairwise(scan):
         ta, tb = lo["trim_pitch_deg"], hi["trim_pitch_deg"]
         if ta is not None and tb is not None and (ta - TARGET_DEG) * (tb - TARGET_DEG) <= 0:
             bracket = (lo["value"], hi["value"])
