@@ -5,9 +5,12 @@ one-line ``description`` as dataset attributes, plus file attributes for what pr
 (design name, settings). Names are paths: ``"joints/j4"`` is the dataset ``j4`` in the group
 ``joints``. SI units throughout (DESIGN.md §3: results are self-describing files).
 
-Files are written to a temporary name in the destination folder and moved into place with
-:func:`os.replace`, so a reader never sees a half-written file and an interrupted run leaves
-the previous file intact.
+Files are written to a temporary name in the destination folder, flushed to disk
+(:func:`os.fsync` of the file, then of its folder once it is renamed) and moved into place with
+:func:`os.replace`, so a reader never sees a half-written file, and an interrupted run or a
+power cut leaves the previous file intact. :func:`check_output_path` refuses, before any long
+work, a path that cannot take a file: one that names a folder, a device, a FIFO or a symbolic
+link (which the rename would replace), or lies in a folder that cannot be written.
 
 This module knows nothing of the physics: :mod:`aerobat.analysis` decides what a sweep holds.
 """
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import os
 import secrets
+import stat
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -51,12 +55,135 @@ class OutputExistsError(FileExistsError):
         self.path = Path(path)
 
 
+class OutputPathError(ValueError):
+    """A path that cannot take an output file; the message says why and what to give instead."""
+
+
+#: what a non-regular file is, by its stat mode
+_FILE_KINDS = (
+    (stat.S_ISDIR, "a folder"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def check_output_path(
+    path: str | os.PathLike, overwrite: bool = False, make_parents: bool = True
+) -> Path:
+    """Check, before any long work, that an output file can be written at ``path``.
+
+    Results are written by renaming a temporary file onto ``path`` (:func:`atomic_output`), which
+    would *replace* whatever is there: so only a regular file, or nothing, is accepted, and the
+    folder must take new files (tried by creating and removing an empty probe file, since
+    :func:`os.access` says yes to root even where writing fails).
+
+    Parameters
+    ----------
+    path
+        The output file.
+    overwrite
+        Accept an existing regular file (else :class:`OutputExistsError`).
+    make_parents
+        Missing parent folders will be created: check the nearest existing one instead.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OutputPathError
+        For an empty path, a folder, device, FIFO, socket or symbolic link, a missing parent
+        folder (with ``make_parents`` False), a parent that is a file, or a folder that cannot
+        be written.
+    OutputExistsError
+        When ``path`` is an existing regular file and ``overwrite`` is False.
+    """
+    # Path("") is Path("."): an empty --out reaches here as the current folder
+    if os.fspath(path) in ("", "."):
+        raise OutputPathError("the output path is empty (or '.', the current folder); give a file")
+    path = Path(path)
+    if path.is_symlink():
+        raise OutputPathError(
+            f"{path} is a symbolic link (to {os.readlink(path)}); writing would replace the "
+            f"link, not its target: give the target's path ({path.resolve()}) or another name"
+        )
+    if path.exists():
+        mode = path.stat().st_mode
+        for is_kind, kind in _FILE_KINDS:
+            if is_kind(mode):
+                raise OutputPathError(
+                    f"{path} is {kind}, not a regular file: give the path of a file "
+                    + ("inside it" if kind == "a folder" else "to write instead")
+                )
+        if not overwrite:
+            raise OutputExistsError(path)
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        if not make_parents:
+            raise OutputPathError(f"the folder {path.parent} of {path} does not exist; create it")
+        folder = folder.parent
+    if not folder.is_dir():
+        raise OutputPathError(f"{folder} is not a folder, so {path} cannot be written")
+    probe = folder / f".aerobat-probe.{os.getpid()}.{secrets.token_hex(4)}"
+    try:
+        os.close(os.open(probe, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
+    except OSError as err:
+        raise OutputPathError(
+            f"cannot write {path}: the folder {folder} does not take new files "
+            f"({err.strerror}); choose another folder"
+        ) from None
+    probe.unlink()
+    return path
+
+
+def check_output_folder(path: str | os.PathLike, files: tuple[str, ...] = ()) -> Path:
+    """Check, before any long work, that a results folder can be created or written.
+
+    Parameters
+    ----------
+    path
+        The folder (created later if missing, with its parents).
+    files
+        Names of the files the run will write (or replace) in it: each must be a regular file
+        or absent.
+
+    Raises
+    ------
+    OutputPathError
+        For an empty path, a path that exists but is not a folder, a folder that cannot be
+        written, or one of ``files`` that is not a regular file.
+    """
+    if os.fspath(path) == "":
+        raise OutputPathError("the output folder is empty; give a folder name")
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputPathError(f"{path} exists and is not a folder: give a folder for the results")
+    for name in files or ("probe",):
+        check_output_path(path / name, overwrite=True)
+    return path
+
+
+def _fsync_path(path: Path) -> None:
+    """Flush a file's (or a folder's) data and metadata to disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 @contextmanager
 def atomic_output(path: str | os.PathLike, overwrite: bool = True) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success move it onto ``path``.
+    """Yield a temporary path beside ``path``; on success move it onto ``path``, durably.
 
-    The parent folders of ``path`` are created. The temporary file is removed if the body
-    raises.
+    The path is checked first (:func:`check_output_path`) and its parent folders are created.
+    On success the temporary file is flushed to disk, renamed onto ``path`` and the folder
+    flushed, so that the new name survives a power cut. The temporary file is removed if the
+    body raises.
 
     Parameters
     ----------
@@ -69,17 +196,19 @@ def atomic_output(path: str | os.PathLike, overwrite: bool = True) -> Iterator[P
     ------
     OutputExistsError
         When ``path`` exists and ``overwrite`` is False.
+    OutputPathError
+        When ``path`` cannot take a file (:func:`check_output_path`).
     """
-    path = Path(path)
-    if not overwrite and path.exists():
-        raise OutputExistsError(path)
+    path = check_output_path(path, overwrite=overwrite)
     path.parent.mkdir(parents=True, exist_ok=True)
     # a hidden name in the same folder, so os.replace is a rename on one file system; not
     # tempfile.mkstemp, whose 0600 mode would stick to the final file
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
         yield tmp
+        _fsync_path(tmp)
         os.replace(tmp, path)
+        _fsync_path(path.parent)
     finally:
         tmp.unlink(missing_ok=True)
 
@@ -113,6 +242,8 @@ def write_h5(
     ------
     OutputExistsError
         When ``path`` exists and ``overwrite`` is False.
+    OutputPathError
+        When ``path`` cannot take a file (:func:`check_output_path`).
     """
     path = Path(path)
     with atomic_output(path, overwrite=overwrite) as tmp, h5py.File(tmp, "w") as f:

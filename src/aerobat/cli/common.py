@@ -1,8 +1,9 @@
 """What every ``aerobat`` command shares: options, input parsing, errors and printing.
 
 Bad input (unknown design, malformed design or config file, FDC out of bounds or malformed, a
-loop that cannot close, an existing output file) prints one paragraph to stderr and exits with
-code :data:`EXIT_BAD_INPUT`, never a traceback; click's own usage errors use the same code.
+loop that cannot close, an existing output file, an output path that cannot take a file) prints
+one paragraph to stderr and exits with code :data:`EXIT_BAD_INPUT`, never a traceback; click's
+own usage errors use the same code.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from rich.markup import escape
 
 from aerobat import analysis
 from aerobat.design import DesignError, load_design, shipped_designs
-from aerobat.io import OutputExistsError
+from aerobat.io import OutputExistsError, OutputPathError
 from aerobat.linkage import LinkageError
 
 EXIT_BAD_INPUT = 2  # as click's usage errors
@@ -75,7 +76,7 @@ def bad_input_exits(*more: type[Exception]) -> Iterator[None]:
         yield
     except OutputExistsError as err:
         fail(f"{err.path} already exists; pass --force to overwrite it")
-    except (DesignError, LinkageError, BadInput, OSError, *more) as err:
+    except (DesignError, LinkageError, BadInput, OutputPathError, OSError, *more) as err:
         fail(str(err))
 
 

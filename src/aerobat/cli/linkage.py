@@ -21,7 +21,7 @@ from aerobat.cli.common import (
     print_json,
     wing,
 )
-from aerobat.io import OutputExistsError, write_h5
+from aerobat.io import check_output_path, write_h5
 from aerobat.units import deg_to_rad, m_to_mm, rad_to_deg
 
 app = typer.Typer(
@@ -110,8 +110,8 @@ def linkage_sweep(
     angles and the loop residual.
     """
     with bad_input_exits():
-        if out is not None and out.exists() and not force:
-            raise OutputExistsError(out)
+        if out is not None:
+            check_output_path(out, overwrite=force)
         wl, fdc_m = wing(design, fdc)
         sw = analysis.sweep_wing(wl, fdc_m, points=points)
         if out is not None:

@@ -20,12 +20,21 @@ from aerobat.cli.common import (
     wing,
 )
 from aerobat.design import load_design
+from aerobat.io import check_output_path
 
 app = typer.Typer(
     help="Figures of a design (PNG, or any format matplotlib writes, by the --out suffix).",
     no_args_is_help=True,
     rich_markup_mode="markdown",
 )
+
+
+def _check_out(out: Path) -> None:
+    """The figure's format (its suffix) and path, checked before any work."""
+    from aerobat.plots.common import check_figure_path
+
+    check_figure_path(out)
+    check_output_path(out, overwrite=True)
 
 
 @app.command("wingbeat")
@@ -48,6 +57,7 @@ def plot_wingbeat(
     from aerobat.plots.common import FigureFormatError
 
     with bad_input_exits(FigureFormatError):
+        _check_out(out)
         wl, fdc_m = wing(design, fdc)
         sw = analysis.sweep_wing(wl, fdc_m)
         save_figure(wingbeat_figure(sw, frames=frames), out, dpi=dpi)
@@ -67,6 +77,7 @@ def plot_sensitivity(
     from aerobat.plots.common import FigureFormatError
 
     with bad_input_exits(FigureFormatError):
+        _check_out(out)
         wl = analysis.wing_linkages(load_design(design))
         cases = analysis.fdc_sensitivity(wl, points=points)
         save_figure(sensitivity_figure(cases), out, dpi=dpi)
@@ -90,6 +101,7 @@ def plot_flight(
     with bad_input_exits(FigureFormatError, KeyError, ValueError):
         if not trajectory.is_file():
             raise BadInput(f"{trajectory}: no such trajectory file")
+        _check_out(out)
         traj = Trajectory.load(trajectory)
         save_figure(flight_figure(traj), out, dpi=dpi)
     note(f"wrote {out}")

@@ -20,7 +20,7 @@ from aerobat.cli.common import (
     parse_fdc,
 )
 from aerobat.design import DesignError, load_design
-from aerobat.io import OutputExistsError
+from aerobat.io import check_output_path
 
 
 def simulate_cmd(
@@ -28,7 +28,11 @@ def simulate_cmd(
     out: Annotated[
         Path,
         typer.Option(
-            "--out", "-o", metavar="FILE.h5", help="Trajectory file (HDF5).", show_default=False
+            "--out",
+            "-o",
+            metavar="FILE.h5",
+            help="Trajectory file (HDF5; parent folders are created).",
+            show_default=False,
         ),
     ],
     config: Annotated[
@@ -106,8 +110,7 @@ def simulate_cmd(
     from aerobat.flight import simulate
 
     with bad_input_exits():
-        if out.exists() and not force:
-            raise OutputExistsError(out)
+        check_output_path(out, overwrite=force)
         if controller not in (None, "open", "pitch"):
             raise BadInput(f"--controller {controller!r}: use 'open' or 'pitch'")
         d = load_design(design)
