@@ -712,6 +712,21 @@ class LinkageError(ValueError):
     """A KS that cannot assemble: names the loop, crank angle and gap."""
 
 
+#: the largest crank angle reduced to one turn to 1e-9 rad: a million turns. Reducing x modulo
+#: the double nearest 2π (2.4e-16 short) is off by 2.4e-16 rad per turn, and x itself is only
+#: resolved to ulp(x) ≈ 9e-10 rad at 6.3e6 rad; beyond that a pose would be arbitrary
+MAX_CRANK_RAD = 2 * math.pi * 1e6
+
+
+def _check_crank_angle(crank_rad: float) -> None:
+    if not abs(crank_rad) <= MAX_CRANK_RAD:  # also refuses NaN
+        raise LinkageError(
+            f"crank angle {crank_rad:g} rad is not finite or beyond {MAX_CRANK_RAD:.3g} rad (a "
+            "million turns), where a double no longer resolves it to 1e-9 rad; reduce it to one "
+            "turn first (exactly, in degrees: math.fmod(angle_deg, 360))"
+        )
+
+
 @dataclass(frozen=True)
 class Linkage:
     """A design's linkage system, packed and assembled on its named branch.
@@ -765,8 +780,10 @@ class Linkage:
         Raises
         ------
         LinkageError
-            When a loop cannot close or the path crosses a lock/toggle point.
+            When a loop cannot close or the path crosses a lock/toggle point, or when the
+            angle is not finite or beyond :data:`MAX_CRANK_RAD`.
         """
+        _check_crank_angle(crank_rad)
         fdc = self.fdc_nominal_m if fdc_m is None else np.asarray(fdc_m, dtype=float)
         q = self._continue(self.q_ref, self.crank_ref, self.fdc_nominal_m, self.crank_ref, fdc)
         target = self.crank_ref + (crank_rad - self.crank_ref) % (2 * math.pi)
@@ -785,6 +802,7 @@ class Linkage:
             raise LinkageError(f"a sweep needs at least 2 points, got {points}")
         fdc = self.fdc_nominal_m if fdc_m is None else np.asarray(fdc_m, dtype=float)
         start = self.crank_ref if crank0_rad is None else crank0_rad
+        _check_crank_angle(start)
         q_start = self.assemble(start, fdc)
         c_start = q_start[self.packed.crank_link[0]]
         cranks = c_start + np.arange(1, points + 1) * (2 * math.pi / points)

@@ -16,12 +16,13 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
 
 from aerobat import analysis
-from aerobat.design import DesignError, load_design, shipped_designs
+from aerobat.design import Design, DesignError, load_design, shipped_designs
 from aerobat.io import OutputExistsError, OutputPathError
 from aerobat.linkage import LinkageError
 
@@ -108,6 +109,37 @@ def wing(design: str, fdc: list[str] | None):
     fdc_mm = parse_fdc(fdc)
     wl = analysis.wing_linkages(load_design(design))
     return wl, wl.fdc_vector(fdc_mm)
+
+
+#: a wing whose shoulder turns less than this over a crank revolution does not flap
+MIN_FLAP_DEG = 1.0
+#: crank samples of the check that a design flaps (the continuation between them still steps
+#: by at most 2°, so a lock anywhere in the revolution is found)
+FLAP_CHECK_POINTS = 36
+
+
+def check_flaps(design: Design, fdc_mm: dict[str, float] | None = None) -> None:
+    """Refuse, before a flight, a design that cannot flap at these FDC lengths (mm; missing ones
+    nominal): its loops must close over a whole crank revolution and its shoulder must move.
+
+    Raises
+    ------
+    BadInput
+        Naming the loop and crank angle where the linkage locks, or the shoulder's range.
+    """
+    wl = analysis.wing_linkages(design)
+    fdc_m = wl.fdc_vector(fdc_mm or {})
+    try:
+        sw = analysis.sweep_wing(wl, fdc_m, points=FLAP_CHECK_POINTS)
+    except LinkageError as err:
+        why = str(err).removeprefix(f"design {design.name}: ")
+        raise BadInput(f"design {design.name} cannot flap: {why}") from None
+    span_deg = math.degrees(float(np.ptp(sw.shoulder)))
+    if span_deg < MIN_FLAP_DEG:
+        raise BadInput(
+            f"design {design.name} cannot flap: its shoulder turns {span_deg:.3g}° over a crank "
+            f"revolution (less than {MIN_FLAP_DEG:g}°); check the crank and coupler lengths"
+        )
 
 
 def print_json(obj: dict) -> None:

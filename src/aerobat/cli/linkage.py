@@ -58,7 +58,9 @@ def linkage_solve(
         if not math.isfinite(crank_deg):
             raise BadInput(f"--crank-deg {crank_deg} is not a finite angle in degrees")
         wl, fdc_m = wing(design, fdc)
-        pose = analysis.solve_pose(wl, deg_to_rad(crank_deg), fdc_m)
+        # reduced to one turn in degrees, where fmod is exact; in radians 2π is not, and a large
+        # angle would land on an arbitrary pose (1e20° is exactly 280° + a whole number of turns)
+        pose = analysis.solve_pose(wl, deg_to_rad(math.fmod(crank_deg, 360.0)), fdc_m)
     report = analysis.pose_report(pose, crank_deg=crank_deg)
     if as_json:
         print_json(report)

@@ -13,6 +13,7 @@ from aerobat.cli.common import (
     DesignOpt,
     FdcOpt,
     bad_input_exits,
+    check_flaps,
     console,
     floats,
     name_flags,
@@ -140,6 +141,7 @@ def simulate_cmd(
             )
         except DesignError as err:
             raise BadInput(name_flags(str(err))) from None
+        check_flaps(d, settings.control.fdc_ref_mm)
         with Progress(console=console(stderr=True), transient=True) as bar:
             task = bar.add_task(f"simulating {d.name}", total=1.0)
             traj = simulate(d, settings, progress=lambda f: bar.update(task, completed=f))

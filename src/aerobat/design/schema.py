@@ -33,6 +33,7 @@ KS links, and its rods couple them to massed copies with zero rest length.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import Annotated, Literal
 
@@ -43,8 +44,14 @@ GROUND = "ground"
 Name = Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
 
 
+#: the configuration of every model of a design and of the settings (aerobat.design.settings):
+#: unknown keys refused, frozen, and every float finite — NaN and ±inf are refused wherever they
+#: appear (nested tuples, lists and dicts included), naming the key, before anything runs on them
+STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
 class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT
 
 
 class DesignInfo(_Frozen):
@@ -244,6 +251,19 @@ def check_design(d: Design, where: str) -> None:
             fail(f"cranks[{i}].link", c.link, "a crank must be a 'ks' link")
         if c.joint not in d.stationary or c.link not in d.joints.get(c.joint, []):
             fail(f"cranks[{i}].joint", c.joint, f"must be a stationary joint on link {c.link}")
+    for i, c in enumerate(d.cranks):
+        arm_mm = max(
+            math.dist(_point_mm(d, c.link, c.joint), _point_mm(d, c.link, p))
+            for p in d.links[c.link].points
+        )
+        if arm_mm < MIN_CRANK_MM:
+            fail(
+                f"cranks[{i}].link",
+                c.link,
+                f"the crank has zero length (every point of {c.link} lies on its joint "
+                f"{c.joint}, {arm_mm:g} mm away, at nominal lengths): it would turn without "
+                "moving the linkage, so the wing cannot flap; give its length a positive value",
+            )
     if d.cranks[0].phase_deg != 0.0:
         fail("cranks[0].phase_deg", d.cranks[0].phase_deg, "the input crank has phase 0")
     input_angle = d.links[d.cranks[0].link].angle
@@ -270,6 +290,22 @@ def check_design(d: Design, where: str) -> None:
             fail(f"rods[{i}].link", r.link, "unknown link")
     for system in ("ks", "rigid"):
         _check_system(d, system, fail)
+
+
+#: a crank whose points all lie this close to its joint has no arm (designs are in mm; the
+#: shipped cranks are 7.5 mm and longer)
+MIN_CRANK_MM = 1e-6
+
+
+def _point_mm(d: Design, link: str, point: str) -> tuple[float, float]:
+    """A point in its link's frame, mm, with the FDCs at nominal length."""
+    lengths = {n: v.value_mm for n, v in d.lengths.items()}
+    lengths.update({n: f.nominal_mm for n, f in d.fdcs.items()})
+    x = y = 0.0
+    for name, phi_deg in d.links[link].points[point]:
+        x += lengths[name] * math.cos(math.radians(phi_deg))
+        y += lengths[name] * math.sin(math.radians(phi_deg))
+    return x, y
 
 
 def _check_system(d: Design, system: str, fail) -> None:

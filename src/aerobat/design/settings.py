@@ -15,13 +15,13 @@ import tomllib
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, model_validator
+from pydantic import BaseModel, Field, PositiveFloat, ValidationError, model_validator
 
-from aerobat.design.schema import DesignError
+from aerobat.design.schema import STRICT, DesignError
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = STRICT  # every float finite, as in designs
 
 
 class Physical(_Section):
