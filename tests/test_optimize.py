@@ -145,7 +145,7 @@ def test_local_refinement_improves_on_cmaes_and_is_recorded(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_keeps_the_checkpoint_and_resume_finishes(tmp_path):
     """SIGINT to `aerobat optimize gait` after a generation: exit 130, the checkpoint stays
-    and --resume completes the run."""
+    and --resume (with the run's own budget) completes the run."""
     import os
     import signal
     import subprocess
@@ -165,31 +165,27 @@ def test_ctrl_c_keeps_the_checkpoint_and_resume_finishes(tmp_path):
         "mimic",
         "--config",
         str(cfg),
-        "--budget",
-        "400",
         "--workers",
         "1",
         "--out",
         str(out),
     ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [*cmd, "--budget", "80"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     deadline = time.time() + 240
-    while not (out / "checkpoint.pkl").exists() and time.time() < deadline:
-        time.sleep(0.2)
-    assert (out / "checkpoint.pkl").exists(), proc.stderr.read() if proc.poll() else "timeout"
+    while not (out / "checkpoint.json").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    assert (out / "checkpoint.json").exists(), proc.stderr.read() if proc.poll() else "timeout"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "--resume" in err
     done = subprocess.run(
-        [*cmd[:-2], "--budget", "24", "--out", str(out), "--resume"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={**os.environ},
+        [*cmd, "--resume"], capture_output=True, text=True, timeout=300, env={**os.environ}
     )
     assert done.returncode == 0, done.stderr
-    assert json.loads((out / "result.json").read_text())["evaluations"] >= 16
+    assert json.loads((out / "result.json").read_text())["evaluations"] == 80
 
 
 def test_cli_gait_writes_result_history_and_best_rollout_with_refinement(tmp_path):

@@ -205,7 +205,8 @@ OutDirOpt = Annotated[
         "--out",
         "-o",
         metavar="DIR",
-        help="Folder for result.json, history.jsonl, checkpoint.pkl and best.h5 (created).",
+        help="Folder of the run: run.json, history.jsonl, checkpoint.json and .npz, result.json "
+        "and best.h5 (created).",
         show_default=False,
     ),
 ]
@@ -218,8 +219,33 @@ ConfigOpt = Annotated[
         show_default=False,
     ),
 ]
-BudgetOpt = Annotated[int, typer.Option("--budget", min=2, metavar="N", help="Rollouts at most.")]
+BudgetOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--budget",
+        min=2,
+        metavar="N",
+        help="CMA-ES rollouts at most (the last generation is trimmed to fit) [gait 300, pitch "
+        "200]; with --resume the run's own, and a larger one extends the run.",
+        show_default=False,
+    ),
+]
 SeedOpt = Annotated[int, typer.Option("--seed", metavar="S", help="CMA-ES seed.")]
+RunSeedOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--seed",
+        metavar="S",
+        help="CMA-ES seed [1]; with --resume the run's own.",
+        show_default=False,
+    ),
+]
+ForceOpt = Annotated[
+    bool,
+    typer.Option(
+        "--force", help="Start afresh in a folder that holds a run (its files are deleted)."
+    ),
+]
 WorkersOpt = Annotated[
     int | None,
     typer.Option(
@@ -239,7 +265,14 @@ RayOpt = Annotated[
         show_default=False,
     ),
 ]
-ResumeOpt = Annotated[bool, typer.Option("--resume", help="Continue from DIR/checkpoint.pkl.")]
+ResumeOpt = Annotated[
+    bool,
+    typer.Option(
+        "--resume",
+        help="Continue the run in DIR from its last full generation; the design, config and "
+        "options must be the run's (DIR/run.json).",
+    ),
+]
 RefineOpt = Annotated[
     int,
     typer.Option(

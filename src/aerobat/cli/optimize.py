@@ -14,17 +14,22 @@ from aerobat.cli.common import (
     BudgetOpt,
     ConfigOpt,
     DesignOpt,
+    ForceOpt,
     OutDirOpt,
     RayOpt,
     RefineOpt,
     ResumeOpt,
-    SeedOpt,
+    RunSeedOpt,
     WorkersOpt,
     bad_input_exits,
+    check_flaps,
     console,
+    note,
     print_json,
 )
 from aerobat.design import load_design
+from aerobat.io import check_output_folder
+from aerobat.optimize.cmaes import RUN_FILES, RunFolderError, check_run_folder, read_run
 
 app = typer.Typer(
     help="Gait and pitch-gain optimisation (seed §IV-A, IV-B) with CMA-ES.",
@@ -32,9 +37,26 @@ app = typer.Typer(
     rich_markup_mode="markdown",
 )
 
+BEST_FILE = "best.h5"
+DEFAULT_SEED = 1
+
+
+def _prepare(out: Path, resume: bool, force: bool, budget: int | None, seed: int | None, default):
+    """Check the run folder before any work; (budget, seed): given, the run's own on
+    --resume, else the defaults."""
+    check_output_folder(out, files=(*RUN_FILES, BEST_FILE))
+    check_run_folder(out, resume, force)
+    if resume:
+        run = read_run(out)
+        budget = run["budget"]["evaluations"] if budget is None else budget
+        seed = run["seed"] if seed is None else seed
+    else:
+        (out / BEST_FILE).unlink(missing_ok=True)
+    return (default if budget is None else budget), (DEFAULT_SEED if seed is None else seed)
+
 
 def _run_optimisation(
-    problem, out: Path, budget: int, seed: int, workers, ray, resume, refine: int = 0
+    problem, out: Path, budget: int, seed: int, workers, ray, resume, force, refine: int = 0
 ) -> dict:
     """CMA-ES with a progress bar; Ctrl-C stops after the last saved generation (exit 130)."""
     from rich.progress import BarColumn, Progress, TextColumn
@@ -54,7 +76,9 @@ def _run_optimisation(
 
     previous = signal.signal(signal.SIGINT, on_sigint)
     try:
-        with Progress(*columns, console=console(stderr=True), transient=True) as bar:
+        err = console(stderr=True)
+        # a bar only on a terminal: piped into a log it would leave blank lines
+        with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bar:
             task = bar.add_task(f"optimising {problem.kind}", total=budget, info="")
 
             def show(p):
@@ -75,19 +99,20 @@ def _run_optimisation(
                 seed=seed,
                 resume=resume,
                 progress=show,
-                should_stop=lambda: stop["asked"],
+                should_stop=lambda: "SIGINT (Ctrl-C)" if stop["asked"] else None,
+                overwrite=force,
+                log=note,
             )
     except (Interrupted, KeyboardInterrupt):
         console(stderr=True).print(
-            f"interrupted: the last full generation is saved in {out}/checkpoint.pkl; "
-            "continue with --resume"
+            f"interrupted: the last full generation is saved in {out}; continue with --resume"
         )
         raise typer.Exit(130) from None
     finally:
         signal.signal(signal.SIGINT, previous)
         evaluator.close()
     best = simulate(problem.design, problem.settings(list(result["parameters"].values())))
-    best.save(out / "best.h5", overwrite=True)
+    best.save(out / BEST_FILE, overwrite=True)
     return result
 
 
@@ -96,12 +121,13 @@ def optimize_gait_cmd(
     design: DesignOpt,
     out: OutDirOpt,
     config: ConfigOpt = None,
-    budget: BudgetOpt = 300,
-    seed: SeedOpt = 1,
+    budget: BudgetOpt = None,
+    seed: RunSeedOpt = None,
     workers: WorkersOpt = None,
     ray: RayOpt = None,
     resume: ResumeOpt = False,
     refine: RefineOpt = 0,
+    force: ForceOpt = False,
 ) -> None:
     """Seed eq. 21: the constant FDC references l_ref (within the design's bounds) and the
     initial pitch θ_y (0–60°) that minimise Σ (w1 Π·Π + w2 ẋ·ẋ) Δt over a 1-s rollout (the
@@ -110,14 +136,46 @@ def optimize_gait_cmd(
     from aerobat.design.settings import load_settings
     from aerobat.optimize import gait_problem
 
-    with bad_input_exits():
-        d = load_design(design)
+    with bad_input_exits(RunFolderError):
+        budget, seed = _prepare(out, resume, force, budget, seed, default=300)
+        check_flaps(load_design(design))
         problem = gait_problem(
             str(design), load_settings(config).with_overrides(control={"controller": "open"})
         )
-        del d
-        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume, refine)
+        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume, force, refine)
     print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})
+
+
+def read_gait_result(path: Path) -> tuple[dict[str, float], float]:
+    """The l_ref (mm, by FDC) and θ_y (deg) of an ``aerobat optimize gait`` result file.
+
+    Raises
+    ------
+    BadInput
+        Naming the file and what is missing or wrong in it.
+    """
+    if not path.is_file():
+        raise BadInput(f"--gait {path}: no such result file (run aerobat optimize gait)")
+    try:
+        g = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise BadInput(f"--gait {path}: not a JSON result file ({err})") from None
+    if not isinstance(g, dict) or g.get("kind", "gait") != "gait":
+        kind = g.get("kind") if isinstance(g, dict) else type(g).__name__
+        raise BadInput(f"--gait {path}: a {kind!r} result, not a gait result (optimize gait)")
+    if g.get("status", "ok") != "ok":
+        raise BadInput(
+            f"--gait {path}: the gait run is {g.get('status')} ({g.get('reason', '')}); finish "
+            "it with aerobat optimize gait --resume first"
+        )
+    params = g.get("parameters")
+    if not isinstance(params, dict) or "pitch_deg" not in params:
+        what = "'parameters'" if not isinstance(params, dict) else "'parameters.pitch_deg'"
+        raise BadInput(f"--gait {path}: no {what}: not an aerobat optimize gait result.json")
+    if not all(isinstance(v, int | float) for v in params.values()):
+        raise BadInput(f"--gait {path}: 'parameters' must be numbers (mm and deg), got {params}")
+    params = {k: float(v) for k, v in params.items()}
+    return params, params.pop("pitch_deg")
 
 
 @app.command("pitch")
@@ -134,8 +192,8 @@ def optimize_pitch_cmd(
         ),
     ],
     config: ConfigOpt = None,
-    budget: BudgetOpt = 200,
-    seed: SeedOpt = 1,
+    budget: BudgetOpt = None,
+    seed: RunSeedOpt = None,
     workers: WorkersOpt = None,
     ray: RayOpt = None,
     resume: ResumeOpt = False,
@@ -144,21 +202,20 @@ def optimize_pitch_cmd(
         typer.Option("--kc-bound-mm-per-deg", min=0.0, metavar="B", help="|K_c| bound, mm/deg."),
     ] = 1.0,
     refine: RefineOpt = 0,
+    force: ForceOpt = False,
 ) -> None:
     """Seed eq. 23: the pitch-stabiliser gains K_c (mm of FDC per degree of pitch error) that
     minimise the gait cost plus w3 (θ_y,ref − θ_y)², FDC references saturated to the bounds."""
     from aerobat.design.settings import load_settings
     from aerobat.optimize import pitch_problem
 
-    with bad_input_exits(KeyError, json.JSONDecodeError):
-        if not gait.is_file():
-            raise BadInput(f"--gait {gait}: no such result file (run aerobat optimize gait)")
-        g = json.loads(gait.read_text())
-        params = dict(g["parameters"])
-        pitch = params.pop("pitch_deg")
+    with bad_input_exits(RunFolderError):
+        params, pitch = read_gait_result(gait)
+        budget, seed = _prepare(out, resume, force, budget, seed, default=200)
         base = load_settings(config).with_overrides(
             control={"fdc_ref_mm": params, "pitch_ref_deg": pitch}, sim={"pitch_deg": pitch}
         )
+        check_flaps(load_design(design), params)
         problem = pitch_problem(str(design), base, kc_bound)
-        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume, refine)
+        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume, force, refine)
     print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})

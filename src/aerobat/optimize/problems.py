@@ -13,8 +13,10 @@ reason: an optimiser never crashes on it.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -86,6 +88,23 @@ class Problem:
     upper: tuple[float, ...]
     names: tuple[str, ...]
     weights: Weights = field(default_factory=Weights)
+
+    def definition(self) -> dict:
+        """What defines the problem, as a run folder records it (``run.json``): kind, design
+        (as given, and the SHA-256 of the validated design), the SHA-256 of the base settings,
+        parameter names, bounds and weights."""
+        design_json = load_design(self.design).model_dump_json()
+        settings_json = json.dumps(self.base, sort_keys=True)
+        return {
+            "kind": self.kind,
+            "design": self.design,
+            "design_sha256": hashlib.sha256(design_json.encode()).hexdigest(),
+            "settings_sha256": hashlib.sha256(settings_json.encode()).hexdigest(),
+            "parameters": list(self.names),
+            "lower": list(self.lower),
+            "upper": list(self.upper),
+            "weights": asdict(self.weights),
+        }
 
     def settings(self, x) -> Settings:
         """The rollout settings for a parameter vector x."""
@@ -169,6 +188,15 @@ class SphereProblem:
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(f"x{i}" for i in range(len(self.centre)))
+
+    def definition(self) -> dict:
+        """What defines the problem (see :meth:`Problem.definition`)."""
+        return {
+            "kind": self.kind,
+            "centre": list(self.centre),
+            "lower": list(self.lower),
+            "upper": list(self.upper),
+        }
 
     def evaluate(self, x) -> Evaluation:
         x = tuple(float(v) for v in x)
