@@ -1,9 +1,9 @@
 """Flight simulation for notebooks and the CLI: ``simulate(design, settings) -> Trajectory``.
 
 A :class:`Trajectory` holds named arrays (the ``aerobat simulate`` HDF5 layout, fixed so that
-other tools can rely on it), the fully resolved settings, and a status (``ok`` or ``failed``
-with the reason and time). ``save``/``load`` write and read the HDF5 file; ``plot`` draws the
-seed's Fig. 4 panels.
+other tools can rely on it), the fully resolved settings, and a status (``ok``, or ``failed`` or
+``interrupted`` with the reason and time). ``save``/``load`` write and read the HDF5 file;
+``plot`` draws the seed's Fig. 4 panels.
 """
 
 from __future__ import annotations
@@ -61,9 +61,9 @@ class Trajectory:
         The fully resolved settings the run used.
     fdc_names : tuple of str
     status : str
-        ``"ok"`` or ``"failed"``.
+        ``"ok"``, ``"failed"`` or ``"interrupted"``.
     reason : str
-        Why and when a failed run stopped ("" when ok).
+        Why and when a failed or interrupted run stopped ("" when ok).
     """
 
     data: dict[str, np.ndarray]
@@ -160,11 +160,17 @@ def _as_design(design: Design | str) -> Design:
     return design if isinstance(design, Design) else load_design(design)
 
 
+#: the longest piece of a run between two progress reports and stop requests, RK4 steps (about
+#: 0.2 s of wall time on one core: docs/performance.md), so that Ctrl-C is answered promptly
+MAX_CHUNK_STEPS = 10_000
+
+
 def simulate(
     design: Design | str,
     settings: Settings | None = None,
     progress: Callable[[float], None] | None = None,
     chunks: int = 50,
+    should_stop: Callable[[], str | None] | None = None,
 ) -> Trajectory:
     """Simulate a flight.
 
@@ -175,28 +181,36 @@ def simulate(
     settings
         Physical parameters, forces, control and numerics (default: the seed's conditions).
     progress
-        Called with the fraction done (0…1) after each of ``chunks`` pieces of the run.
+        Called with the fraction done (0…1) after each of ``chunks`` pieces of the run (more
+        for long runs: a piece is at most :data:`MAX_CHUNK_STEPS` steps).
+    should_stop
+        Asked after each piece: a reason (e.g. ``"interrupted by SIGINT"``) stops the run,
+        None goes on.
 
     Returns
     -------
     Trajectory
         With status ``"failed"`` and the reason when the run blew up (NaN, a KS loop that
-        could not close, a rod past its stretch limit); the samples up to then are kept.
+        could not close, a rod past its stretch limit), or ``"interrupted"`` and the reason
+        when ``should_stop`` gave one; the samples up to then are kept.
     """
     design = _as_design(design)
     settings = Settings() if settings is None else settings
     packed = S.pack_model(design, settings)
     n_f = len(packed.fdc_names)
     start = time.perf_counter()
-    per_chunk = max(1, math.ceil(packed.n_steps / chunks / packed.save_every)) * packed.save_every
+    k = packed.save_every
+    per_chunk = max(1, math.ceil(packed.n_steps / chunks / k)) * k
+    per_chunk = min(per_chunk, max(1, MAX_CHUNK_STEPS // k) * k)  # both multiples of k
     y, r, q1 = packed.y0, packed.r0, packed.q1_0
     pieces = []
     done = 0
     status = STATUS_OK
+    stopped = None
     while done < packed.n_steps:
         n = min(per_chunk, packed.n_steps - done)
         samples, status, n_done, y, r, q1 = S.rollout(
-            packed.model, y, r, q1, packed.dt, n, packed.save_every, done * packed.dt, done == 0
+            packed.model, y, r, q1, packed.dt, n, k, done * packed.dt, done == 0
         )
         pieces.append(samples)
         done += n_done
@@ -204,16 +218,23 @@ def simulate(
             progress(done / packed.n_steps)
         if status != STATUS_OK:
             break
+        stopped = should_stop() if should_stop is not None and done < packed.n_steps else None
+        if stopped:
+            break
     samples = np.concatenate(pieces, axis=0)
     reason = ""
+    outcome = "ok"
+    t_stop = f"stopped at t = {done * packed.dt:.4f} s"
     if status != STATUS_OK:
-        reason = f"stopped at t = {done * packed.dt:.4f} s: {S.STATUS_TEXT[status]}"
+        outcome, reason = "failed", f"{t_stop}: {S.STATUS_TEXT[status]}"
+    elif stopped:
+        outcome, reason = "interrupted", f"{t_stop} of {settings.sim.t_end_s:g} s: {stopped}"
     return Trajectory(
         data=_split(samples, n_f),
         design=design.name,
         settings=settings,
         fdc_names=packed.fdc_names,
-        status="ok" if status == STATUS_OK else "failed",
+        status=outcome,
         reason=reason,
         wall_time_s=time.perf_counter() - start,
         design_json=design.model_dump_json(),

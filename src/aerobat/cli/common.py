@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -79,6 +80,50 @@ def bad_input_exits(*more: type[Exception]) -> Iterator[None]:
         fail(f"{err.path} already exists; pass --force to overwrite it")
     except (DesignError, LinkageError, BadInput, OutputPathError, OSError, *more) as err:
         fail(str(err))
+
+
+#: the signals that ask a command to stop, with how the messages name them
+STOP_SIGNALS = {signal.SIGINT: "SIGINT (Ctrl-C)", signal.SIGTERM: "SIGTERM"}
+
+
+class StopRequest:
+    """SIGINT (Ctrl-C) and SIGTERM, turned into a request to stop and save.
+
+    The first signal is recorded: :meth:`reason` (the library's ``should_stop`` callback) then
+    names it, and the command finishes the step in hand (a piece of a flight, a generation),
+    saves what it computed and exits with :attr:`exit_code`. A second signal stops at once
+    (``KeyboardInterrupt``): what was not saved by then is lost, the temporary files are not.
+    """
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def handle(self, signum: int, frame) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt(f"stopped at once by a second signal ({STOP_SIGNALS[signum]})")
+        self.signum = signum
+
+    def reason(self) -> str | None:
+        """``"interrupted by SIGINT (Ctrl-C)"`` once a signal came, else None."""
+        return None if self.signum is None else f"interrupted by {STOP_SIGNALS[self.signum]}"
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal's number, as a shell reports a process the signal ended: 130 for
+        SIGINT, 143 for SIGTERM."""
+        return 128 + (self.signum or signal.SIGINT)
+
+
+@contextmanager
+def stop_signals() -> Iterator[StopRequest]:
+    """Handle SIGINT and SIGTERM with a :class:`StopRequest` inside the block."""
+    stop = StopRequest()
+    previous = {s: signal.signal(s, stop.handle) for s in STOP_SIGNALS}
+    try:
+        yield stop
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def parse_fdc(items: list[str] | None) -> dict[str, float]:
@@ -274,11 +319,13 @@ ResumeOpt = Annotated[
     ),
 ]
 RefineOpt = Annotated[
-    int,
+    int | None,
     typer.Option(
         "--refine",
         min=0,
         metavar="N",
-        help="Then N rollouts of a bounded local search (Powell) from the CMA-ES best.",
+        help="Then at most N rollouts of a bounded local search (Powell) from the CMA-ES best "
+        "[0]; with --resume the run's own.",
+        show_default=False,
     ),
 ]

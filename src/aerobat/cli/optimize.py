@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
-import signal
+import shlex
 from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape
 
 from aerobat.cli.common import (
     BadInput,
@@ -26,6 +27,7 @@ from aerobat.cli.common import (
     console,
     note,
     print_json,
+    stop_signals,
 )
 from aerobat.design import load_design
 from aerobat.io import check_output_folder
@@ -41,79 +43,114 @@ BEST_FILE = "best.h5"
 DEFAULT_SEED = 1
 
 
-def _prepare(out: Path, resume: bool, force: bool, budget: int | None, seed: int | None, default):
-    """Check the run folder before any work; (budget, seed): given, the run's own on
-    --resume, else the defaults."""
+def _prepare(out: Path, resume: bool, force: bool, budget, seed, refine, default: int):
+    """Check the run folder before any work; (budget, seed, refine): as given, the run's own
+    on --resume, else the defaults."""
     check_output_folder(out, files=(*RUN_FILES, BEST_FILE))
     check_run_folder(out, resume, force)
     if resume:
         run = read_run(out)
         budget = run["budget"]["evaluations"] if budget is None else budget
         seed = run["seed"] if seed is None else seed
+        refine = run["budget"]["refine"] if refine is None else refine
     else:
         (out / BEST_FILE).unlink(missing_ok=True)
-    return (default if budget is None else budget), (DEFAULT_SEED if seed is None else seed)
+    return (
+        default if budget is None else budget,
+        DEFAULT_SEED if seed is None else seed,
+        0 if refine is None else refine,
+    )
 
 
 def _run_optimisation(
-    problem, out: Path, budget: int, seed: int, workers, ray, resume, force, refine: int = 0
+    problem, out: Path, budget: int, seed: int, workers, ray, resume, force, refine, again
 ) -> dict:
-    """CMA-ES with a progress bar; Ctrl-C stops after the last saved generation (exit 130)."""
+    """CMA-ES with a progress bar. Ctrl-C or SIGTERM: the generation in hand is finished and
+    saved, a second signal stops at once; the worker pool is shut down, and the command prints
+    what was saved and ``again``, the command that continues the run (exit 130 or 143)."""
     from rich.progress import BarColumn, Progress, TextColumn
 
     from aerobat.flight import simulate
-    from aerobat.optimize import Budget, make_evaluator, run_cmaes
+    from aerobat.optimize import Budget, EvaluatorError, make_evaluator, run_cmaes
     from aerobat.optimize.cmaes import Interrupted
 
-    evaluator = make_evaluator(workers, ray)
     columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"))
-    stop = {"asked": False}
+    with stop_signals() as stop:
+        evaluator = None
+        try:
+            evaluator = make_evaluator(workers, ray)
+            err = console(stderr=True)
+            # a bar only on a terminal: piped into a log it would leave blank lines
+            with Progress(
+                *columns, console=err, transient=True, disable=not err.is_terminal
+            ) as bar:
+                task = bar.add_task(f"optimising {problem.kind}", total=budget, info="")
 
-    def on_sigint(signum, frame):
-        # first Ctrl-C: finish this generation, save, stop; a second one stops at once
-        stop["asked"] = True
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+                def show(p):
+                    bar.update(
+                        task,
+                        completed=p["evaluations"],
+                        info=(
+                            f"generation {p['generation']}, best {p['best_cost']:.4g}, "
+                            f"{p['evaluations_per_s']:.1f} evals/s"
+                        ),
+                    )
 
-    previous = signal.signal(signal.SIGINT, on_sigint)
-    try:
-        err = console(stderr=True)
-        # a bar only on a terminal: piped into a log it would leave blank lines
-        with Progress(*columns, console=err, transient=True, disable=not err.is_terminal) as bar:
-            task = bar.add_task(f"optimising {problem.kind}", total=budget, info="")
-
-            def show(p):
-                bar.update(
-                    task,
-                    completed=p["evaluations"],
-                    info=(
-                        f"generation {p['generation']}, best {p['best_cost']:.4g}, "
-                        f"{p['evaluations_per_s']:.1f} evals/s"
-                    ),
+                result = run_cmaes(
+                    problem,
+                    evaluator,
+                    out,
+                    Budget(evaluations=budget, refine=refine),
+                    seed=seed,
+                    resume=resume,
+                    progress=show,
+                    should_stop=stop.reason,
+                    overwrite=force,
+                    log=note,
                 )
-
-            result = run_cmaes(
-                problem,
-                evaluator,
-                out,
-                Budget(evaluations=budget, refine=refine),
-                seed=seed,
-                resume=resume,
-                progress=show,
-                should_stop=lambda: "SIGINT (Ctrl-C)" if stop["asked"] else None,
-                overwrite=force,
-                log=note,
+            evaluator.close()
+        except (Interrupted, KeyboardInterrupt, EvaluatorError) as why:
+            if evaluator is not None:
+                evaluator.close(cancel=True)
+            failed = isinstance(why, EvaluatorError)
+            console(stderr=True).print(
+                f"[bold yellow]{'failed' if failed else 'interrupted'}:[/] "
+                f"{escape(str(why) or 'interrupted')}; saved in {escape(_saved(out))}; "
+                f"continue with: {escape(again)}"
             )
-    except (Interrupted, KeyboardInterrupt):
-        console(stderr=True).print(
-            f"interrupted: the last full generation is saved in {out}; continue with --resume"
-        )
-        raise typer.Exit(130) from None
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        evaluator.close()
-    best = simulate(problem.design, problem.settings(list(result["parameters"].values())))
-    best.save(out / BEST_FILE, overwrite=True)
+            raise typer.Exit(1 if failed else stop.exit_code) from None
+        best = simulate(problem.design, problem.settings(list(result["parameters"].values())))
+        best.save(out / BEST_FILE, overwrite=True)
     return result
+
+
+def _saved(out: Path) -> str:
+    """What an interrupted run left in its folder, for the message."""
+    from aerobat.optimize.cmaes import CHECKPOINT_FILE, RESULT_FILE, RUN_FILE
+
+    if not (out / RUN_FILE).exists():
+        return f"{out}: nothing (the run had not started)"
+    try:
+        meta = json.loads((out / CHECKPOINT_FILE).read_text(encoding="utf-8"))
+        done = f"generation {meta['generations']}, {meta['evaluations']} rollouts"
+    except (OSError, ValueError, KeyError):
+        done = "no generation finished yet"
+    result = ", result.json (status interrupted, the best so far)"
+    return f"{out}: run.json, checkpoint.json and .npz ({done}), history.jsonl" + (
+        result if (out / RESULT_FILE).exists() else ""
+    )
+
+
+def _pool_flags(workers: int | None, ray: str | None) -> list[str]:
+    return [*(["--workers", str(workers)] if workers else []), *(["--ray", ray] if ray else [])]
+
+
+def _again(kind: str, design: str, out: Path, config: Path | None, more=()) -> str:
+    """The command that resumes a run (its budget and seed are the run's own)."""
+    args = ["aerobat", "optimize", kind, "--design", str(design), *more]
+    if config is not None:
+        args += ["--config", str(config)]
+    return shlex.join([*args, "--out", str(out), "--resume"])
 
 
 @app.command("gait")
@@ -126,7 +163,7 @@ def optimize_gait_cmd(
     workers: WorkersOpt = None,
     ray: RayOpt = None,
     resume: ResumeOpt = False,
-    refine: RefineOpt = 0,
+    refine: RefineOpt = None,
     force: ForceOpt = False,
 ) -> None:
     """Seed eq. 21: the constant FDC references l_ref (within the design's bounds) and the
@@ -137,12 +174,15 @@ def optimize_gait_cmd(
     from aerobat.optimize import gait_problem
 
     with bad_input_exits(RunFolderError):
-        budget, seed = _prepare(out, resume, force, budget, seed, default=300)
+        budget, seed, refine = _prepare(out, resume, force, budget, seed, refine, 300)
         check_flaps(load_design(design))
         problem = gait_problem(
             str(design), load_settings(config).with_overrides(control={"controller": "open"})
         )
-        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume, force, refine)
+        again = _again("gait", design, out, config, _pool_flags(workers, ray))
+        result = _run_optimisation(
+            problem, out, budget, seed, workers, ray, resume, force, refine, again
+        )
     print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})
 
 
@@ -201,7 +241,7 @@ def optimize_pitch_cmd(
         float,
         typer.Option("--kc-bound-mm-per-deg", min=0.0, metavar="B", help="|K_c| bound, mm/deg."),
     ] = 1.0,
-    refine: RefineOpt = 0,
+    refine: RefineOpt = None,
     force: ForceOpt = False,
 ) -> None:
     """Seed eq. 23: the pitch-stabiliser gains K_c (mm of FDC per degree of pitch error) that
@@ -211,11 +251,16 @@ def optimize_pitch_cmd(
 
     with bad_input_exits(RunFolderError):
         params, pitch = read_gait_result(gait)
-        budget, seed = _prepare(out, resume, force, budget, seed, default=200)
+        budget, seed, refine = _prepare(out, resume, force, budget, seed, refine, 200)
         base = load_settings(config).with_overrides(
             control={"fdc_ref_mm": params, "pitch_ref_deg": pitch}, sim={"pitch_deg": pitch}
         )
         check_flaps(load_design(design), params)
         problem = pitch_problem(str(design), base, kc_bound)
-        result = _run_optimisation(problem, out, budget, seed, workers, ray, resume, force, refine)
+        more = ["--gait", str(gait), "--kc-bound-mm-per-deg", repr(kc_bound)]
+        more += _pool_flags(workers, ray)
+        again = _again("pitch", design, out, config, more)
+        result = _run_optimisation(
+            problem, out, budget, seed, workers, ray, resume, force, refine, again
+        )
     print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})

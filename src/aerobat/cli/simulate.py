@@ -12,6 +12,7 @@ from aerobat.cli.common import (
     BadInput,
     DesignOpt,
     FdcOpt,
+    StopRequest,
     bad_input_exits,
     check_flaps,
     console,
@@ -19,6 +20,7 @@ from aerobat.cli.common import (
     name_flags,
     note,
     parse_fdc,
+    stop_signals,
 )
 from aerobat.design import DesignError, load_design
 from aerobat.io import check_output_path
@@ -103,52 +105,77 @@ def simulate_cmd(
 
     Defaults are the seed's conditions: wind [-2, 0, 0] m/s, chord 20 cm, 10 Hz, KS offset
     -10 cm, robot at rest, nominal FDC lengths (--fdc sets l_ref), open loop. A run that blows up
-    is still written, marked failed with the reason, and the command exits with code 1.
+    is still written, marked failed with the reason, and the command exits with code 1. On
+    Ctrl-C (SIGINT) or SIGTERM the run stops within a fraction of a second, the samples so far
+    are written, marked interrupted, and the command exits with code 130 (143 for SIGTERM).
     """
-    from rich.progress import Progress
-
     from aerobat.design.settings import load_settings
-    from aerobat.flight import simulate
 
-    with bad_input_exits():
-        check_output_path(out, overwrite=force)
-        if controller not in (None, "open", "pitch"):
-            raise BadInput(f"--controller {controller!r}: use 'open' or 'pitch'")
-        d = load_design(design)
-        settings = load_settings(config)
-        wind = floats(wind_ms, 3, "--wind-ms", "m/s")
-        kc_values = floats(kc, len(d.fdcs), "--kc-mm-per-deg", "mm/deg")
-        fdc_mm = parse_fdc(fdc)
-        control = {
-            "controller": controller,
-            "flap_hz": flap_hz,
-            "kc_mm_per_deg": kc_values,
-            "pitch_ref_deg": pitch_ref_deg,
-        }
-        if fdc_mm:
-            control["fdc_ref_mm"] = {**settings.control.fdc_ref_mm, **fdc_mm}
+    with stop_signals() as stop, bad_input_exits():
         try:
-            settings = settings.with_overrides(
-                sim={
-                    "t_end_s": t_end,
-                    "dt_s": dt,
-                    "pitch_deg": pitch_deg,
-                    "save_every": save_every,
-                    "gravity": False if no_gravity else None,
-                },
-                aero={"enabled": False if no_aero else None, "wind_m_s": wind},
-                control=control,
+            check_output_path(out, overwrite=force)
+            if controller not in (None, "open", "pitch"):
+                raise BadInput(f"--controller {controller!r}: use 'open' or 'pitch'")
+            d = load_design(design)
+            settings = load_settings(config)
+            wind = floats(wind_ms, 3, "--wind-ms", "m/s")
+            kc_values = floats(kc, len(d.fdcs), "--kc-mm-per-deg", "mm/deg")
+            fdc_mm = parse_fdc(fdc)
+            control = {
+                "controller": controller,
+                "flap_hz": flap_hz,
+                "kc_mm_per_deg": kc_values,
+                "pitch_ref_deg": pitch_ref_deg,
+            }
+            if fdc_mm:
+                control["fdc_ref_mm"] = {**settings.control.fdc_ref_mm, **fdc_mm}
+            try:
+                settings = settings.with_overrides(
+                    sim={
+                        "t_end_s": t_end,
+                        "dt_s": dt,
+                        "pitch_deg": pitch_deg,
+                        "save_every": save_every,
+                        "gravity": False if no_gravity else None,
+                    },
+                    aero={"enabled": False if no_aero else None, "wind_m_s": wind},
+                    control=control,
+                )
+            except DesignError as err:
+                raise BadInput(name_flags(str(err))) from None
+            check_flaps(d, settings.control.fdc_ref_mm)
+            traj = _fly(d, settings, stop)
+            traj.save(out, overwrite=force)
+        except KeyboardInterrupt as err:
+            console(stderr=True).print(
+                f"[bold red]interrupted:[/] {escape(str(err))}; nothing was written to {out}"
             )
-        except DesignError as err:
-            raise BadInput(name_flags(str(err))) from None
-        check_flaps(d, settings.control.fdc_ref_mm)
-        with Progress(console=console(stderr=True), transient=True) as bar:
-            task = bar.add_task(f"simulating {d.name}", total=1.0)
-            traj = simulate(d, settings, progress=lambda f: bar.update(task, completed=f))
-        traj.save(out, overwrite=force)
+            raise typer.Exit(stop.exit_code) from None
     note(
         f"wrote {out} ({traj.status}, {traj['t'][-1]:.3f} s simulated in {traj.wall_time_s:.1f} s)"
     )
+    if traj.status == "interrupted":
+        console(stderr=True).print(
+            f"[bold yellow]interrupted:[/] {escape(traj.reason)}; the samples so far are in {out}"
+        )
+        raise typer.Exit(stop.exit_code)
     if not traj.ok:
         console(stderr=True).print(f"[bold red]failed:[/] {escape(traj.reason)}")
         raise typer.Exit(1)
+
+
+def _fly(d, settings, stop: StopRequest):
+    """The flight with a progress bar (on a terminal), stopping when ``stop`` asks."""
+    from rich.progress import Progress
+
+    from aerobat.flight import simulate
+
+    err = console(stderr=True)
+    with Progress(console=err, transient=True, disable=not err.is_terminal) as bar:
+        task = bar.add_task(f"simulating {d.name}", total=1.0)
+        return simulate(
+            d,
+            settings,
+            progress=lambda f: bar.update(task, completed=f),
+            should_stop=stop.reason,
+        )

@@ -2,6 +2,7 @@
 
 from aerobat.optimize.cmaes import Budget, run_cmaes
 from aerobat.optimize.evaluators import (
+    EvaluatorError,
     PoolEvaluator,
     RayEvaluator,
     SerialEvaluator,
@@ -22,6 +23,7 @@ __all__ = [
     "FAIL_PENALTY",
     "Budget",
     "Evaluation",
+    "EvaluatorError",
     "PoolEvaluator",
     "Problem",
     "RayEvaluator",

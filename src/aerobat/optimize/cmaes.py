@@ -543,10 +543,7 @@ class _Loop:
                         "evaluations_per_s": len(evals) / max(time.perf_counter() - t_gen, 1e-9),
                     }
                 )
-            self._stop_if_asked(
-                f"after generation {s.generation} ({self.evaluations} rollouts, saved in "
-                f"{self.out / CHECKPOINT_FILE})"
-            )
+            self._stop_if_asked(f"after generation {s.generation} ({self.evaluations} rollouts)")
 
     def refine(self, n: int) -> None:
         """A bounded Powell search in the scaled box from the best so far, at most n rollouts,

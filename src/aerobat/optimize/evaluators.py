@@ -16,12 +16,17 @@ import multiprocessing as mp
 import os
 import signal
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 from aerobat.optimize.problems import Evaluation, Problem
 
 
 def _evaluate(problem: Problem, x) -> Evaluation:
     return problem.evaluate(x)
+
+
+class EvaluatorError(RuntimeError):
+    """The evaluator lost its workers (one was killed, e.g. by the system when out of memory)."""
 
 
 class SerialEvaluator:
@@ -32,13 +37,15 @@ class SerialEvaluator:
     def map(self, problem: Problem, xs) -> list[Evaluation]:
         return [_evaluate(problem, x) for x in xs]
 
-    def close(self) -> None:
+    def close(self, cancel: bool = False) -> None:
         pass
 
 
-def _ignore_sigint() -> None:
-    # Ctrl-C is the parent's to handle: it finishes the generation and saves (cmaes.py)
+def _leave_signals_to_the_parent() -> None:
+    # Ctrl-C and SIGTERM (also when sent to the whole process group) are the parent's to
+    # handle: it finishes the generation, saves, then shuts the pool down (cli/common.py)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 class PoolEvaluator:
@@ -49,13 +56,32 @@ class PoolEvaluator:
         if self.workers < 1:
             raise ValueError(f"--workers {workers}: need at least 1")
         self._pool = ProcessPoolExecutor(
-            self.workers, mp_context=mp.get_context("spawn"), initializer=_ignore_sigint
+            self.workers,
+            mp_context=mp.get_context("spawn"),
+            initializer=_leave_signals_to_the_parent,
         )
 
     def map(self, problem: Problem, xs) -> list[Evaluation]:
-        return list(self._pool.map(_evaluate, [problem] * len(xs), xs))
+        try:
+            return list(self._pool.map(_evaluate, [problem] * len(xs), xs))
+        except BrokenProcessPool as err:
+            raise EvaluatorError(
+                f"a worker process died during the evaluations ({err}); it may have been "
+                "killed by the system (out of memory?): try fewer --workers"
+            ) from None
 
-    def close(self) -> None:
+    def close(self, cancel: bool = False) -> None:
+        """Shut the pool down: let running rollouts finish, or with ``cancel`` kill the workers
+        at once (they ignore SIGTERM, so SIGKILL)."""
+        if cancel:
+            # ProcessPoolExecutor has no public way to stop running work before Python 3.14
+            # (kill_workers); its _processes map is stable from 3.8 to 3.13
+            kill = getattr(self._pool, "kill_workers", None)
+            if kill is not None:
+                kill()
+            else:
+                for process in list((self._pool._processes or {}).values()):
+                    process.kill()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
@@ -82,7 +108,7 @@ class RayEvaluator:
         ref = self._ray.put(problem)
         return self._ray.get([self._task.remote(ref, x) for x in xs])
 
-    def close(self) -> None:
+    def close(self, cancel: bool = False) -> None:
         pass
 
 
