@@ -47,6 +47,28 @@ DATASETS = {
     "aero_moment_B": ("N m", "total aerodynamic moment about the body origin (its CoM), B"),
 }
 
+#: the shape of each dataset after its first axis (the N samples); "f": the number of FDCs
+SHAPES = {
+    "t": (),
+    "x_W": (3,),
+    "v_W": (3,),
+    "R_WB": (3, 3),
+    "omega_B": (3,),
+    "pitch": (),
+    "theta_shoulder": (2,),
+    "theta_elbow": (2,),
+    "crank_angle": (2,),
+    "fdc_length": (2, "f"),
+    "com_W": (3,),
+    "momentum_W": (3,),
+    "angular_momentum_W": (3,),
+    "energy": (),
+    "loop_residual": (),
+    "aero_force_W": (3,),
+    "aero_moment_B": (3,),
+}
+STATUSES = ("ok", "failed", "interrupted")
+
 
 @dataclass(frozen=True)
 class Trajectory:
@@ -107,16 +129,51 @@ class Trajectory:
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
-        """Read a file written by :meth:`save`."""
-        signals, attrs = read_h5(path)
+        """Read a file written by :meth:`save`.
+
+        Raises
+        ------
+        ValueError
+            Naming the file and what is wrong: not HDF5, a dataset or attribute missing, a
+            dataset of the wrong shape (:data:`SHAPES`), settings that do not validate.
+        """
+        try:
+            signals, attrs = read_h5(path)
+        except OSError as err:
+            raise ValueError(f"{path}: not a readable HDF5 file ({err})") from None
         missing = sorted(set(DATASETS) - set(signals))
         if missing:
-            raise ValueError(f"{path}: not an aerobat trajectory file (missing {missing})")
+            raise ValueError(
+                f"{path}: not an aerobat trajectory file (datasets {', '.join(missing)} missing)"
+            )
+        for key in ("design", "config", "fdc_names", "status"):
+            if key not in attrs:
+                raise ValueError(
+                    f"{path}: attribute '{key}' missing: not a file written by aerobat simulate"
+                )
+        names = attrs["fdc_names"]
+        fdc_names = [names] if isinstance(names, str) else [str(n) for n in names]
+        n = signals["t"].data.shape[0] if np.ndim(signals["t"].data) else 0
+        for name, tail in SHAPES.items():
+            expected = (n, *(len(fdc_names) if d == "f" else d for d in tail))
+            if np.shape(signals[name].data) != expected:
+                raise ValueError(
+                    f"{path}: dataset '{name}' has shape {np.shape(signals[name].data)}, expected "
+                    f"{expected} ({n} samples, {len(fdc_names)} FDCs)"
+                )
+        if attrs["status"] not in STATUSES:
+            raise ValueError(
+                f"{path}: attribute 'status' = {attrs['status']!r}, not one of {STATUSES}"
+            )
+        try:
+            config = json.loads(attrs["config"])
+        except (TypeError, json.JSONDecodeError) as err:
+            raise ValueError(f"{path}: attribute 'config' is not settings JSON ({err})") from None
         return cls(
             data={k: signals[k].data for k in DATASETS},
             design=str(attrs["design"]),
-            settings=settings_from_dict(json.loads(attrs["config"]), where=str(path)),
-            fdc_names=tuple(str(n) for n in attrs["fdc_names"]),
+            settings=settings_from_dict(config, where=f"{path} (attribute 'config')"),
+            fdc_names=tuple(fdc_names),
             status=str(attrs["status"]),
             reason=str(attrs.get("reason", "")),
             wall_time_s=float(attrs.get("wall_time_s", 0.0)),
@@ -192,7 +249,8 @@ def simulate(
     Trajectory
         With status ``"failed"`` and the reason when the run blew up (NaN, a KS loop that
         could not close, a rod past its stretch limit), or ``"interrupted"`` and the reason
-        when ``should_stop`` gave one; the samples up to then are kept.
+        when ``should_stop`` gave one; the samples up to then are kept. The last sample is the
+        final state, also when ``t_end`` is not a multiple of ``dt × save_every``.
     """
     design = _as_design(design)
     settings = Settings() if settings is None else settings
@@ -221,6 +279,10 @@ def simulate(
         stopped = should_stop() if should_stop is not None and done < packed.n_steps else None
         if stopped:
             break
+    if status == STATUS_OK and done % k:
+        # the final state falls between saved steps: observe it (a rollout of no steps)
+        final = S.rollout(packed.model, y, r, q1, packed.dt, 0, k, done * packed.dt, True)
+        pieces.append(final[0])
     samples = np.concatenate(pieces, axis=0)
     reason = ""
     outcome = "ok"

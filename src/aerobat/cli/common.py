@@ -21,6 +21,7 @@ import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
+from typer.core import TyperOption
 
 from aerobat import analysis
 from aerobat.design import Design, DesignError, load_design, shipped_designs
@@ -28,6 +29,27 @@ from aerobat.io import OutputExistsError, OutputPathError
 from aerobat.linkage import LinkageError
 
 EXIT_BAD_INPUT = 2  # as click's usage errors
+
+
+def _flags_show_no_value_type() -> None:
+    """Boolean flags as flags in ``--help`` (``--force``, not ``--force <bool>``), for every
+    command and ``--help`` itself.
+
+    typer's rich help panel (``rich_utils._print_options_panel``) prints each option's
+    ``display_type_rich()``, which returns the value type ``<bool>`` for a flag too, although a
+    flag takes no value; typer's plain help (``TyperOption.get_help_record``) leaves it out
+    for flags. This does the same for the rich panel. A metavar on each flag would not reach
+    ``--help``, which typer adds itself.
+    """
+    shown = TyperOption.display_type_rich
+
+    def display_type_rich(self, ctx):
+        return None if self.is_flag else shown(self, ctx)
+
+    TyperOption.display_type_rich = display_type_rich
+
+
+_flags_show_no_value_type()
 
 DesignOpt = Annotated[
     str,

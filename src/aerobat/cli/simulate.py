@@ -143,6 +143,13 @@ def simulate_cmd(
                 )
             except DesignError as err:
                 raise BadInput(name_flags(str(err))) from None
+            flags = {"--kc-mm-per-deg": kc, "--pitch-ref-deg": pitch_ref_deg}
+            given = [flag for flag, value in flags.items() if value is not None]
+            if given and settings.control.controller != "pitch":
+                raise BadInput(
+                    f"{' and '.join(given)} set the pitch stabiliser (seed eq. 22), which the "
+                    "open-loop controller does not use: add --controller pitch, or drop them"
+                )
             check_flaps(d, settings.control.fdc_ref_mm)
             traj = _fly(d, settings, stop)
             traj.save(out, overwrite=force)

@@ -38,7 +38,9 @@ class Weights:
 def seed_cost(data: dict, weights: Weights, pitch_ref: float | None = None) -> float:
     """J of a trajectory's named arrays (seed eq. 21; eq. 23 with ``pitch_ref`` in rad).
 
-    The sum runs over the saved samples with Δt their spacing (the run's dt × save_every).
+    The sum runs over the saved samples with Δt their spacing (the run's dt × save_every);
+    the last sample, the final state, covers only its own (shorter) interval when t_end is not
+    a multiple of that spacing.
     """
     t = data["t"]
     if t.size < 2:
@@ -51,7 +53,11 @@ def seed_cost(data: dict, weights: Weights, pitch_ref: float | None = None) -> f
     )
     if pitch_ref is not None:
         integrand = integrand + weights.w3 * (pitch_ref - data["pitch"]) ** 2
-    return float(np.sum(integrand[1:]) * dt)
+    cost = np.sum(integrand[1:]) * dt
+    tail = float(t[-1] - t[-2])
+    if tail < dt * (1.0 - 1e-9):  # a tolerance, so an even spacing keeps its exact sum
+        cost += integrand[-1] * (tail - dt)
+    return float(cost)
 
 
 @dataclass(frozen=True)
