@@ -205,3 +205,11 @@ def test_a_crank_angle_of_many_turns_within_the_limit_still_solves():
     q_far = lk.assemble(0.3 + 2 * math.pi * turns)
     q_near = lk.assemble(0.3)
     assert lk.shoulder_elbow(q_far) == pytest.approx(lk.shoulder_elbow(q_near), abs=1e-9)
+
+
+def test_optimize_refuses_a_design_that_cannot_flap_before_any_rollout(tmp_path):
+    design = ks7_with(tmp_path, r"(\[lengths\.L4\]\s*value_mm = )36\.0", r"\g<1>45.0", "long_l4")
+    out = tmp_path / "gait"
+    result = invoke("optimize", "gait", "-d", str(design), "--workers", "1", "--out", str(out))
+    assert result.exit_code == EXIT_BAD_INPUT, result.output
+    assert "cannot flap" in result.stderr and not out.exists()

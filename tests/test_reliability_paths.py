@@ -222,3 +222,25 @@ def test_plot_flight_refuses_a_fifo_as_its_figure(tmp_path):
     assert result.exit_code == EXIT_BAD_INPUT, result.output
     assert "is a FIFO" in result.stderr
     assert stat.S_ISFIFO(os.lstat(out).st_mode)
+
+
+def optimize_gait(out) -> list[str]:
+    return ["optimize", "gait", "-d", "mimic", "--budget", "8", "--workers", "1", "--out", str(out)]
+
+
+def test_optimize_refuses_an_output_folder_that_is_a_file_or_holds_a_fifo(tmp_path):
+    (tmp_path / "run").write_text("a file")
+    result = invoke(*optimize_gait(tmp_path / "run"))
+    assert result.exit_code == EXIT_BAD_INPUT and "is not a folder" in result.stderr
+    out = tmp_path / "gait"
+    out.mkdir()
+    os.mkfifo(out / "result.json")
+    result = invoke(*optimize_gait(out))
+    assert result.exit_code == EXIT_BAD_INPUT and "is a FIFO" in result.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["result.json"]
+
+
+def test_optimize_refuses_an_unwritable_folder_before_any_rollout(tmp_path):
+    locked = unwritable_folder(tmp_path)
+    result = invoke(*optimize_gait(os.path.join(locked, "gait")))
+    assert result.exit_code == EXIT_BAD_INPUT and "does not take new files" in result.stderr
