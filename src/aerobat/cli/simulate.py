@@ -146,9 +146,11 @@ def simulate_cmd(
             flags = {"--kc-mm-per-deg": kc, "--pitch-ref-deg": pitch_ref_deg}
             given = [flag for flag, value in flags.items() if value is not None]
             if given and settings.control.controller != "pitch":
+                one = len(given) == 1
                 raise BadInput(
-                    f"{' and '.join(given)} set the pitch stabiliser (seed eq. 22), which the "
-                    "open-loop controller does not use: add --controller pitch, or drop them"
+                    f"{' and '.join(given)} {'sets' if one else 'set'} the pitch stabiliser (seed "
+                    "eq. 22), which the open-loop controller does not use: add --controller "
+                    f"pitch, or drop {'it' if one else 'them'}"
                 )
             check_flaps(d, settings.control.fdc_ref_mm)
             traj = _fly(d, settings, stop)

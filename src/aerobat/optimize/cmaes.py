@@ -126,7 +126,7 @@ def run_identity(problem, budget: Budget, seed: int, x0) -> dict:
 _FIELD_NAMES = {
     "kind": "problem",
     "design_sha256": "design (SHA-256 of the validated design)",
-    "settings_sha256": "settings (SHA-256 of the config file and flags)",
+    "settings_sha256": "settings (SHA-256 of the resolved settings)",
     "parameters": "parameters",
     "lower": "lower bounds",
     "upper": "upper bounds",
@@ -163,6 +163,8 @@ def _check_identity(out: Path, recorded: dict, now: dict) -> list[str]:
             if key == "design_sha256":
                 old = f"{recorded['problem'].get('design')} {str(old)[:12]}…"
                 new = f"{now['problem']['design']} {new[:12]}…"
+            elif key == "settings_sha256":
+                old, new = f"{str(old)[:12]}…", f"{new[:12]}…"
             raise RunFolderError(
                 f"--resume: {out} holds another run: its {name} is {_describe(old)}, the "
                 f"command line gives {_describe(new)} ({where}); resume with the run's own "
