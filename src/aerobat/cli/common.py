@@ -122,7 +122,7 @@ class StopRequest:
 
     def handle(self, signum: int, frame) -> None:
         if self.signum is not None:
-            raise KeyboardInterrupt(f"stopped at once by a second signal ({STOP_SIGNALS[signum]})")
+            raise KeyboardInterrupt(f"stopped at once by a second signal, {STOP_SIGNALS[signum]}")
         self.signum = signum
 
     def reason(self) -> str | None:
