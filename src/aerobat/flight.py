@@ -1,9 +1,9 @@
 """Flight simulation for notebooks and the CLI: ``simulate(design, settings) -> Trajectory``.
 
 A :class:`Trajectory` holds named arrays (the ``aerobat simulate`` HDF5 layout, fixed so that
-other tools can rely on it), the fully resolved settings, and a status (``ok`` or ``failed``
-with the reason and time). ``save``/``load`` write and read the HDF5 file; ``plot`` draws the
-seed's Fig. 4 panels.
+other tools can rely on it), the fully resolved settings, and a status (``ok``, or ``failed`` or
+``interrupted`` with the reason and time). ``save``/``load`` write and read the HDF5 file;
+``plot`` draws the seed's Fig. 4 panels.
 """
 
 from __future__ import annotations
@@ -47,6 +47,28 @@ DATASETS = {
     "aero_moment_B": ("N m", "total aerodynamic moment about the body origin (its CoM), B"),
 }
 
+#: the shape of each dataset after its first axis (the N samples); "f": the number of FDCs
+SHAPES = {
+    "t": (),
+    "x_W": (3,),
+    "v_W": (3,),
+    "R_WB": (3, 3),
+    "omega_B": (3,),
+    "pitch": (),
+    "theta_shoulder": (2,),
+    "theta_elbow": (2,),
+    "crank_angle": (2,),
+    "fdc_length": (2, "f"),
+    "com_W": (3,),
+    "momentum_W": (3,),
+    "angular_momentum_W": (3,),
+    "energy": (),
+    "loop_residual": (),
+    "aero_force_W": (3,),
+    "aero_moment_B": (3,),
+}
+STATUSES = ("ok", "failed", "interrupted")
+
 
 @dataclass(frozen=True)
 class Trajectory:
@@ -61,9 +83,9 @@ class Trajectory:
         The fully resolved settings the run used.
     fdc_names : tuple of str
     status : str
-        ``"ok"`` or ``"failed"``.
+        ``"ok"``, ``"failed"`` or ``"interrupted"``.
     reason : str
-        Why and when a failed run stopped ("" when ok).
+        Why and when a failed or interrupted run stopped ("" when ok).
     """
 
     data: dict[str, np.ndarray]
@@ -107,16 +129,51 @@ class Trajectory:
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
-        """Read a file written by :meth:`save`."""
-        signals, attrs = read_h5(path)
+        """Read a file written by :meth:`save`.
+
+        Raises
+        ------
+        ValueError
+            Naming the file and what is wrong: not HDF5, a dataset or attribute missing, a
+            dataset of the wrong shape (:data:`SHAPES`), settings that do not validate.
+        """
+        try:
+            signals, attrs = read_h5(path)
+        except OSError as err:
+            raise ValueError(f"{path}: not a readable HDF5 file ({err})") from None
         missing = sorted(set(DATASETS) - set(signals))
         if missing:
-            raise ValueError(f"{path}: not an aerobat trajectory file (missing {missing})")
+            raise ValueError(
+                f"{path}: not an aerobat trajectory file (datasets {', '.join(missing)} missing)"
+            )
+        for key in ("design", "config", "fdc_names", "status"):
+            if key not in attrs:
+                raise ValueError(
+                    f"{path}: attribute '{key}' missing: not a file written by aerobat simulate"
+                )
+        names = attrs["fdc_names"]
+        fdc_names = [names] if isinstance(names, str) else [str(n) for n in names]
+        n = signals["t"].data.shape[0] if np.ndim(signals["t"].data) else 0
+        for name, tail in SHAPES.items():
+            expected = (n, *(len(fdc_names) if d == "f" else d for d in tail))
+            if np.shape(signals[name].data) != expected:
+                raise ValueError(
+                    f"{path}: dataset '{name}' has shape {np.shape(signals[name].data)}, expected "
+                    f"{expected} ({n} samples, {len(fdc_names)} FDCs)"
+                )
+        if attrs["status"] not in STATUSES:
+            raise ValueError(
+                f"{path}: attribute 'status' = {attrs['status']!r}, not one of {STATUSES}"
+            )
+        try:
+            config = json.loads(attrs["config"])
+        except (TypeError, json.JSONDecodeError) as err:
+            raise ValueError(f"{path}: attribute 'config' is not settings JSON ({err})") from None
         return cls(
             data={k: signals[k].data for k in DATASETS},
             design=str(attrs["design"]),
-            settings=settings_from_dict(json.loads(attrs["config"]), where=str(path)),
-            fdc_names=tuple(str(n) for n in attrs["fdc_names"]),
+            settings=settings_from_dict(config, where=f"{path} (attribute 'config')"),
+            fdc_names=tuple(fdc_names),
             status=str(attrs["status"]),
             reason=str(attrs.get("reason", "")),
             wall_time_s=float(attrs.get("wall_time_s", 0.0)),
@@ -168,11 +225,17 @@ def _as_design(design: Design | str) -> Design:
     return design if isinstance(design, Design) else load_design(design)
 
 
+#: the longest piece of a run between two progress reports and stop requests, RK4 steps (about
+#: 0.2 s of wall time on one core: docs/performance.md), so that Ctrl-C is answered promptly
+MAX_CHUNK_STEPS = 10_000
+
+
 def simulate(
     design: Design | str,
     settings: Settings | None = None,
     progress: Callable[[float], None] | None = None,
     chunks: int = 50,
+    should_stop: Callable[[], str | None] | None = None,
 ) -> Trajectory:
     """Simulate a flight.
 
@@ -183,28 +246,37 @@ def simulate(
     settings
         Physical parameters, forces, control and numerics (default: the seed's conditions).
     progress
-        Called with the fraction done (0…1) after each of ``chunks`` pieces of the run.
+        Called with the fraction done (0…1) after each of ``chunks`` pieces of the run (more
+        for long runs: a piece is at most :data:`MAX_CHUNK_STEPS` steps).
+    should_stop
+        Asked after each piece: a reason (e.g. ``"interrupted by SIGINT"``) stops the run,
+        None goes on.
 
     Returns
     -------
     Trajectory
         With status ``"failed"`` and the reason when the run blew up (NaN, a KS loop that
-        could not close, a rod past its stretch limit); the samples up to then are kept.
+        could not close, a rod past its stretch limit), or ``"interrupted"`` and the reason
+        when ``should_stop`` gave one; the samples up to then are kept. The last sample is the
+        final state, also when ``t_end`` is not a multiple of ``dt × save_every``.
     """
     design = _as_design(design)
     settings = Settings() if settings is None else settings
     packed = S.pack_model(design, settings)
     n_f = len(packed.fdc_names)
     start = time.perf_counter()
-    per_chunk = max(1, math.ceil(packed.n_steps / chunks / packed.save_every)) * packed.save_every
+    k = packed.save_every
+    per_chunk = max(1, math.ceil(packed.n_steps / chunks / k)) * k
+    per_chunk = min(per_chunk, max(1, MAX_CHUNK_STEPS // k) * k)  # both multiples of k
     y, r, q1 = packed.y0, packed.r0, packed.q1_0
     pieces = []
     done = 0
     status = STATUS_OK
+    stopped = None
     while done < packed.n_steps:
         n = min(per_chunk, packed.n_steps - done)
         samples, status, n_done, y, r, q1 = S.rollout(
-            packed.model, y, r, q1, packed.dt, n, packed.save_every, done * packed.dt, done == 0
+            packed.model, y, r, q1, packed.dt, n, k, done * packed.dt, done == 0
         )
         pieces.append(samples)
         done += n_done
@@ -212,18 +284,27 @@ def simulate(
             progress(done / packed.n_steps)
         if status != STATUS_OK:
             break
+        stopped = should_stop() if should_stop is not None and done < packed.n_steps else None
+        if stopped:
+            break
+    if status == STATUS_OK and done % k:
+        # the final state falls between saved steps: observe it (a rollout of no steps)
+        final = S.rollout(packed.model, y, r, q1, packed.dt, 0, k, done * packed.dt, True)
+        pieces.append(final[0])
     samples = np.concatenate(pieces, axis=0)
     reason = ""
+    outcome = "ok"
+    t_stop = f"stopped at t = {done * packed.dt:.4f} s"
     if status != STATUS_OK:
-        reason = (
-            f"stopped at t = {done * packed.dt:.4f} s: {S.failure_reason(packed, status, y, q1)}"
-        )
+        outcome, reason = "failed", f"{t_stop}: {S.failure_reason(packed, status, y, q1)}"
+    elif stopped:
+        outcome, reason = "interrupted", f"{t_stop} of {settings.sim.t_end_s:g} s: {stopped}"
     return Trajectory(
         data=_split(samples, n_f),
         design=design.name,
         settings=settings,
         fdc_names=packed.fdc_names,
-        status="ok" if status == STATUS_OK else "failed",
+        status=outcome,
         reason=reason,
         wall_time_s=time.perf_counter() - start,
         design_json=design.model_dump_json(),

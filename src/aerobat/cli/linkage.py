@@ -21,7 +21,7 @@ from aerobat.cli.common import (
     print_json,
     wing,
 )
-from aerobat.io import OutputExistsError, write_h5
+from aerobat.io import check_output_path, write_h5
 from aerobat.units import deg_to_rad, m_to_mm, rad_to_deg
 
 app = typer.Typer(
@@ -58,7 +58,9 @@ def linkage_solve(
         if not math.isfinite(crank_deg):
             raise BadInput(f"--crank-deg {crank_deg} is not a finite angle in degrees")
         wl, fdc_m = wing(design, fdc)
-        pose = analysis.solve_pose(wl, deg_to_rad(crank_deg), fdc_m)
+        # reduced to one turn in degrees, where fmod is exact; in radians 2π is not, and a large
+        # angle would land on an arbitrary pose (1e20° is exactly 280° + a whole number of turns)
+        pose = analysis.solve_pose(wl, deg_to_rad(math.fmod(crank_deg, 360.0)), fdc_m)
     report = analysis.pose_report(pose, crank_deg=crank_deg)
     if as_json:
         print_json(report)
@@ -110,8 +112,8 @@ def linkage_sweep(
     angles and the loop residual.
     """
     with bad_input_exits():
-        if out is not None and out.exists() and not force:
-            raise OutputExistsError(out)
+        if out is not None:
+            check_output_path(out, overwrite=force)
         wl, fdc_m = wing(design, fdc)
         sw = analysis.sweep_wing(wl, fdc_m, points=points)
         if out is not None:
