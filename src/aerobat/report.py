@@ -6,8 +6,10 @@ linearised wingbeat map → 4-s and 10-s closed-loop flights with each K_c and t
 → figures (seed Figs. 2C, 2D, 4, 5; trim; multipliers) → ``report.md`` with the seed's numbers
 beside ours. What the flights show is measured and reported, never asserted into the model.
 
-Every stage writes its result into the output folder; ``resume=True`` reuses the stages that
-are there (``aerobat reproduce --resume``).
+Every stage writes its result into the output folder (atomically); ``resume=True`` reuses the
+stages that are there (``aerobat reproduce --resume``), and continues an interrupted
+optimisation from its checkpoint. ``should_stop`` (a signal handler's callback) stops the run
+at the end of the stage in hand, with what was finished saved (:class:`PipelineInterrupted`).
 """
 
 from __future__ import annotations
@@ -23,7 +25,9 @@ import numpy as np
 from aerobat.design import load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import Trajectory, simulate
+from aerobat.io import atomic_output, check_output_folder
 from aerobat.optimize import Budget, gait_problem, make_evaluator, pitch_problem, run_cmaes
+from aerobat.optimize.cmaes import Interrupted
 
 SEED = {
     "l_ref_mm": [7.8, 10.5, 6.2, 7.2],
@@ -186,28 +190,71 @@ def drift_per_wingbeat(traj: Trajectory, pitch_orbit_deg: float, n: int = 10) ->
 # The pipeline
 
 
-def _stage(out: Path, name: str, resume: bool, compute: Callable[[], dict], log) -> dict:
+class PipelineInterrupted(Exception):
+    """A stop was asked for (a signal); the stages finished so far are saved in the folder."""
+
+
+def _write_text(path: Path, text: str) -> None:
+    with atomic_output(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def _stage(out: Path, name: str, resume: bool, compute: Callable[[], dict], log, stop) -> dict:
     """Run a stage, or reuse its saved result (``name``.json in out) when resuming."""
     path = out / f"{name}.json"
     if resume and path.is_file():
         log(f"{name}: reusing {path}")
         return json.loads(path.read_text())
+    _check_stop(stop)
     start = time.perf_counter()
     result = compute()
     result["wall_s"] = time.perf_counter() - start
-    path.write_text(json.dumps(result, indent=2, default=float))
+    _write_text(path, json.dumps(result, indent=2, default=float))
     return result
 
 
-def _flight(out: Path, name: str, resume: bool, design: str, settings: Settings, log):
+def _check_stop(stop) -> None:
+    reason = stop() if stop is not None else None
+    if reason:
+        raise PipelineInterrupted(reason)
+
+
+def _flight(out: Path, name: str, resume: bool, design: str, settings: Settings, log, stop):
     path = out / f"{name}.h5"
     if resume and path.is_file():
         log(f"{name}: reusing {path}")
         return Trajectory.load(path), 0.0
+    _check_stop(stop)
     start = time.perf_counter()
-    traj = simulate(design, settings)
+    traj = simulate(design, settings, should_stop=stop)
+    if traj.status == "interrupted":
+        raise PipelineInterrupted(traj.reason)
     traj.save(path, overwrite=True)
     return traj, time.perf_counter() - start
+
+
+def _optimise(problem, evaluator, folder: Path, budget: int, seed: int, resume: bool, stop) -> dict:
+    """CMA-ES into ``folder``: reuse a finished result when resuming, continue an interrupted
+    run from its checkpoint, or start afresh."""
+    result = folder / "result.json"
+    if resume and result.is_file():
+        done = json.loads(result.read_text())
+        if done.get("status", "ok") == "ok":
+            return done
+    _check_stop(stop)
+    try:
+        return run_cmaes(
+            problem,
+            evaluator,
+            folder,
+            Budget(evaluations=budget),
+            seed=seed,
+            resume=resume and (folder / "run.json").is_file(),
+            should_stop=stop,
+            overwrite=True,
+        )
+    except Interrupted as err:
+        raise PipelineInterrupted(str(err) or "interrupted") from None
 
 
 #: what the pipeline writes into its folder (a fresh run with --force removes these first)
@@ -236,20 +283,30 @@ def run_pipeline(
     base: Settings | None = None,
     log: Callable[[str], None] = print,
     resume: bool = False,
+    should_stop: Callable[[], str | None] | None = None,
 ) -> dict:
     """Run every stage (or reuse the saved ones when ``resume``) and write the figures, the
-    results and ``report.md`` into ``out_dir``."""
+    results and ``report.md`` into ``out_dir``.
+
+    Raises
+    ------
+    PipelineInterrupted
+        When ``should_stop`` gives a reason: at the end of the stage in hand (a generation of
+        an optimisation, a piece of a flight), with the finished stages saved.
+    """
     from aerobat import analysis
     from aerobat.stability import stability, synthesize_kc
     from aerobat.trim import trim
 
     budgets = budgets or Budgets()
     out = Path(out_dir)
+    check_output_folder(out, ("summary.json", "report.md"))
     out.mkdir(parents=True, exist_ok=True)
     base = base or Settings()
     names = list(load_design(design).fdcs)
     seed_gait = dict(zip(names, SEED["l_ref_mm"], strict=True))
     walls: dict[str, float] = {}
+    stop = should_stop
 
     def timed(label, fn):
         start = time.perf_counter()
@@ -272,6 +329,7 @@ def run_pipeline(
                 fdc_bounds=budgets.trim_fdc_bounds,
             ).to_json(),
             log,
+            stop,
         ),
     )
     evaluator = make_evaluator(workers, ray)
@@ -280,19 +338,16 @@ def run_pipeline(
         gait_base = base.with_overrides(
             control={"controller": "open"}, sim={"t_end_s": budgets.gait_t_end_s}
         )
-        gait_dir = out / "gait"
         gait = timed(
             "gait optimisation",
-            lambda: (
-                json.loads((gait_dir / "result.json").read_text())
-                if resume and (gait_dir / "result.json").is_file()
-                else run_cmaes(
-                    gait_problem(design, gait_base),
-                    evaluator,
-                    gait_dir,
-                    Budget(evaluations=budgets.gait),
-                    seed=seed,
-                )
+            lambda: _optimise(
+                gait_problem(design, gait_base),
+                evaluator,
+                out / "gait",
+                budgets.gait,
+                seed,
+                resume,
+                stop,
             ),
         )
         params = dict(gait["parameters"])
@@ -308,6 +363,7 @@ def run_pipeline(
             design,
             gait_settings.with_overrides(sim={"t_end_s": 4.0}),
             log,
+            stop,
         )
         log("Floquet multipliers of the open-loop gait")
         stab_open = timed(
@@ -320,25 +376,23 @@ def run_pipeline(
                     design, gait_settings, symmetric=True, settle_beats=budgets.settle_beats
                 ).to_json(),
                 log,
+                stop,
             ),
         )
         log(f"pitch-gain optimisation: {budgets.pitch} rollouts of {budgets.pitch_t_end_s:g} s")
         pitch_base = gait_settings.with_overrides(control={"pitch_ref_deg": pitch0})
-        pitch_dir = out / "pitch"
         pitch = timed(
             "pitch-gain optimisation (CMA-ES)",
-            lambda: (
-                json.loads((pitch_dir / "result.json").read_text())
-                if resume and (pitch_dir / "result.json").is_file()
-                else run_cmaes(
-                    pitch_problem(
-                        design, pitch_base.with_overrides(sim={"t_end_s": budgets.pitch_t_end_s})
-                    ),
-                    evaluator,
-                    pitch_dir,
-                    Budget(evaluations=budgets.pitch),
-                    seed=seed,
-                )
+            lambda: _optimise(
+                pitch_problem(
+                    design, pitch_base.with_overrides(sim={"t_end_s": budgets.pitch_t_end_s})
+                ),
+                evaluator,
+                out / "pitch",
+                budgets.pitch,
+                seed,
+                resume,
+                stop,
             ),
         )
     finally:
@@ -354,6 +408,7 @@ def run_pipeline(
                 design, gait_settings, settle_beats=budgets.settle_beats
             ).to_json(),
             log,
+            stop,
         ),
     )
     gains = {
@@ -373,6 +428,7 @@ def run_pipeline(
                 design,
                 loop.with_overrides(sim={"t_end_s": t_end}),
                 log,
+                stop,
             )
             closed[f"{tag}_{t_end:g}"] = {"traj": traj}
         log(f"Floquet multipliers of the closed loop, K_c by {label}")
@@ -386,9 +442,11 @@ def run_pipeline(
                     design, loop, symmetric=True, settle_beats=budgets.settle_beats
                 ).to_json(),
                 log,
+                stop,
             ),
         )
     log("figures")
+    _check_stop(stop)
     start = time.perf_counter()
     _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis, budgets)
     walls["figures"] = time.perf_counter() - start
@@ -426,8 +484,8 @@ def run_pipeline(
             ph.g_m_s2 * (ph.body_mass_kg + 2 * (ph.humerus_mass_kg + ph.radius_mass_kg))
         ),
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
-    (out / "report.md").write_text(render_report(summary))
+    _write_text(out / "summary.json", json.dumps(summary, indent=2, default=float))
+    _write_text(out / "report.md", render_report(summary))
     return summary
 
 

@@ -24,7 +24,7 @@ from aerobat.cli.common import (
     parse_fdc,
     print_json,
 )
-from aerobat.io import OutputExistsError
+from aerobat.io import check_output_path
 
 
 def parse_sweep(text: str) -> tuple[str, np.ndarray]:
@@ -141,8 +141,7 @@ def loadcell_cmd(
         if out is not None:
             if out.suffix.lower() not in (".csv", ".json"):
                 raise BadInput(f"--out {out}: write the table as .csv or .json")
-            if out.exists() and not force:
-                raise OutputExistsError(out)
+            check_output_path(out, overwrite=force)
         d = load_design(design)
         settings = load_settings(config)
         kw = {

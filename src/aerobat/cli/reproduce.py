@@ -14,6 +14,7 @@ from aerobat.cli.common import (
     WorkersOpt,
     bad_input_exits,
     note,
+    stop_signals,
 )
 from aerobat.design import load_design
 
@@ -48,7 +49,8 @@ def reproduce_cmd(
     and K_c synthesis -> 4-s and 10-s closed-loop flights and their multipliers -> figures
     (seed Figs. 2C, 2D, 4, 5; trim; multipliers) -> DIR/report.md with the seed's numbers
     beside ours."""
-    from aerobat.report import QUICK, Budgets, clear_artefacts, run_pipeline
+    from aerobat.io import check_output_folder
+    from aerobat.report import QUICK, Budgets, PipelineInterrupted, clear_artefacts, run_pipeline
 
     with bad_input_exits():
         if resume and force:
@@ -61,9 +63,27 @@ def reproduce_cmd(
                 "run afresh"
             )
         load_design(design)
+        check_output_folder(out)
         if force and out.is_dir():
             clear_artefacts(out)
-        summary = run_pipeline(
-            out, design, QUICK if quick else Budgets(), workers, ray, seed, log=note, resume=resume
-        )
+        with stop_signals() as stop:
+            try:
+                summary = run_pipeline(
+                    out,
+                    design,
+                    QUICK if quick else Budgets(),
+                    workers,
+                    ray,
+                    seed,
+                    log=note,
+                    resume=resume,
+                    should_stop=stop.reason,
+                )
+            except PipelineInterrupted as err:
+                again = f"aerobat reproduce --design {design} --out {out} --resume"
+                note(
+                    f"{err}: the finished stages are saved in {out}; continue with: "
+                    f"{again}{' --quick' if quick else ''}"
+                )
+                raise typer.Exit(stop.exit_code) from None
     note(f"wrote {out / 'report.md'} ({sum(summary['wall_time_s'].values()):.0f} s)")

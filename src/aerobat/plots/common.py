@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
 from aerobat.analysis import WingSweep, link_outlines
-from aerobat.io import atomic_output
+from aerobat.io import atomic_output, check_output_path
 from aerobat.units import m_to_mm
 
 DPI = 150
@@ -41,14 +41,17 @@ def new_figure(width_in: float, height_in: float) -> Figure:
 
 def check_figure_path(path: str | os.PathLike) -> str:
     """The format of a figure file from its suffix (``png`` when it has none), checked before
-    any long work.
+    any long work, with the path itself (:func:`aerobat.io.check_output_path`: figures are
+    overwritten, but only a regular file may be).
 
     Raises
     ------
     FigureFormatError
         For a suffix matplotlib cannot write.
+    aerobat.io.OutputPathError
+        For a path that is not a regular file or cannot be written.
     """
-    path = Path(path)
+    path = check_output_path(path, overwrite=True)
     fmt = path.suffix.lstrip(".").lower() or "png"
     supported = FigureCanvasAgg.get_supported_filetypes()
     if fmt not in supported:
