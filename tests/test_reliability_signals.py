@@ -261,3 +261,21 @@ def test_a_second_ctrl_c_stops_optimize_at_once_and_the_last_generation_stays(tm
     time.sleep(1.0)
     assert not [pid for pid in kids if running(pid)]
     assert leftovers(out) == []
+
+
+@pytest.mark.slow
+def test_ctrl_c_inside_compiled_code_is_an_interruption_not_a_traceback():
+    """A command without a stop handler (trim) interrupted while the kernel runs on threads:
+    Python reports that as a SystemError chained to the KeyboardInterrupt; the CLI says it was
+    interrupted, in one line, with exit code 130."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "aerobat", "trim", "--design", "mimic"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(START_S + 2.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err

@@ -9,6 +9,8 @@ prints one paragraph to stderr and exits with code :data:`EXIT_BAD_INPUT`
 
 from __future__ import annotations
 
+import sys
+
 import typer
 
 from aerobat.cli import (
@@ -29,7 +31,7 @@ app = typer.Typer(
     help="Simulate and analyse flapping-wing robots driven by kinetic sculptures (KS).",
     no_args_is_help=True,
     add_completion=False,
-    pretty_exceptions_show_locals=False,
+    pretty_exceptions_enable=False,
     # markdown: help paragraphs are re-flowed and "[assembly]", "[min, max]" stay literal
     rich_markup_mode="markdown",
 )
@@ -48,5 +50,28 @@ __all__ = ["EXIT_BAD_INPUT", "app", "main"]
 
 
 def main() -> None:
-    """Entry point of the ``aerobat`` script and ``python -m aerobat``."""
-    app(prog_name="aerobat")
+    """Entry point of the ``aerobat`` script and ``python -m aerobat``.
+
+    ``simulate``, ``optimize`` and ``reproduce`` turn SIGINT and SIGTERM into a request to stop
+    and save (:func:`aerobat.cli.common.stop_signals`). Elsewhere Ctrl-C interrupts at once; when
+    it lands inside compiled code Python reports it as a ``SystemError`` chained to the
+    ``KeyboardInterrupt``: that is an interruption, said in one line (exit 130), not a crash.
+    """
+    try:
+        app(prog_name="aerobat")
+    except SystemError as err:
+        if not _from_keyboard_interrupt(err):
+            raise
+        print("interrupted (Ctrl-C)", file=sys.stderr)
+        raise SystemExit(130) from None
+
+
+def _from_keyboard_interrupt(err: BaseException) -> bool:
+    """Whether a KeyboardInterrupt lies down err's chain of causes."""
+    seen = set()
+    while err is not None and id(err) not in seen:
+        if isinstance(err, KeyboardInterrupt):
+            return True
+        seen.add(id(err))
+        err = err.__cause__ or err.__context__
+    return False
