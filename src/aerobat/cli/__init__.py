@@ -64,6 +64,10 @@ def main() -> None:
             raise
         print("interrupted (Ctrl-C)", file=sys.stderr)
         raise SystemExit(130) from None
+    except SystemExit as err:
+        if err.code == 130 and _from_keyboard_interrupt(err):  # typer's silent exit on Ctrl-C
+            print("interrupted (Ctrl-C)", file=sys.stderr)
+        raise
 
 
 def _from_keyboard_interrupt(err: BaseException) -> bool:
