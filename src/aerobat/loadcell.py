@@ -276,3 +276,87 @@ def write_sweep(path, variable: str, results: list[LoadCell], overwrite: bool = 
             doc = {"variable": variable, "results": [r.to_json() for r in results]}
             tmp.write_text(json.dumps(doc, indent=2), encoding="utf-8")
     return path
+
+
+@dataclass(frozen=True)
+class Following:
+    """How closely the massed wing follows the KS pose on the clamped bench: the largest
+    deviation (deg) of the massed shoulder angle and absolute radius angle from the rigid
+    linkage's at the same crank angle and FDC lengths, after the spin-up."""
+
+    fdc_mm: dict[str, float]
+    shoulder_deg: float
+    radius_deg: float
+    status: str
+    reason: str
+
+    @property
+    def worst_deg(self) -> float:
+        return max(self.shoulder_deg, self.radius_deg)
+
+
+def following(
+    design: Design | str,
+    settings: Settings | None = None,
+    *,
+    fdc_mm: dict[str, float] | None = None,
+    pitch_deg: float = 0.0,
+    t_end_s: float = 1.0,
+    skip_s: float = 0.3,
+) -> Following:
+    """The massed wing against the KS pose, clamped, flapping ``t_end_s`` at a gait.
+
+    The massed humerus and radius follow the massless KS through the rods (seed eq. 11); a
+    rod whose torsional stiffness is too low lets the wing lag, or jump to the rod's other
+    closure. The KS pose is the ``"rigid"`` linkage at the run's crank angle (interpolated on
+    a 720-point revolution at the run's FDC lengths, which the FDC loops hold at the
+    references).
+    """
+    from aerobat.analysis import sweep_wing, wing_linkages
+    from aerobat.flight import simulate
+
+    design = design if isinstance(design, Design) else load_design(design)
+    s = clamped_settings(settings or Settings(), pitch_deg=pitch_deg, fdc_mm=fdc_mm)
+    s = s.with_overrides(sim={"t_end_s": t_end_s})
+    traj = simulate(design, s)
+    wl = wing_linkages(design)
+    fdc_m = wl.fdc_vector(s.control.fdc_ref_mm)
+    sw = sweep_wing(wl, fdc_m, points=720)
+    keep = traj["t"] >= skip_s
+    crank = traj["crank_angle"][keep, 0]
+    period = 2 * math.pi
+    c0 = sw.crank[0]
+    grid = np.concatenate([sw.crank, [c0 + period]])
+
+    def ks(values):
+        return np.interp((crank - c0) % period + c0, grid, np.concatenate([values, [values[0]]]))
+
+    shoulder_ks = ks(sw.shoulder)
+    radius_ks = ks(sw.shoulder + sw.elbow)
+    shoulder = traj["theta_shoulder"][keep, 0]
+    radius = shoulder + traj["theta_elbow"][keep, 0]
+
+    def worst(a, b):
+        d = np.angle(np.exp(1j * (a - b)))  # wrapped to (−π, π]
+        return float(np.degrees(np.max(np.abs(d)))) if d.size else float("nan")
+
+    return Following(
+        fdc_mm={n: float(1e3 * v) for n, v in zip(wl.index.fdcs, fdc_m, strict=True)},
+        shoulder_deg=worst(shoulder, shoulder_ks),
+        radius_deg=worst(radius, radius_ks),
+        status=traj.status,
+        reason=traj.reason,
+    )
+
+
+def following_at_corners(
+    design: Design | str, settings: Settings | None = None, workers: int | None = None, **kw
+) -> list[Following]:
+    """:func:`following` at every low/nominal/high FDC corner (3^m), in parallel."""
+    from aerobat.synthesis import corner_settings
+
+    design = design if isinstance(design, Design) else load_design(design)
+    names = list(design.fdcs)
+    corners = [dict(zip(names, 1e3 * c, strict=True)) for c in corner_settings(design)]
+    with ThreadPoolExecutor(workers or os.cpu_count() or 1) as pool:
+        return list(pool.map(lambda c: following(design, settings, fdc_mm=c, **kw), corners))
