@@ -3,18 +3,21 @@
 from __future__ import annotations
 
 import math
+import tomllib
 
 import numpy as np
 import pytest
 
-from aerobat.design import design_from_dict, load_design, mirror_design, tree_order
+from aerobat.design import design_from_dict, design_path, load_design, mirror_design, tree_order
 from aerobat.linkage import (
     LinkageError,
     assembly_residual,
     build,
+    loop_order,
     m1_matrix,
+    singular_loop,
 )
-from aerobat.synthesis import corner_settings, revolves
+from aerobat.synthesis import corner_settings, revolves, transmission_angles
 
 DESIGNS = ["ks7", "mimic"]
 SYSTEMS = ["ks", "rigid"]
@@ -263,3 +266,60 @@ def test_gap_is_reported_in_mm_when_geometry_cannot_close():
     with pytest.raises(LinkageError, match=r"closest gap \d+\.\d+ mm"):
         build(design_from_dict(raw), "ks")
     assert lk.residual(lk.q_ref) < 1e-12
+
+
+def _mimic_with_longer_rod_l11(extra_mm: float):
+    raw = tomllib.loads(design_path("mimic").read_text())
+    raw["lengths"]["l11"]["value_mm"] += extra_mm
+    return design_from_dict(raw)
+
+
+def test_loops_close_in_dependency_order():
+    lk = build(load_design("mimic"), "rigid")
+    order = [lk.index.loops[i] for i, _ in loop_order(lk.packed)]
+    assert order.index("loop1") < order.index("rod_L4") < order.index("rod_L11")
+    assert order.index("loop2") < order.index("loop3") < order.index("rod_L11")
+    assert all(len(own) == 2 for _, own in loop_order(lk.packed))
+
+
+def test_rod_that_cannot_reach_is_named_not_the_loop_it_hangs_from():
+    # only rod L11 depends on l11: whatever fails when it is too long is rod_L11
+    for extra_mm in np.arange(1.0, 60.0, 1.0):
+        try:
+            lk = build(_mimic_with_longer_rod_l11(extra_mm), "rigid")
+        except LinkageError as err:
+            assert "rod_L11" in str(err)
+            continue
+        try:
+            lk.sweep(points=72)
+        except LinkageError as err:
+            assert "rod_L11 (closing at j17)" in str(err)
+            return
+    pytest.fail("lengthening rod L11 never broke the mimic linkage")
+
+
+def test_lock_is_blamed_on_the_loop_whose_transmission_vanishes():
+    # just before rod L11 is too long to close, its transmission angle nearly vanishes
+    good = None
+    for extra_mm in np.arange(0.5, 60.0, 0.5):
+        lk = build(_mimic_with_longer_rod_l11(extra_mm), "rigid")
+        try:
+            lk.sweep(points=72)
+        except LinkageError:
+            break
+        good = extra_mm
+    lo, hi = good, good + 0.5
+    for _ in range(30):  # bisect to the last length that still revolves
+        mid = 0.5 * (lo + hi)
+        try:
+            build(_mimic_with_longer_rod_l11(mid), "rigid").sweep(points=720)
+            lo = mid
+        except LinkageError:
+            hi = mid
+    lk = build(_mimic_with_longer_rod_l11(lo), "rigid")
+    _, qs = lk.sweep(points=720)
+    mu = transmission_angles(lk, qs)
+    k = lk.index.loops.index("rod_L11")
+    i = int(np.argmin(mu[k]))
+    assert math.degrees(mu[k, i]) < 2.0
+    assert lk.index.loops[singular_loop(lk, qs[i])] == "rod_L11"

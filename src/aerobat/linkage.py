@@ -50,6 +50,9 @@ MAX_NEWTON_STEP_RAD = 0.5  # clip per-iteration angle increments so Newton keeps
 CONTINUATION_STEP_RAD = math.radians(2.0)
 MIN_CONTINUATION_STEP_RAD = math.radians(1e-4)
 
+GAP_REPORT_TOL_M = 1e-6  # a loop whose closest gap exceeds this cannot close (else: it locks)
+SINGULAR_WEIGHT_SHARE = 0.01  # singular_loop: a loop's share of the singular vector to count
+
 STATUS_OK = 0
 STATUS_NO_CLOSURE = 1  # Newton did not converge: a loop cannot close
 STATUS_SINGULAR = 2  # det(M1) changed sign or vanished: a lock or toggle point
@@ -863,7 +866,7 @@ class Linkage:
         """Turn a kernel failure into a LinkageError naming the loop, crank angle and gap."""
         fdc_last = fdc if fdc_last is None else fdc_last
         gaps = closest_gaps(self, q_last, crank_target, fdc)
-        worst = int(np.argmax(gaps))
+        worst = first_failing_loop(self, gaps, GAP_REPORT_TOL_M)
         settings = ", ".join(
             f"{n} = {m_to_mm(v):.3f} mm" for n, v in zip(self.index.fdcs, fdc, strict=True)
         )
@@ -875,7 +878,7 @@ class Linkage:
             else f"keep the FDCs inside the design's bounds ({bounds} mm)"
         )
         crank_deg = rad_to_deg(wrap_angle(crank_target))
-        if status == STATUS_SINGULAR or gaps[worst] < 1e-6:
+        if status == STATUS_SINGULAR or worst is None:
             worst = singular_loop(self, q_last)
             raise LinkageError(
                 f"design {self.design.name}: {self.index.loops[worst]} (closing at "
@@ -899,34 +902,90 @@ def wrap_angle(a):
     )
 
 
+def loop_order(pk: PackedLinkage) -> list[tuple[int, list[int]]]:
+    """The loops in the order they close, each with the link angles it determines.
+
+    A loop's equations involve the angles of the links along its two chains. Starting from the
+    cranks, the next loop is the one with the fewest angles not yet determined (two for a dyad,
+    as in every loop of ks7 and mimic): those are its own. A loop can only fail to close, or
+    lock, given the loops before it; its own angles are where the failure shows.
+
+    Returns
+    -------
+    list of (loop index, own link columns of q1)
+    """
+    n_loops = pk.loop_a.shape[0]
+    involved = []
+    for i in range(n_loops):
+        cols = set()
+        for pt in (pk.loop_a[i], pk.loop_b[i]):
+            cols |= {int(k) for k in pk.term_link[pk.term_ptr[pt] : pk.term_ptr[pt + 1]]}
+        involved.append(cols)
+    known = {int(k) for k in pk.crank_link}
+    order = []
+    remaining = list(range(n_loops))
+    while remaining:
+        nxt = min(remaining, key=lambda i: (len(involved[i] - known), i))
+        own = sorted(involved[nxt] - known)
+        order.append((nxt, own))
+        known |= set(own)
+        remaining.remove(nxt)
+    return order
+
+
 def closest_gaps(lk: Linkage, q_start, crank, fdc) -> np.ndarray:
-    """Per-loop gaps (K,) m of the least-squares closest assembly at (crank, fdc)."""
+    """Per-loop gaps (K,) m when the loops are closed one at a time (:func:`loop_order`), each by
+    least squares over its own angles with the earlier loops' angles held: a loop that cannot
+    close keeps its gap instead of spreading it over the loops it hangs from."""
     from scipy.optimize import least_squares
 
     n = len(lk.index.links)
-    free = [k for k in range(n) if k != lk.packed.crank_link[0]]
+    q = np.asarray(q_start, dtype=float).copy()
+    q[n:] = fdc
+    q[lk.packed.crank_link[0]] = crank
+    for k in range(1, len(lk.packed.crank_link)):
+        q[lk.packed.crank_link[k]] = crank + lk.packed.crank_phase[k]
+    gaps = np.zeros(len(lk.index.loops))
+    for i, own in loop_order(lk.packed):
 
-    def gaps_of(x):
-        q = np.concatenate([np.zeros(n), fdc])
-        q[free] = x
-        q[lk.packed.crank_link[0]] = crank
-        return constraint(lk.packed, q)
+        def gap_of(x, i=i, own=own):
+            q[own] = x
+            c = constraint(lk.packed, q)
+            return c[2 * i : 2 * i + 2]
 
-    x0 = np.asarray(q_start, dtype=float)[free]
-    sol = least_squares(gaps_of, x0, xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=2000)
-    c = gaps_of(sol.x)
-    k = len(lk.index.loops)
-    return np.hypot(c[0 : 2 * k : 2], c[1 : 2 * k : 2])
+        if own:
+            sol = least_squares(gap_of, q[own], xtol=1e-14, ftol=1e-14, gtol=1e-14, max_nfev=2000)
+            q[own] = sol.x
+        gaps[i] = float(np.hypot(*gap_of(q[own])))
+    return gaps
+
+
+def first_failing_loop(lk: Linkage, gaps: np.ndarray, tol_m: float) -> int | None:
+    """The earliest loop in :func:`loop_order` whose gap exceeds tol_m, or None."""
+    for i, _ in loop_order(lk.packed):
+        if gaps[i] > tol_m:
+            return i
+    return None
 
 
 def singular_loop(lk: Linkage, q) -> int:
-    """The loop whose rows dominate the least-singular direction of M1 at q."""
+    """The loop that locks at q: the earliest in :func:`loop_order` whose own angles carry the
+    direction in which M1 is (nearly) singular.
+
+    Downstream loops move along with a locking loop, upstream ones do not: M1 is block
+    triangular in loop order, so its least singular right vector vanishes on the angles of
+    the loops before the locking one.
+    """
     m1 = m1_matrix(lk.packed, np.asarray(q, dtype=float))
-    u, _, _ = np.linalg.svd(m1)
-    weight = u[:, -1] ** 2
-    k = len(lk.index.loops)
-    per_loop = weight[0 : 2 * k : 2] + weight[1 : 2 * k : 2]
-    return int(np.argmax(per_loop))
+    _, _, vt = np.linalg.svd(m1)
+    weight = vt[-1] ** 2
+    order = loop_order(lk.packed)
+    owned = [float(weight[own].sum()) for _, own in order]
+    biggest = max(owned)
+    for (i, _), w in zip(order, owned, strict=True):
+        if w >= SINGULAR_WEIGHT_SHARE * biggest:
+            return i
+    return order[0][0]
 
 
 def build(design: Design, system: str = "ks") -> Linkage:
@@ -953,7 +1012,8 @@ def build(design: Design, system: str = "ks") -> Linkage:
     lk = Linkage(design, system, packed, index, q, crank_ref)
     if status != STATUS_OK:
         gaps = closest_gaps(lk, q0, crank_ref, fdc)
-        worst = int(np.argmax(gaps))
+        worst = first_failing_loop(lk, gaps, GAP_REPORT_TOL_M)
+        worst = int(np.argmax(gaps)) if worst is None else worst
         raise LinkageError(
             f"design {design.name}: the [assembly] guess does not close {index.loops[worst]} "
             f"(closing at {index.loop_joints[worst]}) at crank {design.assembly.crank_deg:g}° "
