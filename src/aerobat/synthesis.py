@@ -1,7 +1,17 @@
-"""Designing KS geometry with the solver: FDC ranges that assemble, and dimension fitting.
+"""Designing KS geometry with the solver: FDC ranges that assemble, margins, dimension fitting.
 
 Above the linkage solver in the layer order (DESIGN.md §3): a design is data, and finding data
 that works needs the solver.
+
+Margins of an assembled linkage, evaluated on solver configurations q1:
+
+- the *transmission angle* of a loop: at its closing joint J, the angle between the two links
+  meeting there, each taken as the vector from that link's parent joint (in its chain from the
+  ground) to J, folded to [0, π/2]. It is 0 at a lock or toggle point, where the loop cannot
+  drive through;
+- the *lever arm* of a rod from KS point P to massed point Q on a massed link pivoting at O:
+  |OQ| sin γ, γ the angle between the rod direction Q − P and the arm Q − O. A rod of axial
+  stiffness k holds the massed link with torsional stiffness K = k (|OQ| sin γ)² about O.
 """
 
 from __future__ import annotations
@@ -11,7 +21,7 @@ import json
 
 import numpy as np
 
-from aerobat.design import Design
+from aerobat.design import Design, tree_order
 from aerobat.linkage import Linkage, LinkageError, build
 from aerobat.units import mm_to_m
 
@@ -98,6 +108,85 @@ def feasible_fdc_bounds(
         else:
             lo = nom - shrink * (nom - lo)
         bounds[names[j]] = (lo, hi)
+
+
+def _point_paths(lk: Linkage, qs: np.ndarray) -> np.ndarray:
+    """Positions (N, P, 2) m of every packed point over configurations qs (N, n_q)."""
+    return np.array([lk.points(q)[0] for q in np.atleast_2d(qs)])
+
+
+def _parent_joint(lk: Linkage, link: str) -> str:
+    """The joint through which ``link`` hangs from the ground in ``lk``'s system."""
+    return tree_order(lk.design, lk.system)[link][1]
+
+
+def transmission_angles(lk: Linkage, qs: np.ndarray) -> np.ndarray:
+    """Transmission angle (rad, in [0, π/2]) of every loop of ``lk`` at each configuration.
+
+    Parameters
+    ----------
+    lk : Linkage
+    qs : (N, n_q) array
+        Assembled configurations q1, e.g. from :meth:`Linkage.sweep`.
+
+    Returns
+    -------
+    (K, N) array
+        In the order of ``lk.index.loops``: at each loop's closing joint J the angle between the
+        vectors (parent joint → J) of the two links that meet at J, folded to [0, π/2].
+    """
+    p = _point_paths(lk, qs)
+    out = np.empty((len(lk.index.loops), p.shape[0]))
+    for k, joint in enumerate(lk.index.loop_joints):
+        arms = []
+        for link in lk.design.joints[joint]:
+            parent = _parent_joint(lk, link)
+            arms.append(p[:, lk.index.point(link, joint)] - p[:, lk.index.point(link, parent)])
+        (ax, ay), (bx, by) = arms[0].T, arms[1].T
+        out[k] = np.arctan2(np.abs(ax * by - ay * bx), np.abs(ax * bx + ay * by))
+    return out
+
+
+def rod_lever_arms(lk: Linkage, qs: np.ndarray) -> dict[str, np.ndarray]:
+    """Lever arm |OQ| sin γ (m) of every rod of the design at each configuration.
+
+    P is the rod's KS point, Q its massed point and O the pivot of its massed link (the joint the
+    massed link hangs from); γ is the angle between Q − P and Q − O. ``lk`` must be the
+    ``"rigid"`` system, where the massed links are assembled.
+
+    Returns
+    -------
+    dict
+        Rod name -> (N,) array, m.
+
+    Raises
+    ------
+    ValueError
+        For a rod without a rod link (zero rest length, as ks7's), whose direction is undefined.
+    """
+    if lk.system != "rigid":
+        raise ValueError("rod lever arms need the 'rigid' system, where the massed links are")
+    p = _point_paths(lk, qs)
+    out = {}
+    for rod in lk.design.rods:
+        if rod.link is None:
+            raise ValueError(
+                f"design {lk.design.name}: rod {rod.name} has no rod link (zero rest length); "
+                "its lever arm is undefined"
+            )
+        pivot = _parent_joint(lk, rod.massed_link)
+        q = p[:, lk.index.point(rod.massed_link, rod.massed_point)]
+        rod_dir = q - p[:, lk.index.point(rod.ks_link, rod.ks_point)]
+        arm = q - p[:, lk.index.point(rod.massed_link, pivot)]
+        cross = np.abs(rod_dir[:, 0] * arm[:, 1] - rod_dir[:, 1] * arm[:, 0])
+        out[rod.name] = cross / np.hypot(rod_dir[:, 0], rod_dir[:, 1])
+    return out
+
+
+def rod_stiffness(lk: Linkage, qs: np.ndarray, k_rod_n_per_m: float) -> dict[str, np.ndarray]:
+    """Torsional stiffness K = k (|OQ| sin γ)² (N·m/rad) of every rod about its massed link's
+    pivot, for rods of axial stiffness ``k_rod_n_per_m`` (see :func:`rod_lever_arms`)."""
+    return {n: k_rod_n_per_m * arm**2 for n, arm in rod_lever_arms(lk, qs).items()}
 
 
 def dump_design_toml(raw: dict, header: str = "") -> str:
