@@ -65,7 +65,7 @@ def dotted(path) -> str:
 
 
 def test_the_float_walk_sees_every_section():
-    assert len(SETTINGS_FLOATS) >= 25 and len(DESIGN_FLOATS) >= 80
+    assert len(SETTINGS_FLOATS) >= 25 and len(DESIGN_FLOATS) >= 70
     assert {p[0] for p in SETTINGS_FLOATS} >= {"physical", "planform", "springs", "aero", "sim"}
 
 

@@ -125,13 +125,13 @@ class Wing(_Frozen):
     tip: Name
 
 
-#: a rod's default stiffness and damping (seed eq. 11; docs/designs.md): stiff enough that the
-#: massed wing follows the KS within a few degrees (torsional stiffness k (r sin γ)² ≥ 3 N·m/rad
-#: where the fit keeps r sin γ ≥ 3.2 mm), damped to ζ ≈ 0.45 on the fastest wing mode, which
-#: stays at |λ| dt ≈ 1.4 for RK4 at dt = 1e-4 s (docs/performance.md); research §4 gives
-#: 16–65 N·s/m for the damping
-ROD_K_N_M = 3.0e5
-ROD_B_NS_M = 20.0
+#: a rod's default stiffness and damping (seed eq. 11; docs/designs.md, docs/performance.md):
+#: stiff enough that the massed wing follows the KS within a few degrees on the clamped bench
+#: (the fit keeps every rod's lever r sin γ ≥ 3.2 mm, so its torsional stiffness k (r sin γ)² is
+#: ≥ 10 N·m/rad), damped to ζ ≈ 0.5 on the fastest wing mode, which stays at |λ| dt ≈ 1.7 for
+#: RK4 at dt = 1e-4 s; research §4 gives 16–65 N·s/m for the damping
+ROD_K_N_M = 1.0e6
+ROD_B_NS_M = 60.0
 
 
 class Rod(_Frozen):
