@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from aerobat.floquet import jacobian, multipliers, newton_fixed_point
+from aerobat.floquet import FloquetError, jacobian, multipliers, newton_fixed_point
 
 
 def mathieu(a: float, q: float):
@@ -83,3 +83,38 @@ def test_newton_shooting_finds_the_forced_duffing_orbit():
     values, _ = multipliers(fp.monodromy)
     assert np.prod(values).real == pytest.approx(math.exp(-2 * math.pi * c), rel=1e-5)
     assert np.abs(values).max() < 1
+
+
+def _linear_map_failing_beyond(limit):
+    """P(x) = 0.5 x + 1 (fixed point x* = 2), NaN where |x| > limit (a rollout that stops)."""
+
+    def P(xs):
+        out = 0.5 * xs + 1.0
+        out[np.abs(xs).max(axis=1) > limit] = np.nan
+        return out
+
+    return P
+
+
+def test_newton_keeps_the_best_state_when_a_step_leaves_the_maps_domain():
+    # damped steps of 0.5 from x0 = 0: 0.5, 1.0, then 1.5 where the map fails (beyond 1.2)
+    fp = newton_fixed_point(_linear_map_failing_beyond(1.2), np.array([0.0]), np.array([1.0]))
+    assert not fp.converged and fp.x[0] == pytest.approx(1.0, abs=1e-12)
+    assert fp.residual == pytest.approx(0.5, abs=1e-12)
+    assert fp.monodromy[0, 0] == pytest.approx(0.5, abs=1e-8)
+
+
+def test_newton_names_a_map_that_fails_at_the_first_guess():
+    with pytest.raises(FloquetError, match="first guess"):
+        newton_fixed_point(_linear_map_failing_beyond(1.0), np.array([3.0]), np.array([1.0]))
+
+
+def test_no_monodromy_where_every_difference_rollout_fails():
+    # the map is finite only at x = 0 exactly: the differences at the best state are NaN
+    def P(xs):
+        out = 0.5 * xs + 1.0
+        out[np.abs(xs).max(axis=1) > 0.0] = np.nan
+        return out
+
+    with pytest.raises(FloquetError, match="no monodromy"):
+        newton_fixed_point(P, np.array([0.0]), np.array([1.0]))

@@ -47,6 +47,11 @@ def jacobian(P: BatchMap, x: np.ndarray, step: np.ndarray, fx: np.ndarray | None
     return ((out[:n] - out[n:]) / (2.0 * step)).T
 
 
+class FloquetError(RuntimeError):
+    """The map failed (a non-finite value) where the analysis needs it: at the first guess,
+    or within a difference step of the best state, so no monodromy matrix exists there."""
+
+
 @dataclass(frozen=True)
 class FixedPoint:
     """A fixed point x* of P found by Newton shooting.
@@ -89,19 +94,31 @@ def newton_fixed_point(
     Returns
     -------
     FixedPoint
-        ``converged`` False (with the best x found) when Newton did not reach ``tol``.
+        ``converged`` False (with the best x found) when Newton did not reach ``tol`` (also
+        when a step or a difference rollout left the map's domain: a non-finite value).
+
+    Raises
+    ------
+    FloquetError
+        When the map fails at x0, or near the best state so that no monodromy exists.
     """
     x = np.array(x0, dtype=float)
     n = x.shape[0]
     best = None
     for it in range(max_iter + 1):
         fx = P(x[None, :])[0]
+        if not np.all(np.isfinite(fx)):
+            if best is None:
+                raise FloquetError("the map fails at the first guess x0 (its rollout stopped)")
+            break  # Newton stepped out of the map's domain: keep the best state so far
         res = float(np.max(np.abs(fx - x) / scale))
         if best is None or res < best[1]:
             best = (x.copy(), res)
         if res < tol or it == max_iter:
             break
         jac = jacobian(P, x, step * scale)
+        if not np.all(np.isfinite(jac)):
+            break  # a perturbed rollout failed: no Newton step from here
         # in scaled coordinates: (J_s − I) dx_s = −(P(x) − x)_s
         j_s = jac * scale[None, :] / scale[:, None]
         dx_s = np.linalg.lstsq(j_s - np.eye(n), -(fx - x) / scale, rcond=None)[0]
@@ -109,10 +126,16 @@ def newton_fixed_point(
         shrink = min(1.0, 0.5 / max(1e-300, float(np.max(np.abs(dx_s)))))
         x = x + shrink * dx_s * scale
     x, res = best
+    monodromy = jacobian(P, x, step * scale)
+    if not np.all(np.isfinite(monodromy)):
+        raise FloquetError(
+            f"the map fails within a difference step ({step:g} scaled) of the best state "
+            f"(residual {res:.3g}): a perturbed rollout stopped, so there is no monodromy matrix"
+        )
     return FixedPoint(
         x=x,
         residual=res,
-        monodromy=jacobian(P, x, step * scale),
+        monodromy=monodromy,
         iterations=it,
         converged=res < tol,
     )

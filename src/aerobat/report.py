@@ -213,6 +213,18 @@ def _stage(out: Path, name: str, resume: bool, compute: Callable[[], dict], log,
     return result
 
 
+def _stability_json(design: str, settings: Settings, settle_beats: int) -> dict:
+    """The longitudinal stability result as JSON, or ``{"error": why}`` when the wingbeat map
+    fails near the orbit (a tumbling flight has no periodic orbit to linearise about)."""
+    from aerobat.floquet import FloquetError
+    from aerobat.stability import stability
+
+    try:
+        return stability(design, settings, symmetric=True, settle_beats=settle_beats).to_json()
+    except FloquetError as err:
+        return {"error": str(err)}
+
+
 def _check_stop(stop) -> None:
     reason = stop() if stop is not None else None
     if reason:
@@ -295,7 +307,7 @@ def run_pipeline(
         an optimisation, a piece of a flight), with the finished stages saved.
     """
     from aerobat import analysis
-    from aerobat.stability import stability, synthesize_kc
+    from aerobat.stability import synthesize_kc
     from aerobat.trim import trim
 
     budgets = budgets or Budgets()
@@ -372,9 +384,7 @@ def run_pipeline(
                 out,
                 "stability_open",
                 resume,
-                lambda: stability(
-                    design, gait_settings, symmetric=True, settle_beats=budgets.settle_beats
-                ).to_json(),
+                lambda: _stability_json(design, gait_settings, budgets.settle_beats),
                 log,
                 stop,
             ),
@@ -438,9 +448,7 @@ def run_pipeline(
                 out,
                 f"stability_closed_{tag}",
                 resume,
-                lambda: stability(
-                    design, loop, symmetric=True, settle_beats=budgets.settle_beats
-                ).to_json(),
+                lambda: _stability_json(design, loop, budgets.settle_beats),
                 log,
                 stop,
             ),
@@ -466,7 +474,11 @@ def run_pipeline(
         "gait": gait,
         "open_loop_4s": flight_metrics(open4),
         "stability_open": stab_open,
-        "drift": drift_per_wingbeat(open4, stab_open["orbit"]["pitch_deg"]),
+        "drift": (
+            drift_per_wingbeat(open4, stab_open["orbit"]["pitch_deg"])
+            if "orbit" in stab_open
+            else {}
+        ),
         "pitch": pitch,
         "synthesis": synth,
         "closed_loop": {
@@ -514,9 +526,13 @@ def _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis, b
     save_figure(
         multipliers_figure(
             {
-                "open loop": stab_open,
-                "K_c by CMA-ES": closed["cmaes_stability"],
-                "K_c by synthesis": closed["synth_stability"],
+                label: res
+                for label, res in (
+                    ("open loop", stab_open),
+                    ("K_c by CMA-ES", closed["cmaes_stability"]),
+                    ("K_c by synthesis", closed["synth_stability"]),
+                )
+                if "error" not in res
             }
         ),
         out / "fig_multipliers.png",
@@ -525,6 +541,11 @@ def _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis, b
 
 # ---------------------------------------------------------------------------------------------
 # The report
+
+
+def _st(result: dict, text: Callable[[dict], str]) -> str:
+    """A stability result's table cell: ``text(result)``, or "—" when it was not computed."""
+    return "—" if "error" in result else text(result)
 
 
 def _fmt(v, digits=2) -> str:
@@ -644,6 +665,7 @@ def render_report(s: dict) -> str:
             f"{_yes(cv['within 5° from 3 s'])}."
         )
     so = s["stability_open"]
+    stabs = (so, cm["stability"], sy["stability"])
     dr = s["drift"]
     lines += [
         "",
@@ -655,33 +677,45 @@ def render_report(s: dict) -> str:
         "| | open loop | K_c by CMA-ES | K_c by synthesis |",
         "|---|---|---|---|",
         "| orbit residual (scaled) | "
-        + " | ".join(f"{x['orbit_residual']:.1e}" for x in (so, cm["stability"], sy["stability"]))
+        + " | ".join(_st(x, lambda r: f"{r['orbit_residual']:.1e}") for x in stabs)
         + " |",
         "| max abs(λ) | "
-        + " | ".join(f"{x['max_abs']:.4f}" for x in (so, cm["stability"], sy["stability"]))
+        + " | ".join(_st(x, lambda r: f"{r['max_abs']:.4f}") for x in stabs)
         + " |",
         "| pitch mode λ | "
         + " | ".join(
-            f"{x['pitch_mode']['multiplier'][0]:+.4f} {x['pitch_mode']['multiplier'][1]:+.4f}i"
-            for x in (so, cm["stability"], sy["stability"])
+            _st(x, lambda r: "{:+.4f} {:+.4f}i".format(*r["pitch_mode"]["multiplier"]))
+            for x in stabs
         )
         + " |",
-        f"| wall time (s) | {so['wall_s']:.1f} | {cm['stability']['wall_s']:.1f} | "
-        f"{sy['stability']['wall_s']:.1f} |",
+        "| wall time (s) | " + " | ".join(f"{x['wall_s']:.1f}" for x in stabs) + " |",
         "",
-        f"Open loop, the pitch mode's multiplier has |λ| = {so['pitch_mode']['abs']:.4f}: a pitch "
-        f"deviation is multiplied by {so['pitch_mode']['abs'] ** 10:.3f} over 10 wingbeats. In the "
-        "4-s flight the deviation from the orbit's section pitch after "
-        f"{dr.get('from_beat', '—')} and 10 more wingbeats has the ratio "
-        f"{_fmt(dr.get('ratio'), 3)}.",
+        *[
+            f"Not computed ({label}): {x['error']}."
+            for label, x in zip(
+                ("open loop", "K_c by CMA-ES", "K_c by synthesis"), stabs, strict=True
+            )
+            if "error" in x
+        ],
+        "",
+        (
+            f"Open loop, the pitch mode's multiplier has |λ| = {so['pitch_mode']['abs']:.4f}: a "
+            f"pitch deviation is multiplied by {so['pitch_mode']['abs'] ** 10:.3f} over 10 "
+            "wingbeats. In the 4-s flight the deviation from the orbit's section pitch after "
+            f"{dr.get('from_beat', '—')} and 10 more wingbeats has the ratio "
+            f"{_fmt(dr.get('ratio'), 3)}."
+            if "error" not in so
+            else "Open loop: no periodic orbit to linearise about."
+        ),
         "",
         "## K_c: synthesis against CMA-ES",
         "",
         "| | CMA-ES (`optimize pitch`) | synthesis (`synthesize kc`) |",
         "|---|---|---|",
         f"| K_c (mm/deg) | {_fmt(cm['k_c_mm_per_deg'], 3)} | {_fmt(sy['k_c_mm_per_deg'], 3)} |",
-        f"| closed-loop max abs(λ) (kernel) | {cm['stability']['max_abs']:.4f} | "
-        f"{sy['stability']['max_abs']:.4f} |",
+        "| closed-loop max abs(λ) (kernel) | "
+        + " | ".join(_st(x["stability"], lambda r: f"{r['max_abs']:.4f}") for x in (cm, sy))
+        + " |",
         f"| 10-s settling (s) | {_fmt(cm['flight_10s'].get('settling_s'))} | "
         f"{_fmt(sy['flight_10s'].get('settling_s'))} |",
         "| pitch error from 2 s (deg rms) | "

@@ -270,7 +270,7 @@ class WingbeatMap:
         p = self.packed
         y, r, q1, status = self.flow(p.y0, p.r0, p.q1_0, n_beats)
         if status != dyn.STATUS_OK:
-            raise RuntimeError(
+            raise floquet.FloquetError(
                 f"the {n_beats}-wingbeat settling run failed: "
                 f"{S.failure_reason(self.packed, status, y, q1)}"
             )
