@@ -158,3 +158,26 @@ def test_cli_refuses_a_config_whose_trailing_edge_crosses_the_leading_edge(tmp_p
     result = runner.invoke(app, ["loadcell", "-d", "mimic", "--config", str(cfg)])
     assert result.exit_code == EXIT_BAD_INPUT
     assert "planform.humerus" in result.output and "trailing edge" in result.output
+
+
+def test_mimic_carries_its_weight_on_the_bench():
+    """Issue 8's bench: level, nominal FDCs, 10 Hz: lift ≥ 0.9 W in still air, ≥ 1.0 W in the
+    seed's wind (measured 1.45 W and 1.56 W)."""
+    still = loadcell("mimic", pitch_deg=0.0, wind_m_s=(0.0, 0.0, 0.0))
+    windy = loadcell("mimic", pitch_deg=0.0, wind_m_s=(-2.0, 0.0, 0.0))
+    assert still.lift_N >= 0.9 * still.weight_N
+    assert windy.lift_N >= 1.0 * windy.weight_N
+
+
+@pytest.mark.slow
+def test_massed_wing_follows_the_ks_at_every_fdc_corner():
+    """All 81 low/nominal/high corners, clamped 1-s flaps: the massed humerus and radius stay
+    near the KS pose (measured worst 5.5° shoulder, 9.6° radius); a rod snapping to its other
+    closure would put the radius tens of degrees off."""
+    from aerobat.loadcell import following_at_corners
+
+    results = following_at_corners("mimic", workers=2)
+    assert len(results) == 81
+    assert all(r.status == "ok" for r in results), [r.reason for r in results if r.status != "ok"]
+    assert max(r.shoulder_deg for r in results) <= 8.0
+    assert max(r.radius_deg for r in results) <= 12.0

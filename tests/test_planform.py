@@ -11,6 +11,7 @@ import pytest
 from aerobat.aero import drag_coefficient, strip_force_np
 from aerobat.design import DesignError
 from aerobat.design.settings import (
+    CALIBRATED_LE_FRACTION,
     LAB_CENTROID_LE_FRACTION,
     LAB_HUMERUS,
     LAB_RADIUS,
@@ -180,7 +181,7 @@ def test_bad_planforms_are_refused_naming_the_key(planform, why):
 
 def test_planform_shapes_give_their_outlines():
     rect, _ = Settings().planform.outlines_mm(200.0)
-    assert rect.leading_edge_mm[0] == pytest.approx(LAB_CENTROID_LE_FRACTION * 200.0)
+    assert rect.leading_edge_mm[0] == pytest.approx(CALIBRATED_LE_FRACTION * 200.0)
     assert rect.leading_edge_mm[0] - rect.trailing_edge_mm[0] == pytest.approx(200.0)
     lab = Settings().with_overrides(planform={"shape": "lab"}).planform.outlines_mm(200.0)
     assert lab == (LAB_HUMERUS, LAB_RADIUS)

@@ -60,6 +60,9 @@ class Budgets:
     trim_fdc_bounds: bool = True  # also trim with each FDC at its bounds (8 more trims)
     trim_curves: bool = True  # the moment-against-pitch figure with each FDC at its bounds
     settle_beats: int = 20  # wingbeats before the Floquet analysis's Newton shooting
+    # |K_c| bound of the pitch-gain search: the trimmed robot's FDC authority needs ≈ 2 mm/deg
+    # (the seed's own K_c stays below 0.5 and leaves the calibrated robot ≈ 30° off θ_y,ref)
+    kc_bound_mm_per_deg: float = 3.0
 
 
 QUICK = Budgets(
@@ -395,7 +398,9 @@ def run_pipeline(
             "pitch-gain optimisation (CMA-ES)",
             lambda: _optimise(
                 pitch_problem(
-                    design, pitch_base.with_overrides(sim={"t_end_s": budgets.pitch_t_end_s})
+                    design,
+                    pitch_base.with_overrides(sim={"t_end_s": budgets.pitch_t_end_s}),
+                    kc_bound_mm_per_deg=budgets.kc_bound_mm_per_deg,
                 ),
                 evaluator,
                 out / "pitch",

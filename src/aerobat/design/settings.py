@@ -31,8 +31,12 @@ class Physical(_Section):
     rho_kg_m3: float = Field(1.225, gt=0, description="air density (ISA sea level)")
     body_mass_kg: float = Field(0.016, gt=0, description="body; seed-era estimate 15–20 g")
     body_inertia_kgm2: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = Field(
-        (5.0e-6, 1.58e-5, 1.58e-5),
-        description="principal inertia in B: a 16 g cylinder, r 25 mm, length 100 mm (lab 2020)",
+        (5.0e-6, 2.5e-5, 2.5e-5),
+        description=(
+            "principal inertia in B: roll m r²/2 of a 16 g, r 25 mm cylinder (lab 2020); pitch "
+            "and yaw calibrated by tools/calibrate_trim.py (its battery's place along the 100 mm "
+            "body: 2.5e-6 all at the centre … 4.25e-5 half at each end; uniform 1.58e-5)"
+        ),
     )
     humerus_mass_kg: float = Field(0.002, gt=0, description="humerus + membrane (lab 2021–22)")
     radius_mass_kg: float = Field(0.004, gt=0, description="radius + membrane (lab 2021–22)")
@@ -88,6 +92,10 @@ LAB_RADIUS = SegmentPlanform(
 #: (the area centroid of both lab segments ahead of the bones) and c̄ = 131.4 mm (their area
 #: over their span) — computed exactly by aerobat.planform (docs/model.md, Planform)
 LAB_CENTROID_LE_FRACTION = 0.58
+#: the default: calibrated by tools/calibrate_trim.py (tools/trim_calibration.json) so that the
+#: seed's gait flies the seed's open-loop flight and trims near 33° in its own relative wind;
+#: inside the lab's data (0.32–0.59), 0.05 c = 1 cm behind the lab centroid's placement
+CALIBRATED_LE_FRACTION = 0.53
 
 
 class Planform(_Section):
@@ -102,12 +110,13 @@ class Planform(_Section):
         ),
     )
     leading_edge_fraction: float = Field(
-        LAB_CENTROID_LE_FRACTION,
+        CALIBRATED_LE_FRACTION,
         ge=0.0,
         le=1.0,
         description=(
-            "rectangle: leading edge ahead of the bones, fraction of the chord; 0.58 gives "
-            "the lab planform's area centroid (lab data: 64–118 mm ahead, 0.32–0.59 of 20 cm)"
+            "rectangle: leading edge ahead of the bones, fraction of the chord; calibrated by "
+            "tools/calibrate_trim.py (0.58 would give the lab planform's area centroid; lab "
+            "data: 64–118 mm ahead, 0.32–0.59 of 20 cm)"
         ),
     )
     humerus: SegmentPlanform | None = None
