@@ -15,8 +15,9 @@ For the full two-wing ``mimic`` model with aerodynamics on (10 spanwise strips p
 - the first run on an empty numba cache: ``aerobat simulate --t-end 0.2`` wall time with the
   compilation, its peak memory, and the second run's wall time;
 - cached start-up (import, pack, first step) and the peak memory of a 4-s run;
-- a side-by-side row for MuJoCo (five bodies, the rods as spring tendons, its fluid model),
-  when the ``mujoco`` package imports.
+- a side-by-side row for MuJoCo (``benchmarks/mujoco_model.py``: the five bodies, the rods'
+  stiffness as hinge servos following the KS's wingbeat, its fluid model, RK4 at the same dt),
+  when the ``mujoco`` package imports (``pip install -e '.[bench]'``).
 
 Targets (issue "first run in under a minute"): first ``simulate --t-end 0.2`` ≤ 60 s, second
 ≤ 3 s, compile peak ≤ 1 GB; CLI rate ≥ 5 (symmetric) and ≥ 6 (side wind); batch ≥ 12/s
