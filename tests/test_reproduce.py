@@ -30,8 +30,13 @@ def test_reproduce_quick_writes_a_complete_report(tmp_path):
     l_ref = json.loads(rows["l_ref (mm)"])
     assert len(l_ref) == 4
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["gait"]["evaluations"] >= 16 and summary["pitch"]["evaluations"] >= 16
-    assert [round(v, 2) for v in summary["gait"]["parameters"].values()][:4] == l_ref
+    # --quick flies the seed's published gait and searches K_c from the seed's
+    assert summary["gait"]["evaluations"] == 0 and summary["pitch"]["evaluations"] >= 16
+    assert l_ref == [7.8, 10.5, 6.2, 7.2]
+    # the seed's result in kind: the pitch stabiliser (here the synthesised K_c) holds the
+    # wingbeat-mean pitch within 5° of θ_y,ref = 33° from 3 s on
+    synth = summary["closed_loop"]["synth"]["flight_10s"]
+    assert synth["status"] == "ok" and synth["pitch_max_after_3s_deg"] <= 5.0
     for name in (
         "fig2c_wingbeat.png",
         "fig2d_sensitivity.png",
@@ -46,7 +51,11 @@ def test_reproduce_quick_writes_a_complete_report(tmp_path):
     ):
         assert (out / name).stat().st_size > 0
     assert set(summary["wall_time_s"]) >= {"gait optimisation", "pitch-gain optimisation (CMA-ES)"}
-    for heading in ("## Trim at the seed's gait", "## Stability of the wingbeat", "## Wall time"):
+    for heading in (
+        "## The seed's gait on the calibrated robot",
+        "## Stability of the wingbeat",
+        "## Wall time",
+    ):
         assert heading in report
     # a second run into the same folder needs --resume (reusing every stage) or --force
     again = CliRunner().invoke(app, ["reproduce", "--quick", "--out", str(out)])

@@ -14,7 +14,9 @@ at the end of the stage in hand, with what was finished saved (:class:`PipelineI
 
 from __future__ import annotations
 
+import cmath
 import json
+import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -43,7 +45,7 @@ CRITERIA = {
     "tumble_deg": 30.0,  # open loop: |θ − θ_y| stays below this all the way
     "descent_m_s": -2.0,  # open loop: mean v_z over the last 10 wingbeats at least this
     "periodic_m_s": 0.2,  # open loop: last 10 wingbeats' mean velocity vs the 10 before
-    "rms_after_2s_deg": 3.0,  # closed loop: pitch error rms from 2 s on
+    "rms_after_2s_deg": 3.0,  # closed loop: wingbeat-mean pitch error rms from 2 s on
     "max_after_3s_deg": 5.0,  # closed loop: wingbeat-mean pitch error from 3 s on
 }
 SETTLE_BAND_DEG = 5.0
@@ -53,9 +55,11 @@ SETTLE_BAND_DEG = 5.0
 class Budgets:
     """Rollouts of each optimisation and the rollout lengths they cost."""
 
-    gait: int = 400
+    gait: int = 320  # 0: no search, the seed's published gait and θ_y
     pitch: int = 240
-    gait_t_end_s: float = 1.0  # seed §IV-A: the gait is optimised over 1 s
+    # the seed optimises over 1 s (§IV-A); on the calibrated robot the 1-s optimum (θ_y ≈ 0,
+    # barely moving yet) tumbles after 2 s, so the gait is scored over the 4 s it must fly
+    gait_t_end_s: float = 4.0
     pitch_t_end_s: float = 3.0  # long enough to see the transient settle (seed: ≈ 2 s)
     trim_fdc_bounds: bool = True  # also trim with each FDC at its bounds (8 more trims)
     trim_curves: bool = True  # the moment-against-pitch figure with each FDC at its bounds
@@ -63,16 +67,22 @@ class Budgets:
     # |K_c| bound of the pitch-gain search: the trimmed robot's FDC authority needs ≈ 2 mm/deg
     # (the seed's own K_c stays below 0.5 and leaves the calibrated robot ≈ 30° off θ_y,ref)
     kc_bound_mm_per_deg: float = 3.0
+    # start both searches from the seed's published optimum (l_ref, θ_y; K_c) instead of the
+    # middle of their boxes: what a short run needs to end anywhere useful
+    start_at_seed: bool = False
 
 
+#: a smoke run of every stage in about a minute: no gait search (the seed's published gait
+#: and θ_y), 16 pitch-gain rollouts started at the seed's K_c
 QUICK = Budgets(
-    gait=16,
+    gait=0,
     pitch=16,
     gait_t_end_s=0.5,
-    pitch_t_end_s=1.0,
+    pitch_t_end_s=3.0,
     trim_fdc_bounds=False,
     trim_curves=False,
     settle_beats=5,
+    start_at_seed=True,
 )
 
 
@@ -142,9 +152,16 @@ def flight_metrics(traj: Trajectory, pitch_ref_deg: float | None = None) -> dict
         t_settle = settling_time(t, err, SETTLE_BAND_DEG)
         out["settling_s"] = t_settle
         after2, after3 = t >= 2.0, t >= 3.0
-        out["pitch_rms_after_2s_deg"] = (
-            float(np.sqrt(np.mean((pitch[after2] - pitch_ref_deg) ** 2))) if after2.any() else None
-        )
+
+        def rms(x):
+            return (
+                float(np.sqrt(np.mean((x[after2] - pitch_ref_deg) ** 2))) if after2.any() else None
+            )
+
+        # the criterion's: the wingbeat-mean pitch, what the stabiliser regulates; the raw pitch
+        # adds the body's oscillation at the flapping frequency (± 8° at 10 Hz, open loop too)
+        out["pitch_rms_after_2s_deg"] = rms(smooth)
+        out["pitch_rms_after_2s_raw_deg"] = rms(pitch)
         out["pitch_max_after_3s_deg"] = float(err[after3].max()) if after3.any() else None
     return out
 
@@ -172,20 +189,29 @@ def closed_loop_verdict(m: dict) -> dict[str, bool]:
     }
 
 
-def drift_per_wingbeat(traj: Trajectory, pitch_orbit_deg: float, n: int = 10) -> dict:
-    """The pitch deviation from the orbit at the section (every wingbeat), and its ratio over
-    ``n`` wingbeats: what a multiplier λ predicts as λⁿ."""
+def drift_per_wingbeat(traj: Trajectory, pitch_orbit_deg: float, skip: int = 5) -> dict:
+    """The flight's own multiplier: the pitch deviation from the orbit at the section (once
+    per wingbeat), fitted after ``skip`` wingbeats by the second-order linear prediction
+    d[k+2] = a d[k+1] + b d[k] (least squares), whose roots z² − a z − b = 0 are the multiplier
+    pair of the mode that dominates the drift (a slow oscillatory mode gives a complex pair):
+    what the Floquet analysis predicts as its dominant λ."""
     t = traj["t"]
     period = 1.0 / traj.settings.control.flap_hz
     k = np.arange(1, int(t[-1] / period + 1e-9) + 1)
     idx = np.searchsorted(t, k * period - 1e-9)
     idx = idx[idx < len(t)]
     dev = np.degrees(traj["pitch"][idx]) - pitch_orbit_deg
-    out = {"deviation_deg": dev.tolist()}
-    if len(dev) > n + 10:
-        start = 10  # after the first second's fast transients
-        out["ratio"] = float(dev[start + n] / dev[start]) if dev[start] != 0 else None
-        out["from_beat"] = start
+    out: dict = {"deviation_deg": dev.tolist()}
+    d = dev[skip:]
+    if len(d) >= 8 and np.ptp(d) > 0.0:
+        (a, b), *_ = np.linalg.lstsq(np.c_[d[1:-1], d[:-2]], d[2:], rcond=None)
+        z = np.roots([1.0, -a, -b])
+        lam = complex(z[np.argmax(np.abs(z))])
+        out["fitted_multiplier"] = [lam.real, abs(lam.imag)]
+        out["fitted_abs"] = abs(lam)
+        out["fitted_period_beats"] = (
+            2 * math.pi / abs(cmath.phase(lam)) if abs(lam.imag) > 1e-12 else None
+        )
     return out
 
 
@@ -248,7 +274,24 @@ def _flight(out: Path, name: str, resume: bool, design: str, settings: Settings,
     return traj, time.perf_counter() - start
 
 
-def _optimise(problem, evaluator, folder: Path, budget: int, seed: int, resume: bool, stop) -> dict:
+def _seed_gait(names: list[str]) -> dict:
+    """The gait stage's result without a search: the seed's published l_ref and θ_y."""
+    return {
+        "status": "ok",
+        "parameters": {
+            **dict(zip(names, SEED["l_ref_mm"], strict=True)),
+            "pitch_deg": SEED["pitch_deg"],
+        },
+        "cost": None,
+        "evaluations": 0,
+        "wall_time_s": 0.0,
+        "source": "the seed's published optimum (no search)",
+    }
+
+
+def _optimise(
+    problem, evaluator, folder: Path, budget: int, seed: int, resume: bool, stop, x0=None
+) -> dict:
     """CMA-ES into ``folder``: reuse a finished result when resuming, continue an interrupted
     run from its checkpoint, or start afresh."""
     result = folder / "result.json"
@@ -264,6 +307,7 @@ def _optimise(problem, evaluator, folder: Path, budget: int, seed: int, resume: 
             folder,
             Budget(evaluations=budget),
             seed=seed,
+            x0=x0,
             resume=resume and (folder / "run.json").is_file(),
             should_stop=stop,
             overwrite=True,
@@ -329,9 +373,27 @@ def run_pipeline(
         walls[label] = time.perf_counter() - start
         return value
 
-    log("trim at the seed's gait in the seed's relative wind (load cell)")
+    log("the seed's gait, open loop 4 s (the calibration's flight)")
+    seed_flight, walls["the seed's gait, open loop (4 s)"] = _flight(
+        out,
+        "seed_gait_open_loop_4s",
+        resume,
+        design,
+        base.with_overrides(
+            control={"controller": "open", "fdc_ref_mm": seed_gait},
+            sim={"t_end_s": 4.0, "pitch_deg": SEED["pitch_deg"]},
+        ),
+        log,
+        stop,
+    )
+    seed_metrics = flight_metrics(seed_flight)
+    own_wind = tuple(
+        float(w)
+        for w in np.asarray(base.aero.wind_m_s) - seed_metrics["mean_velocity_last_10_beats_m_s"]
+    )
+    log("trim at the seed's gait in the relative wind of its own flight (load cell)")
     trim_seed = timed(
-        "trim (seed's gait)",
+        "trim (seed's gait, its flight's wind)",
         lambda: _stage(
             out,
             "trim_seed_gait",
@@ -339,7 +401,7 @@ def run_pipeline(
             lambda: trim(
                 design,
                 base,
-                wind_m_s=SEED_RELATIVE_WIND,
+                wind_m_s=own_wind,
                 fdc_mm=seed_gait,
                 fdc_bounds=budgets.trim_fdc_bounds,
             ).to_json(),
@@ -347,22 +409,44 @@ def run_pipeline(
             stop,
         ),
     )
+    log("trim at the seed's gait in the seed's relative wind (load cell)")
+    trim_seed_wind = timed(
+        "trim (seed's gait, seed's wind)",
+        lambda: _stage(
+            out,
+            "trim_seed_gait_seed_wind",
+            resume,
+            lambda: trim(
+                design, base, wind_m_s=SEED_RELATIVE_WIND, fdc_mm=seed_gait, fdc_bounds=False
+            ).to_json(),
+            log,
+            stop,
+        ),
+    )
     evaluator = make_evaluator(workers, ray)
     try:
-        log(f"gait optimisation: {budgets.gait} rollouts of {budgets.gait_t_end_s:g} s")
+        if budgets.gait == 0:
+            log("gait: the seed's published l_ref and θ_y (no search)")
+        else:
+            log(f"gait optimisation: {budgets.gait} rollouts of {budgets.gait_t_end_s:g} s")
         gait_base = base.with_overrides(
             control={"controller": "open"}, sim={"t_end_s": budgets.gait_t_end_s}
         )
         gait = timed(
             "gait optimisation",
-            lambda: _optimise(
-                gait_problem(design, gait_base),
-                evaluator,
-                out / "gait",
-                budgets.gait,
-                seed,
-                resume,
-                stop,
+            lambda: (
+                _seed_gait(names)
+                if budgets.gait == 0
+                else _optimise(
+                    gait_problem(design, gait_base),
+                    evaluator,
+                    out / "gait",
+                    budgets.gait,
+                    seed,
+                    resume,
+                    stop,
+                    x0=[*SEED["l_ref_mm"], SEED["pitch_deg"]] if budgets.start_at_seed else None,
+                )
             ),
         )
         params = dict(gait["parameters"])
@@ -408,6 +492,7 @@ def run_pipeline(
                 seed,
                 resume,
                 stop,
+                x0=SEED["k_c"] if budgets.start_at_seed else None,
             ),
         )
     finally:
@@ -461,7 +546,7 @@ def run_pipeline(
     log("figures")
     _check_stop(stop)
     start = time.perf_counter()
-    _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis, budgets)
+    _figures(out, design, base, seed_gait, own_wind, open4, closed, stab_open, analysis, budgets)
     walls["figures"] = time.perf_counter() - start
     ph = base.physical
     summary = {
@@ -474,8 +559,11 @@ def run_pipeline(
             "humerus_mass_kg": ph.humerus_mass_kg,
             "radius_mass_kg": ph.radius_mass_kg,
             "planform": base.planform.model_dump(exclude_none=True),
+            "body_inertia_kgm2": list(ph.body_inertia_kgm2),
         },
+        "seed_gait_open_loop_4s": seed_metrics,
         "trim_seed_gait": trim_seed,
+        "trim_seed_gait_seed_wind": trim_seed_wind,
         "gait": gait,
         "open_loop_4s": flight_metrics(open4),
         "stability_open": stab_open,
@@ -506,7 +594,9 @@ def run_pipeline(
     return summary
 
 
-def _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis, budgets) -> None:
+def _figures(
+    out, design, base, seed_gait, wind, open4, closed, stab_open, analysis, budgets
+) -> None:
     from aerobat.plots import save_figure, sensitivity_figure, wingbeat_figure
     from aerobat.plots.flight import flight_figure
     from aerobat.plots.stability import multipliers_figure
@@ -520,12 +610,10 @@ def _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis, b
     save_figure(flight_figure(closed["cmaes_10"]["traj"]), out / "fig5_closed_loop.png")
     save_figure(flight_figure(closed["synth_10"]["traj"]), out / "fig5_closed_loop_synthesis.png")
     curves = moment_curves(
-        design, base, wind_m_s=SEED_RELATIVE_WIND, fdc_mm=seed_gait, bounds=budgets.trim_curves
+        design, base, wind_m_s=wind, fdc_mm=seed_gait, bounds=budgets.trim_curves
     )
     save_figure(
-        trim_figure(
-            curves, f"{design}: the seed's gait, relative wind {list(SEED_RELATIVE_WIND)} m/s"
-        ),
+        trim_figure(curves, f"{design}: the seed's gait, relative wind {_fmt(list(wind))} m/s"),
         out / "fig_trim.png",
     )
     save_figure(
@@ -546,6 +634,32 @@ def _figures(out, design, base, seed_gait, open4, closed, stab_open, analysis, b
 
 # ---------------------------------------------------------------------------------------------
 # The report
+
+
+def _drift_text(so: dict, dr: dict) -> str:
+    """The open-loop multipliers against the 4-s flight's own (``drift_per_wingbeat``)."""
+    if "error" in so:
+        return "Open loop: no periodic orbit to linearise about."
+    lam = complex(*so["multipliers"][0])
+    period = 2 * math.pi / abs(cmath.phase(lam)) if abs(lam.imag) > 1e-12 else None
+    text = (
+        f"Open loop, the dominant multiplier is λ = {lam.real:.4f} ± {abs(lam.imag):.4f}i "
+        f"(|λ| = {abs(lam):.4f}"
+        + (f", a period of {period:.1f} wingbeats" if period else "")
+        + f"; mode: {so['modes'][0]}); the mode with most pitch has |λ| = "
+        f"{so['pitch_mode']['abs']:.4f}. "
+    )
+    if "fitted_abs" not in dr:
+        return text + "The 4-s flight is too short to fit its own multiplier."
+    fp = dr.get("fitted_period_beats")
+    return text + (
+        "The 4-s flight's pitch deviations from the orbit, once per wingbeat, fit "
+        f"λ = {dr['fitted_multiplier'][0]:.4f} ± {dr['fitted_multiplier'][1]:.4f}i "
+        f"(|λ| = {dr['fitted_abs']:.4f}"
+        + (f", a period of {fp:.1f} wingbeats" if fp else "")
+        + "): over 10 wingbeats the envelope grows by "
+        f"{dr['fitted_abs'] ** 10:.3f} in flight against {abs(lam) ** 10:.3f} predicted."
+    )
 
 
 def _st(result: dict, text: Callable[[dict], str]) -> str:
@@ -572,7 +686,9 @@ def render_report(s: dict) -> str:
     o = s["open_loop_4s"]
     cm, sy = s["closed_loop"]["cmaes"], s["closed_loop"]["synth"]
     c10 = cm["flight_10s"]
-    tr = s["trim_seed_gait"]
+    tr, trw = s["trim_seed_gait"], s["trim_seed_gait_seed_wind"]
+    sf = s["seed_gait_open_loop_4s"]
+    sv = open_loop_verdict(sf)
     rows = [
         ("l_ref (mm)", _fmt(SEED["l_ref_mm"], 1), _fmt(l_ref, 2)),
         ("initial pitch θ_y (deg, nose-down)", f"{SEED['pitch_deg']:.0f}", _fmt(g["pitch_deg"], 1)),
@@ -590,7 +706,7 @@ def render_report(s: dict) -> str:
             _fmt(c10.get("settling_s"), 2),
         ),
         (
-            "closed-loop pitch error from 2 s (deg rms)",
+            "closed-loop pitch error from 2 s (deg rms, wingbeat mean)",
             "near 0 (pitch ≈ 33°)",
             _fmt(c10.get("pitch_rms_after_2s_deg"), 2),
         ),
@@ -609,11 +725,27 @@ def render_report(s: dict) -> str:
         "|---|---|---|",
         *[f"| {a} | {b} | {c} |" for a, b, c in rows],
         "",
-        "## Trim at the seed's gait (load cell)",
+        "## The seed's gait on the calibrated robot",
         "",
-        f"Clamped, the seed's gait l_ref = {_fmt(SEED['l_ref_mm'], 1)} mm, in the seed's steady "
-        f"relative wind {list(SEED_RELATIVE_WIND)} m/s (its wind minus its mean velocity), "
-        "wingbeat-mean moments about the CoM (`aerobat trim`; fig_trim.png).",
+        f"Open loop, 4 s from θ_y = {SEED['pitch_deg']:.0f}° (the calibration's flight, "
+        "tools/calibrate_trim.py): pitch "
+        f"{sf['pitch_start_deg']:.1f}° → {sf['pitch_end_deg']:.1f}° (wingbeat mean), largest "
+        f"excursion {sf['max_pitch_excursion_deg']:.1f}°, mean velocity over the last 10 "
+        f"wingbeats {_fmt(sf['mean_velocity_last_10_beats_m_s'])} m/s (seed "
+        f"{_fmt(SEED['mean_velocity_m_s'])}), periodic to "
+        f"{_fmt(sf.get('periodicity_m_s'), 3)} m/s. "
+        f"No tumble: {_yes(sv['no tumble'])}; bounded descent: {_yes(sv['bounded descent'])}; "
+        f"periodic: {_yes(sv['periodic'])}.",
+        "",
+        "**Trim** (load cell: clamped, wingbeat-mean moments about the CoM, `aerobat trim`; "
+        f"fig_trim.png) at the seed's gait in that flight's relative wind {_fmt(tr['wind_m_s'])} "
+        f"m/s; in the seed's own steady relative wind {list(SEED_RELATIVE_WIND)} m/s (its wind "
+        "minus its mean velocity) the trim pitch is "
+        + (
+            f"{trw['trim_pitch_deg']:.1f}°."
+            if trw["trim_pitch_deg"] is not None
+            else f"not found in [{trw['pitch_range_deg'][0]:g}°, {trw['pitch_range_deg'][1]:g}°]."
+        ),
         "",
         "| quantity | value |",
         "|---|---|",
@@ -634,7 +766,7 @@ def render_report(s: dict) -> str:
         "Calibrated values (tools/calibrate_trim.py, docs/designs.md): "
         f"body {1e3 * st['body_mass_kg']:.2f} g, "
         f"humerus {1e3 * st['humerus_mass_kg']:.2f} g, radius {1e3 * st['radius_mass_kg']:.2f} g, "
-        f"planform {st['planform']}.",
+        f"planform {st['planform']}, body inertia {st['body_inertia_kgm2']} kg·m².",
         "",
         "## What the flights show",
         "",
@@ -663,7 +795,9 @@ def render_report(s: dict) -> str:
                 if f10.get("settling_s") is not None
                 else "— never"
             )
-            + f"; error from 2 s {_fmt(f10.get('pitch_rms_after_2s_deg'), 2)}° rms, "
+            + f"; error from 2 s {_fmt(f10.get('pitch_rms_after_2s_deg'), 2)}° rms of the "
+            f"wingbeat mean ({_fmt(f10.get('pitch_rms_after_2s_raw_deg'), 2)}° of the raw pitch, "
+            "which adds the body's oscillation at the flapping frequency), "
             f"from 3 s at most "
             f"{_fmt(f10.get('pitch_max_after_3s_deg'), 2)}° (wingbeat mean). "
             f"Within 3° rms from 2 s: {_yes(cv['within 3° rms from 2 s'])}; within 5° from 3 s: "
@@ -703,15 +837,7 @@ def render_report(s: dict) -> str:
             if "error" in x
         ],
         "",
-        (
-            f"Open loop, the pitch mode's multiplier has |λ| = {so['pitch_mode']['abs']:.4f}: a "
-            f"pitch deviation is multiplied by {so['pitch_mode']['abs'] ** 10:.3f} over 10 "
-            "wingbeats. In the 4-s flight the deviation from the orbit's section pitch after "
-            f"{dr.get('from_beat', '—')} and 10 more wingbeats has the ratio "
-            f"{_fmt(dr.get('ratio'), 3)}."
-            if "error" not in so
-            else "Open loop: no periodic orbit to linearise about."
-        ),
+        _drift_text(so, dr),
         "",
         "## K_c: synthesis against CMA-ES",
         "",

@@ -31,7 +31,11 @@ def reproduce_cmd(
     ] = Path("results/reproduce"),
     quick: Annotated[
         bool,
-        typer.Option("--quick", help="Small budgets (a smoke run of the same pipeline, minutes)."),
+        typer.Option(
+            "--quick",
+            help="A smoke run of every stage (about a minute): the seed's gait, no gait search, "
+            "16 pitch-gain rollouts from the seed's K_c.",
+        ),
     ] = False,
     workers: WorkersOpt = None,
     ray: RayOpt = None,
