@@ -264,7 +264,7 @@ def _flight(out: Path, name: str, resume: bool, design: str, settings: Settings,
     path = out / f"{name}.h5"
     if resume and path.is_file():
         log(f"{name}: reusing {path}")
-        return Trajectory.load(path), 0.0
+        return Trajectory.load(path), None  # reused: no wall time of its own
     _check_stop(stop)
     start = time.perf_counter()
     traj = simulate(design, settings, should_stop=stop)
@@ -370,7 +370,9 @@ def run_pipeline(
     def timed(label, fn):
         start = time.perf_counter()
         value = fn()
-        walls[label] = time.perf_counter() - start
+        # a stage reused by --resume keeps the wall time it was computed in
+        saved = value.get("wall_s", value.get("wall_time_s")) if isinstance(value, dict) else None
+        walls[label] = saved if saved is not None else time.perf_counter() - start
         return value
 
     log("the seed's gait, open loop 4 s (the calibration's flight)")
@@ -818,6 +820,9 @@ def render_report(s: dict) -> str:
         "| orbit residual (scaled) | "
         + " | ".join(_st(x, lambda r: f"{r['orbit_residual']:.1e}") for x in stabs)
         + " |",
+        "| Newton converged (to 1e-8) | "
+        + " | ".join(_st(x, lambda r: "yes" if r["converged"] else "no") for x in stabs)
+        + " |",
         "| max abs(λ) | "
         + " | ".join(_st(x, lambda r: f"{r['max_abs']:.4f}") for x in stabs)
         + " |",
@@ -859,7 +864,10 @@ def render_report(s: dict) -> str:
         "",
         "| stage | s |",
         "|---|---|",
-        *[f"| {k} | {v:.1f} |" for k, v in s["wall_time_s"].items()],
+        *[
+            f"| {k} | {'reused' if v is None else f'{v:.1f}'} |"
+            for k, v in s["wall_time_s"].items()
+        ],
         "",
         "Figures: `fig2c_wingbeat.png`, `fig2d_sensitivity.png`, `fig4_open_loop.png`, "
         "`fig5_closed_loop.png` (K_c by CMA-ES), `fig5_closed_loop_synthesis.png`, "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Annotated
 
@@ -70,9 +71,10 @@ def reproduce_cmd(
         check_output_folder(out)
         if force and out.is_dir():
             clear_artefacts(out)
+        start = time.perf_counter()
         with stop_signals() as stop:
             try:
-                summary = run_pipeline(
+                run_pipeline(
                     out,
                     design,
                     QUICK if quick else Budgets(),
@@ -90,4 +92,4 @@ def reproduce_cmd(
                     f"{again}{' --quick' if quick else ''}"
                 )
                 raise typer.Exit(stop.exit_code) from None
-    note(f"wrote {out / 'report.md'} ({sum(summary['wall_time_s'].values()):.0f} s)")
+    note(f"wrote {out / 'report.md'} ({time.perf_counter() - start:.0f} s)")
