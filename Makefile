@@ -23,14 +23,22 @@ $(STAMP): pyproject.toml
 wingbeat: $(STAMP)
 	$(BIN)/aerobat plot wingbeat --design mimic --out results/wingbeat_mimic.png
 
-# The figures committed under docs/ (regenerate on purpose).
+# The figures committed under docs/ (regenerate on purpose). The flights fly the seed's gait;
+# the closed loop uses the K_c that `aerobat reproduce --quick` synthesises for it.
+SEED_GAIT := --fdc l3b=7.8 --fdc l3c=10.5 --fdc l8b=6.2 --fdc l10b=7.2
+KC_SYNTH := -0.0952,-0.0029,0.0989,-0.1486
+GIF := --view 3d --follow --forces --speed 0.5 --fps 20 --size 400x304
 figures: $(STAMP)
 	$(BIN)/aerobat plot wingbeat --design mimic --out docs/figures/wingbeat_mimic.png
 	$(BIN)/aerobat plot wingbeat --design ks7 --out docs/figures/wingbeat_ks7.png
 	$(BIN)/aerobat plot sensitivity --design mimic --out docs/figures/sensitivity_mimic.png
 	$(BIN)/aerobat plot sensitivity --design ks7 --out docs/figures/sensitivity_ks7.png
-	$(BIN)/aerobat simulate --design mimic --t-end 4 --pitch-deg 33 --out results/flight_mimic.h5 --force
+	$(BIN)/aerobat simulate --design mimic --t-end 4 --pitch-deg 33 $(SEED_GAIT) --out results/flight_mimic.h5 --force
 	$(BIN)/aerobat plot flight results/flight_mimic.h5 --out docs/figures/flight_mimic.png
+	$(BIN)/aerobat animate results/flight_mimic.h5 --out docs/figures/flight_seed_gait_open.gif $(GIF)
+	$(BIN)/aerobat simulate --design mimic --t-end 4 --pitch-deg 33 $(SEED_GAIT) --controller pitch \
+	    --pitch-ref-deg 33 --kc-mm-per-deg $(KC_SYNTH) --out results/flight_mimic_kc.h5 --force
+	$(BIN)/aerobat animate results/flight_mimic_kc.h5 --out docs/figures/flight_pitch_kc.gif $(GIF)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py
