@@ -122,3 +122,31 @@ def test_pose_report_echoes_the_crank_angle_given(wl):
     report = analysis.pose_report(pose)
     assert report["crank_deg"] == pytest.approx(33.3, abs=1e-12)
     assert report["residual_m"] <= RESIDUAL_TOL_M
+
+
+def test_a_wingbeat_compared_with_itself_shifted_recovers_the_shift_with_no_error():
+    wl = analysis.wing_linkages(load_design("ks7"))
+    sw = analysis.sweep_wing(wl, points=72)
+    shifted = analysis.sweep_wing(wl, points=72, crank0_rad=math.radians(50.0))
+    c = analysis.compare_wingbeats(shifted, sw)
+    assert c["shift_deg"] == pytest.approx(310.0)  # shifted at c is sw at c + 50°
+    assert c["shoulder_rms_deg"] < 1e-9 and c["radius_rms_deg"] < 1e-9
+    assert c["radius_swing_deg"] == pytest.approx(c["reference_radius_swing_deg"])
+
+
+def test_mimic_flaps_like_ks7_within_the_fit_bounds():
+    """Issue 8's acceptance, as `aerobat linkage sweep --design mimic --compare ks7` shows it."""
+    c = analysis.compare_wingbeats(
+        analysis.sweep_wing(analysis.wing_linkages(load_design("mimic"))),
+        analysis.sweep_wing(analysis.wing_linkages(load_design("ks7"))),
+    )
+    assert c["shoulder_rms_deg"] <= 6.0 and c["radius_rms_deg"] <= 8.0
+    assert c["radius_swing_deg"] >= 100.0
+
+
+def test_sweeps_of_different_lengths_are_not_compared():
+    wl = analysis.wing_linkages(load_design("ks7"))
+    with pytest.raises(ValueError, match="same points"):
+        analysis.compare_wingbeats(
+            analysis.sweep_wing(wl, points=36), analysis.sweep_wing(wl, points=72)
+        )

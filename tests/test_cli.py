@@ -126,6 +126,13 @@ def test_sweep_json_gives_the_ks7_wing_ranges():
     assert hi - lo == pytest.approx(KS7_ELBOW_SPAN_DEG, abs=SPAN_TOL_DEG)
 
 
+def test_sweep_compare_reports_mimic_against_ks7():
+    c = ok_json("linkage", "sweep", "-d", "mimic", "--points", "90", "--compare", "ks7")["compare"]
+    assert c["reference"] == "ks7"
+    assert c["shoulder_rms_deg"] <= 6.0 and c["radius_rms_deg"] <= 8.0
+    assert c["radius_swing_deg"] >= 100.0
+
+
 def test_sweep_ranges_agree_with_the_python_api(rigid):
     out = ok_json("linkage", "sweep", "-d", DESIGN, "--points", "90")
     _, qs = rigid.sweep(points=90, crank0_rad=0.0)

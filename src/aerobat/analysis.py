@@ -401,6 +401,46 @@ def sweep_summary(sw: WingSweep) -> dict:
     }
 
 
+def compare_wingbeats(sw: WingSweep, ref: WingSweep) -> dict:
+    """How closely one wingbeat follows another: the shoulder angle and the absolute radius
+    angle (shoulder + elbow) of ``sw`` against ``ref`` over the revolution, after the crank
+    phase shift that minimises their summed mean squared error (on the samples' grid).
+
+    Parameters
+    ----------
+    sw, ref : WingSweep
+        Sweeps with the same number of samples, both from the same crank angle
+        (:func:`sweep_wing` with the same ``points`` and ``crank0_rad``).
+
+    Returns
+    -------
+    dict
+        ``reference`` (design name), ``shift_deg`` (s: ``sw`` at crank c against ``ref`` at
+        c − s), ``shoulder_rms_deg``, ``radius_rms_deg``, ``radius_swing_deg`` and
+        ``reference_radius_swing_deg`` (peak to peak of the absolute radius angle), degrees.
+
+    Raises
+    ------
+    ValueError
+        When the sweeps have different numbers of samples.
+    """
+    if sw.n != ref.n:
+        raise ValueError(f"sweeps of {sw.n} and {ref.n} samples: sweep both with the same points")
+    a = np.degrees(np.stack([sw.shoulder, sw.shoulder + sw.elbow]))
+    b = np.degrees(np.stack([ref.shoulder, ref.shoulder + ref.elbow]))
+    a = a + 360.0 * np.round((b.mean(axis=1) - a.mean(axis=1)) / 360.0)[:, None]  # whole turns
+    mse = np.stack([((a - np.roll(b, k, axis=1)) ** 2).mean(axis=1) for k in range(sw.n)])
+    k = int(np.argmin(mse.sum(axis=1)))
+    return {
+        "reference": ref.design,
+        "shift_deg": 360.0 * k / sw.n,
+        "shoulder_rms_deg": float(np.sqrt(mse[k, 0])),
+        "radius_rms_deg": float(np.sqrt(mse[k, 1])),
+        "radius_swing_deg": float(np.ptp(a[1])),
+        "reference_radius_swing_deg": float(np.ptp(b[1])),
+    }
+
+
 def sweep_signals(sw: WingSweep) -> tuple[dict[str, Signal], dict]:
     """The datasets and file attributes of a sweep's results file (see :func:`aerobat.io.write_h5`).
 

@@ -103,11 +103,23 @@ def linkage_sweep(
     force: Annotated[
         bool, typer.Option("--force", help="Overwrite an existing --out file.")
     ] = False,
+    compare: Annotated[
+        str | None,
+        typer.Option(
+            "--compare",
+            metavar="DESIGN",
+            help="Also compare the wingbeat with another design's at its nominal FDCs: RMS of "
+            "the shoulder and absolute radius angles after the best crank phase shift.",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Sweep one crank revolution from crank 0° and summarise the wing motion.
 
     JSON keys: design, points, max_residual_m, shoulder_deg and elbow_deg ([min, max] of the
-    unwrapped angles, degrees), lengths_m. The --out file holds the crank angle, every
+    unwrapped angles, degrees), lengths_m; with --compare, compare (reference, shift_deg,
+    shoulder_rms_deg, radius_rms_deg, radius_swing_deg, reference_radius_swing_deg). The
+    --out file holds the crank angle, every
     coordinate, every joint, the humerus and radius end-effector paths, the shoulder and elbow
     angles and the loop residual.
     """
@@ -116,9 +128,14 @@ def linkage_sweep(
             check_output_path(out, overwrite=force)
         wl, fdc_m = wing(design, fdc)
         sw = analysis.sweep_wing(wl, fdc_m, points=points)
+        if compare is not None:
+            ref_wl, ref_fdc_m = wing(compare, None)
+            ref = analysis.sweep_wing(ref_wl, ref_fdc_m, points=points)
         if out is not None:
             write_h5(out, *analysis.sweep_signals(sw), overwrite=force)
     summary = analysis.sweep_summary(sw)
+    if compare is not None:
+        summary["compare"] = analysis.compare_wingbeats(sw, ref)
     if as_json:
         print_json(summary)
     else:
@@ -132,5 +149,13 @@ def linkage_sweep(
             table.add_row(f"{key} angle (°)", f"{lo:.2f}", f"{hi:.2f}", f"{hi - lo:.2f}")
         table.add_row("loop residual (m)", "", f"{summary['max_residual_m']:.3e}", "")
         console().print(table)
+        if compare is not None:
+            c = summary["compare"]
+            note(
+                f"against {c['reference']} (crank shift {c['shift_deg']:.1f}°): shoulder "
+                f"{c['shoulder_rms_deg']:.2f}° RMS, radius {c['radius_rms_deg']:.2f}° RMS; "
+                f"radius swing {c['radius_swing_deg']:.1f}° ({c['reference']} "
+                f"{c['reference_radius_swing_deg']:.1f}°)"
+            )
     if out is not None:
         note(f"wrote {out}")
