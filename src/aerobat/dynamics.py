@@ -14,6 +14,12 @@ docs/model.md states the model precisely; this module is its compiled form. In s
 M2 and h2 are Kane's form of the seed's Lagrangian (the SO(3) body equation, eq. 8): for every
 body i, M2 = Σ m J_vᵀ J_v + J_ωᵀ I^B J_ω and h2 = Σ m J_vᵀ (a⁰ − g) + J_ωᵀ (I^B α⁰ + ω × I^B ω),
 with a⁰, α⁰ the accelerations at v̇ = 0. Everything is numba on a :class:`Model` of flat arrays.
+
+The stage functions called at every state evaluation take the Model's arrays they read
+(``s``, ``vec``, ``inertia``, ``ints``, ``strips``) and their work arrays, not the Model and a
+:class:`Scratch`: numba increfs every array of a call's arguments on entry and decrefs it on
+exit (an atomic operation each, about 20 ns per array and call, measured), and the Model alone
+holds 20 arrays (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -92,8 +98,8 @@ class Model(NamedTuple):
 
 class Scratch(NamedTuple):
     """Work arrays of one state evaluation (:func:`new_scratch`): the compiled loop allocates
-    them once per rollout, not at every RK stage. ``trig`` is the caller's: functions given a
-    Scratch read the segment angles' cos and sin from it (:func:`segment_trig`)."""
+    them once per rollout, not at every RK stage. ``trig`` is the caller's: the stage functions
+    read the segment angles' cos and sin from it (:func:`segment_trig`)."""
 
     trig: np.ndarray  # (2, 2, 2)
     mass: np.ndarray  # (10, 10)
@@ -142,19 +148,21 @@ def segment_trig(theta, out):
 
 
 @nb.njit(cache=True)
-def segment_point(m, side, seg, theta, thetad, c, kin):
+def segment_point(vec, side, seg, theta, thetad, c, kin):
     """:func:`segment_point_trig` from the joint angles theta (4,), rad."""
     trig = np.empty((2, 2, 2))
     segment_trig(theta, trig)
-    segment_point_trig(m, side, seg, trig, thetad, c, kin)
+    segment_point_trig(vec, side, seg, trig, thetad, c, kin)
 
 
 @nb.njit(cache=True)
-def segment_point_trig(m, side, seg, trig, thetad, c, kin):
+def segment_point_trig(vec, side, seg, trig, thetad, c, kin):
     """A point fixed on a segment: its place in B and derivatives by the side's joint angles.
 
     Parameters
     ----------
+    vec : (N_V, 3) array
+        Model.vec (the shoulder and the elbow).
     side : int
         0 left (σ = +1), 1 right (σ = −1).
     seg : int
@@ -177,7 +185,7 @@ def segment_point_trig(m, side, seg, trig, thetad, c, kin):
     sigma = 1.0 if side == 0 else -1.0
     tsd = thetad[2 * side]
     ted = thetad[2 * side + 1]
-    p_s = m.vec[V_P_SHOULDER]
+    p_s = vec[V_P_SHOULDER]
     if seg == 0:
         a1 = sigma * c[1]
         a2 = c[2]
@@ -185,7 +193,7 @@ def segment_point_trig(m, side, seg, trig, thetad, c, kin):
         b2 = 0.0
         a0 = c[0]
     else:
-        le = m.vec[V_L_ELBOW]
+        le = vec[V_L_ELBOW]
         a1 = sigma * le[1]
         a2 = le[2]
         a0 = le[0] + c[0]
@@ -259,15 +267,16 @@ def segment_inertia_b(m, side, seg, theta):
     out = np.empty((3, 3))
     trig = np.empty((2, 2, 2))
     segment_trig(theta, trig)
-    segment_inertia_into(m, side, seg, trig, out)
+    segment_inertia_into(m.inertia, side, seg, trig, out)
     return out
 
 
 @nb.njit(cache=True)
-def segment_inertia_into(m, side, seg, trig, out):
-    """:func:`segment_inertia_b` written into out (3, 3), from :func:`segment_trig`."""
+def segment_inertia_into(inertia, side, seg, trig, out):
+    """:func:`segment_inertia_b` written into out (3, 3), from :func:`segment_trig` and
+    Model.inertia."""
     sigma = 1.0 if side == 0 else -1.0
-    i_s = m.inertia[I_HUM + seg]
+    i_s = inertia[I_HUM + seg]
     c = trig[side, seg, 0]
     s = trig[side, seg, 1]
     # M_σ I M_σ flips the sign of the xy and yz products
@@ -286,30 +295,28 @@ def segment_inertia_into(m, side, seg, trig, out):
 
 
 @nb.njit(cache=True)
-def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None):
-    """M2 (10, 10) and h2 (10,) of seed eq. 10 (docs/model.md).
+def mass_matrix_and_bias(
+    s, vec, inertia, ints, v, r_wb, n_sides, side_weight, trig, work, mass, bias
+):
+    """M2 (10, 10) and h2 (10,) of seed eq. 10 (docs/model.md), written into (and returned as)
+    mass and bias.
 
-    n_sides = 1 with side_weight = 2 gives the body plus twice the left wing: what the
-    mirror-symmetric fast path projects (integrate.state_derivative). With a
-    :class:`Scratch` the result is written into (and returned as) ``sc.mass``, ``sc.bias``."""
-    if sc is None:
-        sc = new_scratch()
-        segment_trig(theta, sc.trig)
-    mass = sc.mass
-    bias = sc.bias
+    s, vec, inertia and ints are the Model's; trig is :func:`segment_trig` of the joint angles
+    and work (17, 3) scratch (a :class:`Scratch`'s ``trig``, ``work_m``, ``mass``, ``bias``). The
+    velocities v (10,) are the state's (rad/s, m/s in W, rad/s in B). n_sides = 1
+    with side_weight = 2 gives the body plus twice the left wing: what the mirror-symmetric
+    fast path projects (integrate.state_derivative)."""
     mass[:, :] = 0.0
     bias[:] = 0.0
     thetad = v[0:4]
     omega = v[7:10]
-    g_z = -m.s[S_G] if m.ints[F_GRAVITY] != 0 else 0.0
+    g_z = -s[S_G] if ints[F_GRAVITY] != 0 else 0.0
     # the body: J_v = [0 | I | 0], J_ω = [0 | 0 | I]
-    mb = m.s[S_M_BODY]
-    ib = m.inertia[I_BODY]
+    mb = s[S_M_BODY]
+    ib = inertia[I_BODY]
     for k in range(3):
         mass[4 + k, 4 + k] += mb
     bias[6] += -mb * g_z
-    work = sc.work_m
-    trig = sc.trig
     kin = work[0:4]
     t1, t2, acc_b, a0, iw, gyro, tau = (
         work[4],
@@ -331,8 +338,8 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None)
     for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
-            mass_i = side_weight * m.s[S_M_HUM + seg]
-            segment_point_trig(m, side, seg, trig, thetad, m.vec[V_C_HUM + seg], kin)
+            mass_i = side_weight * s[S_M_HUM + seg]
+            segment_point_trig(vec, side, seg, trig, thetad, vec[V_C_HUM + seg], kin)
             r = kin[0]
             rd0 = kin[1, 0] * thetad[2 * side] + kin[2, 0] * thetad[2 * side + 1]
             rd1 = kin[1, 1] * thetad[2 * side] + kin[2, 1] * thetad[2 * side + 1]
@@ -386,7 +393,7 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None)
                     mass[7 + a, 7 + b] += mass_i * ((r2 if a == b else 0.0) - r[a] * r[b])
             # angular: ω_i = ω_B + Ω e_x, J_ω = [σ e_x in θ columns | 0 | I]
             big_omega = sigma * (thetad[2 * side] + (thetad[2 * side + 1] if seg == 1 else 0.0))
-            segment_inertia_into(m, side, seg, trig, i_b)
+            segment_inertia_into(inertia, side, seg, trig, i_b)
             for a in range(3):
                 for b in range(3):
                     i_b[a, b] *= side_weight
@@ -417,17 +424,14 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None)
 
 
 @nb.njit(cache=True)
-def joint_forces(m, theta, thetad, n_sides=2, out=None):
-    """Q_joint (10,): shoulder and elbow torsion spring-dampers (seed u_i), of the first
-    n_sides sides (written into out when given)."""
-    q = np.zeros(10) if out is None else out
+def joint_forces(s, theta, thetad, n_sides, q):
+    """Q_joint (10,) into (and returned as) q: shoulder and elbow torsion spring-dampers (seed
+    u_i) of the first n_sides sides; s is Model.s."""
     q[:] = 0.0
     for side in range(n_sides):
-        q[2 * side] = -(
-            m.s[S_K_S] * (theta[2 * side] - m.s[S_TH0_S]) + m.s[S_B_S] * thetad[2 * side]
-        )
+        q[2 * side] = -(s[S_K_S] * (theta[2 * side] - s[S_TH0_S]) + s[S_B_S] * thetad[2 * side])
         q[2 * side + 1] = -(
-            m.s[S_K_E] * (theta[2 * side + 1] - m.s[S_TH0_E]) + m.s[S_B_E] * thetad[2 * side + 1]
+            s[S_K_E] * (theta[2 * side + 1] - s[S_TH0_E]) + s[S_B_E] * thetad[2 * side + 1]
         )
     return q
 
@@ -456,25 +460,22 @@ def ks_rod_points(m, q1, qd1, side, out=None, buf=None):
 
 
 @nb.njit(cache=True)
-def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out, n_sides=2, sc=None):
+def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
     """Add Q_rod (seed eqs. 11–13) of the first n_sides sides to q_out; return the largest rod
-    stretch (m) and the rod spring energy (J). ks_pts: (2 sides, 2 rods, 2 [p, ṗ], 3) KS rod
-    joints in B."""
+    stretch (m) and the rod spring energy (J).
+
+    s and vec are the Model's; ks_pts (2 sides, 2 rods, 2 [p, ṗ], 3): the KS rod joints in B;
+    trig: :func:`segment_trig` of the joint angles; work (9, 3): scratch."""
     thetad = v[0:4]
     xd = v[4:7]
     omega = v[7:10]
-    if sc is None:
-        sc = new_scratch()
-        segment_trig(theta, sc.trig)
-    work = sc.work_r
     kin = work[0:4]
     v_q, d, dd, f, fb = work[4], work[5], work[6], work[7], work[8]
-    trig = sc.trig
     worst = 0.0
     energy = 0.0
     for side in range(n_sides):
         for rod in range(2):
-            segment_point_trig(m, side, rod, trig, thetad, m.vec[V_Q_ROD_H + rod], kin)
+            segment_point_trig(vec, side, rod, trig, thetad, vec[V_Q_ROD_H + rod], kin)
             point_velocity(r_wb, xd, omega, side, kin, thetad, v_q)
             r_p = ks_pts[side, rod, 0]
             rd_p = ks_pts[side, rod, 1]
@@ -488,9 +489,9 @@ def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out, n_sides=2, sc=None):
             for k in range(3):
                 d[k] = r_wb[k, 0] * e0 + r_wb[k, 1] * e1 + r_wb[k, 2] * e2
                 dd[k] = xd[k] + r_wb[k, 0] * u0 + r_wb[k, 1] * u1 + r_wb[k, 2] * u2 - v_q[k]
-            k_g = m.s[S_ROD_K_H + rod]
-            b_g = m.s[S_ROD_B_H + rod]
-            l0 = m.s[S_ROD_L0_H + rod]
+            k_g = s[S_ROD_K_H + rod]
+            b_g = s[S_ROD_B_H + rod]
+            l0 = s[S_ROD_L0_H + rod]
             dist = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
             if l0 > 0.0:
                 inv = 1.0 / dist
@@ -515,9 +516,12 @@ def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out, n_sides=2, sc=None):
 
 
 @nb.njit(cache=True)
-def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
+def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
     """Add Q_aero (seed eqs. 14–19) of the first n_sides sides to q_out and return their total
-    aero force (3,) in W.
+    aero force (3,) in W, written into total.
+
+    vec, ints and strips are the Model's; trig: :func:`segment_trig` of the joint angles;
+    work (22, 3): scratch.
 
     A segment is rigid and every strip point is ``pivot + f·span + x·e_x`` (f the span
     fraction, x the chord offset), so strip velocities, point Jacobians and moments are affine
@@ -525,20 +529,14 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
     force is summed as Σ df, Σ f·df and Σ x·df before one projection per segment. Exact, not an
     approximation: it is the strip-by-strip J_pᵀ df regrouped.
     """
-    if sc is None:
-        sc = new_scratch()
-        segment_trig(theta, sc.trig)
-    total = sc.total
     total[:] = 0.0
-    if m.ints[F_AERO] == 0:
+    if ints[F_AERO] == 0:
         return total
     thetad = v[0:4]
     xd = v[4:7]
     omega = v[7:10]
-    v_inf = m.vec[V_V_INF]
-    work = sc.work_a
+    v_inf = vec[V_V_INF]
     work[:, :] = 0.0
-    trig = sc.trig
     kin0 = work[0:4]
     kin1 = work[4:8]
     zero = work[8]
@@ -550,15 +548,15 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
     # velocity of a chord offset x: R (ω × x e_x) = x R (0, ω_z, −ω_y)
     for k in range(3):
         w_c[k] = r_wb[k, 1] * omega[2] - r_wb[k, 2] * omega[1]
-    n_span = m.ints[N_SPAN]
-    n_chord = m.ints[N_CHORD]
+    n_span = ints[N_SPAN]
+    n_chord = ints[N_CHORD]
     for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
-            span_vec = m.vec[V_L_ELBOW + seg]
+            span_vec = vec[V_L_ELBOW + seg]
             span = math.sqrt(span_vec[1] ** 2 + span_vec[2] ** 2)
-            segment_point_trig(m, side, seg, trig, thetad, zero, kin0)
-            segment_point_trig(m, side, seg, trig, thetad, span_vec, kin1)
+            segment_point_trig(vec, side, seg, trig, thetad, zero, kin0)
+            segment_point_trig(vec, side, seg, trig, thetad, span_vec, kin1)
             point_velocity(r_wb, xd, omega, side, kin0, thetad, v0)
             point_velocity(r_wb, xd, omega, side, kin1, thetad, v1)
             for k in range(3):
@@ -588,7 +586,7 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
             dvt = _dot(dv, e_c_w)
             # a strip's force is a t + b n: sums of a, b and of their f- and x-moments
             sa = sb = sfa = sfb = sxa = sxb = 0.0
-            st = m.strips[STRIPS_HUM + seg]
+            st = strips[STRIPS_HUM + seg]
             for i in range(n_span):
                 frac = st[ST_AT, i]
                 vt = vt0 + frac * dvt
@@ -605,12 +603,12 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
                 s_f[k] = sa * e_c_w[k] + sb * n_w[k]
                 s_ff[k] = sfa * e_c_w[k] + sfb * n_w[k]
                 s_fx[k] = sxa * e_c_w[k] + sxb * n_w[k]
-            if seg == 1 and m.ints[F_CHORDWISE] != 0:
+            if seg == 1 and ints[F_CHORDWISE] != 0:
                 # v_s: a rigid segment does not stretch, so dv·e_s = 0 and v_s varies with x only
                 vs0 = _dot(v0, e_s_w)
                 ws = _dot(w_c, e_s_w)
                 sa = sb = sfa = sfb = sxa = sxb = 0.0
-                st = m.strips[STRIPS_CHORD]
+                st = strips[STRIPS_CHORD]
                 for i in range(n_chord):
                     x = st[ST_AT, i]
                     vs = vs0 + x * ws

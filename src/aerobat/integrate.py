@@ -163,11 +163,16 @@ def solve_ks(m, y, q1, ws=None):
     """
     if ws is None:
         ws = new_workspace(m, y.shape[0], q1.shape[1])
-    n_f = m.fdc.shape[1]
-    q_new = ws.q1_new
-    qd = ws.qd1
-    f = ws.ks_f
-    jac = ws.ks_jac
+    status = close_ks(m.ks, m.s, y, q1, ws.q1_new, ws.qd1, ws.ks_f, ws.ks_jac)
+    return ws.q1_new, ws.qd1, status
+
+
+@nb.njit(cache=True)
+def close_ks(ks, s, y, q1, q_new, qd, f, jac):
+    """:func:`solve_ks` on the Model's ``ks`` and ``s`` into q_new, qd (2, n_q), with scratch
+    f (2K,) and jac (2K, n_q); returns the status (the state evaluation's call: it passes these
+    arrays, not the Model and a Workspace, see :mod:`aerobat.dynamics`)."""
+    n_f = (y.shape[0] - Y_FDC) // 4
     for side in range(2):
         lo = Y_FDC + side * n_f
         lo_rate = Y_FDC + (2 + side) * n_f
@@ -176,12 +181,12 @@ def solve_ks(m, y, q1, ws=None):
             qd[1] = qd[0]
             break
         if not math.isfinite(y[Y_CRANK + side]):
-            return q_new, qd, STATUS_NAN
+            return STATUS_NAN
         for j in range(n_f):
             if not math.isfinite(y[lo + j]):  # e.g. a NaN FDC reference: not a KS failure
-                return q_new, qd, STATUS_NAN
+                return STATUS_NAN
         status, det = solve_with_rates_into(
-            m.ks,
+            ks,
             q1[side],
             y[Y_CRANK + side],
             y[lo : lo + n_f],
@@ -193,13 +198,13 @@ def solve_ks(m, y, q1, ws=None):
             jac,
         )
         if status != KS_OK:
-            return q_new, qd, STATUS_KS
-        if det * m.s[S_KS_DET_SIGN] <= 0.0:
-            return q_new, qd, STATUS_BRANCH
-        for c in m.ks.dep_col:
+            return STATUS_KS
+        if det * s[S_KS_DET_SIGN] <= 0.0:
+            return STATUS_BRANCH
+        for c in ks.dep_col:
             if abs(q_new[side, c] - q1[side, c]) > KS_MAX_JUMP_RAD:
-                return q_new, qd, STATUS_BRANCH
-    return q_new, qd, STATUS_OK
+                return STATUS_BRANCH
+    return STATUS_OK
 
 
 @nb.njit(cache=True)
@@ -235,7 +240,14 @@ def mirror_symmetric(m, y, r_wb, q1_new, qd1):
     are the mirror images of the left's, and the motion stays in the symmetric subspace; the
     fast path (Settings.sim.mirror_fast_path) computes the left wing only.
     """
-    if m.ints[F_MIRROR] == 0:
+    return _mirror_symmetric(m.ints, m.vec, m.inertia, y, r_wb, q1_new, qd1)
+
+
+@nb.njit(cache=True)
+def _mirror_symmetric(ints, vec, inertia, y, r_wb, q1_new, qd1):
+    """:func:`mirror_symmetric` from the Model's arrays it reads (the state evaluation's
+    call)."""
+    if ints[F_MIRROR] == 0:
         return False
     if y[Y_TH] != y[Y_TH + 2] or y[Y_TH + 1] != y[Y_TH + 3]:
         return False
@@ -245,9 +257,9 @@ def mirror_symmetric(m, y, r_wb, q1_new, qd1):
         return False
     if r_wb[0, 1] != 0.0 or r_wb[1, 0] != 0.0 or r_wb[1, 2] != 0.0 or r_wb[2, 1] != 0.0:
         return False
-    if m.vec[V_V_INF, 1] != 0.0:
+    if vec[V_V_INF, 1] != 0.0:
         return False
-    ib = m.inertia[I_BODY]
+    ib = inertia[I_BODY]
     if ib[0, 1] != 0.0 or ib[1, 0] != 0.0 or ib[1, 2] != 0.0 or ib[2, 1] != 0.0:
         return False
     return _same_assembly(q1_new, qd1)
@@ -334,7 +346,9 @@ def state_derivative(m, y, r_wb, q1, ws=None):
     v = y[Y_V : Y_V + 10]
     omega = ws.omega
     omega[:] = v[7:10]
-    q1_new, qd1, status = solve_ks(m, y, q1, ws)
+    q1_new = ws.q1_new
+    qd1 = ws.qd1
+    status = close_ks(m.ks, m.s, y, q1, q1_new, qd1, ws.ks_f, ws.ks_jac)
     if status != STATUS_OK:
         sc.total[:] = 0.0
         return ydot, omega, q1, qd1, status, sc.total
@@ -346,15 +360,28 @@ def state_derivative(m, y, r_wb, q1, ws=None):
         ks_pts[1, :, :, 1] = -ks_pts[0, :, :, 1]
     else:
         ks_rod_points(m, q1_new[1], qd1[1], 1, ks_pts[1], ws.ks_buf)
-    mirror = mirror_symmetric(m, y, r_wb, q1_new, qd1)
+    mirror = _mirror_symmetric(m.ints, m.vec, m.inertia, y, r_wb, q1_new, qd1)
     n_sides = 1 if mirror else 2
     segment_trig(theta, sc.trig)
     # mirrored: the body plus twice the left wing, whose projection onto the symmetric
     # motions is that of both wings (see _solve_mirrored)
-    mass, bias = mass_matrix_and_bias(m, theta, v, r_wb, n_sides, 2.0 if mirror else 1.0, sc)
-    q = joint_forces(m, theta, v[0:4], n_sides, sc.q)
-    stretch, _ = rod_forces(m, theta, v, r_wb, y[Y_X : Y_X + 3], ks_pts, q, n_sides, sc)
-    aero_w = aero_forces(m, theta, v, r_wb, q, n_sides, sc)
+    mass, bias = mass_matrix_and_bias(
+        m.s,
+        m.vec,
+        m.inertia,
+        m.ints,
+        v,
+        r_wb,
+        n_sides,
+        2.0 if mirror else 1.0,
+        sc.trig,
+        sc.work_m,
+        sc.mass,
+        sc.bias,
+    )
+    q = joint_forces(m.s, theta, v[0:4], n_sides, sc.q)
+    stretch, _ = rod_forces(m.s, m.vec, v, r_wb, ks_pts, q, n_sides, sc.trig, sc.work_r)
+    aero_w = aero_forces(m.vec, m.ints, m.strips, v, r_wb, q, n_sides, sc.trig, sc.work_a, sc.total)
     vdot = ws.vdot
     q_scale = 2.0 if mirror else 1.0  # mirrored: q is the left wing's, h already doubled
     for k in range(10):
@@ -441,12 +468,14 @@ def evaluate_terms(m, y, r_wb, q1):
     for side in range(2):
         ks_rod_points(m, q1_new[side], qd1[side], side, ks_pts[side], ws.ks_buf)
     segment_trig(theta, sc.trig)
-    mass, bias = mass_matrix_and_bias(m, theta, v, r_wb, 2, 1.0, sc)
-    q_joint = joint_forces(m, theta, v[0:4], 2, sc.q).copy()
+    mass, bias = mass_matrix_and_bias(
+        m.s, m.vec, m.inertia, m.ints, v, r_wb, 2, 1.0, sc.trig, sc.work_m, sc.mass, sc.bias
+    )
+    q_joint = joint_forces(m.s, theta, v[0:4], 2, sc.q).copy()
     q_rod = np.zeros(10)
-    rod_forces(m, theta, v, r_wb, y[Y_X : Y_X + 3], ks_pts, q_rod, 2, sc)
+    rod_forces(m.s, m.vec, v, r_wb, ks_pts, q_rod, 2, sc.trig, sc.work_r)
     q_aero = np.zeros(10)
-    aero_w = aero_forces(m, theta, v, r_wb, q_aero, 2, sc)
+    aero_w = aero_forces(m.vec, m.ints, m.strips, v, r_wb, q_aero, 2, sc.trig, sc.work_a, sc.total)
     return Terms(
         ydot,
         mass.copy(),

@@ -174,7 +174,7 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
             mi = m.s[dyn.S_M_HUM + seg]
-            dyn.segment_point(m, side, seg, theta, v[0:4], m.vec[dyn.V_C_HUM + seg], kin)
+            dyn.segment_point(m.vec, side, seg, theta, v[0:4], m.vec[dyn.V_C_HUM + seg], kin)
             dyn.point_jacobian(r_wb, side, kin, jv)
             xs[k] = x_b + _mv(r_wb, kin[0])
             vs[k] = _mv(jv, v)
@@ -197,8 +197,11 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
     row[C_PI : C_PI + 3] = ang
     if ws is None:
         ws = new_workspace(m, y.shape[0], q1.shape[1])
-    dyn.segment_trig(theta, ws.sc.trig)
-    mass, _ = dyn.mass_matrix_and_bias(m, theta, v, r_wb, 2, 1.0, ws.sc)
+    sc = ws.sc
+    dyn.segment_trig(theta, sc.trig)
+    mass, _ = dyn.mass_matrix_and_bias(
+        m.s, m.vec, m.inertia, m.ints, v, r_wb, 2, 1.0, sc.trig, sc.work_m, sc.mass, sc.bias
+    )
     kinetic = 0.5 * np.sum(v * _mv(mass, v))
     springs = 0.0
     for side in range(2):
@@ -209,11 +212,13 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
     for side in range(2):
         ks_pts[side] = dyn.ks_rod_points(m, q1_new[side], qd1[side], side)
     scratch = np.zeros(10)
-    _, rod_energy = dyn.rod_forces(m, theta, v, r_wb, x_b, ks_pts, scratch, 2, ws.sc)
+    _, rod_energy = dyn.rod_forces(m.s, m.vec, v, r_wb, ks_pts, scratch, 2, sc.trig, sc.work_r)
     row[C_E] = kinetic + potential + springs + rod_energy
     row[C_RES] = max(loop_residual(m.ks, q1_new[0]), loop_residual(m.ks, q1_new[1]))
     scratch[:] = 0.0
-    row[C_AERO : C_AERO + 3] = dyn.aero_forces(m, theta, v, r_wb, scratch, 2, ws.sc)
+    row[C_AERO : C_AERO + 3] = dyn.aero_forces(
+        m.vec, m.ints, m.strips, v, r_wb, scratch, 2, sc.trig, sc.work_a, sc.total
+    )
     # the ω_B rows of Q_aero: Σ r × f about the body origin, in B (aero_forces)
     row[C_AERO_M : C_AERO_M + 3] = scratch[7:10]
 
