@@ -148,14 +148,6 @@ def segment_trig(theta, out):
 
 
 @nb.njit(cache=True)
-def segment_point(vec, side, seg, theta, thetad, c, kin):
-    """:func:`segment_point_trig` from the joint angles theta (4,), rad."""
-    trig = np.empty((2, 2, 2))
-    segment_trig(theta, trig)
-    segment_point_trig(vec, side, seg, trig, thetad, c, kin)
-
-
-@nb.njit(cache=True)
 def segment_point_trig(vec, side, seg, trig, thetad, c, kin):
     """A point fixed on a segment: its place in B and derivatives by the side's joint angles.
 
@@ -224,24 +216,6 @@ def segment_point_trig(vec, side, seg, trig, thetad, c, kin):
 
 
 @nb.njit(cache=True)
-def point_jacobian(r_wb, side, kin, jac):
-    """J (3, 10) of a segment point's W velocity: [R ∂r/∂θ | I | −R [r]×]."""
-    jac[:, :] = 0.0
-    r0, r1, r2 = kin[0, 0], kin[0, 1], kin[0, 2]
-    for k in range(3):
-        jac[k, 2 * side] = r_wb[k, 0] * kin[1, 0] + r_wb[k, 1] * kin[1, 1] + r_wb[k, 2] * kin[1, 2]
-        jac[k, 2 * side + 1] = (
-            r_wb[k, 0] * kin[2, 0] + r_wb[k, 1] * kin[2, 1] + r_wb[k, 2] * kin[2, 2]
-        )
-        jac[k, 4 + k] = 1.0
-        # −R [r]×: column j is R (e_j × r); e_0 × r = (0, −r2, r1), e_1 × r = (r2, 0, −r0),
-        # e_2 × r = (−r1, r0, 0)
-        jac[k, 7] = -r_wb[k, 1] * r2 + r_wb[k, 2] * r1
-        jac[k, 8] = r_wb[k, 0] * r2 - r_wb[k, 2] * r0
-        jac[k, 9] = -r_wb[k, 0] * r1 + r_wb[k, 1] * r0
-
-
-@nb.njit(cache=True)
 def _cross(a0, a1, a2, b0, b1, b2, out):
     out[0] = a1 * b2 - a2 * b1
     out[1] = a2 * b0 - a0 * b2
@@ -262,19 +236,9 @@ def point_velocity(r_wb, xd, omega, side, kin, thetad, out):
 
 
 @nb.njit(cache=True)
-def segment_inertia_b(m, side, seg, theta):
-    """A segment's inertia about its CoM in B (3, 3): R_x(φ) M_σ I M_σ R_x(φ)ᵀ."""
-    out = np.empty((3, 3))
-    trig = np.empty((2, 2, 2))
-    segment_trig(theta, trig)
-    segment_inertia_into(m.inertia, side, seg, trig, out)
-    return out
-
-
-@nb.njit(cache=True)
 def segment_inertia_into(inertia, side, seg, trig, out):
-    """:func:`segment_inertia_b` written into out (3, 3), from :func:`segment_trig` and
-    Model.inertia."""
+    """A segment's inertia about its CoM in B, R_x(φ) M_σ I M_σ R_x(φ)ᵀ, into out (3, 3), from
+    Model.inertia and :func:`segment_trig`."""
     sigma = 1.0 if side == 0 else -1.0
     i_s = inertia[I_HUM + seg]
     c = trig[side, seg, 0]

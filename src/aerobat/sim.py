@@ -118,32 +118,34 @@ def failure_reason(packed: Packed, status: int, y: np.ndarray, q1: np.ndarray) -
 
 
 @nb.njit(cache=True)
-def _mv(a, x):
-    """a x for a small matrix a and vector x (explicit loops: no BLAS call per product)."""
-    out = np.zeros(a.shape[0])
-    for i in range(a.shape[0]):
-        for j in range(x.shape[0]):
-            out[i] += a[i, j] * x[j]
-    return out
+def _rotate_into(r_wb, a, out):
+    """out = R_WB a for (3,) vectors (explicit loops: no BLAS call per product)."""
+    for k in range(3):
+        out[k] = r_wb[k, 0] * a[0] + r_wb[k, 1] * a[1] + r_wb[k, 2] * a[2]
 
 
 @nb.njit(cache=True)
 def observe(m, t, y, r_wb, q1, row, ws=None):
     """Fill one saved sample (see the C_* columns) from the state (ws: scratch, e.g. the
-    rollout's :class:`aerobat.integrate.Workspace`, whose contents it overwrites).
+    rollout's :class:`aerobat.integrate.Workspace`, whose contents it overwrites; a sample
+    allocates nothing else).
 
     The angular momentum about the CoM is seed eq. 20 with the standard sign,
     Π = Σ_i (R_WB I_i ω_i + m_i (x_i − x_com) × ẋ_i): the seed prints a minus before the orbital
     term, a typo (with it Π would not be conserved by a free robot; DESIGN.md §1).
     """
+    if ws is None:
+        ws = new_workspace(m, y.shape[0], q1.shape[1])
     n_f = m.fdc.shape[1]
     theta = y[dyn.Y_TH : dyn.Y_TH + 4]
     v = y[dyn.Y_V : dyn.Y_V + 10]
     x_b = y[dyn.Y_X : dyn.Y_X + 3]
+    thetad = v[0:4]
+    xd = v[4:7]
     omega = v[7:10]
     row[C_T] = t
     row[C_X : C_X + 3] = x_b
-    row[C_V : C_V + 3] = v[4:7]
+    row[C_V : C_V + 3] = xd
     for i in range(3):
         for j in range(3):
             row[C_R + 3 * i + j] = r_wb[i, j]
@@ -154,70 +156,93 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
         row[C_ELBOW + side] = theta[2 * side + 1]
         row[C_CRANK + side] = y[dyn.Y_CRANK + side]
     row[C_FDC : C_FDC + 2 * n_f] = y[dyn.Y_FDC : dyn.Y_FDC + 2 * n_f]
-    # bodies: positions, velocities, momenta
+    sc = ws.sc
+    trig = sc.trig
+    dyn.segment_trig(theta, trig)
+    # bodies (body, then each side's humerus and radius): positions and velocities (W),
+    # momenta; work_a is free until aero_forces below
+    work = sc.work_a
+    kin = work[0:4]
+    xs = work[4:9]
+    vs = work[9:14]
+    spin, w_i, iw, com, mom, ang = work[14], work[15], work[16], work[17], work[18], work[19]
+    i_b = sc.work_m[0:3]
     g = m.s[dyn.S_G] if m.ints[dyn.F_GRAVITY] != 0 else 0.0
     mb = m.s[dyn.S_M_BODY]
-    total_m = mb
-    com = mb * x_b
-    mom = mb * v[4:7]
-    xs = np.empty((5, 3))
-    vs = np.empty((5, 3))
-    ms = np.empty(5)
-    spin = _mv(r_wb, _mv(m.inertia[dyn.I_BODY], omega))
+    ib = m.inertia[dyn.I_BODY]
+    for k in range(3):
+        iw[k] = ib[k, 0] * omega[0] + ib[k, 1] * omega[1] + ib[k, 2] * omega[2]
+    _rotate_into(r_wb, iw, spin)
     xs[0] = x_b
-    vs[0] = v[4:7]
-    ms[0] = mb
-    kin = np.empty((4, 3))
-    jv = np.empty((3, 10))
+    vs[0] = xd
+    total_m = mb
     k = 1
     for side in range(2):
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
-            mi = m.s[dyn.S_M_HUM + seg]
-            dyn.segment_point(m.vec, side, seg, theta, v[0:4], m.vec[dyn.V_C_HUM + seg], kin)
-            dyn.point_jacobian(r_wb, side, kin, jv)
-            xs[k] = x_b + _mv(r_wb, kin[0])
-            vs[k] = _mv(jv, v)
-            ms[k] = mi
-            total_m += mi
-            com += mi * xs[k]
-            mom += mi * vs[k]
-            w_i = omega.copy()
-            w_i[0] += sigma * (v[2 * side] + (v[2 * side + 1] if seg else 0.0))
-            spin += _mv(r_wb, _mv(dyn.segment_inertia_b(m, side, seg, theta), w_i))
+            dyn.segment_point_trig(m.vec, side, seg, trig, thetad, m.vec[dyn.V_C_HUM + seg], kin)
+            _rotate_into(r_wb, kin[0], xs[k])
+            for j in range(3):
+                xs[k, j] += x_b[j]
+            dyn.point_velocity(r_wb, xd, omega, side, kin, thetad, vs[k])
+            total_m += m.s[dyn.S_M_HUM + seg]
+            w_i[:] = omega
+            w_i[0] += sigma * (thetad[2 * side] + (thetad[2 * side + 1] if seg else 0.0))
+            dyn.segment_inertia_into(m.inertia, side, seg, trig, i_b)
+            for j in range(3):
+                iw[j] = i_b[j, 0] * w_i[0] + i_b[j, 1] * w_i[1] + i_b[j, 2] * w_i[2]
+            _rotate_into(r_wb, iw, w_i)
+            for j in range(3):
+                spin[j] += w_i[j]
             k += 1
-    com /= total_m
-    ang = spin.copy()
+    com[:] = 0.0
+    mom[:] = 0.0
+    for i in range(5):
+        mi = mb if i == 0 else m.s[dyn.S_M_HUM + (i - 1) % 2]
+        for j in range(3):
+            com[j] += mi * xs[i, j]
+            mom[j] += mi * vs[i, j]
+    for j in range(3):
+        com[j] /= total_m
+    ang[:] = spin
     potential = 0.0
     for i in range(5):
-        ang += ms[i] * np.cross(xs[i] - com, vs[i])
-        potential += ms[i] * g * xs[i][2]
+        mi = mb if i == 0 else m.s[dyn.S_M_HUM + (i - 1) % 2]
+        d0 = xs[i, 0] - com[0]
+        d1 = xs[i, 1] - com[1]
+        d2 = xs[i, 2] - com[2]
+        ang[0] += mi * (d1 * vs[i, 2] - d2 * vs[i, 1])
+        ang[1] += mi * (d2 * vs[i, 0] - d0 * vs[i, 2])
+        ang[2] += mi * (d0 * vs[i, 1] - d1 * vs[i, 0])
+        potential += mi * g * xs[i, 2]
     row[C_COM : C_COM + 3] = com
     row[C_P : C_P + 3] = mom
     row[C_PI : C_PI + 3] = ang
-    if ws is None:
-        ws = new_workspace(m, y.shape[0], q1.shape[1])
-    sc = ws.sc
-    dyn.segment_trig(theta, sc.trig)
     mass, _ = dyn.mass_matrix_and_bias(
-        m.s, m.vec, m.inertia, m.ints, v, r_wb, 2, 1.0, sc.trig, sc.work_m, sc.mass, sc.bias
+        m.s, m.vec, m.inertia, m.ints, v, r_wb, 2, 1.0, trig, sc.work_m, sc.mass, sc.bias
     )
-    kinetic = 0.5 * np.sum(v * _mv(mass, v))
+    kinetic = 0.0
+    for i in range(10):
+        mv = 0.0
+        for j in range(10):
+            mv += mass[i, j] * v[j]
+        kinetic += 0.5 * v[i] * mv
     springs = 0.0
     for side in range(2):
         springs += 0.5 * m.s[dyn.S_K_S] * (theta[2 * side] - m.s[dyn.S_TH0_S]) ** 2
         springs += 0.5 * m.s[dyn.S_K_E] * (theta[2 * side + 1] - m.s[dyn.S_TH0_E]) ** 2
     q1_new, qd1, _ = solve_ks(m, y, q1, ws)
-    ks_pts = np.empty((2, 2, 2, 3))
+    ks_pts = ws.ks_pts
     for side in range(2):
-        ks_pts[side] = dyn.ks_rod_points(m, q1_new[side], qd1[side], side)
-    scratch = np.zeros(10)
-    _, rod_energy = dyn.rod_forces(m.s, m.vec, v, r_wb, ks_pts, scratch, 2, sc.trig, sc.work_r)
+        dyn.ks_rod_points(m, q1_new[side], qd1[side], side, ks_pts[side], ws.ks_buf)
+    scratch = sc.q
+    scratch[:] = 0.0
+    _, rod_energy = dyn.rod_forces(m.s, m.vec, v, r_wb, ks_pts, scratch, 2, trig, sc.work_r)
     row[C_E] = kinetic + potential + springs + rod_energy
     row[C_RES] = max(loop_residual(m.ks, q1_new[0]), loop_residual(m.ks, q1_new[1]))
     scratch[:] = 0.0
     row[C_AERO : C_AERO + 3] = dyn.aero_forces(
-        m.vec, m.ints, m.strips, v, r_wb, scratch, 2, sc.trig, sc.work_a, sc.total
+        m.vec, m.ints, m.strips, v, r_wb, scratch, 2, trig, sc.work_a, sc.total
     )
     # the ω_B rows of Q_aero: Σ r × f about the body origin, in B (aero_forces)
     row[C_AERO_M : C_AERO_M + 3] = scratch[7:10]
