@@ -148,7 +148,7 @@ def segment_trig(theta, out):
 
 
 @nb.njit(cache=True)
-def segment_point_trig(vec, side, seg, trig, thetad, c, kin):
+def segment_point_trig(vec, side, seg, trig, thetad, c0, c1, c2, kin):
     """A point fixed on a segment: its place in B and derivatives by the side's joint angles.
 
     Parameters
@@ -163,8 +163,9 @@ def segment_point_trig(vec, side, seg, trig, thetad, c, kin):
         :func:`segment_trig` of the joint angles [θsL, θeL, θsR, θeR].
     thetad : (4,) array
         The joint rates, rad/s.
-    c : (3,) array
-        The point in its (left) segment frame, m.
+    c0, c1, c2 : float
+        The point in its (left) segment frame, m (scalars, not a row view: see the module
+        docstring).
     kin : (4, 3) array
         Written with r (B), ∂r/∂θs, ∂r/∂θe (B) and r̈ at θ̈ = 0 (B, relative to the body).
 
@@ -177,20 +178,18 @@ def segment_point_trig(vec, side, seg, trig, thetad, c, kin):
     sigma = 1.0 if side == 0 else -1.0
     tsd = thetad[2 * side]
     ted = thetad[2 * side + 1]
-    p_s = vec[V_P_SHOULDER]
     if seg == 0:
-        a1 = sigma * c[1]
-        a2 = c[2]
+        a1 = sigma * c1
+        a2 = c2
         b1 = 0.0
         b2 = 0.0
-        a0 = c[0]
+        a0 = c0
     else:
-        le = vec[V_L_ELBOW]
-        a1 = sigma * le[1]
-        a2 = le[2]
-        a0 = le[0] + c[0]
-        b1 = sigma * c[1]
-        b2 = c[2]
+        a1 = sigma * vec[V_L_ELBOW, 1]
+        a2 = vec[V_L_ELBOW, 2]
+        a0 = vec[V_L_ELBOW, 0] + c0
+        b1 = sigma * c1
+        b2 = c2
     ch = trig[side, 0, 0]
     sh = trig[side, 0, 1]
     cr = trig[side, 1, 0]
@@ -199,9 +198,9 @@ def segment_point_trig(vec, side, seg, trig, thetad, c, kin):
     az = sh * a1 + ch * a2
     by = cr * b1 - sr * b2
     bz = sr * b1 + cr * b2
-    kin[0, 0] = p_s[0] + a0
-    kin[0, 1] = sigma * p_s[1] + ay + by
-    kin[0, 2] = p_s[2] + az + bz
+    kin[0, 0] = vec[V_P_SHOULDER, 0] + a0
+    kin[0, 1] = sigma * vec[V_P_SHOULDER, 1] + ay + by
+    kin[0, 2] = vec[V_P_SHOULDER, 2] + az + bz
     # e_x × v = (0, −v_z, v_y)
     kin[1, 0] = 0.0
     kin[1, 1] = -sigma * (az + bz)
@@ -227,10 +226,10 @@ def point_velocity(r_wb, xd, omega, side, kin, thetad, out):
     """W velocity of a segment point into out: ẋ_B + R (ω × r + ṙ)."""
     tsd = thetad[2 * side]
     ted = thetad[2 * side + 1]
-    r = kin[0]
-    u0 = omega[1] * r[2] - omega[2] * r[1] + kin[1, 0] * tsd + kin[2, 0] * ted
-    u1 = omega[2] * r[0] - omega[0] * r[2] + kin[1, 1] * tsd + kin[2, 1] * ted
-    u2 = omega[0] * r[1] - omega[1] * r[0] + kin[1, 2] * tsd + kin[2, 2] * ted
+    r0, r1, r2 = kin[0, 0], kin[0, 1], kin[0, 2]
+    u0 = omega[1] * r2 - omega[2] * r1 + kin[1, 0] * tsd + kin[2, 0] * ted
+    u1 = omega[2] * r0 - omega[0] * r2 + kin[1, 1] * tsd + kin[2, 1] * ted
+    u2 = omega[0] * r1 - omega[1] * r0 + kin[1, 2] * tsd + kin[2, 2] * ted
     for k in range(3):
         out[k] = xd[k] + r_wb[k, 0] * u0 + r_wb[k, 1] * u1 + r_wb[k, 2] * u2
 
@@ -303,7 +302,8 @@ def mass_matrix_and_bias(
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
             mass_i = side_weight * s[S_M_HUM + seg]
-            segment_point_trig(vec, side, seg, trig, thetad, vec[V_C_HUM + seg], kin)
+            c = V_C_HUM + seg
+            segment_point_trig(vec, side, seg, trig, thetad, vec[c, 0], vec[c, 1], vec[c, 2], kin)
             r = kin[0]
             rd0 = kin[1, 0] * thetad[2 * side] + kin[2, 0] * thetad[2 * side + 1]
             rd1 = kin[1, 1] * thetad[2 * side] + kin[2, 1] * thetad[2 * side + 1]
@@ -439,7 +439,8 @@ def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
     energy = 0.0
     for side in range(n_sides):
         for rod in range(2):
-            segment_point_trig(vec, side, rod, trig, thetad, vec[V_Q_ROD_H + rod], kin)
+            c = V_Q_ROD_H + rod
+            segment_point_trig(vec, side, rod, trig, thetad, vec[c, 0], vec[c, 1], vec[c, 2], kin)
             point_velocity(r_wb, xd, omega, side, kin, thetad, v_q)
             r_p = ks_pts[side, rod, 0]
             rd_p = ks_pts[side, rod, 1]
@@ -503,7 +504,7 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
     work[:, :] = 0.0
     kin0 = work[0:4]
     kin1 = work[4:8]
-    zero = work[8]
+    fbs = work[19:22]
     v0, v1, dv, w_c = work[9], work[10], work[11], work[12]
     n_w, e_s_w, e_c_w = work[13], work[14], work[15]
     s_f, s_ff, s_fx = work[16], work[17], work[18]  # Σ df, Σ f df, Σ x df
@@ -517,10 +518,12 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
     for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
-            span_vec = vec[V_L_ELBOW + seg]
-            span = math.sqrt(span_vec[1] ** 2 + span_vec[2] ** 2)
-            segment_point_trig(vec, side, seg, trig, thetad, zero, kin0)
-            segment_point_trig(vec, side, seg, trig, thetad, span_vec, kin1)
+            # the segment's end in its frame (the elbow or the tip): scalars, not a row view
+            end = V_L_ELBOW + seg
+            e0, e1, e2 = vec[end, 0], vec[end, 1], vec[end, 2]
+            span = math.sqrt(e1**2 + e2**2)
+            segment_point_trig(vec, side, seg, trig, thetad, 0.0, 0.0, 0.0, kin0)
+            segment_point_trig(vec, side, seg, trig, thetad, e0, e1, e2, kin1)
             point_velocity(r_wb, xd, omega, side, kin0, thetad, v0)
             point_velocity(r_wb, xd, omega, side, kin1, thetad, v1)
             for k in range(3):
@@ -529,10 +532,10 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
             # span and normal (e_x × e_s) in W: the mirrored segment vectors rotated by R_x(φ)
             cp = trig[side, seg, 0]
             sp = trig[side, seg, 1]
-            es1 = sigma * span_vec[1] / span
-            es2 = span_vec[2] / span
-            n1 = -sigma * span_vec[2] / span
-            n2 = span_vec[1] / span
+            es1 = sigma * e1 / span
+            es2 = e2 / span
+            n1 = -sigma * e2 / span
+            n2 = e1 / span
             esb1 = cp * es1 - sp * es2
             esb2 = sp * es1 + cp * es2
             nb1 = cp * n1 - sp * n2
@@ -550,13 +553,14 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
             dvt = _dot(dv, e_c_w)
             # a strip's force is a t + b n: sums of a, b and of their f- and x-moments
             sa = sb = sfa = sfb = sxa = sxb = 0.0
-            st = strips[STRIPS_HUM + seg]
+            fam = STRIPS_HUM + seg
             for i in range(n_span):
-                frac = st[ST_AT, i]
+                frac = strips[fam, ST_AT, i]
                 vt = vt0 + frac * dvt
                 # the quarter chord behind whichever edge leads (aerobat.planform)
-                x = st[ST_LEAD, i] if vt >= 0.0 else st[ST_TRAIL, i]
-                a_t, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vt, st[ST_K, i])
+                x = strips[fam, ST_LEAD, i] if vt >= 0.0 else strips[fam, ST_TRAIL, i]
+                k_area = strips[fam, ST_K, i]
+                a_t, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vt, k_area)
                 sa += a_t
                 sb += b_n
                 sfa += frac * a_t
@@ -572,13 +576,14 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
                 vs0 = _dot(v0, e_s_w)
                 ws = _dot(w_c, e_s_w)
                 sa = sb = sfa = sfb = sxa = sxb = 0.0
-                st = strips[STRIPS_CHORD]
+                fam = STRIPS_CHORD
                 for i in range(n_chord):
-                    x = st[ST_AT, i]
+                    x = strips[fam, ST_AT, i]
                     vs = vs0 + x * ws
                     # a quarter of the local span from the leading end: the tip when v_s ≥ 0
-                    frac = st[ST_LEAD, i] if vs >= 0.0 else st[ST_TRAIL, i]
-                    a_s, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vs, st[ST_K, i])
+                    frac = strips[fam, ST_LEAD, i] if vs >= 0.0 else strips[fam, ST_TRAIL, i]
+                    k_area = strips[fam, ST_K, i]
+                    a_s, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vs, k_area)
                     sa += a_s
                     sb += b_n
                     sfa += frac * a_s
@@ -590,7 +595,7 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
                     s_ff[k] += sfa * e_s_w[k] + sfb * n_w[k]
                     s_fx[k] += sxa * e_s_w[k] + sxb * n_w[k]
             # project: J_p is affine in (f, x); kin0 at the pivot, kin1 at the end (x = 0)
-            _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, work[19:22], q_out)
+            _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, fbs, q_out)
             for k in range(3):
                 total[k] += s_f[k]
     return total

@@ -180,7 +180,10 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
     for side in range(2):
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
-            dyn.segment_point_trig(m.vec, side, seg, trig, thetad, m.vec[dyn.V_C_HUM + seg], kin)
+            c = dyn.V_C_HUM + seg
+            dyn.segment_point_trig(
+                m.vec, side, seg, trig, thetad, m.vec[c, 0], m.vec[c, 1], m.vec[c, 2], kin
+            )
             _rotate_into(r_wb, kin[0], xs[k])
             for j in range(3):
                 xs[k, j] += x_b[j]
