@@ -107,7 +107,7 @@ class Scratch(NamedTuple):
     q: np.ndarray  # (10,) generalised forces
     work_m: np.ndarray  # (17, 3) mass matrix
     work_r: np.ndarray  # (9, 3) rods
-    work_a: np.ndarray  # (22, 3) strips
+    work_a: np.ndarray  # (22, 3) strips (8 rows), sim.observe (20)
     total: np.ndarray  # (3,) aero force, W
 
 
@@ -222,16 +222,21 @@ def _cross(a0, a1, a2, b0, b1, b2, out):
 
 
 @nb.njit(cache=True)
-def point_velocity(r_wb, xd, omega, side, kin, thetad, out):
-    """W velocity of a segment point into out: ẋ_B + R (ω × r + ṙ)."""
-    tsd = thetad[2 * side]
-    ted = thetad[2 * side + 1]
+def point_velocity(r_wb, v, side, kin):
+    """W velocity of a segment point, ẋ_B + R (ω × r + ṙ), as a 3-tuple: v (10,) the state's
+    velocities, kin from :func:`segment_point_trig`."""
+    tsd = v[2 * side]
+    ted = v[2 * side + 1]
     r0, r1, r2 = kin[0, 0], kin[0, 1], kin[0, 2]
-    u0 = omega[1] * r2 - omega[2] * r1 + kin[1, 0] * tsd + kin[2, 0] * ted
-    u1 = omega[2] * r0 - omega[0] * r2 + kin[1, 1] * tsd + kin[2, 1] * ted
-    u2 = omega[0] * r1 - omega[1] * r0 + kin[1, 2] * tsd + kin[2, 2] * ted
-    for k in range(3):
-        out[k] = xd[k] + r_wb[k, 0] * u0 + r_wb[k, 1] * u1 + r_wb[k, 2] * u2
+    # ω_B = v[7:10]
+    u0 = v[8] * r2 - v[9] * r1 + kin[1, 0] * tsd + kin[2, 0] * ted
+    u1 = v[9] * r0 - v[7] * r2 + kin[1, 1] * tsd + kin[2, 1] * ted
+    u2 = v[7] * r1 - v[8] * r0 + kin[1, 2] * tsd + kin[2, 2] * ted
+    return (
+        v[4] + r_wb[0, 0] * u0 + r_wb[0, 1] * u1 + r_wb[0, 2] * u2,
+        v[5] + r_wb[1, 0] * u0 + r_wb[1, 1] * u1 + r_wb[1, 2] * u2,
+        v[6] + r_wb[2, 0] * u0 + r_wb[2, 1] * u1 + r_wb[2, 2] * u2,
+    )
 
 
 @nb.njit(cache=True)
@@ -434,14 +439,14 @@ def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
     xd = v[4:7]
     omega = v[7:10]
     kin = work[0:4]
-    v_q, d, dd, f, fb = work[4], work[5], work[6], work[7], work[8]
+    d, dd, f, fb = work[5], work[6], work[7], work[8]
     worst = 0.0
     energy = 0.0
     for side in range(n_sides):
         for rod in range(2):
             c = V_Q_ROD_H + rod
             segment_point_trig(vec, side, rod, trig, thetad, vec[c, 0], vec[c, 1], vec[c, 2], kin)
-            point_velocity(r_wb, xd, omega, side, kin, thetad, v_q)
+            v_q = point_velocity(r_wb, v, side, kin)
             r_p = ks_pts[side, rod, 0]
             rd_p = ks_pts[side, rod, 1]
             # d = p_P − p_Q = R (r_P − r_Q); ḋ = v_P − v_Q with v_P = ẋ_B + R (ω × r_P + ṙ_P)
@@ -486,7 +491,7 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
     aero force (3,) in W, written into total.
 
     vec, ints and strips are the Model's; trig: :func:`segment_trig` of the joint angles;
-    work (22, 3): scratch.
+    work (8, 3) or longer: scratch.
 
     A segment is rigid and every strip point is ``pivot + f·span + x·e_x`` (f the span
     fraction, x the chord offset), so strip velocities, point Jacobians and moments are affine
@@ -498,37 +503,32 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
     if ints[F_AERO] == 0:
         return total
     thetad = v[0:4]
-    xd = v[4:7]
-    omega = v[7:10]
-    v_inf = vec[V_V_INF]
-    work[:, :] = 0.0
     kin0 = work[0:4]
     kin1 = work[4:8]
-    fbs = work[19:22]
-    v0, v1, dv, w_c = work[9], work[10], work[11], work[12]
-    n_w, e_s_w, e_c_w = work[13], work[14], work[15]
-    s_f, s_ff, s_fx = work[16], work[17], work[18]  # Σ df, Σ f df, Σ x df
-    for k in range(3):
-        e_c_w[k] = r_wb[k, 0]
+    # 3-vectors as tuples, not rows of work: a row view costs an incref and a decref
+    v_inf = (vec[V_V_INF, 0], vec[V_V_INF, 1], vec[V_V_INF, 2])
+    e_c_w = (r_wb[0, 0], r_wb[1, 0], r_wb[2, 0])
     # velocity of a chord offset x: R (ω × x e_x) = x R (0, ω_z, −ω_y)
-    for k in range(3):
-        w_c[k] = r_wb[k, 1] * omega[2] - r_wb[k, 2] * omega[1]
+    w_c = (
+        r_wb[0, 1] * v[9] - r_wb[0, 2] * v[8],
+        r_wb[1, 1] * v[9] - r_wb[1, 2] * v[8],
+        r_wb[2, 1] * v[9] - r_wb[2, 2] * v[8],
+    )
     n_span = ints[N_SPAN]
     n_chord = ints[N_CHORD]
     for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
-            # the segment's end in its frame (the elbow or the tip): scalars, not a row view
+            # the segment's end in its frame (the elbow or the tip)
             end = V_L_ELBOW + seg
             e0, e1, e2 = vec[end, 0], vec[end, 1], vec[end, 2]
             span = math.sqrt(e1**2 + e2**2)
             segment_point_trig(vec, side, seg, trig, thetad, 0.0, 0.0, 0.0, kin0)
             segment_point_trig(vec, side, seg, trig, thetad, e0, e1, e2, kin1)
-            point_velocity(r_wb, xd, omega, side, kin0, thetad, v0)
-            point_velocity(r_wb, xd, omega, side, kin1, thetad, v1)
-            for k in range(3):
-                v0[k] -= v_inf[k]
-                dv[k] = v1[k] - v_inf[k] - v0[k]
+            p0 = point_velocity(r_wb, v, side, kin0)
+            p1 = point_velocity(r_wb, v, side, kin1)
+            v0 = (p0[0] - v_inf[0], p0[1] - v_inf[1], p0[2] - v_inf[2])
+            dv = (p1[0] - v_inf[0] - v0[0], p1[1] - v_inf[1] - v0[1], p1[2] - v_inf[2] - v0[2])
             # span and normal (e_x × e_s) in W: the mirrored segment vectors rotated by R_x(φ)
             cp = trig[side, seg, 0]
             sp = trig[side, seg, 1]
@@ -540,9 +540,16 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
             esb2 = sp * es1 + cp * es2
             nb1 = cp * n1 - sp * n2
             nb2 = sp * n1 + cp * n2
-            for k in range(3):
-                e_s_w[k] = r_wb[k, 1] * esb1 + r_wb[k, 2] * esb2
-                n_w[k] = r_wb[k, 1] * nb1 + r_wb[k, 2] * nb2
+            e_s_w = (
+                r_wb[0, 1] * esb1 + r_wb[0, 2] * esb2,
+                r_wb[1, 1] * esb1 + r_wb[1, 2] * esb2,
+                r_wb[2, 1] * esb1 + r_wb[2, 2] * esb2,
+            )
+            n_w = (
+                r_wb[0, 1] * nb1 + r_wb[0, 2] * nb2,
+                r_wb[1, 1] * nb1 + r_wb[1, 2] * nb2,
+                r_wb[2, 1] * nb1 + r_wb[2, 2] * nb2,
+            )
             # a strip point's air-relative velocity is v0 + f dv + x w_c (f the span fraction,
             # x the chord offset), so its components along n, e_c and e_s are affine in (f, x);
             # w_c ⊥ e_c, so v_t of a spanwise strip is the same all along the chord
@@ -567,10 +574,10 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
                 sfb += frac * b_n
                 sxa += x * a_t
                 sxb += x * b_n
-            for k in range(3):
-                s_f[k] = sa * e_c_w[k] + sb * n_w[k]
-                s_ff[k] = sfa * e_c_w[k] + sfb * n_w[k]
-                s_fx[k] = sxa * e_c_w[k] + sxb * n_w[k]
+            # Σ df, Σ f df, Σ x df
+            s_f = _combine(sa, e_c_w, sb, n_w)
+            s_ff = _combine(sfa, e_c_w, sfb, n_w)
+            s_fx = _combine(sxa, e_c_w, sxb, n_w)
             if seg == 1 and ints[F_CHORDWISE] != 0:
                 # v_s: a rigid segment does not stretch, so dv·e_s = 0 and v_s varies with x only
                 vs0 = _dot(v0, e_s_w)
@@ -590,15 +597,25 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
                     sfb += frac * b_n
                     sxa += x * a_s
                     sxb += x * b_n
-                for k in range(3):
-                    s_f[k] += sa * e_s_w[k] + sb * n_w[k]
-                    s_ff[k] += sfa * e_s_w[k] + sfb * n_w[k]
-                    s_fx[k] += sxa * e_s_w[k] + sxb * n_w[k]
+                s_f = _add(s_f, _combine(sa, e_s_w, sb, n_w))
+                s_ff = _add(s_ff, _combine(sfa, e_s_w, sfb, n_w))
+                s_fx = _add(s_fx, _combine(sxa, e_s_w, sxb, n_w))
             # project: J_p is affine in (f, x); kin0 at the pivot, kin1 at the end (x = 0)
-            _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, fbs, q_out)
+            _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out)
             for k in range(3):
                 total[k] += s_f[k]
     return total
+
+
+@nb.njit(cache=True)
+def _combine(a, t, b, n):
+    """a t + b n for 3-tuples t, n."""
+    return (a * t[0] + b * n[0], a * t[1] + b * n[1], a * t[2] + b * n[2])
+
+
+@nb.njit(cache=True)
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
 @nb.njit(cache=True)
@@ -607,34 +624,40 @@ def _dot(a, b):
 
 
 @nb.njit(cache=True)
-def _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, fbs, q_out):
-    """q_out += Σ_k J_p(f_k, x_k)ᵀ df_k from the sums Σ df, Σ f df, Σ x df (W); fbs (3, 3) is
-    scratch."""
-    fb, fbf, fbx = fbs[0], fbs[1], fbs[2]
-    for k in range(3):
-        fb[k] = r_wb[0, k] * s_f[0] + r_wb[1, k] * s_f[1] + r_wb[2, k] * s_f[2]
-        fbf[k] = r_wb[0, k] * s_ff[0] + r_wb[1, k] * s_ff[1] + r_wb[2, k] * s_ff[2]
-        fbx[k] = r_wb[0, k] * s_fx[0] + r_wb[1, k] * s_fx[1] + r_wb[2, k] * s_fx[2]
+def _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out):
+    """q_out += Σ_k J_p(f_k, x_k)ᵀ df_k from the sums Σ df, Σ f df, Σ x df (W, 3-tuples)."""
+    fb = _rotate_t(r_wb, s_f)
+    fbf = _rotate_t(r_wb, s_ff)
+    fbx = _rotate_t(r_wb, s_fx)
     for j in range(2):
-        d0 = kin0[1 + j]
-        dd0 = kin1[1 + j, 0] - d0[0]
-        dd1 = kin1[1 + j, 1] - d0[1]
-        dd2 = kin1[1 + j, 2] - d0[2]
+        dd0 = kin1[1 + j, 0] - kin0[1 + j, 0]
+        dd1 = kin1[1 + j, 1] - kin0[1 + j, 1]
+        dd2 = kin1[1 + j, 2] - kin0[1 + j, 2]
         q_out[2 * side + j] += (
-            d0[0] * fb[0]
-            + d0[1] * fb[1]
-            + d0[2] * fb[2]
+            kin0[1 + j, 0] * fb[0]
+            + kin0[1 + j, 1] * fb[1]
+            + kin0[1 + j, 2] * fb[2]
             + dd0 * fbf[0]
             + dd1 * fbf[1]
             + dd2 * fbf[2]
         )
     for k in range(3):
         q_out[4 + k] += s_f[k]
-    r0 = kin0[0]
-    ds0 = kin1[0, 0] - r0[0]
-    ds1 = kin1[0, 1] - r0[1]
-    ds2 = kin1[0, 2] - r0[2]
+    r0, r1, r2 = kin0[0, 0], kin0[0, 1], kin0[0, 2]
+    ds0 = kin1[0, 0] - r0
+    ds1 = kin1[0, 1] - r1
+    ds2 = kin1[0, 2] - r2
     # Σ r_k × fb_k with r_k = r0 + f_k Δr + x_k e_x
-    q_out[7] += r0[1] * fb[2] - r0[2] * fb[1] + ds1 * fbf[2] - ds2 * fbf[1]
-    q_out[8] += r0[2] * fb[0] - r0[0] * fb[2] + ds2 * fbf[0] - ds0 * fbf[2] - fbx[2]
-    q_out[9] += r0[0] * fb[1] - r0[1] * fb[0] + ds0 * fbf[1] - ds1 * fbf[0] + fbx[1]
+    q_out[7] += r1 * fb[2] - r2 * fb[1] + ds1 * fbf[2] - ds2 * fbf[1]
+    q_out[8] += r2 * fb[0] - r0 * fb[2] + ds2 * fbf[0] - ds0 * fbf[2] - fbx[2]
+    q_out[9] += r0 * fb[1] - r1 * fb[0] + ds0 * fbf[1] - ds1 * fbf[0] + fbx[1]
+
+
+@nb.njit(cache=True)
+def _rotate_t(r_wb, a):
+    """R_WBᵀ a for a 3-tuple a (W to B), as a 3-tuple."""
+    return (
+        r_wb[0, 0] * a[0] + r_wb[1, 0] * a[1] + r_wb[2, 0] * a[2],
+        r_wb[0, 1] * a[0] + r_wb[1, 1] * a[1] + r_wb[2, 1] * a[2],
+        r_wb[0, 2] * a[0] + r_wb[1, 2] * a[1] + r_wb[2, 2] * a[2],
+    )

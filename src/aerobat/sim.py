@@ -187,7 +187,7 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
             _rotate_into(r_wb, kin[0], xs[k])
             for j in range(3):
                 xs[k, j] += x_b[j]
-            dyn.point_velocity(r_wb, xd, omega, side, kin, thetad, vs[k])
+            vs[k] = dyn.point_velocity(r_wb, v, side, kin)
             total_m += m.s[dyn.S_M_HUM + seg]
             w_i[:] = omega
             w_i[0] += sigma * (thetad[2 * side] + (thetad[2 * side + 1] if seg else 0.0))
