@@ -356,8 +356,11 @@ def state_derivative(m, y, r_wb, q1, ws=None):
     ks_rod_points(m, q1_new[0], qd1[0], 0, ks_pts[0], ws.ks_buf)
     if _same_assembly(q1_new, qd1):
         # the right KS is the left one's copy (solve_ks): its rod joints are the mirror image
-        ks_pts[1] = ks_pts[0]
-        ks_pts[1, :, :, 1] = -ks_pts[0, :, :, 1]
+        for rod in range(2):
+            for pv in range(2):
+                ks_pts[1, rod, pv, 0] = ks_pts[0, rod, pv, 0]
+                ks_pts[1, rod, pv, 1] = -ks_pts[0, rod, pv, 1]
+                ks_pts[1, rod, pv, 2] = ks_pts[0, rod, pv, 2]
     else:
         ks_rod_points(m, q1_new[1], qd1[1], 1, ks_pts[1], ws.ks_buf)
     mirror = _mirror_symmetric(m.ints, m.vec, m.inertia, y, r_wb, q1_new, qd1)
