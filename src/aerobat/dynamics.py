@@ -105,8 +105,8 @@ class Scratch(NamedTuple):
     mass: np.ndarray  # (10, 10)
     bias: np.ndarray  # (10,)
     q: np.ndarray  # (10,) generalised forces
-    work_m: np.ndarray  # (17, 3) mass matrix
-    work_r: np.ndarray  # (9, 3) rods
+    work_m: np.ndarray  # (7, 3) mass matrix
+    work_r: np.ndarray  # (4, 3) rods
     work_a: np.ndarray  # (22, 3) strips (8 rows), sim.observe (20)
     total: np.ndarray  # (3,) aero force, W
 
@@ -118,8 +118,8 @@ def new_scratch():
         np.empty((10, 10)),
         np.empty(10),
         np.empty(10),
-        np.empty((17, 3)),
-        np.empty((9, 3)),
+        np.empty((7, 3)),
+        np.empty((4, 3)),
         np.empty((22, 3)),
         np.empty(3),
     )
@@ -215,10 +215,9 @@ def segment_point_trig(vec, side, seg, trig, thetad, c0, c1, c2, kin):
 
 
 @nb.njit(cache=True)
-def _cross(a0, a1, a2, b0, b1, b2, out):
-    out[0] = a1 * b2 - a2 * b1
-    out[1] = a2 * b0 - a0 * b2
-    out[2] = a0 * b1 - a1 * b0
+def _cross(a, b):
+    """a × b for 3-tuples, as a 3-tuple."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 @nb.njit(cache=True)
@@ -270,38 +269,38 @@ def mass_matrix_and_bias(
     mass and bias.
 
     s, vec, inertia and ints are the Model's; trig is :func:`segment_trig` of the joint angles
-    and work (17, 3) scratch (a :class:`Scratch`'s ``trig``, ``work_m``, ``mass``, ``bias``). The
-    velocities v (10,) are the state's (rad/s, m/s in W, rad/s in B). n_sides = 1
-    with side_weight = 2 gives the body plus twice the left wing: what the mirror-symmetric
+    and work (7, 3) scratch (a :class:`Scratch`'s ``trig``, ``work_m``, ``mass``, ``bias``).
+    The velocities v (10,) are the state's (rad/s, m/s in W, rad/s in B). n_sides = 1 with
+    side_weight = 2 gives the body plus twice the left wing: what the mirror-symmetric
     fast path projects (integrate.state_derivative)."""
     mass[:, :] = 0.0
     bias[:] = 0.0
     thetad = v[0:4]
-    omega = v[7:10]
+    # 3-vectors as tuples, not rows of work: a row view costs an incref and a decref
+    omega = (v[7], v[8], v[9])
     g_z = -s[S_G] if ints[F_GRAVITY] != 0 else 0.0
     # the body: J_v = [0 | I | 0], J_ω = [0 | 0 | I]
     mb = s[S_M_BODY]
-    ib = inertia[I_BODY]
     for k in range(3):
         mass[4 + k, 4 + k] += mb
     bias[6] += -mb * g_z
     kin = work[0:4]
-    t1, t2, acc_b, a0, iw, gyro, tau = (
-        work[4],
-        work[5],
-        work[6],
-        work[7],
-        work[8],
-        work[9],
-        work[10],
+    i_b = work[4:7]
+    iw = (
+        inertia[I_BODY, 0, 0] * omega[0]
+        + inertia[I_BODY, 0, 1] * omega[1]
+        + inertia[I_BODY, 0, 2] * omega[2],
+        inertia[I_BODY, 1, 0] * omega[0]
+        + inertia[I_BODY, 1, 1] * omega[1]
+        + inertia[I_BODY, 1, 2] * omega[2],
+        inertia[I_BODY, 2, 0] * omega[0]
+        + inertia[I_BODY, 2, 1] * omega[1]
+        + inertia[I_BODY, 2, 2] * omega[2],
     )
-    i_b = work[11:14]
-    for a in range(3):
-        iw[a] = ib[a, 0] * omega[0] + ib[a, 1] * omega[1] + ib[a, 2] * omega[2]
-    _cross(omega[0], omega[1], omega[2], iw[0], iw[1], iw[2], gyro)
+    gyro = _cross(omega, iw)
     for a in range(3):
         for b in range(3):
-            mass[7 + a, 7 + b] += ib[a, b]
+            mass[7 + a, 7 + b] += inertia[I_BODY, a, b]
         bias[7 + a] += gyro[a]
     for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
@@ -309,33 +308,36 @@ def mass_matrix_and_bias(
             mass_i = side_weight * s[S_M_HUM + seg]
             c = V_C_HUM + seg
             segment_point_trig(vec, side, seg, trig, thetad, vec[c, 0], vec[c, 1], vec[c, 2], kin)
-            r = kin[0]
-            rd0 = kin[1, 0] * thetad[2 * side] + kin[2, 0] * thetad[2 * side + 1]
-            rd1 = kin[1, 1] * thetad[2 * side] + kin[2, 1] * thetad[2 * side + 1]
-            rd2 = kin[1, 2] * thetad[2 * side] + kin[2, 2] * thetad[2 * side + 1]
+            r = (kin[0, 0], kin[0, 1], kin[0, 2])
+            rd = (
+                kin[1, 0] * thetad[2 * side] + kin[2, 0] * thetad[2 * side + 1],
+                kin[1, 1] * thetad[2 * side] + kin[2, 1] * thetad[2 * side + 1],
+                kin[1, 2] * thetad[2 * side] + kin[2, 2] * thetad[2 * side + 1],
+            )
             # a⁰ − g in B: ω × (ω × r) + 2 ω × ṙ + r̈⁰ − Rᵀ g
-            _cross(omega[0], omega[1], omega[2], r[0], r[1], r[2], t1)
-            _cross(omega[0], omega[1], omega[2], t1[0], t1[1], t1[2], t2)
-            _cross(omega[0], omega[1], omega[2], rd0, rd1, rd2, t1)
-            for k in range(3):
-                acc_b[k] = t2[k] + 2.0 * t1[k] + kin[3, k] - r_wb[2, k] * g_z
+            t2 = _cross(omega, _cross(omega, r))
+            t1 = _cross(omega, rd)
+            acc_b = (
+                t2[0] + 2.0 * t1[0] + kin[3, 0] - r_wb[2, 0] * g_z,
+                t2[1] + 2.0 * t1[1] + kin[3, 1] - r_wb[2, 1] * g_z,
+                t2[2] + 2.0 * t1[2] + kin[3, 2] - r_wb[2, 2] * g_z,
+            )
             # J_v = [R d_s, R d_e | I | −R [r]×] (d = ∂r/∂θ in B), so m J_vᵀ J_v and
             # m J_vᵀ (a⁰ − g) by blocks: θθ d_a·d_b, θx R d_a, θω r × d_a, xx I, xω −R [r]×,
             # ωω |r|² I − r rᵀ; bias θ d_a·a_B, x R a_B, ω r × a_B
             for ja in range(2):
                 ca = 2 * side + ja
-                d_a = kin[1 + ja]
+                d_a = (kin[1 + ja, 0], kin[1 + ja, 1], kin[1 + ja, 2])
                 bias[ca] += mass_i * (d_a[0] * acc_b[0] + d_a[1] * acc_b[1] + d_a[2] * acc_b[2])
                 for jb in range(2):
-                    d_b = kin[1 + jb]
                     mass[ca, 2 * side + jb] += mass_i * (
-                        d_a[0] * d_b[0] + d_a[1] * d_b[1] + d_a[2] * d_b[2]
+                        d_a[0] * kin[1 + jb, 0] + d_a[1] * kin[1 + jb, 1] + d_a[2] * kin[1 + jb, 2]
                     )
                 for k in range(3):
                     rda = r_wb[k, 0] * d_a[0] + r_wb[k, 1] * d_a[1] + r_wb[k, 2] * d_a[2]
                     mass[ca, 4 + k] += mass_i * rda
                     mass[4 + k, ca] += mass_i * rda
-                _cross(r[0], r[1], r[2], d_a[0], d_a[1], d_a[2], a0)
+                a0 = _cross(r, d_a)
                 for k in range(3):
                     mass[ca, 7 + k] += mass_i * a0[k]
                     mass[7 + k, ca] += mass_i * a0[k]
@@ -355,7 +357,7 @@ def mass_matrix_and_bias(
                 mass[4 + k, 9] += mass_i * x2
                 mass[9, 4 + k] += mass_i * x2
             r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
-            _cross(r[0], r[1], r[2], acc_b[0], acc_b[1], acc_b[2], a0)
+            a0 = _cross(r, acc_b)
             for a in range(3):
                 bias[7 + a] += mass_i * a0[a]
                 for b in range(3):
@@ -366,16 +368,21 @@ def mass_matrix_and_bias(
             for a in range(3):
                 for b in range(3):
                     i_b[a, b] *= side_weight
-            w0 = omega[0] + big_omega
-            iw0 = i_b[0, 0] * w0 + i_b[0, 1] * omega[1] + i_b[0, 2] * omega[2]
-            iw1 = i_b[1, 0] * w0 + i_b[1, 1] * omega[1] + i_b[1, 2] * omega[2]
-            iw2 = i_b[2, 0] * w0 + i_b[2, 1] * omega[1] + i_b[2, 2] * omega[2]
-            _cross(w0, omega[1], omega[2], iw0, iw1, iw2, t1)
+            w_i = (omega[0] + big_omega, omega[1], omega[2])
+            iw = (
+                i_b[0, 0] * w_i[0] + i_b[0, 1] * omega[1] + i_b[0, 2] * omega[2],
+                i_b[1, 0] * w_i[0] + i_b[1, 1] * omega[1] + i_b[1, 2] * omega[2],
+                i_b[2, 0] * w_i[0] + i_b[2, 1] * omega[1] + i_b[2, 2] * omega[2],
+            )
+            t1 = _cross(w_i, iw)
             # α⁰ = ω_B × (Ω e_x) = (0, ω_z Ω, −ω_y Ω)
             al1 = omega[2] * big_omega
             al2 = -omega[1] * big_omega
-            for k in range(3):
-                tau[k] = i_b[k, 1] * al1 + i_b[k, 2] * al2 + t1[k]
+            tau = (
+                i_b[0, 1] * al1 + i_b[0, 2] * al2 + t1[0],
+                i_b[1, 1] * al1 + i_b[1, 2] * al2 + t1[1],
+                i_b[2, 1] * al1 + i_b[2, 2] * al2 + t1[2],
+            )
             n_th = 2 if seg == 1 else 1
             for a in range(3):
                 bias[7 + a] += tau[a]
@@ -434,12 +441,9 @@ def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
     stretch (m) and the rod spring energy (J).
 
     s and vec are the Model's; ks_pts (2 sides, 2 rods, 2 [p, ṗ], 3): the KS rod joints in B;
-    trig: :func:`segment_trig` of the joint angles; work (9, 3): scratch."""
+    trig: :func:`segment_trig` of the joint angles; work (4, 3): scratch."""
     thetad = v[0:4]
-    xd = v[4:7]
-    omega = v[7:10]
     kin = work[0:4]
-    d, dd, f, fb = work[5], work[6], work[7], work[8]
     worst = 0.0
     energy = 0.0
     for side in range(n_sides):
@@ -447,18 +451,26 @@ def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
             c = V_Q_ROD_H + rod
             segment_point_trig(vec, side, rod, trig, thetad, vec[c, 0], vec[c, 1], vec[c, 2], kin)
             v_q = point_velocity(r_wb, v, side, kin)
-            r_p = ks_pts[side, rod, 0]
-            rd_p = ks_pts[side, rod, 1]
+            # the KS joint P in B and its velocity relative to B (tuples, not row views)
+            r_p = (ks_pts[side, rod, 0, 0], ks_pts[side, rod, 0, 1], ks_pts[side, rod, 0, 2])
+            rd_p = (ks_pts[side, rod, 1, 0], ks_pts[side, rod, 1, 1], ks_pts[side, rod, 1, 2])
             # d = p_P − p_Q = R (r_P − r_Q); ḋ = v_P − v_Q with v_P = ẋ_B + R (ω × r_P + ṙ_P)
-            u0 = omega[1] * r_p[2] - omega[2] * r_p[1] + rd_p[0]
-            u1 = omega[2] * r_p[0] - omega[0] * r_p[2] + rd_p[1]
-            u2 = omega[0] * r_p[1] - omega[1] * r_p[0] + rd_p[2]
+            u0 = v[8] * r_p[2] - v[9] * r_p[1] + rd_p[0]
+            u1 = v[9] * r_p[0] - v[7] * r_p[2] + rd_p[1]
+            u2 = v[7] * r_p[1] - v[8] * r_p[0] + rd_p[2]
             e0 = r_p[0] - kin[0, 0]
             e1 = r_p[1] - kin[0, 1]
             e2 = r_p[2] - kin[0, 2]
-            for k in range(3):
-                d[k] = r_wb[k, 0] * e0 + r_wb[k, 1] * e1 + r_wb[k, 2] * e2
-                dd[k] = xd[k] + r_wb[k, 0] * u0 + r_wb[k, 1] * u1 + r_wb[k, 2] * u2 - v_q[k]
+            d = (
+                r_wb[0, 0] * e0 + r_wb[0, 1] * e1 + r_wb[0, 2] * e2,
+                r_wb[1, 0] * e0 + r_wb[1, 1] * e1 + r_wb[1, 2] * e2,
+                r_wb[2, 0] * e0 + r_wb[2, 1] * e1 + r_wb[2, 2] * e2,
+            )
+            dd = (
+                v[4] + r_wb[0, 0] * u0 + r_wb[0, 1] * u1 + r_wb[0, 2] * u2 - v_q[0],
+                v[5] + r_wb[1, 0] * u0 + r_wb[1, 1] * u1 + r_wb[1, 2] * u2 - v_q[1],
+                v[6] + r_wb[2, 0] * u0 + r_wb[2, 1] * u1 + r_wb[2, 2] * u2 - v_q[2],
+            )
             k_g = s[S_ROD_K_H + rod]
             b_g = s[S_ROD_B_H + rod]
             l0 = s[S_ROD_L0_H + rod]
@@ -467,19 +479,17 @@ def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
                 inv = 1.0 / dist
                 rate = (dd[0] * d[0] + dd[1] * d[1] + dd[2] * d[2]) * inv
                 mag = (k_g * (dist - l0) + b_g * rate) * inv
-                for k in range(3):
-                    f[k] = mag * d[k]
+                f = (mag * d[0], mag * d[1], mag * d[2])
                 stretch = abs(dist - l0)
             else:
-                for k in range(3):
-                    f[k] = k_g * d[k] + b_g * dd[k]  # a zero-length bushing (ks7)
+                # a zero-length bushing (ks7)
+                f = (k_g * d[0] + b_g * dd[0], k_g * d[1] + b_g * dd[1], k_g * d[2] + b_g * dd[2])
                 stretch = dist
             energy += 0.5 * k_g * stretch * stretch
             worst = max(worst, stretch)
             # internal: +f on the segment point, −f on the body at the same point, so only the
             # θ columns of J_Q − J_body remain: (R ∂r/∂θ)ᵀ f = (∂r/∂θ)·(Rᵀ f)
-            for k in range(3):
-                fb[k] = r_wb[0, k] * f[0] + r_wb[1, k] * f[1] + r_wb[2, k] * f[2]
+            fb = _rotate_t(r_wb, f)
             q_out[2 * side] += kin[1, 0] * fb[0] + kin[1, 1] * fb[1] + kin[1, 2] * fb[2]
             q_out[2 * side + 1] += kin[2, 0] * fb[0] + kin[2, 1] * fb[1] + kin[2, 2] * fb[2]
     return worst, energy
