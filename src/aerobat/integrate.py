@@ -319,6 +319,46 @@ def _solve_clamped(mass, rhs, mirror):
 
 
 @nb.njit(cache=True)
+def cholesky_solve_inplace(a, x):
+    """Solve a y = x in place for a symmetric positive definite a (Cholesky, a = L Lᵀ with L
+    in a's lower triangle: a is destroyed, x becomes y). Returns det(a), 0.0 when a pivot is
+    not positive (a not positive definite).
+
+    M2 is symmetric positive definite (a sum of m J_vᵀ J_v and J_ωᵀ I J_ω of full column
+    rank), so this replaces partial-pivoting LU for the general path's 10 × 10 solve: half the
+    operations and no pivot search, the same solution to rounding.
+    """
+    n = x.shape[0]
+    det = 1.0
+    for j in range(n):
+        d = a[j, j]
+        for k in range(j):
+            d -= a[j, k] * a[j, k]
+        if not d > 0.0:
+            return 0.0
+        det *= d
+        ljj = math.sqrt(d)
+        a[j, j] = ljj
+        inv = 1.0 / ljj
+        for i in range(j + 1, n):
+            acc = a[i, j]
+            for k in range(j):
+                acc -= a[i, k] * a[j, k]
+            a[i, j] = acc * inv
+    for i in range(n):  # L z = x
+        acc = x[i]
+        for k in range(i):
+            acc -= a[i, k] * x[k]
+        x[i] = acc / a[i, i]
+    for i in range(n - 1, -1, -1):  # Lᵀ y = z
+        acc = x[i]
+        for k in range(i + 1, n):
+            acc -= a[k, i] * x[k]
+        x[i] = acc / a[i, i]
+    return det
+
+
+@nb.njit(cache=True)
 def state_derivative(m, y, r_wb, q1, ws=None):
     """ẏ and ω_B of the whole system (seed eqs. 5, 10, 21, 22).
 
@@ -398,7 +438,7 @@ def state_derivative(m, y, r_wb, q1, ws=None):
     elif mirror:
         det = _solve_mirrored(mass, vdot, ws.sym_a, ws.sym_r)
     else:
-        det = lu_solve_inplace(mass, vdot)  # mass is this evaluation's own
+        det = cholesky_solve_inplace(mass, vdot)  # mass is this evaluation's own
     ydot[Y_X : Y_X + 3] = v[4:7]
     ydot[Y_TH : Y_TH + 4] = v[0:4]
     ydot[Y_V : Y_V + 10] = vdot
