@@ -413,21 +413,17 @@ def joint_forces(s, theta, thetad, n_sides, q):
 
 
 @nb.njit(cache=True)
-def ks_rod_points(m, q1, qd1, side, out=None, buf=None):
+def ks_rod_points(ks, s, ints, q1, qd1, side, zero, tmp, out):
     """The KS rod joints of one side in B: positions and velocities relative to B (2, 2, 3),
-    written into out when given; buf (n_q + 6,) is scratch."""
+    written into out.
+
+    ks, s and ints are the Model's; zero (n_q,) holds zeros (q̈1, not needed) and tmp (3, 2) is
+    scratch."""
     sigma = 1.0 if side == 0 else -1.0
-    if out is None:
-        out = np.zeros((2, 2, 3))
-    if buf is None:
-        buf = np.zeros(q1.shape[0] + 6)
     out[:, :, :] = 0.0
-    buf[:] = 0.0
-    zero = buf[: q1.shape[0]]
-    tmp = buf[q1.shape[0] :].reshape((3, 2))
     for rod in range(2):
-        point_kinematics(m.ks, q1, qd1, zero, m.ints[ROD_PT_H + rod], tmp)
-        out[rod, 0, 0] = m.s[S_X_KS]
+        point_kinematics(ks, q1, qd1, zero, ints[ROD_PT_H + rod], tmp)
+        out[rod, 0, 0] = s[S_X_KS]
         out[rod, 0, 1] = sigma * tmp[0, 0]
         out[rod, 0, 2] = tmp[0, 1]
         out[rod, 1, 1] = sigma * tmp[1, 0]

@@ -95,7 +95,8 @@ class Workspace(NamedTuple):
     ks_f: np.ndarray  # (2K,)
     ks_jac: np.ndarray  # (2K, n_q)
     ks_pts: np.ndarray  # (2, 2, 2, 3)
-    ks_buf: np.ndarray  # (n_q + 6,)
+    ks_zero: np.ndarray  # (n_q,) zeros
+    ks_tmp: np.ndarray  # (3, 2)
     ydot: np.ndarray  # (n_y,)
     omega: np.ndarray  # (3,)
     l_ref: np.ndarray  # (n_f,)
@@ -123,7 +124,8 @@ def new_workspace(m, n_y, n_q):
         np.empty(n_r),
         np.empty((n_r, n_q)),
         np.empty((2, 2, 2, 3)),
-        np.empty(n_q + 6),
+        np.zeros(n_q),
+        np.empty((3, 2)),
         np.empty(n_y),
         np.empty(3),
         np.empty(m.fdc.shape[1]),
@@ -393,7 +395,7 @@ def state_derivative(m, y, r_wb, q1, ws=None):
         sc.total[:] = 0.0
         return ydot, omega, q1, qd1, status, sc.total
     ks_pts = ws.ks_pts
-    ks_rod_points(m, q1_new[0], qd1[0], 0, ks_pts[0], ws.ks_buf)
+    ks_rod_points(m.ks, m.s, m.ints, q1_new[0], qd1[0], 0, ws.ks_zero, ws.ks_tmp, ks_pts[0])
     if _same_assembly(q1_new, qd1):
         # the right KS is the left one's copy (solve_ks): its rod joints are the mirror image
         for rod in range(2):
@@ -402,7 +404,7 @@ def state_derivative(m, y, r_wb, q1, ws=None):
                 ks_pts[1, rod, pv, 1] = -ks_pts[0, rod, pv, 1]
                 ks_pts[1, rod, pv, 2] = ks_pts[0, rod, pv, 2]
     else:
-        ks_rod_points(m, q1_new[1], qd1[1], 1, ks_pts[1], ws.ks_buf)
+        ks_rod_points(m.ks, m.s, m.ints, q1_new[1], qd1[1], 1, ws.ks_zero, ws.ks_tmp, ks_pts[1])
     mirror = _mirror_symmetric(m.ints, m.vec, m.inertia, y, r_wb, q1_new, qd1)
     n_sides = 1 if mirror else 2
     segment_trig(theta, sc.trig)
@@ -509,7 +511,9 @@ def evaluate_terms(m, y, r_wb, q1):
     qd1 = qd1.copy()
     ks_pts = ws.ks_pts
     for side in range(2):
-        ks_rod_points(m, q1_new[side], qd1[side], side, ks_pts[side], ws.ks_buf)
+        ks_rod_points(
+            m.ks, m.s, m.ints, q1_new[side], qd1[side], side, ws.ks_zero, ws.ks_tmp, ks_pts[side]
+        )
     segment_trig(theta, sc.trig)
     mass, bias = mass_matrix_and_bias(
         m.s, m.vec, m.inertia, m.ints, v, r_wb, 2, 1.0, sc.trig, sc.work_m, sc.mass, sc.bias

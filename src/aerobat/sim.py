@@ -237,7 +237,9 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
     q1_new, qd1, _ = solve_ks(m, y, q1, ws)
     ks_pts = ws.ks_pts
     for side in range(2):
-        dyn.ks_rod_points(m, q1_new[side], qd1[side], side, ks_pts[side], ws.ks_buf)
+        dyn.ks_rod_points(
+            m.ks, m.s, m.ints, q1_new[side], qd1[side], side, ws.ks_zero, ws.ks_tmp, ks_pts[side]
+        )
     scratch = sc.q
     scratch[:] = 0.0
     _, rod_energy = dyn.rod_forces(m.s, m.vec, v, r_wb, ks_pts, scratch, 2, trig, sc.work_r)
