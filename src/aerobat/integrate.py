@@ -110,6 +110,7 @@ class Workspace(NamedTuple):
     e_xi: np.ndarray  # (3, 3)
     r_i: np.ndarray  # (3, 3)
     q1_pred: np.ndarray  # (2, n_q) predictor of the later stages
+    y_ks: np.ndarray  # (n_y,) stage 1's state, whose KS inputs stage 2 compares
     q1_base: np.ndarray  # (2, n_q) stage 0's assembly
     qd1_base: np.ndarray  # (2, n_q) and its rates
 
@@ -139,6 +140,7 @@ def new_workspace(m, n_y, n_q):
         np.empty((3, 3)),
         np.empty((3, 3)),
         np.empty((2, n_q)),
+        np.empty(n_y),
         np.empty((2, n_q)),
         np.empty((2, n_q)),
     )
@@ -220,6 +222,16 @@ def _same_inputs(y, q1, n_f):
             return False
     for k in range(q1.shape[1]):
         if q1[0, k] != q1[1, k]:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _same_ks_inputs(y, y_other):
+    """Whether the KS inputs of two states (cranks, crank rates, FDC lengths and rates: y from
+    Y_CRANK on) are bitwise equal."""
+    for k in range(Y_CRANK, y.shape[0]):
+        if y[k] != y_other[k]:
             return False
     return True
 
@@ -361,8 +373,12 @@ def cholesky_solve_inplace(a, x):
 
 
 @nb.njit(cache=True)
-def state_derivative(m, y, r_wb, q1, ws=None):
+def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
     """ẏ and ω_B of the whole system (seed eqs. 5, 10, 21, 22).
+
+    ks_closed says that ``ws`` already holds the KS closed at y's cranks and FDCs and their
+    rates (``q1_new``, ``qd1``, ``ks_pts`` of the last evaluation, whose inputs were bitwise
+    y's): then q1 is not used and the KS is not solved again (:func:`rk4_step`, stage 2).
 
     Returns
     -------
@@ -390,21 +406,23 @@ def state_derivative(m, y, r_wb, q1, ws=None):
     omega[:] = v[7:10]
     q1_new = ws.q1_new
     qd1 = ws.qd1
-    status = close_ks(m.ks, m.s, y, q1, q1_new, qd1, ws.ks_f, ws.ks_jac)
-    if status != STATUS_OK:
-        sc.total[:] = 0.0
-        return ydot, omega, q1, qd1, status, sc.total
     ks_pts = ws.ks_pts
-    ks_rod_points(m.ks, m.s, m.ints, q1_new[0], qd1[0], 0, ws.ks_zero, ws.ks_tmp, ks_pts[0])
-    if _same_assembly(q1_new, qd1):
-        # the right KS is the left one's copy (solve_ks): its rod joints are the mirror image
-        for rod in range(2):
-            for pv in range(2):
-                ks_pts[1, rod, pv, 0] = ks_pts[0, rod, pv, 0]
-                ks_pts[1, rod, pv, 1] = -ks_pts[0, rod, pv, 1]
-                ks_pts[1, rod, pv, 2] = ks_pts[0, rod, pv, 2]
-    else:
-        ks_rod_points(m.ks, m.s, m.ints, q1_new[1], qd1[1], 1, ws.ks_zero, ws.ks_tmp, ks_pts[1])
+    status = STATUS_OK
+    if not ks_closed:  # else ws holds the KS and its rod joints already
+        status = close_ks(m.ks, m.s, y, q1, q1_new, qd1, ws.ks_f, ws.ks_jac)
+        if status != STATUS_OK:
+            sc.total[:] = 0.0
+            return ydot, omega, q1, qd1, status, sc.total
+        ks_rod_points(m.ks, m.s, m.ints, q1_new[0], qd1[0], 0, ws.ks_zero, ws.ks_tmp, ks_pts[0])
+        if _same_assembly(q1_new, qd1):
+            # the right KS is the left one's copy (solve_ks): its rod joints are the mirror image
+            for rod in range(2):
+                for pv in range(2):
+                    ks_pts[1, rod, pv, 0] = ks_pts[0, rod, pv, 0]
+                    ks_pts[1, rod, pv, 1] = -ks_pts[0, rod, pv, 1]
+                    ks_pts[1, rod, pv, 2] = ks_pts[0, rod, pv, 2]
+        else:
+            ks_rod_points(m.ks, m.s, m.ints, q1_new[1], qd1[1], 1, ws.ks_zero, ws.ks_tmp, ks_pts[1])
     mirror = _mirror_symmetric(m.ints, m.vec, m.inertia, y, r_wb, q1_new, qd1)
     n_sides = 1 if mirror else 2
     segment_trig(theta, sc.trig)
@@ -584,9 +602,15 @@ def rk4_step(m, y, r_wb, q1, dt, ws=None):
                     xi[k] += a_ij * k_xi[j, k]
         expm_so3_into(xi, e_xi)
         matmul3_into(r_wb, e_xi, r_i)
-        ydot, omega, q1_stage, qd1, status, _ = state_derivative(m, y_i, r_i, q1_in, ws)
+        # stage 2 is at stage 1's time: in steady open-loop flapping its KS inputs (cranks,
+        # FDCs and their rates) are bitwise stage 1's, and Newton from stage 1's assembly
+        # would return it and its rates unchanged (its first residual is stage 1's last)
+        ks_closed = i == 2 and _same_ks_inputs(y_i, ws.y_ks)
+        ydot, omega, q1_stage, qd1, status, _ = state_derivative(m, y_i, r_i, q1_in, ws, ks_closed)
         if status != STATUS_OK:
             return y, r_wb, q1, status
+        if i == 1:
+            ws.y_ks[:] = y_i
         if i == 0:
             ws.q1_base[:, :] = q1_stage
             ws.qd1_base[:, :] = qd1
