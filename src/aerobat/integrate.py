@@ -65,7 +65,7 @@ from aerobat.dynamics import (
     segment_trig,
 )
 from aerobat.linkage import STATUS_OK as KS_OK
-from aerobat.linkage import lu_solve_inplace, solve_with_rates_into
+from aerobat.linkage import solve_with_rates_into
 from aerobat.so3 import dexpinv_body_into, expm_so3_into, matmul3_into
 
 # classical RK4 (Butcher tableau); C is derived from A
@@ -279,59 +279,6 @@ def _mirror_symmetric(ints, vec, inertia, y, r_wb, q1_new, qd1):
     return _same_assembly(q1_new, qd1)
 
 
-# the symmetric motions: v = P w, w = [θ̇s, θ̇e, ẋ, ż, ω_y]; column i of P has ones at
-# rows _SYM_ROWS[i] (and _SYM_ROWS_R[i] when ≥ 0: the right wing's copy)
-_SYM_ROWS = np.array([0, 1, 4, 6, 8])
-_SYM_ROWS_R = np.array([2, 3, -1, -1, -1])
-
-
-@nb.njit(cache=True)
-def _solve_mirrored(mass, rhs, a, r):
-    """rhs ← v̇ = P w with (Pᵀ M P) w = Pᵀ rhs (5 × 5; a and r are scratch). Returns det.
-
-    M and rhs here are the body's plus twice the left wing's terms. With Π the mirror map
-    (swap the wings' angles, flip ẏ, ω_x, ω_z), the right wing's terms are Π (left) Π and
-    Π P = P, so Pᵀ (M_L + M_R) P = 2 Pᵀ M_L P: the projection of the full equations. Their
-    solution lies in the symmetric subspace, so this is the full solve, in 5 unknowns.
-    """
-    a[:, :] = 0.0
-    r[:] = 0.0
-    for i in range(5):
-        for ki in range(2):
-            k = _SYM_ROWS[i] if ki == 0 else _SYM_ROWS_R[i]
-            if k < 0:
-                continue
-            r[i] += rhs[k]
-            for j in range(5):
-                for li in range(2):
-                    col = _SYM_ROWS[j] if li == 0 else _SYM_ROWS_R[j]
-                    if col >= 0:
-                        a[i, j] += mass[k, col]
-    det = lu_solve_inplace(a, r)
-    rhs[:] = 0.0
-    for i in range(5):
-        rhs[_SYM_ROWS[i]] = r[i]
-        if _SYM_ROWS_R[i] >= 0:
-            rhs[_SYM_ROWS_R[i]] = r[i]
-    return det
-
-
-@nb.njit(cache=True)
-def _solve_clamped(mass, rhs, mirror):
-    """rhs ← v̇ of the clamped model (a load cell): the body's six velocities are held at zero,
-    so only the wing rows remain, M_θθ θ̈ = (Q − h)_θ, and the body rows of M v̇ + h = Q are the
-    clamp's reaction (not needed: the load cell reports the aerodynamic loads). Mirrored, the
-    left wing's two rows (body plus twice the left wing, as in :func:`_solve_mirrored`) and the
-    right wing their copy. Returns det(M_θθ)."""
-    n = 2 if mirror else 4
-    det = lu_solve_inplace(mass, rhs[0:n])  # the leading n × n block of mass
-    if mirror:
-        rhs[2] = rhs[0]
-        rhs[3] = rhs[1]
-    rhs[4:10] = 0.0
-    return det
-
-
 @nb.njit(cache=True)
 def cholesky_solve_inplace(a, x):
     """Solve a y = x in place for a symmetric positive definite a (Cholesky, a = L Lᵀ with L
@@ -339,7 +286,8 @@ def cholesky_solve_inplace(a, x):
     not positive (a not positive definite).
 
     M2 is symmetric positive definite (a sum of m J_vᵀ J_v and J_ωᵀ I J_ω of full column
-    rank), so this replaces partial-pivoting LU for the general path's 10 × 10 solve: half the
+    rank), and so are its projection on the symmetric motions and its wing block, so this
+    replaces partial-pivoting LU in the three solves of :func:`state_derivative`: half the
     operations and no pivot search, the same solution to rounding.
     """
     n = x.shape[0]
@@ -369,6 +317,59 @@ def cholesky_solve_inplace(a, x):
         for k in range(i + 1, n):
             acc -= a[k, i] * x[k]
         x[i] = acc / a[i, i]
+    return det
+
+
+# the symmetric motions: v = P w, w = [θ̇s, θ̇e, ẋ, ż, ω_y]; column i of P has ones at
+# rows _SYM_ROWS[i] (and _SYM_ROWS_R[i] when ≥ 0: the right wing's copy)
+_SYM_ROWS = np.array([0, 1, 4, 6, 8])
+_SYM_ROWS_R = np.array([2, 3, -1, -1, -1])
+
+
+@nb.njit(cache=True)
+def _solve_mirrored(mass, rhs, a, r):
+    """rhs ← v̇ = P w with (Pᵀ M P) w = Pᵀ rhs (5 × 5; a and r are scratch). Returns det.
+
+    M and rhs here are the body's plus twice the left wing's terms. With Π the mirror map
+    (swap the wings' angles, flip ẏ, ω_x, ω_z), the right wing's terms are Π (left) Π and
+    Π P = P, so Pᵀ (M_L + M_R) P = 2 Pᵀ M_L P: the projection of the full equations. Their
+    solution lies in the symmetric subspace, so this is the full solve, in 5 unknowns.
+    """
+    a[:, :] = 0.0
+    r[:] = 0.0
+    for i in range(5):
+        for ki in range(2):
+            k = _SYM_ROWS[i] if ki == 0 else _SYM_ROWS_R[i]
+            if k < 0:
+                continue
+            r[i] += rhs[k]
+            for j in range(5):
+                for li in range(2):
+                    col = _SYM_ROWS[j] if li == 0 else _SYM_ROWS_R[j]
+                    if col >= 0:
+                        a[i, j] += mass[k, col]
+    det = cholesky_solve_inplace(a, r)  # Pᵀ M P is symmetric positive definite
+    rhs[:] = 0.0
+    for i in range(5):
+        rhs[_SYM_ROWS[i]] = r[i]
+        if _SYM_ROWS_R[i] >= 0:
+            rhs[_SYM_ROWS_R[i]] = r[i]
+    return det
+
+
+@nb.njit(cache=True)
+def _solve_clamped(mass, rhs, mirror):
+    """rhs ← v̇ of the clamped model (a load cell): the body's six velocities are held at zero,
+    so only the wing rows remain, M_θθ θ̈ = (Q − h)_θ, and the body rows of M v̇ + h = Q are the
+    clamp's reaction (not needed: the load cell reports the aerodynamic loads). Mirrored, the
+    left wing's two rows (body plus twice the left wing, as in :func:`_solve_mirrored`) and the
+    right wing their copy. Returns det(M_θθ)."""
+    n = 2 if mirror else 4
+    det = cholesky_solve_inplace(mass, rhs[0:n])  # the leading n × n block of mass
+    if mirror:
+        rhs[2] = rhs[0]
+        rhs[3] = rhs[1]
+    rhs[4:10] = 0.0
     return det
 
 
