@@ -17,9 +17,10 @@ with a⁰, α⁰ the accelerations at v̇ = 0. Everything is numba on a :class:`
 
 The stage functions called at every state evaluation take the Model's arrays they read
 (``s``, ``vec``, ``inertia``, ``ints``, ``strips``) and their work arrays, not the Model and a
-:class:`Scratch`: numba increfs every array of a call's arguments on entry and decrefs it on
-exit (an atomic operation each, about 20 ns per array and call, measured), and the Model alone
-holds 20 arrays (docs/performance.md).
+:class:`Scratch`, and hold 3-vectors in tuples, not rows of a work array: numba increfs every
+array of a call's arguments and every view it makes, and decrefs them after (an atomic
+operation each, about 15 ns a pair here, measured), and the Model alone holds 20 arrays
+(docs/performance.md).
 """
 
 from __future__ import annotations
