@@ -14,6 +14,13 @@ docs/model.md states the model precisely; this module is its compiled form. In s
 M2 and h2 are Kane's form of the seed's Lagrangian (the SO(3) body equation, eq. 8): for every
 body i, M2 = Σ m J_vᵀ J_v + J_ωᵀ I^B J_ω and h2 = Σ m J_vᵀ (a⁰ − g) + J_ωᵀ (I^B α⁰ + ω × I^B ω),
 with a⁰, α⁰ the accelerations at v̇ = 0. Everything is numba on a :class:`Model` of flat arrays.
+
+The stage functions called at every state evaluation take the Model's arrays they read
+(``s``, ``vec``, ``inertia``, ``ints``, ``strips``) and their work arrays, not the Model and a
+:class:`Scratch`, and hold 3-vectors in tuples, not rows of a work array: numba increfs every
+array of a call's arguments and every view it makes, and decrefs them after (an atomic
+operation each, about 15 ns a pair here, measured), and the Model alone holds 20 arrays
+(docs/performance.md).
 """
 
 from __future__ import annotations
@@ -92,16 +99,16 @@ class Model(NamedTuple):
 
 class Scratch(NamedTuple):
     """Work arrays of one state evaluation (:func:`new_scratch`): the compiled loop allocates
-    them once per rollout, not at every RK stage. ``trig`` is the caller's: functions given a
-    Scratch read the segment angles' cos and sin from it (:func:`segment_trig`)."""
+    them once per rollout, not at every RK stage. ``trig`` is the caller's: the stage functions
+    read the segment angles' cos and sin from it (:func:`segment_trig`)."""
 
     trig: np.ndarray  # (2, 2, 2)
     mass: np.ndarray  # (10, 10)
     bias: np.ndarray  # (10,)
     q: np.ndarray  # (10,) generalised forces
-    work_m: np.ndarray  # (17, 3) mass matrix
-    work_r: np.ndarray  # (9, 3) rods
-    work_a: np.ndarray  # (22, 3) strips
+    work_m: np.ndarray  # (7, 3) mass matrix
+    work_r: np.ndarray  # (4, 3) rods
+    work_a: np.ndarray  # (22, 3) strips (8 rows), sim.observe (20)
     total: np.ndarray  # (3,) aero force, W
 
 
@@ -112,8 +119,8 @@ def new_scratch():
         np.empty((10, 10)),
         np.empty(10),
         np.empty(10),
-        np.empty((17, 3)),
-        np.empty((9, 3)),
+        np.empty((7, 3)),
+        np.empty((4, 3)),
         np.empty((22, 3)),
         np.empty(3),
     )
@@ -142,19 +149,13 @@ def segment_trig(theta, out):
 
 
 @nb.njit(cache=True)
-def segment_point(m, side, seg, theta, thetad, c, kin):
-    """:func:`segment_point_trig` from the joint angles theta (4,), rad."""
-    trig = np.empty((2, 2, 2))
-    segment_trig(theta, trig)
-    segment_point_trig(m, side, seg, trig, thetad, c, kin)
-
-
-@nb.njit(cache=True)
-def segment_point_trig(m, side, seg, trig, thetad, c, kin):
+def segment_point_trig(vec, side, seg, trig, thetad, c0, c1, c2, kin):
     """A point fixed on a segment: its place in B and derivatives by the side's joint angles.
 
     Parameters
     ----------
+    vec : (N_V, 3) array
+        Model.vec (the shoulder and the elbow).
     side : int
         0 left (σ = +1), 1 right (σ = −1).
     seg : int
@@ -163,8 +164,9 @@ def segment_point_trig(m, side, seg, trig, thetad, c, kin):
         :func:`segment_trig` of the joint angles [θsL, θeL, θsR, θeR].
     thetad : (4,) array
         The joint rates, rad/s.
-    c : (3,) array
-        The point in its (left) segment frame, m.
+    c0, c1, c2 : float
+        The point in its (left) segment frame, m (scalars, not a row view: see the module
+        docstring).
     kin : (4, 3) array
         Written with r (B), ∂r/∂θs, ∂r/∂θe (B) and r̈ at θ̈ = 0 (B, relative to the body).
 
@@ -177,20 +179,18 @@ def segment_point_trig(m, side, seg, trig, thetad, c, kin):
     sigma = 1.0 if side == 0 else -1.0
     tsd = thetad[2 * side]
     ted = thetad[2 * side + 1]
-    p_s = m.vec[V_P_SHOULDER]
     if seg == 0:
-        a1 = sigma * c[1]
-        a2 = c[2]
+        a1 = sigma * c1
+        a2 = c2
         b1 = 0.0
         b2 = 0.0
-        a0 = c[0]
+        a0 = c0
     else:
-        le = m.vec[V_L_ELBOW]
-        a1 = sigma * le[1]
-        a2 = le[2]
-        a0 = le[0] + c[0]
-        b1 = sigma * c[1]
-        b2 = c[2]
+        a1 = sigma * vec[V_L_ELBOW, 1]
+        a2 = vec[V_L_ELBOW, 2]
+        a0 = vec[V_L_ELBOW, 0] + c0
+        b1 = sigma * c1
+        b2 = c2
     ch = trig[side, 0, 0]
     sh = trig[side, 0, 1]
     cr = trig[side, 1, 0]
@@ -199,9 +199,9 @@ def segment_point_trig(m, side, seg, trig, thetad, c, kin):
     az = sh * a1 + ch * a2
     by = cr * b1 - sr * b2
     bz = sr * b1 + cr * b2
-    kin[0, 0] = p_s[0] + a0
-    kin[0, 1] = sigma * p_s[1] + ay + by
-    kin[0, 2] = p_s[2] + az + bz
+    kin[0, 0] = vec[V_P_SHOULDER, 0] + a0
+    kin[0, 1] = sigma * vec[V_P_SHOULDER, 1] + ay + by
+    kin[0, 2] = vec[V_P_SHOULDER, 2] + az + bz
     # e_x × v = (0, −v_z, v_y)
     kin[1, 0] = 0.0
     kin[1, 1] = -sigma * (az + bz)
@@ -216,58 +216,35 @@ def segment_point_trig(m, side, seg, trig, thetad, c, kin):
 
 
 @nb.njit(cache=True)
-def point_jacobian(r_wb, side, kin, jac):
-    """J (3, 10) of a segment point's W velocity: [R ∂r/∂θ | I | −R [r]×]."""
-    jac[:, :] = 0.0
+def _cross(a, b):
+    """a × b for 3-tuples, as a 3-tuple."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@nb.njit(cache=True)
+def point_velocity(r_wb, v, side, kin):
+    """W velocity of a segment point, ẋ_B + R (ω × r + ṙ), as a 3-tuple: v (10,) the state's
+    velocities, kin from :func:`segment_point_trig`."""
+    tsd = v[2 * side]
+    ted = v[2 * side + 1]
     r0, r1, r2 = kin[0, 0], kin[0, 1], kin[0, 2]
-    for k in range(3):
-        jac[k, 2 * side] = r_wb[k, 0] * kin[1, 0] + r_wb[k, 1] * kin[1, 1] + r_wb[k, 2] * kin[1, 2]
-        jac[k, 2 * side + 1] = (
-            r_wb[k, 0] * kin[2, 0] + r_wb[k, 1] * kin[2, 1] + r_wb[k, 2] * kin[2, 2]
-        )
-        jac[k, 4 + k] = 1.0
-        # −R [r]×: column j is R (e_j × r); e_0 × r = (0, −r2, r1), e_1 × r = (r2, 0, −r0),
-        # e_2 × r = (−r1, r0, 0)
-        jac[k, 7] = -r_wb[k, 1] * r2 + r_wb[k, 2] * r1
-        jac[k, 8] = r_wb[k, 0] * r2 - r_wb[k, 2] * r0
-        jac[k, 9] = -r_wb[k, 0] * r1 + r_wb[k, 1] * r0
+    # ω_B = v[7:10]
+    u0 = v[8] * r2 - v[9] * r1 + kin[1, 0] * tsd + kin[2, 0] * ted
+    u1 = v[9] * r0 - v[7] * r2 + kin[1, 1] * tsd + kin[2, 1] * ted
+    u2 = v[7] * r1 - v[8] * r0 + kin[1, 2] * tsd + kin[2, 2] * ted
+    return (
+        v[4] + r_wb[0, 0] * u0 + r_wb[0, 1] * u1 + r_wb[0, 2] * u2,
+        v[5] + r_wb[1, 0] * u0 + r_wb[1, 1] * u1 + r_wb[1, 2] * u2,
+        v[6] + r_wb[2, 0] * u0 + r_wb[2, 1] * u1 + r_wb[2, 2] * u2,
+    )
 
 
 @nb.njit(cache=True)
-def _cross(a0, a1, a2, b0, b1, b2, out):
-    out[0] = a1 * b2 - a2 * b1
-    out[1] = a2 * b0 - a0 * b2
-    out[2] = a0 * b1 - a1 * b0
-
-
-@nb.njit(cache=True)
-def point_velocity(r_wb, xd, omega, side, kin, thetad, out):
-    """W velocity of a segment point into out: ẋ_B + R (ω × r + ṙ)."""
-    tsd = thetad[2 * side]
-    ted = thetad[2 * side + 1]
-    r = kin[0]
-    u0 = omega[1] * r[2] - omega[2] * r[1] + kin[1, 0] * tsd + kin[2, 0] * ted
-    u1 = omega[2] * r[0] - omega[0] * r[2] + kin[1, 1] * tsd + kin[2, 1] * ted
-    u2 = omega[0] * r[1] - omega[1] * r[0] + kin[1, 2] * tsd + kin[2, 2] * ted
-    for k in range(3):
-        out[k] = xd[k] + r_wb[k, 0] * u0 + r_wb[k, 1] * u1 + r_wb[k, 2] * u2
-
-
-@nb.njit(cache=True)
-def segment_inertia_b(m, side, seg, theta):
-    """A segment's inertia about its CoM in B (3, 3): R_x(φ) M_σ I M_σ R_x(φ)ᵀ."""
-    out = np.empty((3, 3))
-    trig = np.empty((2, 2, 2))
-    segment_trig(theta, trig)
-    segment_inertia_into(m, side, seg, trig, out)
-    return out
-
-
-@nb.njit(cache=True)
-def segment_inertia_into(m, side, seg, trig, out):
-    """:func:`segment_inertia_b` written into out (3, 3), from :func:`segment_trig`."""
+def segment_inertia_into(inertia, side, seg, trig, out):
+    """A segment's inertia about its CoM in B, R_x(φ) M_σ I M_σ R_x(φ)ᵀ, into out (3, 3), from
+    Model.inertia and :func:`segment_trig`."""
     sigma = 1.0 if side == 0 else -1.0
-    i_s = m.inertia[I_HUM + seg]
+    i_s = inertia[I_HUM + seg]
     c = trig[side, seg, 0]
     s = trig[side, seg, 1]
     # M_σ I M_σ flips the sign of the xy and yz products
@@ -286,80 +263,82 @@ def segment_inertia_into(m, side, seg, trig, out):
 
 
 @nb.njit(cache=True)
-def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None):
-    """M2 (10, 10) and h2 (10,) of seed eq. 10 (docs/model.md).
+def mass_matrix_and_bias(
+    s, vec, inertia, ints, v, r_wb, n_sides, side_weight, trig, work, mass, bias
+):
+    """M2 (10, 10) and h2 (10,) of seed eq. 10 (docs/model.md), written into (and returned as)
+    mass and bias.
 
-    n_sides = 1 with side_weight = 2 gives the body plus twice the left wing: what the
-    mirror-symmetric fast path projects (integrate.state_derivative). With a
-    :class:`Scratch` the result is written into (and returned as) ``sc.mass``, ``sc.bias``."""
-    if sc is None:
-        sc = new_scratch()
-        segment_trig(theta, sc.trig)
-    mass = sc.mass
-    bias = sc.bias
+    s, vec, inertia and ints are the Model's; trig is :func:`segment_trig` of the joint angles
+    and work (7, 3) scratch (a :class:`Scratch`'s ``trig``, ``work_m``, ``mass``, ``bias``).
+    The velocities v (10,) are the state's (rad/s, m/s in W, rad/s in B). n_sides = 1 with
+    side_weight = 2 gives the body plus twice the left wing: what the mirror-symmetric
+    fast path projects (integrate.state_derivative)."""
     mass[:, :] = 0.0
     bias[:] = 0.0
     thetad = v[0:4]
-    omega = v[7:10]
-    g_z = -m.s[S_G] if m.ints[F_GRAVITY] != 0 else 0.0
+    # 3-vectors as tuples, not rows of work: a row view costs an incref and a decref
+    omega = (v[7], v[8], v[9])
+    g_z = -s[S_G] if ints[F_GRAVITY] != 0 else 0.0
     # the body: J_v = [0 | I | 0], J_ω = [0 | 0 | I]
-    mb = m.s[S_M_BODY]
-    ib = m.inertia[I_BODY]
+    mb = s[S_M_BODY]
     for k in range(3):
         mass[4 + k, 4 + k] += mb
     bias[6] += -mb * g_z
-    work = sc.work_m
-    trig = sc.trig
     kin = work[0:4]
-    t1, t2, acc_b, a0, iw, gyro, tau = (
-        work[4],
-        work[5],
-        work[6],
-        work[7],
-        work[8],
-        work[9],
-        work[10],
+    i_b = work[4:7]
+    iw = (
+        inertia[I_BODY, 0, 0] * omega[0]
+        + inertia[I_BODY, 0, 1] * omega[1]
+        + inertia[I_BODY, 0, 2] * omega[2],
+        inertia[I_BODY, 1, 0] * omega[0]
+        + inertia[I_BODY, 1, 1] * omega[1]
+        + inertia[I_BODY, 1, 2] * omega[2],
+        inertia[I_BODY, 2, 0] * omega[0]
+        + inertia[I_BODY, 2, 1] * omega[1]
+        + inertia[I_BODY, 2, 2] * omega[2],
     )
-    i_b = work[11:14]
-    for a in range(3):
-        iw[a] = ib[a, 0] * omega[0] + ib[a, 1] * omega[1] + ib[a, 2] * omega[2]
-    _cross(omega[0], omega[1], omega[2], iw[0], iw[1], iw[2], gyro)
+    gyro = _cross(omega, iw)
     for a in range(3):
         for b in range(3):
-            mass[7 + a, 7 + b] += ib[a, b]
+            mass[7 + a, 7 + b] += inertia[I_BODY, a, b]
         bias[7 + a] += gyro[a]
     for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
-            mass_i = side_weight * m.s[S_M_HUM + seg]
-            segment_point_trig(m, side, seg, trig, thetad, m.vec[V_C_HUM + seg], kin)
-            r = kin[0]
-            rd0 = kin[1, 0] * thetad[2 * side] + kin[2, 0] * thetad[2 * side + 1]
-            rd1 = kin[1, 1] * thetad[2 * side] + kin[2, 1] * thetad[2 * side + 1]
-            rd2 = kin[1, 2] * thetad[2 * side] + kin[2, 2] * thetad[2 * side + 1]
+            mass_i = side_weight * s[S_M_HUM + seg]
+            c = V_C_HUM + seg
+            segment_point_trig(vec, side, seg, trig, thetad, vec[c, 0], vec[c, 1], vec[c, 2], kin)
+            r = (kin[0, 0], kin[0, 1], kin[0, 2])
+            rd = (
+                kin[1, 0] * thetad[2 * side] + kin[2, 0] * thetad[2 * side + 1],
+                kin[1, 1] * thetad[2 * side] + kin[2, 1] * thetad[2 * side + 1],
+                kin[1, 2] * thetad[2 * side] + kin[2, 2] * thetad[2 * side + 1],
+            )
             # a⁰ − g in B: ω × (ω × r) + 2 ω × ṙ + r̈⁰ − Rᵀ g
-            _cross(omega[0], omega[1], omega[2], r[0], r[1], r[2], t1)
-            _cross(omega[0], omega[1], omega[2], t1[0], t1[1], t1[2], t2)
-            _cross(omega[0], omega[1], omega[2], rd0, rd1, rd2, t1)
-            for k in range(3):
-                acc_b[k] = t2[k] + 2.0 * t1[k] + kin[3, k] - r_wb[2, k] * g_z
+            t2 = _cross(omega, _cross(omega, r))
+            t1 = _cross(omega, rd)
+            acc_b = (
+                t2[0] + 2.0 * t1[0] + kin[3, 0] - r_wb[2, 0] * g_z,
+                t2[1] + 2.0 * t1[1] + kin[3, 1] - r_wb[2, 1] * g_z,
+                t2[2] + 2.0 * t1[2] + kin[3, 2] - r_wb[2, 2] * g_z,
+            )
             # J_v = [R d_s, R d_e | I | −R [r]×] (d = ∂r/∂θ in B), so m J_vᵀ J_v and
             # m J_vᵀ (a⁰ − g) by blocks: θθ d_a·d_b, θx R d_a, θω r × d_a, xx I, xω −R [r]×,
             # ωω |r|² I − r rᵀ; bias θ d_a·a_B, x R a_B, ω r × a_B
             for ja in range(2):
                 ca = 2 * side + ja
-                d_a = kin[1 + ja]
+                d_a = (kin[1 + ja, 0], kin[1 + ja, 1], kin[1 + ja, 2])
                 bias[ca] += mass_i * (d_a[0] * acc_b[0] + d_a[1] * acc_b[1] + d_a[2] * acc_b[2])
                 for jb in range(2):
-                    d_b = kin[1 + jb]
                     mass[ca, 2 * side + jb] += mass_i * (
-                        d_a[0] * d_b[0] + d_a[1] * d_b[1] + d_a[2] * d_b[2]
+                        d_a[0] * kin[1 + jb, 0] + d_a[1] * kin[1 + jb, 1] + d_a[2] * kin[1 + jb, 2]
                     )
                 for k in range(3):
                     rda = r_wb[k, 0] * d_a[0] + r_wb[k, 1] * d_a[1] + r_wb[k, 2] * d_a[2]
                     mass[ca, 4 + k] += mass_i * rda
                     mass[4 + k, ca] += mass_i * rda
-                _cross(r[0], r[1], r[2], d_a[0], d_a[1], d_a[2], a0)
+                a0 = _cross(r, d_a)
                 for k in range(3):
                     mass[ca, 7 + k] += mass_i * a0[k]
                     mass[7 + k, ca] += mass_i * a0[k]
@@ -379,27 +358,32 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None)
                 mass[4 + k, 9] += mass_i * x2
                 mass[9, 4 + k] += mass_i * x2
             r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
-            _cross(r[0], r[1], r[2], acc_b[0], acc_b[1], acc_b[2], a0)
+            a0 = _cross(r, acc_b)
             for a in range(3):
                 bias[7 + a] += mass_i * a0[a]
                 for b in range(3):
                     mass[7 + a, 7 + b] += mass_i * ((r2 if a == b else 0.0) - r[a] * r[b])
             # angular: ω_i = ω_B + Ω e_x, J_ω = [σ e_x in θ columns | 0 | I]
             big_omega = sigma * (thetad[2 * side] + (thetad[2 * side + 1] if seg == 1 else 0.0))
-            segment_inertia_into(m, side, seg, trig, i_b)
+            segment_inertia_into(inertia, side, seg, trig, i_b)
             for a in range(3):
                 for b in range(3):
                     i_b[a, b] *= side_weight
-            w0 = omega[0] + big_omega
-            iw0 = i_b[0, 0] * w0 + i_b[0, 1] * omega[1] + i_b[0, 2] * omega[2]
-            iw1 = i_b[1, 0] * w0 + i_b[1, 1] * omega[1] + i_b[1, 2] * omega[2]
-            iw2 = i_b[2, 0] * w0 + i_b[2, 1] * omega[1] + i_b[2, 2] * omega[2]
-            _cross(w0, omega[1], omega[2], iw0, iw1, iw2, t1)
+            w_i = (omega[0] + big_omega, omega[1], omega[2])
+            iw = (
+                i_b[0, 0] * w_i[0] + i_b[0, 1] * omega[1] + i_b[0, 2] * omega[2],
+                i_b[1, 0] * w_i[0] + i_b[1, 1] * omega[1] + i_b[1, 2] * omega[2],
+                i_b[2, 0] * w_i[0] + i_b[2, 1] * omega[1] + i_b[2, 2] * omega[2],
+            )
+            t1 = _cross(w_i, iw)
             # α⁰ = ω_B × (Ω e_x) = (0, ω_z Ω, −ω_y Ω)
             al1 = omega[2] * big_omega
             al2 = -omega[1] * big_omega
-            for k in range(3):
-                tau[k] = i_b[k, 1] * al1 + i_b[k, 2] * al2 + t1[k]
+            tau = (
+                i_b[0, 1] * al1 + i_b[0, 2] * al2 + t1[0],
+                i_b[1, 1] * al1 + i_b[1, 2] * al2 + t1[1],
+                i_b[2, 1] * al1 + i_b[2, 2] * al2 + t1[2],
+            )
             n_th = 2 if seg == 1 else 1
             for a in range(3):
                 bias[7 + a] += tau[a]
@@ -417,37 +401,30 @@ def mass_matrix_and_bias(m, theta, v, r_wb, n_sides=2, side_weight=1.0, sc=None)
 
 
 @nb.njit(cache=True)
-def joint_forces(m, theta, thetad, n_sides=2, out=None):
-    """Q_joint (10,): shoulder and elbow torsion spring-dampers (seed u_i), of the first
-    n_sides sides (written into out when given)."""
-    q = np.zeros(10) if out is None else out
+def joint_forces(s, theta, thetad, n_sides, q):
+    """Q_joint (10,) into (and returned as) q: shoulder and elbow torsion spring-dampers (seed
+    u_i) of the first n_sides sides; s is Model.s."""
     q[:] = 0.0
     for side in range(n_sides):
-        q[2 * side] = -(
-            m.s[S_K_S] * (theta[2 * side] - m.s[S_TH0_S]) + m.s[S_B_S] * thetad[2 * side]
-        )
+        q[2 * side] = -(s[S_K_S] * (theta[2 * side] - s[S_TH0_S]) + s[S_B_S] * thetad[2 * side])
         q[2 * side + 1] = -(
-            m.s[S_K_E] * (theta[2 * side + 1] - m.s[S_TH0_E]) + m.s[S_B_E] * thetad[2 * side + 1]
+            s[S_K_E] * (theta[2 * side + 1] - s[S_TH0_E]) + s[S_B_E] * thetad[2 * side + 1]
         )
     return q
 
 
 @nb.njit(cache=True)
-def ks_rod_points(m, q1, qd1, side, out=None, buf=None):
+def ks_rod_points(ks, s, ints, q1, qd1, side, zero, tmp, out):
     """The KS rod joints of one side in B: positions and velocities relative to B (2, 2, 3),
-    written into out when given; buf (n_q + 6,) is scratch."""
+    written into out.
+
+    ks, s and ints are the Model's; zero (n_q,) holds zeros (q̈1, not needed) and tmp (3, 2) is
+    scratch."""
     sigma = 1.0 if side == 0 else -1.0
-    if out is None:
-        out = np.zeros((2, 2, 3))
-    if buf is None:
-        buf = np.zeros(q1.shape[0] + 6)
     out[:, :, :] = 0.0
-    buf[:] = 0.0
-    zero = buf[: q1.shape[0]]
-    tmp = buf[q1.shape[0] :].reshape((3, 2))
     for rod in range(2):
-        point_kinematics(m.ks, q1, qd1, zero, m.ints[ROD_PT_H + rod], tmp)
-        out[rod, 0, 0] = m.s[S_X_KS]
+        point_kinematics(ks, q1, qd1, zero, ints[ROD_PT_H + rod], tmp)
+        out[rod, 0, 0] = s[S_X_KS]
         out[rod, 0, 1] = sigma * tmp[0, 0]
         out[rod, 0, 2] = tmp[0, 1]
         out[rod, 1, 1] = sigma * tmp[1, 0]
@@ -456,68 +433,72 @@ def ks_rod_points(m, q1, qd1, side, out=None, buf=None):
 
 
 @nb.njit(cache=True)
-def rod_forces(m, theta, v, r_wb, x_b, ks_pts, q_out, n_sides=2, sc=None):
+def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
     """Add Q_rod (seed eqs. 11–13) of the first n_sides sides to q_out; return the largest rod
-    stretch (m) and the rod spring energy (J). ks_pts: (2 sides, 2 rods, 2 [p, ṗ], 3) KS rod
-    joints in B."""
+    stretch (m) and the rod spring energy (J).
+
+    s and vec are the Model's; ks_pts (2 sides, 2 rods, 2 [p, ṗ], 3): the KS rod joints in B;
+    trig: :func:`segment_trig` of the joint angles; work (4, 3): scratch."""
     thetad = v[0:4]
-    xd = v[4:7]
-    omega = v[7:10]
-    if sc is None:
-        sc = new_scratch()
-        segment_trig(theta, sc.trig)
-    work = sc.work_r
     kin = work[0:4]
-    v_q, d, dd, f, fb = work[4], work[5], work[6], work[7], work[8]
-    trig = sc.trig
     worst = 0.0
     energy = 0.0
     for side in range(n_sides):
         for rod in range(2):
-            segment_point_trig(m, side, rod, trig, thetad, m.vec[V_Q_ROD_H + rod], kin)
-            point_velocity(r_wb, xd, omega, side, kin, thetad, v_q)
-            r_p = ks_pts[side, rod, 0]
-            rd_p = ks_pts[side, rod, 1]
+            c = V_Q_ROD_H + rod
+            segment_point_trig(vec, side, rod, trig, thetad, vec[c, 0], vec[c, 1], vec[c, 2], kin)
+            v_q = point_velocity(r_wb, v, side, kin)
+            # the KS joint P in B and its velocity relative to B (tuples, not row views)
+            r_p = (ks_pts[side, rod, 0, 0], ks_pts[side, rod, 0, 1], ks_pts[side, rod, 0, 2])
+            rd_p = (ks_pts[side, rod, 1, 0], ks_pts[side, rod, 1, 1], ks_pts[side, rod, 1, 2])
             # d = p_P − p_Q = R (r_P − r_Q); ḋ = v_P − v_Q with v_P = ẋ_B + R (ω × r_P + ṙ_P)
-            u0 = omega[1] * r_p[2] - omega[2] * r_p[1] + rd_p[0]
-            u1 = omega[2] * r_p[0] - omega[0] * r_p[2] + rd_p[1]
-            u2 = omega[0] * r_p[1] - omega[1] * r_p[0] + rd_p[2]
+            u0 = v[8] * r_p[2] - v[9] * r_p[1] + rd_p[0]
+            u1 = v[9] * r_p[0] - v[7] * r_p[2] + rd_p[1]
+            u2 = v[7] * r_p[1] - v[8] * r_p[0] + rd_p[2]
             e0 = r_p[0] - kin[0, 0]
             e1 = r_p[1] - kin[0, 1]
             e2 = r_p[2] - kin[0, 2]
-            for k in range(3):
-                d[k] = r_wb[k, 0] * e0 + r_wb[k, 1] * e1 + r_wb[k, 2] * e2
-                dd[k] = xd[k] + r_wb[k, 0] * u0 + r_wb[k, 1] * u1 + r_wb[k, 2] * u2 - v_q[k]
-            k_g = m.s[S_ROD_K_H + rod]
-            b_g = m.s[S_ROD_B_H + rod]
-            l0 = m.s[S_ROD_L0_H + rod]
+            d = (
+                r_wb[0, 0] * e0 + r_wb[0, 1] * e1 + r_wb[0, 2] * e2,
+                r_wb[1, 0] * e0 + r_wb[1, 1] * e1 + r_wb[1, 2] * e2,
+                r_wb[2, 0] * e0 + r_wb[2, 1] * e1 + r_wb[2, 2] * e2,
+            )
+            dd = (
+                v[4] + r_wb[0, 0] * u0 + r_wb[0, 1] * u1 + r_wb[0, 2] * u2 - v_q[0],
+                v[5] + r_wb[1, 0] * u0 + r_wb[1, 1] * u1 + r_wb[1, 2] * u2 - v_q[1],
+                v[6] + r_wb[2, 0] * u0 + r_wb[2, 1] * u1 + r_wb[2, 2] * u2 - v_q[2],
+            )
+            k_g = s[S_ROD_K_H + rod]
+            b_g = s[S_ROD_B_H + rod]
+            l0 = s[S_ROD_L0_H + rod]
             dist = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
             if l0 > 0.0:
                 inv = 1.0 / dist
                 rate = (dd[0] * d[0] + dd[1] * d[1] + dd[2] * d[2]) * inv
                 mag = (k_g * (dist - l0) + b_g * rate) * inv
-                for k in range(3):
-                    f[k] = mag * d[k]
+                f = (mag * d[0], mag * d[1], mag * d[2])
                 stretch = abs(dist - l0)
             else:
-                for k in range(3):
-                    f[k] = k_g * d[k] + b_g * dd[k]  # a zero-length bushing (ks7)
+                # a zero-length bushing (ks7)
+                f = (k_g * d[0] + b_g * dd[0], k_g * d[1] + b_g * dd[1], k_g * d[2] + b_g * dd[2])
                 stretch = dist
             energy += 0.5 * k_g * stretch * stretch
             worst = max(worst, stretch)
             # internal: +f on the segment point, −f on the body at the same point, so only the
             # θ columns of J_Q − J_body remain: (R ∂r/∂θ)ᵀ f = (∂r/∂θ)·(Rᵀ f)
-            for k in range(3):
-                fb[k] = r_wb[0, k] * f[0] + r_wb[1, k] * f[1] + r_wb[2, k] * f[2]
+            fb = _rotate_t(r_wb, f)
             q_out[2 * side] += kin[1, 0] * fb[0] + kin[1, 1] * fb[1] + kin[1, 2] * fb[2]
             q_out[2 * side + 1] += kin[2, 0] * fb[0] + kin[2, 1] * fb[1] + kin[2, 2] * fb[2]
     return worst, energy
 
 
 @nb.njit(cache=True)
-def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
+def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
     """Add Q_aero (seed eqs. 14–19) of the first n_sides sides to q_out and return their total
-    aero force (3,) in W.
+    aero force (3,) in W, written into total.
+
+    vec, ints and strips are the Model's; trig: :func:`segment_trig` of the joint angles;
+    work (8, 3) or longer: scratch.
 
     A segment is rigid and every strip point is ``pivot + f·span + x·e_x`` (f the span
     fraction, x the chord offset), so strip velocities, point Jacobians and moments are affine
@@ -525,59 +506,57 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
     force is summed as Σ df, Σ f·df and Σ x·df before one projection per segment. Exact, not an
     approximation: it is the strip-by-strip J_pᵀ df regrouped.
     """
-    if sc is None:
-        sc = new_scratch()
-        segment_trig(theta, sc.trig)
-    total = sc.total
     total[:] = 0.0
-    if m.ints[F_AERO] == 0:
+    if ints[F_AERO] == 0:
         return total
     thetad = v[0:4]
-    xd = v[4:7]
-    omega = v[7:10]
-    v_inf = m.vec[V_V_INF]
-    work = sc.work_a
-    work[:, :] = 0.0
-    trig = sc.trig
     kin0 = work[0:4]
     kin1 = work[4:8]
-    zero = work[8]
-    v0, v1, dv, w_c = work[9], work[10], work[11], work[12]
-    n_w, e_s_w, e_c_w = work[13], work[14], work[15]
-    s_f, s_ff, s_fx = work[16], work[17], work[18]  # Σ df, Σ f df, Σ x df
-    for k in range(3):
-        e_c_w[k] = r_wb[k, 0]
+    # 3-vectors as tuples, not rows of work: a row view costs an incref and a decref
+    v_inf = (vec[V_V_INF, 0], vec[V_V_INF, 1], vec[V_V_INF, 2])
+    e_c_w = (r_wb[0, 0], r_wb[1, 0], r_wb[2, 0])
     # velocity of a chord offset x: R (ω × x e_x) = x R (0, ω_z, −ω_y)
-    for k in range(3):
-        w_c[k] = r_wb[k, 1] * omega[2] - r_wb[k, 2] * omega[1]
-    n_span = m.ints[N_SPAN]
-    n_chord = m.ints[N_CHORD]
+    w_c = (
+        r_wb[0, 1] * v[9] - r_wb[0, 2] * v[8],
+        r_wb[1, 1] * v[9] - r_wb[1, 2] * v[8],
+        r_wb[2, 1] * v[9] - r_wb[2, 2] * v[8],
+    )
+    n_span = ints[N_SPAN]
+    n_chord = ints[N_CHORD]
     for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
-            span_vec = m.vec[V_L_ELBOW + seg]
-            span = math.sqrt(span_vec[1] ** 2 + span_vec[2] ** 2)
-            segment_point_trig(m, side, seg, trig, thetad, zero, kin0)
-            segment_point_trig(m, side, seg, trig, thetad, span_vec, kin1)
-            point_velocity(r_wb, xd, omega, side, kin0, thetad, v0)
-            point_velocity(r_wb, xd, omega, side, kin1, thetad, v1)
-            for k in range(3):
-                v0[k] -= v_inf[k]
-                dv[k] = v1[k] - v_inf[k] - v0[k]
+            # the segment's end in its frame (the elbow or the tip)
+            end = V_L_ELBOW + seg
+            e0, e1, e2 = vec[end, 0], vec[end, 1], vec[end, 2]
+            span = math.sqrt(e1**2 + e2**2)
+            segment_point_trig(vec, side, seg, trig, thetad, 0.0, 0.0, 0.0, kin0)
+            segment_point_trig(vec, side, seg, trig, thetad, e0, e1, e2, kin1)
+            p0 = point_velocity(r_wb, v, side, kin0)
+            p1 = point_velocity(r_wb, v, side, kin1)
+            v0 = (p0[0] - v_inf[0], p0[1] - v_inf[1], p0[2] - v_inf[2])
+            dv = (p1[0] - v_inf[0] - v0[0], p1[1] - v_inf[1] - v0[1], p1[2] - v_inf[2] - v0[2])
             # span and normal (e_x × e_s) in W: the mirrored segment vectors rotated by R_x(φ)
             cp = trig[side, seg, 0]
             sp = trig[side, seg, 1]
-            es1 = sigma * span_vec[1] / span
-            es2 = span_vec[2] / span
-            n1 = -sigma * span_vec[2] / span
-            n2 = span_vec[1] / span
+            es1 = sigma * e1 / span
+            es2 = e2 / span
+            n1 = -sigma * e2 / span
+            n2 = e1 / span
             esb1 = cp * es1 - sp * es2
             esb2 = sp * es1 + cp * es2
             nb1 = cp * n1 - sp * n2
             nb2 = sp * n1 + cp * n2
-            for k in range(3):
-                e_s_w[k] = r_wb[k, 1] * esb1 + r_wb[k, 2] * esb2
-                n_w[k] = r_wb[k, 1] * nb1 + r_wb[k, 2] * nb2
+            e_s_w = (
+                r_wb[0, 1] * esb1 + r_wb[0, 2] * esb2,
+                r_wb[1, 1] * esb1 + r_wb[1, 2] * esb2,
+                r_wb[2, 1] * esb1 + r_wb[2, 2] * esb2,
+            )
+            n_w = (
+                r_wb[0, 1] * nb1 + r_wb[0, 2] * nb2,
+                r_wb[1, 1] * nb1 + r_wb[1, 2] * nb2,
+                r_wb[2, 1] * nb1 + r_wb[2, 2] * nb2,
+            )
             # a strip point's air-relative velocity is v0 + f dv + x w_c (f the span fraction,
             # x the chord offset), so its components along n, e_c and e_s are affine in (f, x);
             # w_c ⊥ e_c, so v_t of a spanwise strip is the same all along the chord
@@ -588,50 +567,62 @@ def aero_forces(m, theta, v, r_wb, q_out, n_sides=2, sc=None):
             dvt = _dot(dv, e_c_w)
             # a strip's force is a t + b n: sums of a, b and of their f- and x-moments
             sa = sb = sfa = sfb = sxa = sxb = 0.0
-            st = m.strips[STRIPS_HUM + seg]
+            fam = STRIPS_HUM + seg
             for i in range(n_span):
-                frac = st[ST_AT, i]
+                frac = strips[fam, ST_AT, i]
                 vt = vt0 + frac * dvt
                 # the quarter chord behind whichever edge leads (aerobat.planform)
-                x = st[ST_LEAD, i] if vt >= 0.0 else st[ST_TRAIL, i]
-                a_t, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vt, st[ST_K, i])
+                x = strips[fam, ST_LEAD, i] if vt >= 0.0 else strips[fam, ST_TRAIL, i]
+                k_area = strips[fam, ST_K, i]
+                a_t, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vt, k_area)
                 sa += a_t
                 sb += b_n
                 sfa += frac * a_t
                 sfb += frac * b_n
                 sxa += x * a_t
                 sxb += x * b_n
-            for k in range(3):
-                s_f[k] = sa * e_c_w[k] + sb * n_w[k]
-                s_ff[k] = sfa * e_c_w[k] + sfb * n_w[k]
-                s_fx[k] = sxa * e_c_w[k] + sxb * n_w[k]
-            if seg == 1 and m.ints[F_CHORDWISE] != 0:
+            # Σ df, Σ f df, Σ x df
+            s_f = _combine(sa, e_c_w, sb, n_w)
+            s_ff = _combine(sfa, e_c_w, sfb, n_w)
+            s_fx = _combine(sxa, e_c_w, sxb, n_w)
+            if seg == 1 and ints[F_CHORDWISE] != 0:
                 # v_s: a rigid segment does not stretch, so dv·e_s = 0 and v_s varies with x only
                 vs0 = _dot(v0, e_s_w)
                 ws = _dot(w_c, e_s_w)
                 sa = sb = sfa = sfb = sxa = sxb = 0.0
-                st = m.strips[STRIPS_CHORD]
+                fam = STRIPS_CHORD
                 for i in range(n_chord):
-                    x = st[ST_AT, i]
+                    x = strips[fam, ST_AT, i]
                     vs = vs0 + x * ws
                     # a quarter of the local span from the leading end: the tip when v_s ≥ 0
-                    frac = st[ST_LEAD, i] if vs >= 0.0 else st[ST_TRAIL, i]
-                    a_s, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vs, st[ST_K, i])
+                    frac = strips[fam, ST_LEAD, i] if vs >= 0.0 else strips[fam, ST_TRAIL, i]
+                    k_area = strips[fam, ST_K, i]
+                    a_s, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vs, k_area)
                     sa += a_s
                     sb += b_n
                     sfa += frac * a_s
                     sfb += frac * b_n
                     sxa += x * a_s
                     sxb += x * b_n
-                for k in range(3):
-                    s_f[k] += sa * e_s_w[k] + sb * n_w[k]
-                    s_ff[k] += sfa * e_s_w[k] + sfb * n_w[k]
-                    s_fx[k] += sxa * e_s_w[k] + sxb * n_w[k]
+                s_f = _add(s_f, _combine(sa, e_s_w, sb, n_w))
+                s_ff = _add(s_ff, _combine(sfa, e_s_w, sfb, n_w))
+                s_fx = _add(s_fx, _combine(sxa, e_s_w, sxb, n_w))
             # project: J_p is affine in (f, x); kin0 at the pivot, kin1 at the end (x = 0)
-            _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, work[19:22], q_out)
+            _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out)
             for k in range(3):
                 total[k] += s_f[k]
     return total
+
+
+@nb.njit(cache=True)
+def _combine(a, t, b, n):
+    """a t + b n for 3-tuples t, n."""
+    return (a * t[0] + b * n[0], a * t[1] + b * n[1], a * t[2] + b * n[2])
+
+
+@nb.njit(cache=True)
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
 @nb.njit(cache=True)
@@ -640,34 +631,40 @@ def _dot(a, b):
 
 
 @nb.njit(cache=True)
-def _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, fbs, q_out):
-    """q_out += Σ_k J_p(f_k, x_k)ᵀ df_k from the sums Σ df, Σ f df, Σ x df (W); fbs (3, 3) is
-    scratch."""
-    fb, fbf, fbx = fbs[0], fbs[1], fbs[2]
-    for k in range(3):
-        fb[k] = r_wb[0, k] * s_f[0] + r_wb[1, k] * s_f[1] + r_wb[2, k] * s_f[2]
-        fbf[k] = r_wb[0, k] * s_ff[0] + r_wb[1, k] * s_ff[1] + r_wb[2, k] * s_ff[2]
-        fbx[k] = r_wb[0, k] * s_fx[0] + r_wb[1, k] * s_fx[1] + r_wb[2, k] * s_fx[2]
+def _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out):
+    """q_out += Σ_k J_p(f_k, x_k)ᵀ df_k from the sums Σ df, Σ f df, Σ x df (W, 3-tuples)."""
+    fb = _rotate_t(r_wb, s_f)
+    fbf = _rotate_t(r_wb, s_ff)
+    fbx = _rotate_t(r_wb, s_fx)
     for j in range(2):
-        d0 = kin0[1 + j]
-        dd0 = kin1[1 + j, 0] - d0[0]
-        dd1 = kin1[1 + j, 1] - d0[1]
-        dd2 = kin1[1 + j, 2] - d0[2]
+        dd0 = kin1[1 + j, 0] - kin0[1 + j, 0]
+        dd1 = kin1[1 + j, 1] - kin0[1 + j, 1]
+        dd2 = kin1[1 + j, 2] - kin0[1 + j, 2]
         q_out[2 * side + j] += (
-            d0[0] * fb[0]
-            + d0[1] * fb[1]
-            + d0[2] * fb[2]
+            kin0[1 + j, 0] * fb[0]
+            + kin0[1 + j, 1] * fb[1]
+            + kin0[1 + j, 2] * fb[2]
             + dd0 * fbf[0]
             + dd1 * fbf[1]
             + dd2 * fbf[2]
         )
     for k in range(3):
         q_out[4 + k] += s_f[k]
-    r0 = kin0[0]
-    ds0 = kin1[0, 0] - r0[0]
-    ds1 = kin1[0, 1] - r0[1]
-    ds2 = kin1[0, 2] - r0[2]
+    r0, r1, r2 = kin0[0, 0], kin0[0, 1], kin0[0, 2]
+    ds0 = kin1[0, 0] - r0
+    ds1 = kin1[0, 1] - r1
+    ds2 = kin1[0, 2] - r2
     # Σ r_k × fb_k with r_k = r0 + f_k Δr + x_k e_x
-    q_out[7] += r0[1] * fb[2] - r0[2] * fb[1] + ds1 * fbf[2] - ds2 * fbf[1]
-    q_out[8] += r0[2] * fb[0] - r0[0] * fb[2] + ds2 * fbf[0] - ds0 * fbf[2] - fbx[2]
-    q_out[9] += r0[0] * fb[1] - r0[1] * fb[0] + ds0 * fbf[1] - ds1 * fbf[0] + fbx[1]
+    q_out[7] += r1 * fb[2] - r2 * fb[1] + ds1 * fbf[2] - ds2 * fbf[1]
+    q_out[8] += r2 * fb[0] - r0 * fb[2] + ds2 * fbf[0] - ds0 * fbf[2] - fbx[2]
+    q_out[9] += r0 * fb[1] - r1 * fb[0] + ds0 * fbf[1] - ds1 * fbf[0] + fbx[1]
+
+
+@nb.njit(cache=True)
+def _rotate_t(r_wb, a):
+    """R_WBᵀ a for a 3-tuple a (W to B), as a 3-tuple."""
+    return (
+        r_wb[0, 0] * a[0] + r_wb[1, 0] * a[1] + r_wb[2, 0] * a[2],
+        r_wb[0, 1] * a[0] + r_wb[1, 1] * a[1] + r_wb[2, 1] * a[2],
+        r_wb[0, 2] * a[0] + r_wb[1, 2] * a[1] + r_wb[2, 2] * a[2],
+    )

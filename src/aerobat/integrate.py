@@ -65,7 +65,7 @@ from aerobat.dynamics import (
     segment_trig,
 )
 from aerobat.linkage import STATUS_OK as KS_OK
-from aerobat.linkage import lu_solve_inplace, solve_with_rates_into
+from aerobat.linkage import solve_with_rates_into
 from aerobat.so3 import dexpinv_body_into, expm_so3_into, matmul3_into
 
 # classical RK4 (Butcher tableau); C is derived from A
@@ -95,7 +95,8 @@ class Workspace(NamedTuple):
     ks_f: np.ndarray  # (2K,)
     ks_jac: np.ndarray  # (2K, n_q)
     ks_pts: np.ndarray  # (2, 2, 2, 3)
-    ks_buf: np.ndarray  # (n_q + 6,)
+    ks_zero: np.ndarray  # (n_q,) zeros
+    ks_tmp: np.ndarray  # (3, 2)
     ydot: np.ndarray  # (n_y,)
     omega: np.ndarray  # (3,)
     l_ref: np.ndarray  # (n_f,)
@@ -109,6 +110,7 @@ class Workspace(NamedTuple):
     e_xi: np.ndarray  # (3, 3)
     r_i: np.ndarray  # (3, 3)
     q1_pred: np.ndarray  # (2, n_q) predictor of the later stages
+    y_ks: np.ndarray  # (n_y,) stage 1's state, whose KS inputs stage 2 compares
     q1_base: np.ndarray  # (2, n_q) stage 0's assembly
     qd1_base: np.ndarray  # (2, n_q) and its rates
 
@@ -123,7 +125,8 @@ def new_workspace(m, n_y, n_q):
         np.empty(n_r),
         np.empty((n_r, n_q)),
         np.empty((2, 2, 2, 3)),
-        np.empty(n_q + 6),
+        np.zeros(n_q),
+        np.empty((3, 2)),
         np.empty(n_y),
         np.empty(3),
         np.empty(m.fdc.shape[1]),
@@ -137,6 +140,7 @@ def new_workspace(m, n_y, n_q):
         np.empty((3, 3)),
         np.empty((3, 3)),
         np.empty((2, n_q)),
+        np.empty(n_y),
         np.empty((2, n_q)),
         np.empty((2, n_q)),
     )
@@ -163,11 +167,16 @@ def solve_ks(m, y, q1, ws=None):
     """
     if ws is None:
         ws = new_workspace(m, y.shape[0], q1.shape[1])
-    n_f = m.fdc.shape[1]
-    q_new = ws.q1_new
-    qd = ws.qd1
-    f = ws.ks_f
-    jac = ws.ks_jac
+    status = close_ks(m.ks, m.s, y, q1, ws.q1_new, ws.qd1, ws.ks_f, ws.ks_jac)
+    return ws.q1_new, ws.qd1, status
+
+
+@nb.njit(cache=True)
+def close_ks(ks, s, y, q1, q_new, qd, f, jac):
+    """:func:`solve_ks` on the Model's ``ks`` and ``s`` into q_new, qd (2, n_q), with scratch
+    f (2K,) and jac (2K, n_q); returns the status (the state evaluation's call: it passes these
+    arrays, not the Model and a Workspace, see :mod:`aerobat.dynamics`)."""
+    n_f = (y.shape[0] - Y_FDC) // 4
     for side in range(2):
         lo = Y_FDC + side * n_f
         lo_rate = Y_FDC + (2 + side) * n_f
@@ -176,12 +185,12 @@ def solve_ks(m, y, q1, ws=None):
             qd[1] = qd[0]
             break
         if not math.isfinite(y[Y_CRANK + side]):
-            return q_new, qd, STATUS_NAN
+            return STATUS_NAN
         for j in range(n_f):
             if not math.isfinite(y[lo + j]):  # e.g. a NaN FDC reference: not a KS failure
-                return q_new, qd, STATUS_NAN
+                return STATUS_NAN
         status, det = solve_with_rates_into(
-            m.ks,
+            ks,
             q1[side],
             y[Y_CRANK + side],
             y[lo : lo + n_f],
@@ -193,13 +202,13 @@ def solve_ks(m, y, q1, ws=None):
             jac,
         )
         if status != KS_OK:
-            return q_new, qd, STATUS_KS
-        if det * m.s[S_KS_DET_SIGN] <= 0.0:
-            return q_new, qd, STATUS_BRANCH
-        for c in m.ks.dep_col:
+            return STATUS_KS
+        if det * s[S_KS_DET_SIGN] <= 0.0:
+            return STATUS_BRANCH
+        for c in ks.dep_col:
             if abs(q_new[side, c] - q1[side, c]) > KS_MAX_JUMP_RAD:
-                return q_new, qd, STATUS_BRANCH
-    return q_new, qd, STATUS_OK
+                return STATUS_BRANCH
+    return STATUS_OK
 
 
 @nb.njit(cache=True)
@@ -213,6 +222,16 @@ def _same_inputs(y, q1, n_f):
             return False
     for k in range(q1.shape[1]):
         if q1[0, k] != q1[1, k]:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _same_ks_inputs(y, y_other):
+    """Whether the KS inputs of two states (cranks, crank rates, FDC lengths and rates: y from
+    Y_CRANK on) are bitwise equal."""
+    for k in range(Y_CRANK, y.shape[0]):
+        if y[k] != y_other[k]:
             return False
     return True
 
@@ -235,7 +254,14 @@ def mirror_symmetric(m, y, r_wb, q1_new, qd1):
     are the mirror images of the left's, and the motion stays in the symmetric subspace; the
     fast path (Settings.sim.mirror_fast_path) computes the left wing only.
     """
-    if m.ints[F_MIRROR] == 0:
+    return _mirror_symmetric(m.ints, m.vec, m.inertia, y, r_wb, q1_new, qd1)
+
+
+@nb.njit(cache=True)
+def _mirror_symmetric(ints, vec, inertia, y, r_wb, q1_new, qd1):
+    """:func:`mirror_symmetric` from the Model's arrays it reads (the state evaluation's
+    call)."""
+    if ints[F_MIRROR] == 0:
         return False
     if y[Y_TH] != y[Y_TH + 2] or y[Y_TH + 1] != y[Y_TH + 3]:
         return False
@@ -245,12 +271,53 @@ def mirror_symmetric(m, y, r_wb, q1_new, qd1):
         return False
     if r_wb[0, 1] != 0.0 or r_wb[1, 0] != 0.0 or r_wb[1, 2] != 0.0 or r_wb[2, 1] != 0.0:
         return False
-    if m.vec[V_V_INF, 1] != 0.0:
+    if vec[V_V_INF, 1] != 0.0:
         return False
-    ib = m.inertia[I_BODY]
+    ib = inertia[I_BODY]
     if ib[0, 1] != 0.0 or ib[1, 0] != 0.0 or ib[1, 2] != 0.0 or ib[2, 1] != 0.0:
         return False
     return _same_assembly(q1_new, qd1)
+
+
+@nb.njit(cache=True)
+def cholesky_solve_inplace(a, x):
+    """Solve a y = x in place for a symmetric positive definite a (Cholesky, a = L Lᵀ with L
+    in a's lower triangle: a is destroyed, x becomes y). Returns det(a), 0.0 when a pivot is
+    not positive (a not positive definite).
+
+    M2 is symmetric positive definite (a sum of m J_vᵀ J_v and J_ωᵀ I J_ω of full column
+    rank), and so are its projection on the symmetric motions and its wing block, so this
+    replaces partial-pivoting LU in the three solves of :func:`state_derivative`: half the
+    operations and no pivot search, the same solution to rounding.
+    """
+    n = x.shape[0]
+    det = 1.0
+    for j in range(n):
+        d = a[j, j]
+        for k in range(j):
+            d -= a[j, k] * a[j, k]
+        if not d > 0.0:
+            return 0.0
+        det *= d
+        ljj = math.sqrt(d)
+        a[j, j] = ljj
+        inv = 1.0 / ljj
+        for i in range(j + 1, n):
+            acc = a[i, j]
+            for k in range(j):
+                acc -= a[i, k] * a[j, k]
+            a[i, j] = acc * inv
+    for i in range(n):  # L z = x
+        acc = x[i]
+        for k in range(i):
+            acc -= a[i, k] * x[k]
+        x[i] = acc / a[i, i]
+    for i in range(n - 1, -1, -1):  # Lᵀ y = z
+        acc = x[i]
+        for k in range(i + 1, n):
+            acc -= a[k, i] * x[k]
+        x[i] = acc / a[i, i]
+    return det
 
 
 # the symmetric motions: v = P w, w = [θ̇s, θ̇e, ẋ, ż, ω_y]; column i of P has ones at
@@ -281,7 +348,7 @@ def _solve_mirrored(mass, rhs, a, r):
                     col = _SYM_ROWS[j] if li == 0 else _SYM_ROWS_R[j]
                     if col >= 0:
                         a[i, j] += mass[k, col]
-    det = lu_solve_inplace(a, r)
+    det = cholesky_solve_inplace(a, r)  # Pᵀ M P is symmetric positive definite
     rhs[:] = 0.0
     for i in range(5):
         rhs[_SYM_ROWS[i]] = r[i]
@@ -298,7 +365,7 @@ def _solve_clamped(mass, rhs, mirror):
     left wing's two rows (body plus twice the left wing, as in :func:`_solve_mirrored`) and the
     right wing their copy. Returns det(M_θθ)."""
     n = 2 if mirror else 4
-    det = lu_solve_inplace(mass, rhs[0:n])  # the leading n × n block of mass
+    det = cholesky_solve_inplace(mass, rhs[0:n])  # the leading n × n block of mass
     if mirror:
         rhs[2] = rhs[0]
         rhs[3] = rhs[1]
@@ -307,8 +374,12 @@ def _solve_clamped(mass, rhs, mirror):
 
 
 @nb.njit(cache=True)
-def state_derivative(m, y, r_wb, q1, ws=None):
+def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
     """ẏ and ω_B of the whole system (seed eqs. 5, 10, 21, 22).
+
+    ks_closed says that ``ws`` already holds the KS closed at y's cranks and FDCs and their
+    rates (``q1_new``, ``qd1``, ``ks_pts`` of the last evaluation, whose inputs were bitwise
+    y's): then q1 is not used and the KS is not solved again (:func:`rk4_step`, stage 2).
 
     Returns
     -------
@@ -334,27 +405,47 @@ def state_derivative(m, y, r_wb, q1, ws=None):
     v = y[Y_V : Y_V + 10]
     omega = ws.omega
     omega[:] = v[7:10]
-    q1_new, qd1, status = solve_ks(m, y, q1, ws)
-    if status != STATUS_OK:
-        sc.total[:] = 0.0
-        return ydot, omega, q1, qd1, status, sc.total
+    q1_new = ws.q1_new
+    qd1 = ws.qd1
     ks_pts = ws.ks_pts
-    ks_rod_points(m, q1_new[0], qd1[0], 0, ks_pts[0], ws.ks_buf)
-    if _same_assembly(q1_new, qd1):
-        # the right KS is the left one's copy (solve_ks): its rod joints are the mirror image
-        ks_pts[1] = ks_pts[0]
-        ks_pts[1, :, :, 1] = -ks_pts[0, :, :, 1]
-    else:
-        ks_rod_points(m, q1_new[1], qd1[1], 1, ks_pts[1], ws.ks_buf)
-    mirror = mirror_symmetric(m, y, r_wb, q1_new, qd1)
+    status = STATUS_OK
+    if not ks_closed:  # else ws holds the KS and its rod joints already
+        status = close_ks(m.ks, m.s, y, q1, q1_new, qd1, ws.ks_f, ws.ks_jac)
+        if status != STATUS_OK:
+            sc.total[:] = 0.0
+            return ydot, omega, q1, qd1, status, sc.total
+        ks_rod_points(m.ks, m.s, m.ints, q1_new[0], qd1[0], 0, ws.ks_zero, ws.ks_tmp, ks_pts[0])
+        if _same_assembly(q1_new, qd1):
+            # the right KS is the left one's copy (solve_ks): its rod joints are the mirror image
+            for rod in range(2):
+                for pv in range(2):
+                    ks_pts[1, rod, pv, 0] = ks_pts[0, rod, pv, 0]
+                    ks_pts[1, rod, pv, 1] = -ks_pts[0, rod, pv, 1]
+                    ks_pts[1, rod, pv, 2] = ks_pts[0, rod, pv, 2]
+        else:
+            ks_rod_points(m.ks, m.s, m.ints, q1_new[1], qd1[1], 1, ws.ks_zero, ws.ks_tmp, ks_pts[1])
+    mirror = _mirror_symmetric(m.ints, m.vec, m.inertia, y, r_wb, q1_new, qd1)
     n_sides = 1 if mirror else 2
     segment_trig(theta, sc.trig)
     # mirrored: the body plus twice the left wing, whose projection onto the symmetric
     # motions is that of both wings (see _solve_mirrored)
-    mass, bias = mass_matrix_and_bias(m, theta, v, r_wb, n_sides, 2.0 if mirror else 1.0, sc)
-    q = joint_forces(m, theta, v[0:4], n_sides, sc.q)
-    stretch, _ = rod_forces(m, theta, v, r_wb, y[Y_X : Y_X + 3], ks_pts, q, n_sides, sc)
-    aero_w = aero_forces(m, theta, v, r_wb, q, n_sides, sc)
+    mass, bias = mass_matrix_and_bias(
+        m.s,
+        m.vec,
+        m.inertia,
+        m.ints,
+        v,
+        r_wb,
+        n_sides,
+        2.0 if mirror else 1.0,
+        sc.trig,
+        sc.work_m,
+        sc.mass,
+        sc.bias,
+    )
+    q = joint_forces(m.s, theta, v[0:4], n_sides, sc.q)
+    stretch, _ = rod_forces(m.s, m.vec, v, r_wb, ks_pts, q, n_sides, sc.trig, sc.work_r)
+    aero_w = aero_forces(m.vec, m.ints, m.strips, v, r_wb, q, n_sides, sc.trig, sc.work_a, sc.total)
     vdot = ws.vdot
     q_scale = 2.0 if mirror else 1.0  # mirrored: q is the left wing's, h already doubled
     for k in range(10):
@@ -368,7 +459,7 @@ def state_derivative(m, y, r_wb, q1, ws=None):
     elif mirror:
         det = _solve_mirrored(mass, vdot, ws.sym_a, ws.sym_r)
     else:
-        det = lu_solve_inplace(mass, vdot)  # mass is this evaluation's own
+        det = cholesky_solve_inplace(mass, vdot)  # mass is this evaluation's own
     ydot[Y_X : Y_X + 3] = v[4:7]
     ydot[Y_TH : Y_TH + 4] = v[0:4]
     ydot[Y_V : Y_V + 10] = vdot
@@ -439,14 +530,18 @@ def evaluate_terms(m, y, r_wb, q1):
     qd1 = qd1.copy()
     ks_pts = ws.ks_pts
     for side in range(2):
-        ks_rod_points(m, q1_new[side], qd1[side], side, ks_pts[side], ws.ks_buf)
+        ks_rod_points(
+            m.ks, m.s, m.ints, q1_new[side], qd1[side], side, ws.ks_zero, ws.ks_tmp, ks_pts[side]
+        )
     segment_trig(theta, sc.trig)
-    mass, bias = mass_matrix_and_bias(m, theta, v, r_wb, 2, 1.0, sc)
-    q_joint = joint_forces(m, theta, v[0:4], 2, sc.q).copy()
+    mass, bias = mass_matrix_and_bias(
+        m.s, m.vec, m.inertia, m.ints, v, r_wb, 2, 1.0, sc.trig, sc.work_m, sc.mass, sc.bias
+    )
+    q_joint = joint_forces(m.s, theta, v[0:4], 2, sc.q).copy()
     q_rod = np.zeros(10)
-    rod_forces(m, theta, v, r_wb, y[Y_X : Y_X + 3], ks_pts, q_rod, 2, sc)
+    rod_forces(m.s, m.vec, v, r_wb, ks_pts, q_rod, 2, sc.trig, sc.work_r)
     q_aero = np.zeros(10)
-    aero_w = aero_forces(m, theta, v, r_wb, q_aero, 2, sc)
+    aero_w = aero_forces(m.vec, m.ints, m.strips, v, r_wb, q_aero, 2, sc.trig, sc.work_a, sc.total)
     return Terms(
         ydot,
         mass.copy(),
@@ -508,9 +603,15 @@ def rk4_step(m, y, r_wb, q1, dt, ws=None):
                     xi[k] += a_ij * k_xi[j, k]
         expm_so3_into(xi, e_xi)
         matmul3_into(r_wb, e_xi, r_i)
-        ydot, omega, q1_stage, qd1, status, _ = state_derivative(m, y_i, r_i, q1_in, ws)
+        # stage 2 is at stage 1's time: in steady open-loop flapping its KS inputs (cranks,
+        # FDCs and their rates) are bitwise stage 1's, and Newton from stage 1's assembly
+        # would return it and its rates unchanged (its first residual is stage 1's last)
+        ks_closed = i == 2 and _same_ks_inputs(y_i, ws.y_ks)
+        ydot, omega, q1_stage, qd1, status, _ = state_derivative(m, y_i, r_i, q1_in, ws, ks_closed)
         if status != STATUS_OK:
             return y, r_wb, q1, status
+        if i == 1:
+            ws.y_ks[:] = y_i
         if i == 0:
             ws.q1_base[:, :] = q1_stage
             ws.qd1_base[:, :] = qd1
