@@ -19,7 +19,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,7 @@ from aerobat.flight import Trajectory, simulate
 from aerobat.io import atomic_output, check_output_folder
 from aerobat.optimize import Budget, gait_problem, make_evaluator, pitch_problem, run_cmaes
 from aerobat.optimize.cmaes import Interrupted
+from aerobat.optimize.problems import Weights
 
 SEED = {
     "l_ref_mm": [7.8, 10.5, 6.2, 7.2],
@@ -60,6 +61,10 @@ class Budgets:
     # the seed optimises over 1 s (§IV-A); on the calibrated robot the 1-s optimum (θ_y ≈ 0,
     # barely moving yet) tumbles after 2 s, so the gait is scored over the 4 s it must fly
     gait_t_end_s: float = 4.0
+    # eq. 21's weights for the gait: Π·Π weighted 10× the scale match (w1 = 1e5, not 1e4) so
+    # that a slow pitch/speed oscillation costs what a steady descent does; with 1e4 the optimum
+    # is a near-hover whose forward speed swings 0.3 m/s over 3 s (not periodic over 4 s)
+    gait_weights: Weights = field(default_factory=lambda: Weights(w1=1.0e5))
     pitch_t_end_s: float = 3.0  # long enough to see the transient settle (seed: ≈ 2 s)
     trim_fdc_bounds: bool = True  # also trim with each FDC at its bounds (8 more trims)
     trim_curves: bool = True  # the moment-against-pitch figure with each FDC at its bounds
@@ -440,7 +445,7 @@ def run_pipeline(
                 _seed_gait(names)
                 if budgets.gait == 0
                 else _optimise(
-                    gait_problem(design, gait_base),
+                    gait_problem(design, gait_base, budgets.gait_weights),
                     evaluator,
                     out / "gait",
                     budgets.gait,
@@ -717,8 +722,11 @@ def render_report(s: dict) -> str:
         f"# MIMIC reproduction: {s['design']}",
         "",
         f"Made by `aerobat reproduce` (seed {s['seed']}; budgets: gait {s['budgets']['gait']} "
-        f"rollouts of {s['budgets']['gait_t_end_s']:g} s, pitch {s['budgets']['pitch']} rollouts "
-        f"of {s['budgets']['pitch_t_end_s']:g} s). Our KS geometry is a reconstruction "
+        f"rollouts of {s['budgets']['gait_t_end_s']:g} s with eq. 21's weights w1 = "
+        f"{s['budgets']['gait_weights']['w1']:g}, w2 = {s['budgets']['gait_weights']['w2']:g}; "
+        f"pitch {s['budgets']['pitch']} rollouts of {s['budgets']['pitch_t_end_s']:g} s, "
+        f"|K_c| ≤ {s['budgets']['kc_bound_mm_per_deg']:g} mm/deg). Our KS geometry is a "
+        "reconstruction "
         "(docs/designs.md) and the masses and planform placement the seed leaves open are "
         "calibrated to trim (below), so our optimum differs from the seed's in value; nothing "
         "in the model is tuned to print the seed's numbers. Pitch is positive nose-down.",
