@@ -273,6 +273,9 @@ def test_ctrl_c_inside_compiled_code_is_an_interruption_not_a_traceback():
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # a suite started in the background (`make test &`) inherits SIGINT ignored, and Python
+        # keeps an ignored SIGINT ignored: give the child Python's default handler
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     time.sleep(START_S + 2.0)
     proc.send_signal(signal.SIGINT)
