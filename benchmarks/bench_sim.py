@@ -100,12 +100,14 @@ def cold_first_run(env: dict, out: Path) -> dict:
 
 
 def cli_rate(env: dict, out: Path, wind: tuple[float, float, float] | None) -> float:
-    """Simulated s per wall s of ``aerobat simulate`` timed from outside: (w(4) − w(1)) / 3."""
+    """Simulated s per wall s of ``aerobat simulate`` timed from outside: (w(4) − w(1)) / 3,
+    each wall the best of 3 (a process start varies by several tenths of a second here, as
+    much as the 3 s of flight take)."""
     extra = [] if wind is None else ["--wind-ms", ",".join(str(w) for w in wind)]
 
     def wall(t_end: float) -> float:
         args = ["simulate", "--design", "mimic", "--t-end", str(t_end), "--out", str(out)]
-        return timed_cli([*args, "--force", *extra], env)[0]
+        return min(timed_cli([*args, "--force", *extra], env)[0] for _ in range(3))
 
     wall(0.1)  # warm the cache and the file system
     return 3.0 / (wall(4.0) - wall(1.0))
