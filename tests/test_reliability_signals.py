@@ -235,7 +235,7 @@ def test_sigterm_on_optimize_shuts_the_pool_down_saves_and_resumes_exactly(tmp_p
 @pytest.mark.slow
 def test_a_second_ctrl_c_stops_optimize_at_once_and_the_last_generation_stays(tmp_path):
     cfg = tmp_path / "slow.toml"
-    cfg.write_text("[sim]\nt_end_s = 0.5\n")  # a generation of 8 rollouts takes seconds
+    cfg.write_text("[sim]\nt_end_s = 2.0\n")  # a generation of 8 rollouts takes seconds
     out = tmp_path / "gait"
     args = ["optimize", "gait", "-d", "mimic", "--config", str(cfg), "--budget", "400"]
     proc = subprocess.Popen(

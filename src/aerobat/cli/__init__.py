@@ -60,22 +60,25 @@ def main() -> None:
     try:
         app(prog_name="aerobat")
     except SystemError as err:
-        if not _from_keyboard_interrupt(err):
+        interrupt = _keyboard_interrupt(err)
+        if interrupt is None:
             raise
-        print("interrupted (Ctrl-C)", file=sys.stderr)
+        # a second signal's KeyboardInterrupt says why ("stopped at once by a second signal")
+        print(str(interrupt) or "interrupted (Ctrl-C)", file=sys.stderr)
         raise SystemExit(130) from None
     except SystemExit as err:
-        if err.code == 130 and _from_keyboard_interrupt(err):  # typer's silent exit on Ctrl-C
-            print("interrupted (Ctrl-C)", file=sys.stderr)
+        interrupt = _keyboard_interrupt(err)
+        if err.code == 130 and interrupt is not None:  # typer's silent exit on Ctrl-C
+            print(str(interrupt) or "interrupted (Ctrl-C)", file=sys.stderr)
         raise
 
 
-def _from_keyboard_interrupt(err: BaseException) -> bool:
-    """Whether a KeyboardInterrupt lies down err's chain of causes."""
+def _keyboard_interrupt(err: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt down err's chain of causes, if there is one."""
     seen = set()
     while err is not None and id(err) not in seen:
         if isinstance(err, KeyboardInterrupt):
-            return True
+            return err
         seen.add(id(err))
         err = err.__cause__ or err.__context__
-    return False
+    return None
