@@ -689,6 +689,7 @@ def _yes(ok: bool) -> str:
 def render_report(s: dict) -> str:
     """The markdown report of a pipeline summary."""
     g = s["gait"]["parameters"]
+    b = s["budgets"]
     l_ref = [v for k, v in g.items() if k != "pitch_deg"]
     o = s["open_loop_4s"]
     cm, sy = s["closed_loop"]["cmaes"], s["closed_loop"]["synth"]
@@ -721,11 +722,15 @@ def render_report(s: dict) -> str:
     lines = [
         f"# MIMIC reproduction: {s['design']}",
         "",
-        f"Made by `aerobat reproduce` (seed {s['seed']}; budgets: gait {s['budgets']['gait']} "
-        f"rollouts of {s['budgets']['gait_t_end_s']:g} s with eq. 21's weights w1 = "
-        f"{s['budgets']['gait_weights']['w1']:g}, w2 = {s['budgets']['gait_weights']['w2']:g}; "
-        f"pitch {s['budgets']['pitch']} rollouts of {s['budgets']['pitch_t_end_s']:g} s, "
-        f"|K_c| ≤ {s['budgets']['kc_bound_mm_per_deg']:g} mm/deg). Our KS geometry is a "
+        f"Made by `aerobat reproduce` (seed {s['seed']}; budgets: gait "
+        + (
+            f"{b['gait']} rollouts of {b['gait_t_end_s']:g} s with eq. 21's weights w1 = "
+            f"{b['gait_weights']['w1']:g}, w2 = {b['gait_weights']['w2']:g}"
+            if b["gait"]
+            else "none, the seed's published l_ref and θ_y"
+        )
+        + f"; pitch {b['pitch']} rollouts of {b['pitch_t_end_s']:g} s, "
+        f"|K_c| ≤ {b['kc_bound_mm_per_deg']:g} mm/deg). Our KS geometry is a "
         "reconstruction "
         "(docs/designs.md) and the masses and planform placement the seed leaves open are "
         "calibrated to trim (below), so our optimum differs from the seed's in value; nothing "
