@@ -131,7 +131,7 @@ def drag_coefficient(beta_rad):
     return c
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def strip_force_components(vn, vt, k_area):
     """The strip force as ``a t + b n`` from the relative velocity's components.
 

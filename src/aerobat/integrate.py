@@ -558,20 +558,17 @@ def evaluate_terms(m, y, r_wb, q1):
 
 
 @nb.njit(cache=True)
-def rk4_step(m, y, r_wb, q1, dt, ws=None):
-    """One RK4 (RKMK4 on SO(3)) step of length dt (ws: a :class:`Workspace`, or a new one).
+def rk4_step(m, y, r_wb, q1, dt, ws):
+    """One RK4 (RKMK4 on SO(3)) step of length dt, in place: y (n_y,), r_wb (3, 3) and q1
+    (2, n_q) become the state at t + dt, q1 the warm start for the next step (closed at stage
+    3's inputs, not the new y's: see observe()). They are left unchanged when the step fails.
+
+    ws is a :class:`Workspace` (:func:`new_workspace`); nothing is allocated.
 
     Returns
     -------
-    y_new : (n_y,) array
-    r_new : (3, 3) array
-    q1_new : (2, n_q) array
-        The warm start for the next step (closed at stage 3's inputs, not y_new's: see
-        observe()).
     status : int
     """
-    if ws is None:
-        ws = new_workspace(m, y.shape[0], q1.shape[1])
     n_y = y.shape[0]
     k_y = ws.k_y
     k_xi = ws.k_xi
@@ -609,7 +606,7 @@ def rk4_step(m, y, r_wb, q1, dt, ws=None):
         ks_closed = i == 2 and _same_ks_inputs(y_i, ws.y_ks)
         ydot, omega, q1_stage, qd1, status, _ = state_derivative(m, y_i, r_i, q1_in, ws, ks_closed)
         if status != STATUS_OK:
-            return y, r_wb, q1, status
+            return status
         if i == 1:
             ws.y_ks[:] = y_i
         if i == 0:
@@ -617,7 +614,8 @@ def rk4_step(m, y, r_wb, q1, dt, ws=None):
             ws.qd1_base[:, :] = qd1
         k_y[i] = ydot
         dexpinv_body_into(xi, omega, k_xi[i])
-    y_new = y.copy()
+    y_new = y_i  # stage 3's state is no longer needed
+    y_new[:] = y
     xi[:] = 0.0
     for i in range(4):
         b_i = dt * RK4_B[i]
@@ -625,13 +623,15 @@ def rk4_step(m, y, r_wb, q1, dt, ws=None):
             y_new[k] += b_i * k_y[i, k]
         for k in range(3):
             xi[k] += b_i * k_xi[i, k]
-    expm_so3_into(xi, e_xi)
-    r_new = np.empty((3, 3))
-    matmul3_into(r_wb, e_xi, r_new)
     for k in range(n_y):
         if not math.isfinite(y_new[k]):
-            return y, r_wb, q1, STATUS_NAN
+            return STATUS_NAN
+    expm_so3_into(xi, e_xi)
+    matmul3_into(r_wb, e_xi, r_i)
+    y[:] = y_new
+    r_wb[:, :] = r_i
     # the next warm start: stage 3's assembly, closed at t + dt with inputs within O(dt²) of
     # y_new's (the next step's first stage closes the loops at y_new, usually in no Newton
     # iteration; observe() closes them for every saved sample)
-    return y_new, r_new, ws.q1_new.copy(), STATUS_OK
+    q1[:, :] = ws.q1_new
+    return STATUS_OK

@@ -18,6 +18,7 @@ import numba as nb
 import numpy as np
 
 from aerobat import dynamics as dyn
+from aerobat._borrow import borrowed
 from aerobat.design import GROUND, Design, DesignError, tree_order
 from aerobat.design.settings import SegmentPlanform, Settings
 from aerobat.integrate import new_workspace, pitch_angle, rk4_step, solve_ks
@@ -269,26 +270,36 @@ def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0=0.0, observe_first=True
     y, r, q1
         The last good state (to continue from).
     """
+    ws = new_workspace(m, y0.shape[0], q1_0.shape[1])
+    # the steps use borrowed views of the Model and the workspace (no reference counts: see
+    # aerobat._borrow); ws, passed as well, keeps the workspace alive until _rollout returns
+    return _rollout(borrowed(m), borrowed(ws), ws, y0, r0, q1_0, dt, n_steps, save_every, t0,
+                    observe_first)
+
+
+@nb.njit(cache=True, nogil=True)
+def _rollout(m, ws, ws_owner, y0, r0, q1_0, dt, n_steps, save_every, t0, observe_first):
+    """:func:`rollout` on a borrowed Model and Workspace (ws_owner: the workspace's owner)."""
     n_f = m.fdc.shape[1]
     n_save = n_steps // save_every + (1 if observe_first else 0)
     samples = np.full((n_save, C_FDC + 2 * n_f), np.nan)
-    y = y0.copy()
-    r = r0.copy()
-    q1 = q1_0.copy()
+    y_own = y0.copy()
+    r_own = r0.copy()
+    q1_own = q1_0.copy()
+    # the state the steps update in place, borrowed (the returns below keep the owners alive)
+    y, r, q1 = borrowed((y_own, r_own, q1_own))
     k = 0
-    ws = new_workspace(m, y.shape[0], q1.shape[1])
     if observe_first:
         observe(m, t0, y, r, q1, samples[0], ws)
         k = 1
     for step in range(1, n_steps + 1):
-        y_new, r_new, q1_new, status = rk4_step(m, y, r, q1, dt, ws)
+        status = rk4_step(m, y, r, q1, dt, ws)
         if status != dyn.STATUS_OK:
-            return samples[:k], status, step - 1, y, r, q1
-        y, r, q1 = y_new, r_new, q1_new
+            return samples[:k], status, step - 1, y_own, r_own, q1_own
         if step % save_every == 0:
             observe(m, t0 + step * dt, y, r, q1, samples[k], ws)
             k += 1
-    return samples[:k], dyn.STATUS_OK, n_steps, y, r, q1
+    return samples[:k], dyn.STATUS_OK, n_steps, y_own, r_own, q1_own
 
 
 # ---------------------------------------------------------------------------------------------
