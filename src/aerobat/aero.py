@@ -85,7 +85,7 @@ def _piecewise_fit_table() -> np.ndarray:
 _FIT_TABLE = _piecewise_fit_table()
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def coefficients_of_half_tan(u):
     """(C_L,fit, C_D,fit) at β = 2 atan(u), 0 ≤ u ≤ 1 (0 ≤ β ≤ 90°), from _FIT_TABLE.
 
@@ -114,7 +114,7 @@ def coefficients_of_half_tan(u):
     return out_l, out_d
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def lift_coefficient(beta_rad):
     """C_L(β) for −90° ≤ β ≤ 90°: the fit, extended as an odd function (flat plate).
 
@@ -124,14 +124,14 @@ def lift_coefficient(beta_rad):
     return c if beta_rad >= -BETA_ROUNDOFF else -c
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def drag_coefficient(beta_rad):
     """C_D(β) for −90° ≤ β ≤ 90°: the fit, extended as an even function (flat plate)."""
     _, c = coefficients_of_half_tan(math.tan(0.5 * abs(beta_rad)))
     return c
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def strip_force_components(vn, vt, k_area):
     """The strip force as ``a t + b n`` from the relative velocity's components.
 
@@ -164,7 +164,7 @@ def strip_force_components(vn, vt, k_area):
     return k_q * (cl * vn - cd * vt), -k_q * (cl * vt + cd * vn)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def strip_force(v_w, n, t, rho, area, out):
     """Add the lift and drag on one strip to ``out`` (3,), N, in the frame of the inputs.
 

@@ -15,13 +15,13 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def crank_acceleration(kd1, omega_ref, crank_rate):
     """u_g (rad/s²) driving the crank speed to ω_ref (rad/s)."""
     return kd1 * (omega_ref - crank_rate)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def fdc_reference(l_zp, k_c, l_min, l_max, pitch_ref, pitch, closed_loop, out=None):
     """l_ref (n_f,) m: constant (open loop) or the saturated pitch stabiliser (seed eq. 22).
 
@@ -36,7 +36,7 @@ def fdc_reference(l_zp, k_c, l_min, l_max, pitch_ref, pitch, closed_loop, out=No
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def fdc_acceleration(kp2, kd2, l_ref, length, rate):
     """u_p (m/s²) tracking l_ref with a PD law: one FDC (floats) or all of them ((n_f,) arrays)."""
     return kp2 * (l_ref - length) - kd2 * rate

@@ -112,7 +112,7 @@ class Scratch(NamedTuple):
     total: np.ndarray  # (3,) aero force, W
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def new_scratch():
     return Scratch(
         np.empty((2, 2, 2)),
@@ -133,7 +133,7 @@ STATUS_ROD = 3
 STATUS_BRANCH = 4  # the KS assembly changed branch (crossed a lock/toggle point)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def segment_trig(theta, out):
     """cos and sin of every segment's rotation about x into out (2 sides, 2 segments, 2):
     φ_H = σ θs and φ_R = σ (θs + θe), σ = +1 left, −1 right. Computed once per evaluation and
@@ -148,7 +148,7 @@ def segment_trig(theta, out):
         out[side, 1, 1] = math.sin(phi_r)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def segment_point_trig(vec, side, seg, trig, thetad, c0, c1, c2, kin):
     """A point fixed on a segment: its place in B and derivatives by the side's joint angles.
 
@@ -215,13 +215,13 @@ def segment_point_trig(vec, side, seg, trig, thetad, c0, c1, c2, kin):
     kin[3, 2] = -tsd * tsd * az - w_b * w_b * bz
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _cross(a, b):
     """a × b for 3-tuples, as a 3-tuple."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def point_velocity(r_wb, v, side, kin):
     """W velocity of a segment point, ẋ_B + R (ω × r + ṙ), as a 3-tuple: v (10,) the state's
     velocities, kin from :func:`segment_point_trig`."""
@@ -239,7 +239,7 @@ def point_velocity(r_wb, v, side, kin):
     )
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def segment_inertia_into(inertia, side, seg, trig, out):
     """A segment's inertia about its CoM in B, R_x(φ) M_σ I M_σ R_x(φ)ᵀ, into out (3, 3), from
     Model.inertia and :func:`segment_trig`."""
@@ -262,7 +262,7 @@ def segment_inertia_into(inertia, side, seg, trig, out):
     out[1, 2] = out[2, 1] = c * s * (i11 - i22) + (c * c - s * s) * i12
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def mass_matrix_and_bias(
     s, vec, inertia, ints, v, r_wb, n_sides, side_weight, trig, work, mass, bias
 ):
@@ -400,7 +400,7 @@ def mass_matrix_and_bias(
     return mass, bias
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def joint_forces(s, theta, thetad, n_sides, q):
     """Q_joint (10,) into (and returned as) q: shoulder and elbow torsion spring-dampers (seed
     u_i) of the first n_sides sides; s is Model.s."""
@@ -413,7 +413,7 @@ def joint_forces(s, theta, thetad, n_sides, q):
     return q
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def ks_rod_points(ks, s, ints, q1, qd1, side, zero, tmp, out):
     """The KS rod joints of one side in B: positions and velocities relative to B (2, 2, 3),
     written into out.
@@ -432,7 +432,7 @@ def ks_rod_points(ks, s, ints, q1, qd1, side, zero, tmp, out):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
     """Add Q_rod (seed eqs. 11–13) of the first n_sides sides to q_out; return the largest rod
     stretch (m) and the rod spring energy (J).
@@ -492,7 +492,7 @@ def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
     return worst, energy
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
     """Add Q_aero (seed eqs. 14–19) of the first n_sides sides to q_out and return their total
     aero force (3,) in W, written into total.
@@ -614,23 +614,23 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
     return total
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _combine(a, t, b, n):
     """a t + b n for 3-tuples t, n."""
     return (a * t[0] + b * n[0], a * t[1] + b * n[1], a * t[2] + b * n[2])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _add(a, b):
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out):
     """q_out += Σ_k J_p(f_k, x_k)ᵀ df_k from the sums Σ df, Σ f df, Σ x df (W, 3-tuples)."""
     fb = _rotate_t(r_wb, s_f)
@@ -660,7 +660,7 @@ def _project_affine(r_wb, side, kin0, kin1, s_f, s_ff, s_fx, q_out):
     q_out[9] += r0 * fb[1] - r1 * fb[0] + ds0 * fbf[1] - ds1 * fbf[0] + fbx[1]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _rotate_t(r_wb, a):
     """R_WBᵀ a for a 3-tuple a (W to B), as a 3-tuple."""
     return (

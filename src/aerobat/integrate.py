@@ -78,7 +78,7 @@ RK4_ORDER = 4
 KS_MAX_JUMP_RAD = 0.3
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def pitch_angle(r_wb):
     """Pitch θ_y (rad), positive nose-down: the rotation about body y (right-handed, z up) of the
     ZYX attitude, θ_y = asin(−R_WB[2, 0]) (the lab's convention, docs/model.md)."""
@@ -115,7 +115,7 @@ class Workspace(NamedTuple):
     qd1_base: np.ndarray  # (2, n_q) and its rates
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def new_workspace(m, n_y, n_q):
     n_r = m.ks.dep_col.shape[0]
     return Workspace(
@@ -146,7 +146,7 @@ def new_workspace(m, n_y, n_q):
     )
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def solve_ks(m, y, q1, ws=None):
     """Close both sides' KS at the state's cranks and FDCs, warm-started from q1 (2, n_q).
 
@@ -171,7 +171,7 @@ def solve_ks(m, y, q1, ws=None):
     return ws.q1_new, ws.qd1, status
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def close_ks(ks, s, y, q1, q_new, qd, f, jac):
     """:func:`solve_ks` on the Model's ``ks`` and ``s`` into q_new, qd (2, n_q), with scratch
     f (2K,) and jac (2K, n_q); returns the status (the state evaluation's call: it passes these
@@ -211,7 +211,7 @@ def close_ks(ks, s, y, q1, q_new, qd, f, jac):
     return STATUS_OK
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _same_inputs(y, q1, n_f):
     if y[Y_CRANK] != y[Y_CRANK + 1] or y[Y_CRANK_RATE] != y[Y_CRANK_RATE + 1]:
         return False
@@ -226,7 +226,7 @@ def _same_inputs(y, q1, n_f):
     return True
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _same_ks_inputs(y, y_other):
     """Whether the KS inputs of two states (cranks, crank rates, FDC lengths and rates: y from
     Y_CRANK on) are bitwise equal."""
@@ -236,7 +236,7 @@ def _same_ks_inputs(y, y_other):
     return True
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _same_assembly(q1, qd1):
     for k in range(q1.shape[1]):
         if q1[0, k] != q1[1, k] or qd1[0, k] != qd1[1, k]:
@@ -244,7 +244,7 @@ def _same_assembly(q1, qd1):
     return True
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def mirror_symmetric(m, y, r_wb, q1_new, qd1):
     """Whether the state is exactly (bitwise) mirror-symmetric about the body x–z plane.
 
@@ -257,7 +257,7 @@ def mirror_symmetric(m, y, r_wb, q1_new, qd1):
     return _mirror_symmetric(m.ints, m.vec, m.inertia, y, r_wb, q1_new, qd1)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _mirror_symmetric(ints, vec, inertia, y, r_wb, q1_new, qd1):
     """:func:`mirror_symmetric` from the Model's arrays it reads (the state evaluation's
     call)."""
@@ -279,7 +279,7 @@ def _mirror_symmetric(ints, vec, inertia, y, r_wb, q1_new, qd1):
     return _same_assembly(q1_new, qd1)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def cholesky_solve_inplace(a, x):
     """Solve a y = x in place for a symmetric positive definite a (Cholesky, a = L Lᵀ with L
     in a's lower triangle: a is destroyed, x becomes y). Returns det(a), 0.0 when a pivot is
@@ -326,7 +326,7 @@ _SYM_ROWS = np.array([0, 1, 4, 6, 8])
 _SYM_ROWS_R = np.array([2, 3, -1, -1, -1])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _solve_mirrored(mass, rhs, a, r):
     """rhs ← v̇ = P w with (Pᵀ M P) w = Pᵀ rhs (5 × 5; a and r are scratch). Returns det.
 
@@ -357,7 +357,7 @@ def _solve_mirrored(mass, rhs, a, r):
     return det
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _solve_clamped(mass, rhs, mirror):
     """rhs ← v̇ of the clamped model (a load cell): the body's six velocities are held at zero,
     so only the wing rows remain, M_θθ θ̈ = (Q − h)_θ, and the body rows of M v̇ + h = Q are the
@@ -373,7 +373,7 @@ def _solve_clamped(mass, rhs, mirror):
     return det
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
     """ẏ and ω_B of the whole system (seed eqs. 5, 10, 21, 22).
 
@@ -509,7 +509,7 @@ class Terms(NamedTuple):
     status: int
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def evaluate_terms(m, y, r_wb, q1):
     """The terms of seed eq. 10 at one state (M2, h2, Q_joint, Q_rod, Q_aero, the aero force)
     and the state derivative, both wings computed: for tests, analysis and notebooks.
@@ -557,7 +557,7 @@ def evaluate_terms(m, y, r_wb, q1):
     )
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def rk4_step(m, y, r_wb, q1, dt, ws):
     """One RK4 (RKMK4 on SO(3)) step of length dt, in place: y (n_y,), r_wb (3, 3) and q1
     (2, n_q) become the state at t + dt, q1 the warm start for the next step (closed at stage

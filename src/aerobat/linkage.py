@@ -232,7 +232,7 @@ def _simplify(terms):
 # Compiled kernels
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def full_lengths(pk, q):
     """Sub-lengths (L,) m with the FDC entries taken from q1."""
     lengths = pk.lengths0.copy()
@@ -242,7 +242,7 @@ def full_lengths(pk, q):
     return lengths
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def point_position(pk, q, i, out):
     """Position (2,) of packed point i (seed eq. 1), KS plane, m, written to out."""
     x = pk.point_ground[i, 0]
@@ -258,7 +258,7 @@ def point_position(pk, q, i, out):
     out[1] = y
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def point_kinematics(pk, q, qd, qdd, i, out):
     """Position, velocity and acceleration of packed point i (seed eq. 1 and its derivatives).
 
@@ -298,7 +298,7 @@ def point_kinematics(pk, q, qd, qdd, i, out):
         out[2, 1] += s * ((ldd - ln * w * w) * sn + (2.0 * ld * w + ln * wd) * c)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def point_jacobian(pk, q, i, sign, jac, row):
     """Add sign·∂p_i/∂q1 to rows ``row, row+1`` of jac (n_q columns)."""
     for t in range(pk.term_ptr[i], pk.term_ptr[i + 1]):
@@ -316,7 +316,7 @@ def point_jacobian(pk, q, i, sign, jac, row):
             jac[row + 1, col] += s * sn
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def constraint_into(pk, q, c_out):
     """C(q1) into c_out: loop gaps (2K,) m then crank couplings (c−1,) rad (seed eq. 2)."""
     n_loops = pk.loop_a.shape[0]
@@ -332,7 +332,7 @@ def constraint_into(pk, q, c_out):
         c_out[2 * n_loops + k - 1] = q[pk.crank_link[k]] - q[c0] - pk.crank_phase[k]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def constraint(pk, q):
     """C(q1): loop gaps (2K,) m then crank couplings (c−1,) rad (seed eq. 2)."""
     c_out = np.zeros(2 * pk.loop_a.shape[0] + pk.crank_link.shape[0] - 1)
@@ -340,7 +340,7 @@ def constraint(pk, q):
     return c_out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def m1_into(pk, q, m1):
     """M1 (n_q, n_q) of seed eq. 5 into m1: [M_A = ∂C/∂q1; M_B input selector]."""
     n_q = q.shape[0]
@@ -362,7 +362,7 @@ def m1_into(pk, q, m1):
         m1[r + j, n + j] = 1.0  # M_B: FDC accelerations u_p
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def m1_matrix(pk, q):
     """M1 (n_q, n_q) of seed eq. 5: [M_A = ∂C/∂q1; M_B input selector]."""
     m1 = np.empty((q.shape[0], q.shape[0]))
@@ -370,7 +370,7 @@ def m1_matrix(pk, q):
     return m1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def h1_vector(pk, q, qd):
     """h1 (n_q,) of seed eq. 5: C̈ at q̈1 = 0 (h_A), zeros for the input rows."""
     n_loops = pk.loop_a.shape[0]
@@ -386,7 +386,7 @@ def h1_vector(pk, q, qd):
     return h
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def lu_solve_inplace(m, x):
     """Solve m y = x in place (Gaussian elimination with partial pivoting; m is destroyed,
     x becomes y). Returns det(m), 0.0 when a pivot vanishes."""
@@ -426,7 +426,7 @@ def lu_solve_inplace(m, x):
     return det
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def solve_dense(a, b):
     """Solve a x = b by Gaussian elimination with partial pivoting (small n).
 
@@ -442,7 +442,7 @@ def solve_dense(a, b):
     return x, det
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def assembly_residual_into(pk, q, crank, fdc, f):
     """F(q1) = [C(q1); θ_c0 − crank; l − fdc] into f (n_q,)."""
     n = q.shape[0] - fdc.shape[0]
@@ -453,7 +453,7 @@ def assembly_residual_into(pk, q, crank, fdc, f):
         f[r + 1 + j] = q[n + j] - fdc[j]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def assembly_residual(pk, q, crank, fdc):
     """F(q1) = [C(q1); θ_c0 − crank; l − fdc] (n_q,)."""
     f = np.empty(q.shape[0])
@@ -461,7 +461,7 @@ def assembly_residual(pk, q, crank, fdc):
     return f
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _loop_gap(pk, f):
     worst = 0.0
     for i in range(pk.loop_a.shape[0]):
@@ -469,13 +469,13 @@ def _loop_gap(pk, f):
     return worst
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def loop_residual(pk, q):
     """Largest loop gap |p_A − p_B| over the loops, m."""
     return _loop_gap(pk, constraint(pk, q))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _loop_rows_into(pk, q, f, jac):
     """Loop gaps f (2K,) m and their Jacobian jac (2K, n_q) = ∂f/∂q1, in one pass over the
     chain terms (each term's cos and sin once)."""
@@ -506,7 +506,7 @@ def _loop_rows_into(pk, q, f, jac):
                     jac[r + 1, col] += s * sn
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
     """Newton (steps clipped to keep the branch) from q0 to the assembly at (crank, fdc), then
     q̇1 from M1 q̇1 = [0; θ̇; l̇] with the last factorisation.
@@ -534,7 +534,7 @@ def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
     return q, qd, status, det
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def solve_with_rates_into(pk, q0, crank, fdc, crank_rate, fdc_rate, q, qd, f, jac):
     """:func:`solve_with_rates` into q, qd (n_q,) with scratch f (2K,) and jac (2K, n_q);
     returns (status, det). q0 may be q."""
@@ -584,7 +584,7 @@ def solve_with_rates_into(pk, q0, crank, fdc, crank_rate, fdc_rate, q, qd, f, ja
     return STATUS_NO_CLOSURE, 0.0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def newton(pk, q0, crank, fdc):
     """Newton on F(q1) = 0 from q0 (see :func:`solve_with_rates`).
 
@@ -600,7 +600,7 @@ def newton(pk, q0, crank, fdc):
     return q, status, det
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def velocities(pk, q, crank_rate, fdc_rate):
     """q̇1 from M1 q̇1 = [0; θ̇_c0; l̇] (the first derivative of eq. 2 plus the inputs)."""
     n_q = q.shape[0]
@@ -612,7 +612,7 @@ def velocities(pk, q, crank_rate, fdc_rate):
     return qd
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def accelerations(pk, q, qd, u1):
     """q̈1 from seed eq. 5: M1 q̈1 = −h1 + B1 u1, u1 = [u_g, u_p] (rad/s², m/s²)."""
     n_q = q.shape[0]
@@ -624,7 +624,7 @@ def accelerations(pk, q, qd, u1):
     return qdd
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def continue_to(pk, q0, crank0, fdc0, crank1, fdc1, max_step):
     """Follow the branch of q0 (assembled at crank0, fdc0) to (crank1, fdc1) along a straight
     path in (crank, fdc), with a tangent predictor, Newton corrector and step halving.
@@ -671,7 +671,7 @@ def continue_to(pk, q0, crank0, fdc0, crank1, fdc1, max_step):
     return q, STATUS_OK, 1.0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def sweep(pk, q0, crank0, crank_angles, fdc, max_step):
     """Assemble at every crank angle (increasing, rad) starting from q0 at crank0.
 
@@ -695,7 +695,7 @@ def sweep(pk, q0, crank0, crank_angles, fdc, max_step):
     return qs, STATUS_OK, n_pts
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def all_points(pk, q, qd, qdd):
     """Positions, velocities, accelerations of every packed point: (3, P, 2)."""
     n_pts = pk.term_ptr.shape[0] - 1

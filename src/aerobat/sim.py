@@ -118,14 +118,14 @@ def failure_reason(packed: Packed, status: int, y: np.ndarray, q1: np.ndarray) -
     )
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _rotate_into(r_wb, a, out):
     """out = R_WB a for (3,) vectors (explicit loops: no BLAS call per product)."""
     for k in range(3):
         out[k] = r_wb[k, 0] * a[0] + r_wb[k, 1] * a[1] + r_wb[k, 2] * a[2]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def observe(m, t, y, r_wb, q1, row, ws=None):
     """Fill one saved sample (see the C_* columns) from the state (ws: scratch, e.g. the
     rollout's :class:`aerobat.integrate.Workspace`, whose contents it overwrites; a sample
@@ -254,7 +254,7 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
     row[C_AERO_M : C_AERO_M + 3] = scratch[7:10]
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0=0.0, observe_first=True):
     """Integrate n_steps RK4 steps from time t0, saving every save_every-th step (and the
     first state when observe_first).
@@ -277,7 +277,7 @@ def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0=0.0, observe_first=True
                     observe_first)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def _rollout(m, ws, ws_owner, y0, r0, q1_0, dt, n_steps, save_every, t0, observe_first):
     """:func:`rollout` on a borrowed Model and Workspace (ws_owner: the workspace's owner)."""
     n_f = m.fdc.shape[1]

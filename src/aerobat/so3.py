@@ -13,7 +13,7 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def hat(w):
     """[w]× (3, 3): the skew matrix with [w]× x = w × x."""
     out = np.zeros((3, 3))
@@ -26,7 +26,7 @@ def hat(w):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def expm_so3(xi):
     """exp([ξ]×) (3, 3) by Rodrigues' formula, with its series near ξ = 0."""
     out = np.empty((3, 3))
@@ -34,7 +34,7 @@ def expm_so3(xi):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def expm_so3_into(xi, out):
     """:func:`expm_so3` into out (3, 3): I + a [ξ]× + b [ξ]×², [ξ]×² = ξ ξᵀ − |ξ|² I."""
     x, y, z = xi[0], xi[1], xi[2]
@@ -57,7 +57,7 @@ def expm_so3_into(xi, out):
     out[2, 1] = a * x + b * y * z
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def matmul3_into(a, b, out):
     """out = a b for (3, 3) arrays (out distinct from a and b), without a BLAS call."""
     for i in range(3):
@@ -65,7 +65,7 @@ def matmul3_into(a, b, out):
             out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def dexpinv_body(xi, omega):
     """ξ̇ for R = R0 exp([ξ]×) moving with body rate ω (Ṙ = R[ω]×), to third order:
     ξ̇ = ω + ½ ξ × ω + (1/12) ξ × (ξ × ω) — enough for a fourth-order RKMK step."""
@@ -74,7 +74,7 @@ def dexpinv_body(xi, omega):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def dexpinv_body_into(xi, omega, out):
     """:func:`dexpinv_body` into out (3,)."""
     c0 = xi[1] * omega[2] - xi[2] * omega[1]
@@ -85,7 +85,7 @@ def dexpinv_body_into(xi, omega, out):
     out[2] = omega[2] + 0.5 * c2 + (xi[0] * c1 - xi[1] * c0) / 12.0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def rot_x(phi):
     """R_x(φ): rotation by φ about the x axis."""
     c = math.cos(phi)
