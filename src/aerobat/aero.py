@@ -150,17 +150,18 @@ def strip_force_components(vn, vt, k_area):
         ½ ρ dS v_r (C_L sgn(v_t) (v_n t − v_t n) − C_D (v_n n + v_t t)).
     """
     vr2 = vn * vn + vt * vt
-    if vr2 < V_EPS * V_EPS:
-        return 0.0, 0.0
+    still = vr2 < V_EPS * V_EPS
     vr = math.sqrt(vr2)
     avt = abs(vt)
-    # tan(|β|/2) = |v_n| / (v_r + |v_t|), β = atan2(v_n, |v_t|)
-    cl, cd = coefficients_of_half_tan(abs(vn) / (vr + avt))
+    # tan(|β|/2) = |v_n| / (v_r + |v_t|), β = atan2(v_n, |v_t|); selects, not branches, so a
+    # loop over strips vectorises (a still strip's quotient, maybe 0/0, is not used)
+    u = 0.0 if still else abs(vn) / (vr + avt)
+    cl, cd = coefficients_of_half_tan(u)
     if vn < -BETA_ROUNDOFF * avt:  # β < −BETA_ROUNDOFF: C_L is odd (tan β ≈ β there)
         cl = -cl
     if vt < 0.0:
         cl = -cl  # sgn(v_t) of e_L
-    k_q = k_area * vr
+    k_q = 0.0 if still else k_area * vr
     return k_q * (cl * vn - cd * vt), -k_q * (cl * vt + cd * vn)
 
 

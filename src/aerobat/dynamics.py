@@ -110,10 +110,12 @@ class Scratch(NamedTuple):
     work_r: np.ndarray  # (4, 3) rods
     work_a: np.ndarray  # (22, 3) strips (8 rows), sim.observe (20)
     total: np.ndarray  # (3,) aero force, W
+    strip_f: np.ndarray  # (3, n_strips): one segment's strip forces a, b and offsets (aero_forces)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def new_scratch():
+def new_scratch(n_strips):
+    """The work arrays for a Model whose ``strips`` hold up to n_strips strips per family."""
     return Scratch(
         np.empty((2, 2, 2)),
         np.empty((10, 10)),
@@ -123,6 +125,7 @@ def new_scratch():
         np.empty((4, 3)),
         np.empty((22, 3)),
         np.empty(3),
+        np.empty((3, n_strips)),
     )
 
 
@@ -493,12 +496,16 @@ def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
+def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total, strip_f):
     """Add Q_aero (seed eqs. 14–19) of the first n_sides sides to q_out and return their total
     aero force (3,) in W, written into total.
 
     vec, ints and strips are the Model's; trig: :func:`segment_trig` of the joint angles;
-    work (8, 3) or longer: scratch.
+    work (8, 3) or longer and strip_f (3, strips.shape[2]): scratch (Scratch.work_a, .strip_f).
+
+    Each segment's strips are two passes: their forces, strip by strip with no dependence
+    between strips (LLVM vectorises it: no division check under the numpy error model, no
+    conditional load), then the sums in strip order.
 
     A segment is rigid and every strip point is ``pivot + f·span + x·e_x`` (f the span
     fraction, x the chord offset), so strip velocities, point Jacobians and moments are affine
@@ -566,21 +573,21 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
             vt0 = _dot(v0, e_c_w)
             dvt = _dot(dv, e_c_w)
             # a strip's force is a t + b n: sums of a, b and of their f- and x-moments
-            sa = sb = sfa = sfb = sxa = sxb = 0.0
             fam = STRIPS_HUM + seg
             for i in range(n_span):
                 frac = strips[fam, ST_AT, i]
+                lead = strips[fam, ST_LEAD, i]
+                trail = strips[fam, ST_TRAIL, i]
                 vt = vt0 + frac * dvt
                 # the quarter chord behind whichever edge leads (aerobat.planform)
-                x = strips[fam, ST_LEAD, i] if vt >= 0.0 else strips[fam, ST_TRAIL, i]
-                k_area = strips[fam, ST_K, i]
-                a_t, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vt, k_area)
-                sa += a_t
-                sb += b_n
-                sfa += frac * a_t
-                sfb += frac * b_n
-                sxa += x * a_t
-                sxb += x * b_n
+                x = lead if vt >= 0.0 else trail
+                a_t, b_n = strip_force_components(
+                    vn0 + frac * dvn + x * wn, vt, strips[fam, ST_K, i]
+                )
+                strip_f[0, i] = a_t
+                strip_f[1, i] = b_n
+                strip_f[2, i] = x
+            sa, sb, sfa, sfb, sxa, sxb = _strip_sums(strips[fam, ST_AT], strip_f, n_span)
             # Σ df, Σ f df, Σ x df
             s_f = _combine(sa, e_c_w, sb, n_w)
             s_ff = _combine(sfa, e_c_w, sfb, n_w)
@@ -589,21 +596,21 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
                 # v_s: a rigid segment does not stretch, so dv·e_s = 0 and v_s varies with x only
                 vs0 = _dot(v0, e_s_w)
                 ws = _dot(w_c, e_s_w)
-                sa = sb = sfa = sfb = sxa = sxb = 0.0
                 fam = STRIPS_CHORD
                 for i in range(n_chord):
                     x = strips[fam, ST_AT, i]
+                    lead = strips[fam, ST_LEAD, i]
+                    trail = strips[fam, ST_TRAIL, i]
                     vs = vs0 + x * ws
                     # a quarter of the local span from the leading end: the tip when v_s ≥ 0
-                    frac = strips[fam, ST_LEAD, i] if vs >= 0.0 else strips[fam, ST_TRAIL, i]
-                    k_area = strips[fam, ST_K, i]
-                    a_s, b_n = strip_force_components(vn0 + frac * dvn + x * wn, vs, k_area)
-                    sa += a_s
-                    sb += b_n
-                    sfa += frac * a_s
-                    sfb += frac * b_n
-                    sxa += x * a_s
-                    sxb += x * b_n
+                    frac = lead if vs >= 0.0 else trail
+                    a_s, b_n = strip_force_components(
+                        vn0 + frac * dvn + x * wn, vs, strips[fam, ST_K, i]
+                    )
+                    strip_f[0, i] = a_s
+                    strip_f[1, i] = b_n
+                    strip_f[2, i] = frac
+                sa, sb, sxa, sxb, sfa, sfb = _strip_sums(strips[fam, ST_AT], strip_f, n_chord)
                 s_f = _add(s_f, _combine(sa, e_s_w, sb, n_w))
                 s_ff = _add(s_ff, _combine(sfa, e_s_w, sfb, n_w))
                 s_fx = _add(s_fx, _combine(sxa, e_s_w, sxb, n_w))
@@ -612,6 +619,26 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total):
             for k in range(3):
                 total[k] += s_f[k]
     return total
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _strip_sums(at, strip_f, n):
+    """Σ a, Σ b, Σ o·a, Σ o·b, Σ p·a, Σ p·b over n strips, in strip order: a, b = strip_f[0],
+    strip_f[1] (the force a t + b n), o = ``at`` (the strip's position along its family's
+    axis) and p = strip_f[2] (its offset across it, chosen by which edge leads)."""
+    sa = sb = soa = sob = spa = spb = 0.0
+    for i in range(n):
+        a = strip_f[0, i]
+        b = strip_f[1, i]
+        o = at[i]
+        p = strip_f[2, i]
+        sa += a
+        sb += b
+        soa += o * a
+        sob += o * b
+        spa += p * a
+        spb += p * b
+    return sa, sb, soa, sob, spa, spb
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -119,7 +119,7 @@ class Workspace(NamedTuple):
 def new_workspace(m, n_y, n_q):
     n_r = m.ks.dep_col.shape[0]
     return Workspace(
-        new_scratch(),
+        new_scratch(m.strips.shape[2]),
         np.empty((2, n_q)),
         np.empty((2, n_q)),
         np.empty(n_r),
@@ -445,7 +445,9 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
     )
     q = joint_forces(m.s, theta, v[0:4], n_sides, sc.q)
     stretch, _ = rod_forces(m.s, m.vec, v, r_wb, ks_pts, q, n_sides, sc.trig, sc.work_r)
-    aero_w = aero_forces(m.vec, m.ints, m.strips, v, r_wb, q, n_sides, sc.trig, sc.work_a, sc.total)
+    aero_w = aero_forces(
+        m.vec, m.ints, m.strips, v, r_wb, q, n_sides, sc.trig, sc.work_a, sc.total, sc.strip_f
+    )
     vdot = ws.vdot
     q_scale = 2.0 if mirror else 1.0  # mirrored: q is the left wing's, h already doubled
     for k in range(10):
@@ -541,7 +543,9 @@ def evaluate_terms(m, y, r_wb, q1):
     q_rod = np.zeros(10)
     rod_forces(m.s, m.vec, v, r_wb, ks_pts, q_rod, 2, sc.trig, sc.work_r)
     q_aero = np.zeros(10)
-    aero_w = aero_forces(m.vec, m.ints, m.strips, v, r_wb, q_aero, 2, sc.trig, sc.work_a, sc.total)
+    aero_w = aero_forces(
+        m.vec, m.ints, m.strips, v, r_wb, q_aero, 2, sc.trig, sc.work_a, sc.total, sc.strip_f
+    )
     return Terms(
         ydot,
         mass.copy(),

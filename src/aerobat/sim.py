@@ -248,7 +248,7 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
     row[C_RES] = max(loop_residual(m.ks, q1_new[0]), loop_residual(m.ks, q1_new[1]))
     scratch[:] = 0.0
     row[C_AERO : C_AERO + 3] = dyn.aero_forces(
-        m.vec, m.ints, m.strips, v, r_wb, scratch, 2, trig, sc.work_a, sc.total
+        m.vec, m.ints, m.strips, v, r_wb, scratch, 2, trig, sc.work_a, sc.total, sc.strip_f
     )
     # the ω_B rows of Q_aero: Σ r × f about the body origin, in B (aero_forces)
     row[C_AERO_M : C_AERO_M + 3] = scratch[7:10]
