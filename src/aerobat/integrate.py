@@ -79,6 +79,22 @@ KS_MAX_JUMP_RAD = 0.3
 
 
 @nb.njit(cache=True, error_model="numpy")
+def _copy(dst, src):
+    """dst[:] = src for (n,) arrays, as a loop: numba's slice assignment checks shapes and
+    overlap first, about 10 ns a copy (docs/performance.md), and a step makes dozens."""
+    for k in range(dst.shape[0]):
+        dst[k] = src[k]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _copy2(dst, src):
+    """dst[:, :] = src for (n, m) arrays, as a loop (see :func:`_copy`)."""
+    for i in range(dst.shape[0]):
+        for k in range(dst.shape[1]):
+            dst[i, k] = src[i, k]
+
+
+@nb.njit(cache=True, error_model="numpy")
 def pitch_angle(r_wb):
     """Pitch θ_y (rad), positive nose-down: the rotation about body y (right-handed, z up) of the
     ZYX attitude, θ_y = asin(−R_WB[2, 0]) (the lab's convention, docs/model.md)."""
@@ -181,8 +197,8 @@ def close_ks(ks, s, y, q1, q_new, qd, f, jac):
         lo = Y_FDC + side * n_f
         lo_rate = Y_FDC + (2 + side) * n_f
         if side == 1 and _same_inputs(y, q1, n_f):
-            q_new[1] = q_new[0]
-            qd[1] = qd[0]
+            _copy(q_new[1], q_new[0])
+            _copy(qd[1], qd[0])
             break
         if not math.isfinite(y[Y_CRANK + side]):
             return STATUS_NAN
@@ -400,11 +416,11 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
     sc = ws.sc
     n_f = m.fdc.shape[1]
     ydot = ws.ydot
-    ydot[:] = 0.0
     theta = y[Y_TH : Y_TH + 4]
     v = y[Y_V : Y_V + 10]
     omega = ws.omega
-    omega[:] = v[7:10]
+    for k in range(3):
+        omega[k] = v[7 + k]
     q1_new = ws.q1_new
     qd1 = ws.qd1
     ks_pts = ws.ks_pts
@@ -412,6 +428,7 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
     if not ks_closed:  # else ws holds the KS and its rod joints already
         status = close_ks(m.ks, m.s, y, q1, q1_new, qd1, ws.ks_f, ws.ks_jac)
         if status != STATUS_OK:
+            ydot[:] = 0.0
             sc.total[:] = 0.0
             return ydot, omega, q1, qd1, status, sc.total
         ks_rod_points(m.ks, m.s, m.ints, q1_new[0], qd1[0], 0, ws.ks_zero, ws.ks_tmp, ks_pts[0])
@@ -462,9 +479,12 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
         det = _solve_mirrored(mass, vdot, ws.sym_a, ws.sym_r)
     else:
         det = cholesky_solve_inplace(mass, vdot)  # mass is this evaluation's own
-    ydot[Y_X : Y_X + 3] = v[4:7]
-    ydot[Y_TH : Y_TH + 4] = v[0:4]
-    ydot[Y_V : Y_V + 10] = vdot
+    for k in range(3):
+        ydot[Y_X + k] = v[4 + k]
+    for k in range(4):
+        ydot[Y_TH + k] = v[k]
+    for k in range(10):
+        ydot[Y_V + k] = vdot[k]
     # both sides track the same l_ref (the pitch stabiliser sees one pitch)
     l_ref = fdc_reference(
         m.fdc[FDC_ZP],
@@ -585,7 +605,7 @@ def rk4_step(m, y, r_wb, q1, dt, ws):
         if i == 2:
             # stage 1's assembly: the same time, inputs within O(dt²): usually no iteration
             q1_in = ws.q1_pred
-            q1_in[:, :] = ws.q1_new
+            _copy2(q1_in, ws.q1_new)
         elif i > 0:
             # tangent predictor from the closed stage-0 assembly: about one Newton iteration
             q1_in = ws.q1_pred
@@ -593,7 +613,7 @@ def rk4_step(m, y, r_wb, q1, dt, ws):
             for side in range(2):
                 for k in range(q1.shape[1]):
                     q1_in[side, k] = ws.q1_base[side, k] + h * ws.qd1_base[side, k]
-        y_i[:] = y
+        _copy(y_i, y)
         xi[:] = 0.0
         for j in range(i):
             a_ij = dt * RK4_A[i, j]
@@ -612,14 +632,14 @@ def rk4_step(m, y, r_wb, q1, dt, ws):
         if status != STATUS_OK:
             return status
         if i == 1:
-            ws.y_ks[:] = y_i
+            _copy(ws.y_ks, y_i)
         if i == 0:
-            ws.q1_base[:, :] = q1_stage
-            ws.qd1_base[:, :] = qd1
-        k_y[i] = ydot
+            _copy2(ws.q1_base, q1_stage)
+            _copy2(ws.qd1_base, qd1)
+        _copy(k_y[i], ydot)
         dexpinv_body_into(xi, omega, k_xi[i])
     y_new = y_i  # stage 3's state is no longer needed
-    y_new[:] = y
+    _copy(y_new, y)
     xi[:] = 0.0
     for i in range(4):
         b_i = dt * RK4_B[i]
@@ -632,10 +652,10 @@ def rk4_step(m, y, r_wb, q1, dt, ws):
             return STATUS_NAN
     expm_so3_into(xi, e_xi)
     matmul3_into(r_wb, e_xi, r_i)
-    y[:] = y_new
-    r_wb[:, :] = r_i
+    _copy(y, y_new)
+    _copy2(r_wb, r_i)
     # the next warm start: stage 3's assembly, closed at t + dt with inputs within O(dt²) of
     # y_new's (the next step's first stage closes the loops at y_new, usually in no Newton
     # iteration; observe() closes them for every saved sample)
-    q1[:, :] = ws.q1_new
+    _copy2(q1, ws.q1_new)
     return STATUS_OK

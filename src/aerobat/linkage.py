@@ -541,8 +541,9 @@ def solve_with_rates_into(pk, q0, crank, fdc, crank_rate, fdc_rate, q, qd, f, ja
     n_q = q0.shape[0]
     n = n_q - fdc.shape[0]
     n_r = pk.dep_col.shape[0]
-    q[:] = q0
-    qd[:] = 0.0
+    for c in range(n_q):  # a loop: numba's slice assignment costs more
+        q[c] = q0[c]
+        qd[c] = 0.0
     c0 = pk.crank_link[0]
     q[c0] = crank
     qd[c0] = crank_rate
