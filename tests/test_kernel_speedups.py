@@ -6,11 +6,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 import pytest
 from tools.record_kernel_reference import FLIGHTS, fly
 
+from aerobat._borrow import borrowed
+from aerobat.aero import strip_force_components
+from aerobat.design import load_design
+from aerobat.design.settings import Settings
 from aerobat.integrate import cholesky_solve_inplace
+from aerobat.sim import pack_model, rollout
 
 REFERENCE = Path(__file__).parent / "data" / "kernel_reference.npz"
 TOL = 1e-9  # of each dataset's largest magnitude: rounding and Newton's stopping point only
@@ -44,3 +50,41 @@ def test_cholesky_solve_equals_numpy_on_spd_and_rejects_indefinite():
     assert det == pytest.approx(np.linalg.det(a), rel=1e-12)
     indefinite = a - 2.0 * np.max(np.linalg.eigvalsh(a)) * np.eye(10)
     assert cholesky_solve_inplace(indefinite.copy(), b.copy()) == 0.0
+
+
+def test_a_still_strip_carries_no_force_and_no_nan():
+    # the still case is a select, not an early return, so that the strip loop vectorises: the
+    # unused quotient 0/0 must not leak into the force
+    for vn, vt in ((0.0, 0.0), (1e-12, 0.0), (0.0, -1e-12), (3e-10, -4e-10)):
+        a, b = strip_force_components(vn, vt, 0.7)
+        assert (a, b) == (0.0, 0.0), (vn, vt, a, b)
+    a, b = strip_force_components(1e-9, 0.0, 0.7)  # just above V_EPS: a force, finite
+    assert np.isfinite([a, b]).all() and (a, b) != (0.0, 0.0)
+
+
+@nb.njit
+def _borrow_and_write(pair):
+    view = borrowed(pair)
+    view[0][1] = 5.0
+    view[1][0, 2] = -1.0
+    return view[0].shape[0], view[1].strides[0], view[0].sum()
+
+
+def test_a_borrowed_view_is_its_owners_data_with_the_same_type():
+    pair = (np.arange(4.0), np.zeros((2, 3)))
+    n, stride, total = _borrow_and_write(pair)
+    assert (n, stride, total) == (4, 24, 0.0 + 5.0 + 2.0 + 3.0)
+    assert pair[0][1] == 5.0 and pair[1][0, 2] == -1.0  # writes land in the owner's arrays
+
+
+def test_a_rollout_returns_arrays_it_owns_not_borrowed_views():
+    # a borrowed array reaching Python would have no owner (base None) and dangle once the
+    # rollout's workspace is freed
+    p = pack_model(load_design("mimic"), Settings())
+    samples, status, _, y, r, q1 = rollout(p.model, p.y0, p.r0, p.q1_0, p.dt, 20, 10, 0.0, True)
+    assert status == 0
+    for arr in (samples, y, r, q1):
+        assert arr.base is not None and not isinstance(arr.base, np.ndarray)
+    y_then = y.copy()
+    rollout(p.model, y, r, q1, p.dt, 20, 10, 0.0, True)  # a second rollout from it
+    np.testing.assert_array_equal(y, y_then)  # leaves its inputs alone

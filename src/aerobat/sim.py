@@ -273,8 +273,9 @@ def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0=0.0, observe_first=True
     ws = new_workspace(m, y0.shape[0], q1_0.shape[1])
     # the steps use borrowed views of the Model and the workspace (no reference counts: see
     # aerobat._borrow); ws, passed as well, keeps the workspace alive until _rollout returns
-    return _rollout(borrowed(m), borrowed(ws), ws, y0, r0, q1_0, dt, n_steps, save_every, t0,
-                    observe_first)
+    return _rollout(
+        borrowed(m), borrowed(ws), ws, y0, r0, q1_0, dt, n_steps, save_every, t0, observe_first
+    )
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
