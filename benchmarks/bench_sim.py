@@ -9,7 +9,8 @@ For the full two-wing ``mimic`` model with aerodynamics on (10 spanwise strips p
   for a symmetric flight (the mirror fast path computes one wing) and a side wind (the general
   path: both wings), best of 3;
 - the CLI as a user times it: (wall(4 s) − wall(1 s)) / 3 s of ``aerobat simulate`` (new
-  processes, kernel cached), for the default flight and with ``--wind-ms -2,0.5,0``;
+  processes, kernel cached, each wall the best of 5), for the default flight and with
+  ``--wind-ms -2,0.5,0``;
 - one-second rollouts per second for a batch of 32 on all cores (``simulate_batch``: threads
   over the one compiled kernel), both paths, best of 3;
 - the first run on an empty numba cache: ``aerobat simulate --t-end 0.2`` wall time with the
@@ -101,16 +102,21 @@ def cold_first_run(env: dict, out: Path) -> dict:
 
 def cli_rate(env: dict, out: Path, wind: tuple[float, float, float] | None) -> float:
     """Simulated s per wall s of ``aerobat simulate`` timed from outside: (w(4) − w(1)) / 3,
-    each wall the best of 3 (a process start varies by several tenths of a second here, as
-    much as the 3 s of flight take)."""
+    each wall the best of 5, the 1-s and 4-s runs alternating (a process start varies by a
+    few tenths of a second here, as much as the 3 s of flight take: one slow start among
+    three made a run print 30 sim-s/s)."""
     extra = [] if wind is None else ["--wind-ms", ",".join(str(w) for w in wind)]
 
     def wall(t_end: float) -> float:
         args = ["simulate", "--design", "mimic", "--t-end", str(t_end), "--out", str(out)]
-        return min(timed_cli([*args, "--force", *extra], env)[0] for _ in range(3))
+        return timed_cli([*args, "--force", *extra], env)[0]
 
     wall(0.1)  # warm the cache and the file system
-    return 3.0 / (wall(4.0) - wall(1.0))
+    best = {1.0: float("inf"), 4.0: float("inf")}
+    for _ in range(5):
+        for t_end in best:
+            best[t_end] = min(best[t_end], wall(t_end))
+    return 3.0 / (best[4.0] - best[1.0])
 
 
 def kernel_rates(sim_s: float) -> dict:
