@@ -3,9 +3,10 @@
 numba counts references to every array it copies (a call's arguments, a namedtuple's field, a
 slice or row view): an atomic add on the array's ``meminfo`` and a subtract when the copy
 dies. A borrowed view has a null ``meminfo``, so its counts, and those of every view made from
-it, are a test against null. It is valid only while its owner lives: the rollout borrows the
-Model and its Workspace, which its caller holds until it returns, and returns no borrowed
-array (docs/performance.md, "reference counts").
+it, are a test against null. It is valid only while its owner lives: ``sim.rollout`` borrows
+the Model, which its caller holds, and the Workspace it allocates, which it passes along as
+well so that it lives until the steps return; it returns no borrowed array
+(docs/performance.md, "second pass": the counts had been 45 % of a step).
 """
 
 from __future__ import annotations

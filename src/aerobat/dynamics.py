@@ -17,10 +17,10 @@ with a⁰, α⁰ the accelerations at v̇ = 0. Everything is numba on a :class:`
 
 The stage functions called at every state evaluation take the Model's arrays they read
 (``s``, ``vec``, ``inertia``, ``ints``, ``strips``) and their work arrays, not the Model and a
-:class:`Scratch`, and hold 3-vectors in tuples, not rows of a work array: numba increfs every
-array of a call's arguments and every view it makes, and decrefs them after (an atomic
-operation each, about 15 ns a pair here, measured), and the Model alone holds 20 arrays
-(docs/performance.md).
+:class:`Scratch`, and hold 3-vectors in tuples, not rows of a work array: numba counts a
+reference to every array of a call's arguments and every view it makes. The rollout runs them
+on borrowed views (:mod:`aerobat._borrow`), whose counts are a null test instead of an atomic
+operation; fewer arrays still means fewer calls (docs/performance.md).
 """
 
 from __future__ import annotations

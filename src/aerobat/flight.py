@@ -225,8 +225,8 @@ def _as_design(design: Design | str) -> Design:
     return design if isinstance(design, Design) else load_design(design)
 
 
-#: the longest piece of a run between two progress reports and stop requests, RK4 steps (about
-#: 0.2 s of wall time on one core: docs/performance.md), so that Ctrl-C is answered promptly
+#: the longest piece of a run between two progress reports and stop requests, RK4 steps (0.1 to
+#: 0.15 s of wall time on one core: docs/performance.md), so that Ctrl-C is answered promptly
 MAX_CHUNK_STEPS = 10_000
 
 

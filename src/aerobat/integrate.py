@@ -10,12 +10,16 @@ RK4 is the classical tableau; R moves by the Runge–Kutta–Munthe-Kaas form of
 is ``R0 exp([ξ_i]×)`` and ξ is integrated with ξ̇ = dexp⁻¹_ξ(ω_B), so the step is fourth order
 on SO(3) and R stays a rotation to rounding error.
 
-Speed (docs/performance.md): a rollout allocates one :class:`Workspace` and no stage allocates;
-while the state is exactly mirror-symmetric only the left wing is evaluated and the 5 symmetric
-equations are solved (:func:`mirror_symmetric`, docs/model.md). The stage functions are plain
-compiled functions, not inlined at numba's IR level: LLVM inlines what pays, and numba's own
-inlining tripled the compile time and memory without a measurable gain (measured:
-docs/performance.md).
+Speed (docs/performance.md): a rollout allocates one :class:`Workspace`, steps in place and
+allocates nothing per step; it runs on borrowed views of the Model and the Workspace
+(:mod:`aerobat._borrow`: no atomic reference counts). While the state is exactly
+mirror-symmetric only the left wing is evaluated and the 5 symmetric equations are solved
+(:func:`mirror_symmetric`, docs/model.md). The stage functions are plain compiled functions,
+not inlined at numba's IR level (one small exception, the strip force): LLVM inlines what pays,
+and numba's own inlining of the stages tripled the compile time and memory without a
+measurable gain (measured: docs/performance.md). The kernel modules compile with numba's
+numpy error model: a float division has no zero test that raises, so loops can vectorise; a
+division by zero gives inf or NaN, which the step reports (STATUS_NAN).
 """
 
 from __future__ import annotations

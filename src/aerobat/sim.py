@@ -3,7 +3,9 @@
 The whole rollout runs inside numba (:func:`rollout`): no Python call per step. It releases
 the GIL, so a batch of rollouts runs the same compiled kernel on threads, one per core
 (:func:`aerobat.flight.simulate_batch`): one specialization serves single rollouts, batches and
-the tests, which keeps the first-call compilation short (docs/performance.md).
+the tests, which keeps the first-call compilation short (docs/performance.md). The steps run
+on borrowed views of the Model and the workspace (:mod:`aerobat._borrow`): numba's reference
+counts on them are a null test, not an atomic operation, which had been 45 % of a step.
 :func:`pack_model` turns a design and settings into the flat arrays of
 :class:`aerobat.dynamics.Model`, once; :func:`aerobat.flight.simulate` returns a
 :class:`~aerobat.flight.Trajectory` of named arrays (the ``aerobat simulate`` HDF5 layout).
