@@ -15,6 +15,7 @@ from aerobat._borrow import borrowed
 from aerobat.aero import strip_force_components
 from aerobat.design import load_design
 from aerobat.design.settings import Settings
+from aerobat.dynamics import STATUS_OK, STATUS_ROD
 from aerobat.integrate import cholesky_solve_inplace
 from aerobat.sim import pack_model, rollout
 
@@ -82,9 +83,41 @@ def test_a_rollout_returns_arrays_it_owns_not_borrowed_views():
     # rollout's workspace is freed
     p = pack_model(load_design("mimic"), Settings())
     samples, status, _, y, r, q1 = rollout(p.model, p.y0, p.r0, p.q1_0, p.dt, 20, 10, 0.0, True)
-    assert status == 0
+    assert status == STATUS_OK
     for arr in (samples, y, r, q1):
         assert arr.base is not None and not isinstance(arr.base, np.ndarray)
     y_then = y.copy()
     rollout(p.model, y, r, q1, p.dt, 20, 10, 0.0, True)  # a second rollout from it
     np.testing.assert_array_equal(y, y_then)  # leaves its inputs alone
+
+
+def test_a_failed_step_leaves_the_last_good_state_a_clean_rollout_reaches():
+    # rk4_step works in place: when a step fails, rollout must still return the state before it
+    tight = Settings().with_overrides(springs={"rod_stretch_limit_m": 2e-6})
+    p = pack_model(load_design("mimic"), tight)
+    _, status, n_done, y, r, q1 = rollout(p.model, p.y0, p.r0, p.q1_0, p.dt, 2000, 10, 0.0, True)
+    assert status == STATUS_ROD and 0 < n_done < 2000  # the rod limit stopped it
+    _, ok, n_clean, y_c, r_c, q1_c = rollout(
+        p.model, p.y0, p.r0, p.q1_0, p.dt, n_done, 10, 0.0, True
+    )
+    assert ok == STATUS_OK and n_clean == n_done
+    np.testing.assert_array_equal(y, y_c)
+    np.testing.assert_array_equal(r, r_c)
+    np.testing.assert_array_equal(q1, q1_c)
+
+
+def test_a_rollout_refuses_save_every_zero():
+    p = pack_model(load_design("mimic"), Settings())
+    with pytest.raises(ValueError, match="save_every"):
+        rollout(p.model, p.y0, p.r0, p.q1_0, p.dt, 10, 0, 0.0, True)
+
+
+def test_borrowed_refuses_a_tuple_holding_a_counted_non_array():
+    from numba.core.errors import TypingError
+
+    @nb.njit
+    def borrow_list(pair):
+        return borrowed(pair)[0].sum()
+
+    with pytest.raises(TypingError):
+        borrow_list((np.zeros(2), [1.0, 2.0]))

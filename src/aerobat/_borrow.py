@@ -31,6 +31,14 @@ def _borrow(context, builder, ty, value):
     return value
 
 
+def _borrowable(ty) -> bool:
+    """Arrays, and tuples of arrays, numbers and such tuples: the result is a new reference to
+    numba, so a leaf it counts (a list, a string) would be released once too often."""
+    if isinstance(ty, (types.Array, types.Number, types.Boolean)):
+        return True
+    return isinstance(ty, types.BaseTuple) and all(_borrowable(t) for t in ty.types)
+
+
 def _owns_arrays(ty) -> bool:
     if isinstance(ty, types.Array):
         return True
@@ -39,10 +47,11 @@ def _owns_arrays(ty) -> bool:
 
 @intrinsic
 def borrowed(typingctx, value):
-    """``value`` (an array, or a (named) tuple of arrays and tuples of them, e.g. a Model or a
-    Workspace) with every array a view without an owner: null meminfo and parent, the same
-    type, data, shape and strides. Valid only while the owner of ``value``'s arrays lives."""
-    if not _owns_arrays(value):
+    """``value`` (an array, or a (named) tuple of arrays, numbers and such tuples, e.g. a Model
+    or a Workspace) with every array a view without an owner: null meminfo and parent, the same
+    type, data, shape and strides. Valid only while the owner of ``value``'s arrays lives.
+    Anything else (a list, a string in the tuple) is a typing error."""
+    if not (_owns_arrays(value) and _borrowable(value)):
         return None
 
     def codegen(context, builder, signature, args):

@@ -502,10 +502,7 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total, s
 
     vec, ints and strips are the Model's; trig: :func:`segment_trig` of the joint angles;
     work (8, 3) or longer and strip_f (3, strips.shape[2]): scratch (Scratch.work_a, .strip_f).
-
-    Each segment's strips are two passes: their forces, strip by strip with no dependence
-    between strips (LLVM vectorises it: no division check under the numpy error model, no
-    conditional load), then the sums in strip order.
+    Each segment's strips are summed by :func:`_strip_family`.
 
     A segment is rigid and every strip point is ``pivot + f·span + x·e_x`` (f the span
     fraction, x the chord offset), so strip velocities, point Jacobians and moments are affine
@@ -573,21 +570,9 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total, s
             vt0 = _dot(v0, e_c_w)
             dvt = _dot(dv, e_c_w)
             # a strip's force is a t + b n: sums of a, b and of their f- and x-moments
-            fam = STRIPS_HUM + seg
-            for i in range(n_span):
-                frac = strips[fam, ST_AT, i]
-                lead = strips[fam, ST_LEAD, i]
-                trail = strips[fam, ST_TRAIL, i]
-                vt = vt0 + frac * dvt
-                # the quarter chord behind whichever edge leads (aerobat.planform)
-                x = lead if vt >= 0.0 else trail
-                a_t, b_n = strip_force_components(
-                    vn0 + frac * dvn + x * wn, vt, strips[fam, ST_K, i]
-                )
-                strip_f[0, i] = a_t
-                strip_f[1, i] = b_n
-                strip_f[2, i] = x
-            sa, sb, sfa, sfb, sxa, sxb = _strip_sums(strips[fam, ST_AT], strip_f, n_span)
+            sa, sb, sfa, sfb, sxa, sxb = _strip_family(
+                strips, STRIPS_HUM + seg, n_span, vt0, dvt, vn0, dvn, wn, True, strip_f
+            )
             # Σ df, Σ f df, Σ x df
             s_f = _combine(sa, e_c_w, sb, n_w)
             s_ff = _combine(sfa, e_c_w, sfb, n_w)
@@ -596,21 +581,9 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total, s
                 # v_s: a rigid segment does not stretch, so dv·e_s = 0 and v_s varies with x only
                 vs0 = _dot(v0, e_s_w)
                 ws = _dot(w_c, e_s_w)
-                fam = STRIPS_CHORD
-                for i in range(n_chord):
-                    x = strips[fam, ST_AT, i]
-                    lead = strips[fam, ST_LEAD, i]
-                    trail = strips[fam, ST_TRAIL, i]
-                    vs = vs0 + x * ws
-                    # a quarter of the local span from the leading end: the tip when v_s ≥ 0
-                    frac = lead if vs >= 0.0 else trail
-                    a_s, b_n = strip_force_components(
-                        vn0 + frac * dvn + x * wn, vs, strips[fam, ST_K, i]
-                    )
-                    strip_f[0, i] = a_s
-                    strip_f[1, i] = b_n
-                    strip_f[2, i] = frac
-                sa, sb, sxa, sxb, sfa, sfb = _strip_sums(strips[fam, ST_AT], strip_f, n_chord)
+                sa, sb, sxa, sxb, sfa, sfb = _strip_family(
+                    strips, STRIPS_CHORD, n_chord, vs0, ws, vn0, dvn, wn, False, strip_f
+                )
                 s_f = _add(s_f, _combine(sa, e_s_w, sb, n_w))
                 s_ff = _add(s_ff, _combine(sfa, e_s_w, sfb, n_w))
                 s_fx = _add(s_fx, _combine(sxa, e_s_w, sxb, n_w))
@@ -622,15 +595,37 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total, s
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _strip_sums(at, strip_f, n):
-    """Σ a, Σ b, Σ o·a, Σ o·b, Σ p·a, Σ p·b over n strips, in strip order: a, b = strip_f[0],
-    strip_f[1] (the force a t + b n), o = ``at`` (the strip's position along its family's
-    axis) and p = strip_f[2] (its offset across it, chosen by which edge leads)."""
+def _strip_family(strips, fam, n, v_in0, dv_in, vn0, dvn, wn, spanwise, strip_f):
+    """One segment's strips of family ``fam``: Σ a, Σ b, Σ o·a, Σ o·b, Σ p·a, Σ p·b over its n
+    strips, the force of each being a t + b n (t the family's in-plane axis, n the normal).
+
+    o is the strip's place along the family's axis (``ST_AT``: the span fraction f of a spanwise
+    strip, the chord offset x of a chordwise one), v_in0 + o dv_in its velocity along t
+    (m/s), and p its offset across, the leading or the trailing choice by the sign of that
+    velocity (the quarter chord, or the quarter of the local span, behind the leading edge:
+    aerobat.planform); its normal velocity is vn0 + f dvn + x wn.
+
+    Two passes: the forces strip by strip into strip_f (3, ≥ n), with no dependence between
+    strips, so LLVM vectorises it (selects, no conditional load, no division check under the
+    numpy error model); then the sums in strip order.
+    """
+    for i in range(n):
+        o = strips[fam, ST_AT, i]
+        lead = strips[fam, ST_LEAD, i]
+        trail = strips[fam, ST_TRAIL, i]
+        v_in = v_in0 + o * dv_in
+        p = lead if v_in >= 0.0 else trail
+        f = o if spanwise else p
+        x = p if spanwise else o
+        a, b = strip_force_components(vn0 + f * dvn + x * wn, v_in, strips[fam, ST_K, i])
+        strip_f[0, i] = a
+        strip_f[1, i] = b
+        strip_f[2, i] = p
     sa = sb = soa = sob = spa = spb = 0.0
     for i in range(n):
         a = strip_f[0, i]
         b = strip_f[1, i]
-        o = at[i]
+        o = strips[fam, ST_AT, i]
         p = strip_f[2, i]
         sa += a
         sb += b

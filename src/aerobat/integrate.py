@@ -114,6 +114,7 @@ class Workspace(NamedTuple):
     qd1: np.ndarray  # (2, n_q) its rates
     ks_f: np.ndarray  # (2K,)
     ks_jac: np.ndarray  # (2K, n_q)
+    ks_jd: np.ndarray  # (2K, 2K) its block in the columns Newton solves for
     ks_pts: np.ndarray  # (2, 2, 2, 3)
     ks_zero: np.ndarray  # (n_q,) zeros
     ks_tmp: np.ndarray  # (3, 2)
@@ -144,6 +145,7 @@ def new_workspace(m, n_y, n_q):
         np.empty((2, n_q)),
         np.empty(n_r),
         np.empty((n_r, n_q)),
+        np.empty((n_r, n_r)),
         np.empty((2, 2, 2, 3)),
         np.zeros(n_q),
         np.empty((3, 2)),
@@ -187,15 +189,15 @@ def solve_ks(m, y, q1, ws=None):
     """
     if ws is None:
         ws = new_workspace(m, y.shape[0], q1.shape[1])
-    status = close_ks(m.ks, m.s, y, q1, ws.q1_new, ws.qd1, ws.ks_f, ws.ks_jac)
+    status = close_ks(m.ks, m.s, y, q1, ws.q1_new, ws.qd1, ws.ks_f, ws.ks_jac, ws.ks_jd)
     return ws.q1_new, ws.qd1, status
 
 
 @nb.njit(cache=True, error_model="numpy")
-def close_ks(ks, s, y, q1, q_new, qd, f, jac):
+def close_ks(ks, s, y, q1, q_new, qd, f, jac, jd):
     """:func:`solve_ks` on the Model's ``ks`` and ``s`` into q_new, qd (2, n_q), with scratch
-    f (2K,) and jac (2K, n_q); returns the status (the state evaluation's call: it passes these
-    arrays, not the Model and a Workspace, see :mod:`aerobat.dynamics`)."""
+    f (2K,), jac (2K, n_q) and jd (2K, 2K); returns the status (the state evaluation's call:
+    it passes these arrays, not the Model and a Workspace, see :mod:`aerobat.dynamics`)."""
     n_f = (y.shape[0] - Y_FDC) // 4
     for side in range(2):
         lo = Y_FDC + side * n_f
@@ -220,6 +222,7 @@ def close_ks(ks, s, y, q1, q_new, qd, f, jac):
             qd[side],
             f,
             jac,
+            jd,
         )
         if status != KS_OK:
             return STATUS_KS
@@ -430,7 +433,7 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
     ks_pts = ws.ks_pts
     status = STATUS_OK
     if not ks_closed:  # else ws holds the KS and its rod joints already
-        status = close_ks(m.ks, m.s, y, q1, q1_new, qd1, ws.ks_f, ws.ks_jac)
+        status = close_ks(m.ks, m.s, y, q1, q1_new, qd1, ws.ks_f, ws.ks_jac, ws.ks_jd)
         if status != STATUS_OK:
             ydot[:] = 0.0
             sc.total[:] = 0.0

@@ -529,15 +529,25 @@ def solve_with_rates(pk, q0, crank, fdc, crank_rate, fdc_rate):
     q = np.empty(n_q)
     qd = np.empty(n_q)
     status, det = solve_with_rates_into(
-        pk, q0, crank, fdc, crank_rate, fdc_rate, q, qd, np.empty(n_r), np.empty((n_r, n_q))
+        pk,
+        q0,
+        crank,
+        fdc,
+        crank_rate,
+        fdc_rate,
+        q,
+        qd,
+        np.empty(n_r),
+        np.empty((n_r, n_q)),
+        np.empty((n_r, n_r)),
     )
     return q, qd, status, det
 
 
 @nb.njit(cache=True, error_model="numpy")
-def solve_with_rates_into(pk, q0, crank, fdc, crank_rate, fdc_rate, q, qd, f, jac):
-    """:func:`solve_with_rates` into q, qd (n_q,) with scratch f (2K,) and jac (2K, n_q);
-    returns (status, det). q0 may be q."""
+def solve_with_rates_into(pk, q0, crank, fdc, crank_rate, fdc_rate, q, qd, f, jac, jd):
+    """:func:`solve_with_rates` into q, qd (n_q,) with scratch f (2K,), jac (2K, n_q) and jd
+    (2K, 2K); returns (status, det). q0 may be q."""
     n_q = q0.shape[0]
     n = n_q - fdc.shape[0]
     n_r = pk.dep_col.shape[0]
@@ -553,7 +563,6 @@ def solve_with_rates_into(pk, q0, crank, fdc, crank_rate, fdc_rate, q, qd, f, ja
     for j in range(fdc.shape[0]):
         q[n + j] = fdc[j]
         qd[n + j] = fdc_rate[j]
-    jd = np.empty((n_r, n_r))
     for _ in range(NEWTON_MAX_ITER):
         _loop_rows_into(pk, q, f, jac)
         converged = _loop_gap(pk, f) <= RESIDUAL_TOL_M

@@ -272,9 +272,12 @@ def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0=0.0, observe_first=True
     y, r, q1
         The last good state (to continue from).
     """
+    if save_every < 1:  # the kernel's integer modulo has no zero check (numpy error model)
+        raise ValueError("rollout: save_every must be at least 1")
     ws = new_workspace(m, y0.shape[0], q1_0.shape[1])
     # the steps use borrowed views of the Model and the workspace (no reference counts: see
     # aerobat._borrow); ws, passed as well, keeps the workspace alive until _rollout returns
+    # (this is why _rollout is a call, never inlined: inlined, ws could die after borrowed(ws))
     return _rollout(
         borrowed(m), borrowed(ws), ws, y0, r0, q1_0, dt, n_steps, save_every, t0, observe_first
     )
