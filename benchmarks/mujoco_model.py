@@ -5,7 +5,10 @@ kernel: how many simulated seconds does it integrate per wall second? This modul
 model as an MJCF string from aerobat's own numbers (:func:`aerobat.sim.pack_model` of the
 ``mimic`` design at the default :class:`~aerobat.design.settings.Settings`) and times
 ``mujoco.mj_step``. It is not a second flight model: it does not fly like aerobat and is not
-compared with it for anything but speed.
+compared with it for anything but speed. Its five bodies are the referee's
+(``tests/mujoco_reference.five_bodies_xml``), whose rigid-body dynamics
+``tests/test_mujoco_referee.py`` checks against aerobat's to 1e-10; the servos, springs and
+fluid model added here are the benchmark's alone.
 
 Modelled (the numbers are the packed kernel's, not retyped here)::
 
@@ -33,7 +36,7 @@ Modelled (the numbers are the packed kernel's, not retyped here)::
   per segment covering its membrane (the default rectangle: chord ``physical.chord_m`` = 20 cm,
   leading edge as ``planform.outlines_mm``, the segment's span, 1 mm thick) and on the body's
   ellipsoid, so every body gets the ellipsoid fluid model;
-- RK4 (``integrator="RK4"``) at dt = ``sim.dt_s`` = 1e-4 s, contacts off (aerobat has none),
+- RK4 (``integrator="RK4"``) at the packed step ``Packed.dt`` (1e-4 s for mimic), contacts off,
   the body starting at rest at the settings' pitch (``sim.pitch_deg``) and falling.
 
 Not modelled: the KS linkage itself (no crank, no FDCs, no Newton solve of the loops: the wing
@@ -56,6 +59,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from tests.mujoco_reference import SIDES, five_bodies_xml, mjcf_numbers, quat_x
 
 from aerobat import dynamics as dyn
 from aerobat import sim
@@ -71,7 +75,6 @@ MEMBRANE_THICKNESS_M = 1e-3
 BODY_ELLIPSOID_M = (0.05, 0.015, 0.015)
 #: crank angles in the precomputed wingbeat (one revolution)
 SWEEP_POINTS = 360
-SIDES = (("L", 1.0), ("R", -1.0))  # name, σ (docs/model.md: left σ = +1)
 
 
 @dataclass(frozen=True)
@@ -120,21 +123,6 @@ def _rot_x(phi: float) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def _quat_x(phi: float) -> str:
-    """MJCF quaternion (w x y z) of R_x(φ)."""
-    return f"{math.cos(phi / 2):.17g} {math.sin(phi / 2):.17g} 0 0"
-
-
-def _v(x) -> str:
-    return " ".join(f"{float(c):.17g}" for c in x)
-
-
-def _fullinertia(inertia: np.ndarray) -> str:
-    """MJCF ``fullinertia`` (Ixx Iyy Izz Ixy Ixz Iyz) of a symmetric 3 × 3 inertia."""
-    i = inertia
-    return _v([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]])
-
-
 def _moment_arm(p_rod: np.ndarray, q_rod: np.ndarray, hinge: np.ndarray) -> float:
     """|(Q − hinge) × e|·e_x: the rod's lever about a hinge along body x, m (points in B)."""
     e = (p_rod - q_rod) / np.linalg.norm(p_rod - q_rod)
@@ -152,8 +140,8 @@ def _plate_geom(name: str, outline, l_end: np.ndarray, mirror: np.ndarray) -> st
     span = float(np.hypot(bone[1], bone[2]))
     size = (0.5 * (le - te), 0.5 * span, 0.5 * MEMBRANE_THICKNESS_M)
     return (
-        f'<geom name="{name}" type="box" size="{_v(size)}" pos="{_v(centre)}" '
-        f'quat="{_quat_x(tilt)}" fluidshape="ellipsoid" mass="0"/>'
+        f'<geom name="{name}" type="box" size="{mjcf_numbers(size)}" pos="{mjcf_numbers(centre)}" '
+        f'quat="{quat_x(tilt)}" fluidshape="ellipsoid" mass="0"/>'
     )
 
 
@@ -210,67 +198,46 @@ def build_mujoco_mimic(settings: Settings | None = None, design: str = "mimic") 
 
     ph, pf = settings.physical, settings.planform
     outlines = pf.outlines_mm(1000.0 * ph.chord_m)
-    bodies, actuators = [], []
-    for side, sigma in SIDES:
-        mirror = np.diag([1.0, sigma, 1.0])
-        segs = []
-        for seg, (name, mass_ix, com_ix, inertia_ix, end_ix, joint0, kb_ix) in enumerate(
-            (
-                (
-                    "humerus",
-                    dyn.S_M_HUM,
-                    dyn.V_C_HUM,
-                    dyn.I_HUM,
-                    dyn.V_L_ELBOW,
-                    th_s0,
-                    (dyn.S_K_S, dyn.S_B_S),
-                ),
-                (
-                    "radius",
-                    dyn.S_M_RAD,
-                    dyn.V_C_RAD,
-                    dyn.I_RAD,
-                    dyn.V_L_TIP,
-                    th_e0,
-                    (dyn.S_K_E, dyn.S_B_E),
-                ),
-            )
-        ):
-            # segment frame: x along body x, the KS plane its y–z plane (docs/model.md)
-            pos = mirror @ (p_s if seg == 0 else vec[dyn.V_L_ELBOW])
-            joint = f"{'shoulder' if seg == 0 else 'elbow'}_{side}"
-            k, b = s[kb_ix[0]], s[kb_ix[1]]  # about the initial assembly (S_TH0_S, S_TH0_E)
-            segs.append(
-                f'<body name="{name}_{side}" pos="{_v(pos)}" quat="{_quat_x(sigma * joint0)}">'
-                f'<joint name="{joint}" type="hinge" axis="{sigma:g} 0 0" stiffness="{k:.17g}" '
-                f'damping="{b:.17g}" springref="0"/>'
-                f'<inertial pos="{_v(mirror @ vec[com_ix])}" mass="{s[mass_ix]:.17g}" '
-                f'fullinertia="{_fullinertia(mirror @ m.inertia[inertia_ix] @ mirror)}"/>'
-                + _plate_geom(f"{name}_{side}_membrane", outlines[seg], vec[end_ix], mirror)
-            )
-            kp, kv = servo[seg]
-            actuators.append(
-                f'<position name="drive_{joint}" joint="{joint}" kp="{kp:.17g}" kv="{kv:.17g}"/>'
-            )
-        bodies.append(segs[0] + segs[1] + "</body></body>")
+    ends = (vec[dyn.V_L_ELBOW], vec[dyn.V_L_TIP])
+    springs = ((dyn.S_K_S, dyn.S_B_S), (dyn.S_K_E, dyn.S_B_E))
+    actuators = [
+        f'<position name="drive_{joint}_{side}" joint="{joint}_{side}" '
+        f'kp="{servo[seg][0]:.17g}" kv="{servo[seg][1]:.17g}"/>'
+        for side, _ in SIDES
+        for seg, joint in enumerate(("shoulder", "elbow"))
+    ]
+
+    def springs_about_the_assembly(side: int, seg: int) -> str:
+        # the hinges' zero is the initial assembly (S_TH0_S, S_TH0_E): springref 0
+        k, b = s[springs[seg][0]], s[springs[seg][1]]
+        return f' stiffness="{k:.17g}" damping="{b:.17g}" springref="0"'
+
+    def membrane(side: int, seg: int) -> str:
+        name = f"{('humerus', 'radius')[seg]}_{SIDES[side][0]}_membrane"
+        mirror = np.diag([1.0, SIDES[side][1], 1.0])
+        return _plate_geom(name, outlines[seg], ends[seg], mirror)
 
     pitch = math.radians(settings.sim.pitch_deg)
+    tree = five_bodies_xml(
+        m,
+        theta0=(th_s0, th_e0),
+        body_quat=f"{math.cos(pitch / 2):.17g} 0 {math.sin(pitch / 2):.17g} 0",
+        body_children=(
+            f'<geom name="fuselage" type="ellipsoid" size="{mjcf_numbers(BODY_ELLIPSOID_M)}" '
+            'fluidshape="ellipsoid" mass="0"/>'
+        ),
+        joint_attrs=springs_about_the_assembly,
+        segment_children=membrane,
+    )
     xml = f"""<mujoco model="aerobat_{design}_five_bodies">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{settings.sim.dt_s:.17g}" integrator="RK4"
+  <option timestep="{packed.dt:.17g}" integrator="RK4"
           gravity="0 0 {-ph.g_m_s2 if settings.sim.gravity else 0.0:.17g}"
           density="{ph.rho_kg_m3:.17g}" viscosity="{AIR_VISCOSITY_PA_S:.17g}">
     <flag contact="disable"/>
   </option>
   <worldbody>
-    <body name="body" pos="0 0 0" quat="{math.cos(pitch / 2):.17g} 0 {math.sin(pitch / 2):.17g} 0">
-      <freejoint name="free"/>
-      <inertial pos="0 0 0" mass="{s[dyn.S_M_BODY]:.17g}"
-                fullinertia="{_fullinertia(m.inertia[dyn.I_BODY])}"/>
-      <geom name="fuselage" type="ellipsoid" size="{_v(BODY_ELLIPSOID_M)}"
-            fluidshape="ellipsoid" mass="0"/>
-      {"".join(bodies)}
-    </body>
+    {tree}
   </worldbody>
   <actuator>
     {"".join(actuators)}
@@ -285,7 +252,7 @@ def build_mujoco_mimic(settings: Settings | None = None, design: str = "mimic") 
         crank_rad=crank,
         setpoint_rad=setpoint,
         omega_rad_s=2.0 * math.pi * settings.control.flap_hz,
-        dt=settings.sim.dt_s,
+        dt=packed.dt,
     )
 
 

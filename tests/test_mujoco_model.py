@@ -1,19 +1,18 @@
-"""The MuJoCo speed reference (benchmarks/mujoco_model.py): skipped without the bench extra."""
+"""The MuJoCo speed reference (benchmarks/mujoco_model.py); mujoco is a dev dependency, so these
+run in ``make test`` (a missing mujoco fails them, it does not skip them)."""
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
-
-from aerobat.design.settings import Settings
-
-mujoco = pytest.importorskip("mujoco")
-
-from benchmarks.mujoco_model import (  # noqa: E402
+from benchmarks.mujoco_model import (
     build_mujoco_mimic,
     run,
     simulated_seconds_per_wall_second,
 )
+
+from aerobat.design.settings import Settings
 
 #: how closely the servos follow the KS's wingbeat after a few cycles, rad
 _TRACKING_RAD = math.radians(5.0)
