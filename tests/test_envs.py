@@ -7,18 +7,18 @@ from __future__ import annotations
 import math
 import warnings
 
+# gymnasium is in the extras make test installs: a missing one fails here, it does not skip
+import gymnasium as gym
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-gym = pytest.importorskip("gymnasium")
-
-from aerobat import sim as S  # noqa: E402
-from aerobat.cli import app  # noqa: E402
-from aerobat.design import DesignError  # noqa: E402
-from aerobat.design.settings import Settings  # noqa: E402
-from aerobat.envs import PITCH_HOLD_ID, PitchHoldEnv, PitchHoldVectorEnv  # noqa: E402  (registers it)
-from aerobat.flight import Trajectory, simulate  # noqa: E402
+from aerobat import sim as S
+from aerobat.cli import app
+from aerobat.design import DesignError, load_design
+from aerobat.design.settings import Settings
+from aerobat.envs import PITCH_HOLD_ID, PitchHoldEnv, PitchHoldVectorEnv  # (registers it)
+from aerobat.flight import Trajectory, simulate
 
 SEED_KC_MM_PER_DEG = (0.42, -0.26, -0.38, -0.097)
 PITCH_DEG = 33.0
@@ -60,8 +60,10 @@ def simulated_pitch_loop(tmp_path_factory):
         ["simulate", "--design", "mimic", "--t-end", "4", "--pitch-deg", str(PITCH_DEG),
          "--controller", "pitch", "--kc-mm-per-deg", kc, "--out", str(out)],
     )  # fmt: skip
-    assert result.exit_code in (0, 1), result.output  # 1: a flight that failed, still written
-    return Trajectory.load(out)
+    assert result.exit_code == 0, result.output  # the seed's K_c holds the flight for 4 s
+    traj = Trajectory.load(out)
+    assert traj.ok
+    return traj
 
 
 def test_check_env_passes():
@@ -95,12 +97,12 @@ def test_the_seed_kc_policy_flies_the_flight_of_simulate_pitch(simulated_pitch_l
     pitch, info = run_policy(
         env, policy, {"pitch_deg": PITCH_DEG, "wind_m_s": settings.aero.wind_m_s}
     )
-    per_beat = round(env.control_period_s / (settings.sim.dt_s * settings.sim.save_every))
+    per_beat = round(env.control_period_s / (env.dt * settings.sim.save_every))
     reference = np.degrees(traj["pitch"][::per_beat])
-    n = min(len(pitch), len(reference))
-    assert n == len(reference) or not traj.ok  # both ran the whole 4 s, or both failed
-    assert (info["status"] == "failed") == (not traj.ok)
-    assert np.max(np.abs(pitch[:n] - reference[:n])) < AGREEMENT_DEG
+    # both flew the whole 4 s: every wingbeat compared, none dropped
+    assert info["status"] == "ok" and env.t == pytest.approx(4.0)
+    assert len(pitch) == len(reference) == 41
+    assert np.max(np.abs(pitch - reference)) < AGREEMENT_DEG
 
 
 def test_a_held_reference_is_the_open_loop_flight_exactly():
@@ -111,7 +113,8 @@ def test_a_held_reference_is_the_open_loop_flight_exactly():
     pitch, _ = run_policy(
         env, lambda obs: action, {"pitch_deg": PITCH_DEG, "wind_m_s": settings.aero.wind_m_s}
     )
-    per_beat = round(env.control_period_s / (settings.sim.dt_s * settings.sim.save_every))
+    per_beat = round(env.control_period_s / (env.dt * settings.sim.save_every))
+    assert traj.ok and len(pitch) == 11
     assert np.array_equal(pitch, np.degrees(traj["pitch"][::per_beat]))
 
 
@@ -120,18 +123,20 @@ def test_the_kc_policy_on_the_references_at_every_step_tracks_simulate():
     traj = simulate("mimic", settings)
     env = PitchHoldEnv(
         settings=settings,
-        control_period_s=settings.sim.dt_s,
+        control_period_s=S.pack_model(load_design("mimic"), settings).dt,  # one RK4 step
         episode_s=SAMPLED_WINDOW_S,
         tumble_deg=None,
     )
-    pitch, _ = run_policy(
+    assert env.n_sub == 1
+    pitch, info = run_policy(
         env,
         env.stabiliser_policy(SEED_KC_MM_PER_DEG),
         {"pitch_deg": PITCH_DEG, "wind_m_s": settings.aero.wind_m_s},
     )
     reference = np.degrees(traj["pitch"])
-    n = min(len(pitch[:: settings.sim.save_every]), len(reference))
-    assert np.max(np.abs(pitch[:: settings.sim.save_every][:n] - reference[:n])) < AGREEMENT_DEG
+    sampled = pitch[:: settings.sim.save_every]
+    assert traj.ok and info["status"] == "ok" and len(sampled) == len(reference)
+    assert np.max(np.abs(sampled - reference)) < AGREEMENT_DEG
 
 
 def test_stepping_never_compiles_the_kernel_again():
@@ -245,6 +250,135 @@ def test_bad_arguments_are_refused():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="not finite"):
         env.step(np.full(env.n_f, np.nan))
+
+
+def test_step_after_the_end_raises_until_reset():
+    env = PitchHoldEnv(episode_s=0.2)  # two wingbeats
+    hold = env.action_from_lengths(env.l_zp)
+    with pytest.raises(gym.error.ResetNeeded, match=r"no episode has started.*reset\(\)"):
+        env.step(hold)
+    env.reset(seed=0)
+    assert env.step(hold)[3:4] == (False,)
+    assert env.step(hold)[3] is True  # truncated at the time limit
+    t_end = env.t
+    with pytest.raises(gym.error.ResetNeeded, match=r"time limit episode_s = 0.2 s.*reset\(\)"):
+        env.step(hold)
+    assert env.t == t_end  # nothing was integrated past the end
+    env.reset(seed=0)
+    assert env.step(hold)[3] is False  # a new episode steps again
+    # terminated (a tumble): the status stays the tumble's, not a later "ok"
+    tumbling = PitchHoldEnv(tumble_deg=0.5, episode_s=1.0)
+    tumbling.reset(options={"pitch_deg": PITCH_DEG + 1.0})
+    *_, terminated, _, info = tumbling.step(hold)
+    assert terminated and info["status"] == "tumbled"
+    with pytest.raises(gym.error.ResetNeeded, match=r"ended at t = 0.1000 s \(tumbled\)"):
+        tumbling.step(hold)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"pitch_deg": math.nan}, "'pitch_deg' = nan: needs a finite number in [-89, 89]"),
+        ({"pitch_deg": 1e308}, "'pitch_deg' = 1e+308"),
+        ({"pitch_deg": math.inf}, "'pitch_deg' = inf"),
+        ({"pitch_deg": "33"}, "'pitch_deg' = '33'"),
+        ({"pitch_deg": 33.0 + 1j}, "'pitch_deg' = (33+1j)"),
+        ({"wind_m_s": (math.nan, 0.0, 0.0)}, "'wind_m_s' = (nan, 0.0, 0.0): needs 3 finite"),
+        ({"wind_m_s": (-2.0, 0.0)}, "'wind_m_s' = (-2.0, 0.0): needs 3 finite"),
+        ({"pitch": 33.0}, "unknown key 'pitch' (did you mean 'pitch_deg'?)"),
+        ({"wind": (0, 0, 0)}, "unknown key 'wind' (did you mean 'wind_m_s'?)"),
+        ([33.0], "options = [33.0]: needs a dict"),
+    ],
+    ids=lambda v: repr(v) if not isinstance(v, str) else "",
+)
+def test_reset_refuses_bad_options_naming_the_key_and_value(options, message):
+    env = PitchHoldEnv()
+    env.reset(seed=0)
+    before = env.step(env.action_from_lengths(env.l_zp))[0]
+    with pytest.raises(ValueError) as err:
+        env.reset(options=options)
+    assert message in str(err.value) and "reset(options=...)" in str(err.value)
+    assert "\n" not in str(err.value)
+    # refused before anything changed: the running episode goes on
+    assert np.array_equal(env._observe(), before) and env.t == pytest.approx(0.1)
+    env.step(env.action_from_lengths(env.l_zp))
+
+
+def test_reset_takes_the_options_inside_their_bounds():
+    env = PitchHoldEnv()
+    _, info = env.reset(options={"pitch_deg": -89.0, "wind_m_s": np.array([1.0, 0.0, -0.5])})
+    assert info["initial_pitch_deg"] == -89.0 and info["pitch_deg"] == pytest.approx(-89.0)
+    assert info["wind_m_s"].tolist() == [1.0, 0.0, -0.5]
+    _, info = env.reset(options={})
+    assert env.pitch_range_deg[0] <= info["initial_pitch_deg"] <= env.pitch_range_deg[1]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"action_weight": math.nan}, "action_weight = nan: needs a finite number in [0, inf]"),
+        ({"action_weight": -1.0}, "action_weight = -1.0"),
+        ({"tumble_deg": math.nan}, "tumble_deg = nan: needs a finite number in (0, 180]"),
+        ({"tumble_deg": 0.0}, "tumble_deg = 0.0"),
+        ({"episode_s": 0.0}, "episode_s = 0.0: needs a finite number in (0, 3600]"),
+        ({"episode_s": -1.0}, "episode_s = -1.0"),
+        ({"episode_s": math.inf}, "episode_s = inf"),
+        ({"episode_s": 0.05}, "episode_s = 0.05 s is shorter than one control period (0.1 s)"),
+        ({"control_period_s": math.nan}, "control_period_s = nan: needs a finite number"),
+        ({"control_period_s": 5.0}, "control_period_s = 5.0: needs a finite number in (0, 4]"),
+        ({"pitch_range_deg": (40.0, 30.0)}, "pitch_range_deg = (40.0, 30.0): needs (low, high)"),
+        ({"pitch_range_deg": (math.nan, 30.0)}, "pitch_range_deg = (nan, 30.0): needs 2 finite"),
+        ({"pitch_range_deg": (0.0, 120.0)}, "in [-89, 89]"),
+        ({"wind_half_range_m_s": (math.nan, 0, 0)}, "wind_half_range_m_s = (nan, 0, 0)"),
+        ({"wind_half_range_m_s": (-0.1, 0, 0)}, "needs 3 finite numbers in [0, inf]"),
+        ({"kc_bound_mm_per_deg": math.nan}, "kc_bound_mm_per_deg = nan"),
+        ({"kc_bound_mm_per_deg": 0.0}, "kc_bound_mm_per_deg = 0.0"),
+        ({"render_mode": "rgb_array", "render_view": "sideways"}, "render_view = 'sideways'"),
+    ],
+    ids=lambda v: ",".join(f"{k}={v[k]!r}" for k in v) if isinstance(v, dict) else "",
+)
+def test_make_refuses_bad_keyword_arguments_naming_them(kwargs, message):
+    with pytest.raises(ValueError) as err:
+        gym.make(PITCH_HOLD_ID, **kwargs)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("action", "message"),
+    [
+        (np.full(4, 0.1 + 0.2j), "got shape (4,) of complex128"),
+        (np.zeros((1, 4)), "got shape (1, 4) of float64"),
+        (np.zeros((4, 1)), "got shape (4, 1)"),
+        (np.zeros(3), "got shape (3,)"),
+        (np.zeros(8), "got shape (8,)"),
+        (np.ones(4, dtype=bool), "of bool"),
+        ("0 0 0 0", "got a string or dict"),
+        (np.array([0.0, np.nan, 0.0, 0.0]), "is not finite"),
+    ],
+    ids=["complex", "(1, 4)", "(4, 1)", "(3,)", "(8,)", "bool", "str", "nan"],
+)
+def test_step_refuses_an_action_outside_the_action_space(action, message):
+    env = PitchHoldEnv()
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # refused, not accepted with a ComplexWarning
+        with pytest.raises(ValueError) as err:
+            env.step(action)
+    assert message in str(err.value)
+    if message != "is not finite":
+        assert "needs shape (4,) of real numbers" in str(err.value)
+    assert env.t == 0.0  # nothing happened
+    env.step([0.0, 0.0, 0.0, 0.0])  # a list of the right length is an action
+
+
+def test_the_step_is_the_packed_models():
+    """The control period is counted in the packed model's RK4 steps (``Packed.dt``), not read
+    from ``settings.sim.dt_s``: a settings step of 5e-5 s gives twice the steps a wingbeat."""
+    fine = Settings().with_overrides(sim={"dt_s": 5e-5})
+    env = PitchHoldEnv(settings=fine)
+    assert env.dt == env.packed.dt
+    assert env.n_sub == round(0.1 / env.packed.dt)
+    assert env.control_period_s == pytest.approx(0.1)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -16,9 +16,9 @@ except ImportError as err:  # pragma: no cover - exercised only without the extr
         "aerobat.envs needs the optional gymnasium package: pip install 'aerobat[gym]'"
     ) from err
 
-from aerobat.envs.pitch_hold import OBSERVATION, PitchHoldEnv, PitchHoldVectorEnv
+from aerobat.envs.pitch_hold import ENV_ID, OBSERVATION, PitchHoldEnv, PitchHoldVectorEnv
 
-PITCH_HOLD_ID = "aerobat/PitchHold-v0"
+PITCH_HOLD_ID = ENV_ID
 
 if PITCH_HOLD_ID not in gym.envs.registry:
     gym.register(

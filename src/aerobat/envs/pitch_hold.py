@@ -32,6 +32,10 @@ step (a KS loop that cannot close, a rod past its limit, a NaN); the reason is i
 ``info["reason"]``. The last reward then also carries the cost of the remaining steps at the
 tumble limit, −e_max² each, so that ending early never pays. It is ``truncated`` after
 ``episode_s`` seconds. ``tumble_deg=None`` never ends on a tumble (to replay whole flights).
+Once an episode has ended (and before the first reset) ``step()`` raises
+``gymnasium.error.ResetNeeded``: call ``reset()``. Every argument, reset option and action is
+checked (finite, inside its stated bounds, of the action space's shape): a ValueError names
+the one that is not.
 
 ``reset(seed=...)`` draws the initial pitch uniformly within ``pitch_range_deg`` (default θ_ref
 ± :data:`PITCH_HALF_RANGE_DEG`) and the wind within the settings' wind ± :data:`WIND_HALF_RANGE_M_S`
@@ -48,7 +52,9 @@ kernel's own law, so the seed's K_c through it is the simulated flight exactly.
 
 from __future__ import annotations
 
+import difflib
 import math
+import numbers
 import os
 from concurrent.futures import ThreadPoolExecutor
 from copy import deepcopy
@@ -69,6 +75,7 @@ from aerobat.design.settings import Settings
 from aerobat.so3 import rot_y
 from aerobat.units import deg_to_rad, rad_to_deg
 
+ENV_ID = "aerobat/PitchHold-v0"
 PITCH_HALF_RANGE_DEG = 5.0  # initial pitch: θ_ref ± this, unless pitch_range_deg is given
 WIND_HALF_RANGE_M_S = (0.5, 0.0, 0.2)  # initial wind: the settings' ± this, per W axis
 TUMBLE_DEG = 60.0
@@ -77,6 +84,13 @@ ACTION_WEIGHT = 0.01
 KC_BOUND_MM_PER_DEG = 1.0  # the "gains" mode's K_c range, as aerobat.optimize.pitch_problem
 ACTION_MODES = ("references", "gains")
 TRAIL_POINTS = 2000  # body positions kept for rendering
+#: the initial pitch's bound, deg, as ``Settings.sim.pitch_deg``'s: θ = asin(−R_WB[2, 0]) cannot
+#: tell a robot pitched past 90° from an upright one
+PITCH_LIMIT_DEG = 89.0
+#: the longest episode, s: 3.6e7 RK4 steps at dt = 1e-4 s, minutes of compute
+MAX_EPISODE_S = 3600.0
+#: the keys ``reset(options=...)`` reads
+RESET_OPTIONS = ("pitch_deg", "wind_m_s")
 #: the observation's entries (the FDC entries follow, one per FDC: ``fdc_<name>``)
 OBSERVATION = (
     "pitch_rad",
@@ -93,6 +107,45 @@ def _design(design: Design | str) -> Design:
     return design if isinstance(design, Design) else load_design(design)
 
 
+def _is_real(x) -> bool:
+    """A real number (not a bool, a string or a complex)."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)
+
+
+def _number(where: str, name: str, value, low: float, high: float, *, open_low=False) -> float:
+    """value as a float if it is a finite real in [low, high] (or (low, high]), else one
+    ValueError naming where, the name and the value."""
+    ok = _is_real(value) and math.isfinite(value)
+    ok = ok and (low < value if open_low else low <= value) and value <= high
+    if not ok:
+        bound = f"{'(' if open_low else '['}{low:g}, {high:g}]"
+        raise ValueError(f"{where}: {name} = {value!r}: needs a finite number in {bound}")
+    return float(value)
+
+
+def _vector(where: str, name: str, value, n: int, low: float, high: float) -> np.ndarray:
+    """value as a float array (n,) of finite reals in [low, high], else one ValueError."""
+    arr = np.asarray(value) if not isinstance(value, str | bytes | dict) else None
+    ok = (
+        arr is not None
+        and arr.shape == (n,)
+        and arr.dtype.kind in "fiu"
+        and bool(np.all(np.isfinite(arr)))
+        and bool(np.all((arr >= low) & (arr <= high)))
+    )
+    if not ok:
+        raise ValueError(
+            f"{where}: {name} = {value!r}: needs {n} finite numbers in [{low:g}, {high:g}]"
+        )
+    return arr.astype(float)
+
+
+def _unknown_key(where: str, key, known: tuple[str, ...]) -> ValueError:
+    close = difflib.get_close_matches(str(key), known, n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return ValueError(f"{where}: unknown key {key!r}{hint}; the keys are {', '.join(known)}")
+
+
 class PitchHoldEnv(gym.Env):
     """Hold θ_ref with the FDC references (module docstring: spaces, reward, episodes).
 
@@ -105,24 +158,26 @@ class PitchHoldEnv(gym.Env):
         is replaced by the environment's actions, ``control.pitch_ref_deg`` is θ_ref and
         ``control.fdc_ref_mm`` the FDC references at reset.
     control_period_s
-        Time between actions, s, a whole number of RK4 steps (default: one wingbeat,
-        1 / ``control.flap_hz``; ``settings.sim.dt_s`` acts at every step).
+        Time between actions, s, in (0, ``episode_s``], a whole number of RK4 steps of the
+        packed model's step ``Packed.dt`` (default: one wingbeat, 1 / ``control.flap_hz``).
     episode_s
-        Time limit, s.
+        Time limit, s, in (0, :data:`MAX_EPISODE_S`] and at least one control period; the
+        episode lasts the nearest whole number of control periods (``self.episode_s``).
     action_mode
         ``"references"`` (the FDC references) or ``"gains"`` (l_ref,zp and K_c of the seed's
         stabiliser); see the module docstring.
     kc_bound_mm_per_deg
-        The ``gains`` mode: K_c = action × this, mm/deg.
+        The ``gains`` mode: K_c = action × this, mm/deg, > 0.
     action_weight
-        w of the reward.
+        w of the reward, ≥ 0.
     tumble_deg
-        |θ − θ_ref| beyond which the episode ends, deg (None: no tumble ends it, neither does
-        turning over; the reward's terminal cost then uses 60°).
+        |θ − θ_ref| beyond which the episode ends, deg, in (0, 180] (None: no tumble ends it,
+        neither does turning over; the reward's terminal cost then uses 60°).
     pitch_range_deg
-        (low, high) of the initial pitch, deg (default θ_ref ± 5°).
+        (low, high) of the initial pitch, deg, low ≤ high, within ±:data:`PITCH_LIMIT_DEG`
+        (default θ_ref ± 5°).
     wind_half_range_m_s
-        Half-widths (3,) of the initial wind about the settings' wind, m/s, W.
+        Half-widths (3,) ≥ 0 of the initial wind about the settings' wind, m/s, W.
     render_mode
         None or ``"rgb_array"`` (the :mod:`aerobat.plots.animation` renderer, following the
         body).
@@ -134,6 +189,9 @@ class PitchHoldEnv(gym.Env):
     DesignError
         For a design whose FDCs shape the massed humerus or radius (the model cannot reshape
         a rigid body in flight), or a control period that is not a whole number of steps.
+    ValueError
+        For any other argument outside the bounds above (NaN and infinity included): one
+        line naming the argument, its value and the bound.
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -153,10 +211,48 @@ class PitchHoldEnv(gym.Env):
         render_mode: str | None = None,
         render_view: str = "3d",
     ):
+        where = ENV_ID
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode {action_mode!r}: use one of {', '.join(ACTION_MODES)}")
+        if settings is not None and not isinstance(settings, Settings):
+            raise TypeError(
+                f"{where}: settings must be an aerobat Settings (aerobat.design.settings), "
+                f"got {type(settings).__name__}"
+            )
+        kc_bound_mm_per_deg = _number(
+            where, "kc_bound_mm_per_deg", kc_bound_mm_per_deg, 0.0, math.inf, open_low=True
+        )
         self.action_mode = action_mode
-        self.kc_bound = float(kc_bound_mm_per_deg) * 1e-3 * (180.0 / math.pi)  # m/rad
+        self.kc_bound = kc_bound_mm_per_deg * 1e-3 * (180.0 / math.pi)  # m/rad
+        self.action_weight = _number(where, "action_weight", action_weight, 0.0, math.inf)
+        if tumble_deg is not None:
+            tumble_deg = _number(where, "tumble_deg", tumble_deg, 0.0, 180.0, open_low=True)
+        episode_s = _number(where, "episode_s", episode_s, 0.0, MAX_EPISODE_S, open_low=True)
+        if control_period_s is not None:
+            control_period_s = _number(
+                where, "control_period_s", control_period_s, 0.0, episode_s, open_low=True
+            )
+        if pitch_range_deg is not None:
+            pitch_range_deg = _vector(
+                where, "pitch_range_deg", pitch_range_deg, 2, -PITCH_LIMIT_DEG, PITCH_LIMIT_DEG
+            )
+            if pitch_range_deg[0] > pitch_range_deg[1]:
+                raise ValueError(
+                    f"{where}: pitch_range_deg = {tuple(pitch_range_deg.tolist())}: needs "
+                    "(low, high) with low ≤ high"
+                )
+        wind_half_range_m_s = _vector(
+            where, "wind_half_range_m_s", wind_half_range_m_s, 3, 0.0, math.inf
+        )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r}: use None or 'rgb_array'")
+        if render_mode is not None:
+            from aerobat.plots.animation import VIEWS
+
+            if render_view not in VIEWS:
+                raise ValueError(
+                    f"{where}: render_view = {render_view!r}: use one of {', '.join(VIEWS)}"
+                )
         self.design = _design(design)
         base = Settings() if settings is None else settings
         # packed as the pitch stabiliser, which makes pack_model refuse designs whose FDCs
@@ -186,11 +282,17 @@ class PitchHoldEnv(gym.Env):
             )
         self.n_sub = int(n_sub)
         self.control_period_s = self.n_sub * self.dt
+        if episode_s < self.control_period_s * (1.0 - 1e-9):
+            raise ValueError(
+                f"{where}: episode_s = {episode_s:g} s is shorter than one control period "
+                f"({self.control_period_s:g} s); give a longer episode or a shorter "
+                "control_period_s"
+            )
+        # a whole number of control periods, the nearest
         self.max_steps = max(1, round(episode_s / self.control_period_s))
         self.episode_s = self.max_steps * self.control_period_s
-        self.action_weight = float(action_weight)
         self.end_on_tumble = tumble_deg is not None
-        self.tumble = deg_to_rad(TUMBLE_DEG if tumble_deg is None else float(tumble_deg))
+        self.tumble = deg_to_rad(TUMBLE_DEG if tumble_deg is None else tumble_deg)
         self.pitch_ref = deg_to_rad(ctrl.pitch_ref_deg)
         ref_deg = ctrl.pitch_ref_deg
         self.pitch_range_deg = (
@@ -198,7 +300,7 @@ class PitchHoldEnv(gym.Env):
             if pitch_range_deg is None
             else (float(pitch_range_deg[0]), float(pitch_range_deg[1]))
         )
-        self.wind_half_range = np.asarray(wind_half_range_m_s, float)
+        self.wind_half_range = wind_half_range_m_s
         self.l_min = m.fdc[dyn.FDC_MIN].copy()
         self.l_max = m.fdc[dyn.FDC_MAX].copy()
         self.l_zp = m.fdc[dyn.FDC_ZP].copy()  # the references at reset
@@ -213,8 +315,6 @@ class PitchHoldEnv(gym.Env):
         high[5:] = 1.0
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
         self.observation_names = OBSERVATION + tuple(f"fdc_{n}" for n in self.fdc_names)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r}: use None or 'rgb_array'")
         self.render_mode = render_mode
         self.render_view = render_view
         self._renderer = None
@@ -225,6 +325,8 @@ class PitchHoldEnv(gym.Env):
         self._t = 0.0
         self._a_prev = self._initial_action()
         self._trail: list[np.ndarray] = []
+        # why step() refuses to go on (None: an episode is running): reset() starts one
+        self._ended: str | None = "no episode has started"
 
     # -- the action mapping -------------------------------------------------------------------
 
@@ -302,16 +404,20 @@ class PitchHoldEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start at rest at the FDC references; the initial pitch and wind drawn from the
-        stated ranges (or given in ``options``: ``pitch_deg``, ``wind_m_s``)."""
+        stated ranges (or given in ``options``: ``pitch_deg``, ``wind_m_s``).
+
+        Raises
+        ------
+        ValueError
+            For options that are not a dict, an unknown key (:data:`RESET_OPTIONS`), a pitch
+            that is not a finite angle within ±:data:`PITCH_LIMIT_DEG`, or a wind that is not
+            three finite numbers (m/s, W). Nothing changes then: a running episode goes on.
+        """
+        pitch_deg, wind = self._options(options)  # before anything changes
         super().reset(seed=seed)
-        options = options or {}
-        if "pitch_deg" in options:
-            pitch_deg = float(options["pitch_deg"])
-        else:
+        if pitch_deg is None:
             pitch_deg = float(self.np_random.uniform(*self.pitch_range_deg))
-        if "wind_m_s" in options:
-            wind = np.asarray(options["wind_m_s"], float).reshape(3)
-        else:
+        if wind is None:
             wind = self.wind0 + self.np_random.uniform(-1.0, 1.0, 3) * self.wind_half_range
         m = self.packed.model
         m.vec[dyn.V_V_INF, :] = wind
@@ -324,17 +430,66 @@ class PitchHoldEnv(gym.Env):
         self._t = 0.0
         self._a_prev = self._initial_action()
         self._trail = [self._y[dyn.Y_X : dyn.Y_X + 3].copy()]
+        self._ended = None
         info = self._info("ok")
         info["wind_m_s"] = wind.copy()
         info["initial_pitch_deg"] = pitch_deg
         return self._observe(), info
 
-    def step(self, action):
-        """Apply the action for one control period."""
-        a = np.asarray(action, dtype=float).reshape(self.action_space.shape)
+    def _options(self, options) -> tuple[float | None, np.ndarray | None]:
+        """The initial pitch (deg) and wind (3,) m/s W of reset's options (None: draw it)."""
+        where = f"{ENV_ID} reset(options=...)"
+        if options is None:
+            return None, None
+        if not isinstance(options, dict):
+            raise ValueError(
+                f"{where}: options = {options!r}: needs a dict such as "
+                "{'pitch_deg': 33.0, 'wind_m_s': (-2.0, 0.0, 0.0)} (or None)"
+            )
+        for key in options:
+            if key not in RESET_OPTIONS:
+                raise _unknown_key(where, key, RESET_OPTIONS)
+        pitch_deg = wind = None
+        if "pitch_deg" in options:
+            pitch_deg = _number(
+                where, "'pitch_deg'", options["pitch_deg"], -PITCH_LIMIT_DEG, PITCH_LIMIT_DEG
+            )
+        if "wind_m_s" in options:
+            wind = _vector(where, "'wind_m_s'", options["wind_m_s"], 3, -math.inf, math.inf)
+        return pitch_deg, wind
+
+    def _action(self, action) -> np.ndarray:
+        """The action as a float array of the action space's shape, clipped to [−1, 1]; one
+        ValueError for anything else (no reshaping, no complex parts dropped, no NaN)."""
+        shape = self.action_space.shape
+        arr = np.asarray(action) if not isinstance(action, str | bytes | dict) else None
+        if arr is None or arr.shape != shape or arr.dtype.kind not in "fiu":
+            got = "a string or dict" if arr is None else f"shape {arr.shape} of {arr.dtype}"
+            raise ValueError(
+                f"{ENV_ID} step: the action needs shape {shape} of real numbers in [−1, 1] "
+                f"(action_space); got {got}: {action!r}"
+            )
+        a = arr.astype(float)
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"action {a.tolist()} is not finite")
-        a = np.clip(a, -1.0, 1.0)
+            raise ValueError(f"{ENV_ID} step: action {a.tolist()} is not finite")
+        return np.clip(a, -1.0, 1.0)
+
+    def step(self, action):
+        """Apply the action for one control period.
+
+        Raises
+        ------
+        gymnasium.error.ResetNeeded
+            Before the first :meth:`reset` and after an episode ended (terminated or
+            truncated): call ``reset()``.
+        ValueError
+            For an action that is not of the action space's shape and real (:meth:`_action`).
+        """
+        if self._ended is not None:
+            raise gym.error.ResetNeeded(
+                f"{ENV_ID} step: {self._ended}; call reset() to start an episode"
+            )
+        a = self._action(action)
         self._apply(a)
         m = self.packed.model
         # save_every beyond n_steps: no samples, the kernel's state is all the env needs
@@ -372,7 +527,10 @@ class PitchHoldEnv(gym.Env):
             info = self._info("ok")
         if terminated:
             reward -= (self.max_steps - self._steps) * self.tumble**2
+            self._ended = f"the episode ended at t = {self._t:.4f} s ({info['status']})"
         truncated = not terminated and self._steps >= self.max_steps
+        if truncated:
+            self._ended = f"the episode reached its time limit episode_s = {self.episode_s:g} s"
         return self._observe(), float(reward), terminated, truncated, info
 
     def render(self):
