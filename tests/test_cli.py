@@ -303,6 +303,100 @@ def test_python_m_aerobat_prints_json():
 # help
 
 
+#: unit words a float option's help may carry, or tokens of its name (``--pitch-deg``)
+HELP_UNITS = re.compile(
+    r"(?<![\w/])(s|seconds?|per second|Hz|deg|degrees|°|mm|m|m/s|rad|rad²|mm²|mm/deg|N|N m|kg|J|%)"
+    r"(?![\w/])"
+)
+NAME_UNITS = {"deg", "mm", "hz", "s", "ms", "fps", "px", "rad", "m"}
+
+
+def leaf_commands(group, path=()):
+    """Every command of a click/typer group, with its path of subcommand names, found by
+    walking the app (so commands added later are checked too)."""
+    for name, command in sorted(group.commands.items()):
+        if hasattr(command, "commands"):
+            yield from leaf_commands(command, (*path, name))
+        else:
+            yield (*path, name), command
+
+
+def help_problems(typer_app, path, command) -> list[str]:
+    """What the ``--help`` of one command lacks: its own text; a help text on every option and
+    argument; a unit on every float option (in its name or its help); the default of every
+    optional number (typer's "[default: …]", or the house's "[…]" at the end of a help that
+    computes its default)."""
+    result = runner.invoke(typer_app, [*path, "--help"], prog_name="aerobat", terminal_width=200)
+    where = " ".join(path)
+    if result.exit_code != 0:
+        return [f"{where} --help exits {result.exit_code}"]
+    rendered = " ".join(result.stdout.split())
+    problems = [] if (command.help or "").strip() else [f"{where}: no help text"]
+    for param in command.params:
+        if param.name == "help" or getattr(param, "hidden", False):
+            continue
+        name = param.opts[0]
+        text = (getattr(param, "help", None) or "").strip()
+        if not text:
+            problems.append(f"{where} {name}: no help")
+            continue
+        kind = getattr(getattr(param, "type_descriptor", None), "annotation", None)
+        tokens = set(name.lstrip("-").split("-"))
+        if kind is float and not (tokens & NAME_UNITS or HELP_UNITS.search(text)):
+            problems.append(f"{where} {name}: no unit in its name or help ({text!r})")
+        if kind in (int, float) and not param.required:
+            if param.default is None:
+                if not re.search(r"\[[^\]]+\]", text):
+                    problems.append(f"{where} {name}: its default is not stated ({text!r})")
+            elif f"default: {param.default}" not in rendered:
+                problems.append(f"{where} {name}: the help does not show default {param.default}")
+    return problems
+
+
+def test_every_command_has_help_with_units_and_defaults():
+    import typer
+
+    root = typer.main.get_command(app)
+    commands = list(leaf_commands(root))
+    assert len(commands) >= 14, [" ".join(p) for p, _ in commands]  # the 14 of today, and more
+    problems = [msg for path, command in commands for msg in help_problems(app, path, command)]
+    assert problems == [], "\n".join(problems)
+
+
+def test_the_help_check_finds_a_command_without_help_units_or_defaults():
+    """The walk above can fail: an app with an undocumented command, a float option without a
+    unit and an optional number without its default gives one problem each."""
+    import typer
+
+    bad = typer.Typer(add_completion=False)
+    group = typer.Typer(help="A group.")
+    bad.add_typer(group, name="group")
+
+    @group.command("quiet")
+    def quiet(
+        speed: float = typer.Option(None, help="How fast."),
+        count: int = typer.Option(None, help="How many."),
+        label: str = typer.Option("x"),
+    ):
+        pass
+
+    @group.command("fine")
+    def fine(t_end: float = typer.Option(1.0, help="Simulated time, s.")):
+        """A documented command."""
+
+    root = typer.main.get_command(bad)
+    found = {
+        " ".join(path): help_problems(bad, path, command) for path, command in leaf_commands(root)
+    }
+    assert found["group fine"] == []
+    quiet_problems = "\n".join(found["group quiet"])
+    assert "group quiet: no help text" in quiet_problems
+    assert "--speed: no unit" in quiet_problems
+    assert "--speed: its default is not stated" in quiet_problems
+    assert "--count: its default is not stated" in quiet_problems
+    assert "--label: no help" in quiet_problems
+
+
 @pytest.mark.parametrize(
     ("command", "words"),
     [
@@ -312,7 +406,7 @@ def test_python_m_aerobat_prints_json():
         (["plot", "sensitivity"], ["default: 360", "mm", "--out"]),
     ],
 )
-def test_every_command_has_help_with_units_and_defaults(command, words):
+def test_the_linkage_and_plot_help_names_its_units_and_defaults(command, words):
     result = runner.invoke(app, [*command, "--help"], prog_name="aerobat", terminal_width=200)
     assert result.exit_code == 0
     text = " ".join(result.stdout.split())

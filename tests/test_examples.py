@@ -8,13 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium  # noqa: F401  (the notebook's last section; make test installs the gym extra)
 import pytest
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICKSTART = ROOT / "examples" / "quickstart.py"
-
-pytest.importorskip("gymnasium")
 
 
 @pytest.mark.slow

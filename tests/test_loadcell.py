@@ -77,11 +77,73 @@ def test_load_cell_means_are_the_means_of_the_kernels_aero_force():
     assert np.array_equal(f_clamped, f_free) and np.abs(f_free).max() > 1e-3
 
 
-def test_pitch_moment_is_about_the_cycle_mean_com():
-    """Shifting the reference point by the CoM: M_c = M_o − c × F (here checked through the
-    body-axis force and the reported CoM)."""
-    r = loadcell("mimic", pitch_deg=0.0, **SHORT)
+def _segment_coms_b(packed, theta_s: np.ndarray, theta_e: np.ndarray) -> np.ndarray:
+    """Mass-weighted sum of the four segments' CoMs (n, 3), kg m, B, from the joint angles
+    (n, 2) alone: r = M_σ p_S + R_x(σθs) M_σ c_H and M_σ p_S + R_x(σθs) M_σ l_E +
+    R_x(σ(θs+θe)) M_σ c_R (docs/model.md), not the kernel's CoM column."""
+    vec, s = packed.model.vec, packed.model.s
+    total = np.zeros((theta_s.shape[0], 3))
+    for side, sigma in ((0, 1.0), (1, -1.0)):
+        mirror = np.diag([1.0, sigma, 1.0])
+        phi_h = sigma * theta_s[:, side]
+        phi_r = sigma * (theta_s[:, side] + theta_e[:, side])
+        shoulder = mirror @ vec[dyn.V_P_SHOULDER]
+        elbow = shoulder + np.einsum("nij,j->ni", rot_x(phi_h), mirror @ vec[dyn.V_L_ELBOW])
+        hum = shoulder + np.einsum("nij,j->ni", rot_x(phi_h), mirror @ vec[dyn.V_C_HUM])
+        rad = elbow + np.einsum("nij,j->ni", rot_x(phi_r), mirror @ vec[dyn.V_C_RAD])
+        total += s[dyn.S_M_HUM] * hum + s[dyn.S_M_RAD] * rad
+    return total
+
+
+def rot_x(phi: np.ndarray) -> np.ndarray:
+    """R_x(φ) (n, 3, 3) for angles φ (n,)."""
+    c, s = np.cos(phi), np.sin(phi)
+    out = np.zeros((phi.shape[0], 3, 3))
+    out[:, 0, 0] = 1.0
+    out[:, 1, 1], out[:, 1, 2], out[:, 2, 1], out[:, 2, 2] = c, -s, s, c
+    return out
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, 20.0])
+def test_pitch_moment_is_about_the_cycle_mean_com(pitch_deg):
+    """The reported moment is the clamped flight's mean aero moment transferred to the
+    cycle-mean CoM c̄: about a point p the same loads give M_p = M_o − p × F̄ (M_o about the
+    body origin), and only p = c̄ (up to a slide along F̄) gives the reported one. c̄ is
+    recomputed here from the masses and the sampled joint angles, not from the kernel's CoM."""
+    beats, spin = SHORT["beats"], SHORT["spinup_beats"]
+    r = loadcell("mimic", pitch_deg=pitch_deg, **SHORT)
+    s = clamped_settings(Settings(), pitch_deg=pitch_deg).with_overrides(
+        sim={"t_end_s": (beats + spin) / 10.0, "save_every": 1}
+    )
+    traj = simulate("mimic", s)
+    window = traj["t"] > spin / 10.0 + 1e-12
+    packed = sim.pack_model(load_design("mimic"), s)
+    ph = s.physical
+    mass = ph.body_mass_kg + 2 * (ph.humerus_mass_kg + ph.radius_mass_kg)
+    # the body's CoM is the body origin: the robot's CoM is the segments' share only
+    c_bar = (
+        _segment_coms_b(packed, traj["theta_shoulder"][window], traj["theta_elbow"][window]).mean(
+            axis=0
+        )
+        / mass
+    )
+    r_wb = traj["R_WB"][0]
+    f_b = r_wb.T @ traj["aero_force_W"][window].mean(axis=0)
+    m_o = traj["aero_moment_B"][window].mean(axis=0)
+    scale = np.abs(r.moment_B).max()
+    np.testing.assert_allclose(r.com_B_m, c_bar, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r.moment_B, m_o - np.cross(c_bar, f_b), rtol=0, atol=1e-9 * scale)
     assert r.com_B_m[0] < 0  # the wings sit 10 cm behind the body: the CoM lies behind it
+    # the reference point matters here: about the body origin, or 1 cm off the CoM across the
+    # force, the same flight's moment differs by p × F̄, far more than the tolerance above
+    assert np.abs(np.cross(c_bar, f_b)).max() > 0.5 * scale
+    across = np.cross(f_b, [0.0, 1.0, 0.0])  # in the x–z plane, ⊥ F̄
+    for p in (np.zeros(3), c_bar + 0.01 * across / np.linalg.norm(across)):
+        m_p = m_o - np.cross(p, f_b)
+        assert np.abs(m_p - r.moment_B).max() > 1e-3 * np.linalg.norm(f_b)
+    # sliding the point along F̄ leaves the moment unchanged (the line of action)
+    m_slid = m_o - np.cross(c_bar + 0.05 * f_b / np.linalg.norm(f_b), f_b)
+    np.testing.assert_allclose(m_slid, r.moment_B, rtol=0, atol=1e-9 * scale)
     assert r.weight_N == pytest.approx(0.028 * 9.81)
 
 

@@ -84,8 +84,9 @@ def test_the_restoring_root_is_chosen_among_several(toy, monkeypatch):
 @pytest.mark.slow
 def test_trim_of_the_robot_is_a_zero_of_the_load_cell_pitch_moment():
     r = trim_mod.trim("mimic", wind_m_s=(-2.0, 0.0, 0.0), fdc_bounds=False, beats=2)
-    if not r.trimmed:
-        pytest.skip(r.summary())
+    # the real robot trims in the seed's wind (docs: measured); no trim is a failure here
+    assert r.trimmed, r.summary()
+    assert -89.0 <= r.trim_pitch_deg <= 89.0
     m = loadcell("mimic", pitch_deg=r.trim_pitch_deg, wind_m_s=(-2.0, 0.0, 0.0), beats=2)
     scale = np.abs(r.grid_moment_Nm).max()
     assert abs(m.moment_B[1]) < 1e-2 * scale
