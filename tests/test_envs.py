@@ -372,13 +372,20 @@ def test_step_refuses_an_action_outside_the_action_space(action, message):
 
 
 def test_the_step_is_the_packed_models():
-    """The control period is counted in the packed model's RK4 steps (``Packed.dt``), not read
-    from ``settings.sim.dt_s``: a settings step of 5e-5 s gives twice the steps a wingbeat."""
+    """The control period is counted in the packed model's RK4 steps (``Packed.dt``): a step
+    of 5e-5 s gives twice the steps a wingbeat; a step that does not divide the wingbeat (an
+    automatic one may not) gives the nearest whole number by default, and an explicit period
+    must be whole."""
     fine = Settings().with_overrides(sim={"dt_s": 5e-5})
     env = PitchHoldEnv(settings=fine)
     assert env.dt == env.packed.dt
-    assert env.n_sub == round(0.1 / env.packed.dt)
+    assert env.n_sub == round(0.1 / env.packed.dt) == 2000
     assert env.control_period_s == pytest.approx(0.1)
+    odd = PitchHoldEnv(settings=Settings().with_overrides(sim={"dt_s": 7e-5}), episode_s=0.3)
+    assert odd.n_sub == 1429 and odd.control_period_s == pytest.approx(0.10003)
+    assert odd.max_steps == 3
+    with pytest.raises(DesignError, match="whole number of RK4 steps of 7e-05 s"):
+        PitchHoldEnv(settings=odd.settings, control_period_s=0.1)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -2,8 +2,8 @@
 numbers (tests/mujoco_reference.py).
 
 Term by term at random states — both wings independent, any attitude, gravity on and off, on
-``mimic``, ``ks7`` and a Model whose masses, geometry and inertias (with products) are drawn at
-random: the mass matrix M2, the bias h2 and the forward dynamics, once as −M⁻¹h through the
+``mimic``, ``ks7``, every design file under tests/data/designs and a Model whose masses,
+geometry and inertias (with products) are drawn at random: the mass matrix M2, the bias h2 and the forward dynamics, once as −M⁻¹h through the
 kernel's own solver and once as the kernel's state derivative under its own Q (springs, rods,
 aero). Then whole flights: aerobat's RK4 steps replayed with MuJoCo's accelerations at every
 stage stay on aerobat's flight.
@@ -29,6 +29,7 @@ stiff rods (1e6 N/m) turn rounding in v̇ into rate noise, bounded at ~1e-11 rad
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -76,7 +77,17 @@ def _randomised(model: dyn.Model, rng: np.random.Generator) -> dyn.Model:
     return model._replace(s=s, vec=vec, inertia=inertias)
 
 
-@pytest.fixture(scope="module", params=["mimic", "ks7", "randomised"])
+#: the shipped designs, every test design file (a new user's, tests/data/designs), and a Model
+#: with random massed numbers
+DESIGNS = [
+    "mimic",
+    "ks7",
+    *sorted(str(p) for p in (Path(__file__).parent / "data" / "designs").glob("*.toml")),
+    "randomised",
+]
+
+
+@pytest.fixture(scope="module", params=DESIGNS, ids=lambda d: Path(d).stem)
 def packed(request) -> S.Packed:
     design = "mimic" if request.param == "randomised" else request.param
     p = S.pack_model(load_design(design), Settings())

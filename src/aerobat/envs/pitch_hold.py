@@ -159,7 +159,8 @@ class PitchHoldEnv(gym.Env):
         ``control.fdc_ref_mm`` the FDC references at reset.
     control_period_s
         Time between actions, s, in (0, ``episode_s``], a whole number of RK4 steps of the
-        packed model's step ``Packed.dt`` (default: one wingbeat, 1 / ``control.flap_hz``).
+        packed model's step ``Packed.dt`` (default: one wingbeat, 1 / ``control.flap_hz``,
+        rounded to the nearest whole number of steps).
     episode_s
         Time limit, s, in (0, :data:`MAX_EPISODE_S`] and at least one control period; the
         episode lasts the nearest whole number of control periods (``self.episode_s``).
@@ -273,7 +274,10 @@ class PitchHoldEnv(gym.Env):
         ctrl = self.settings.control
         period = control_period_s
         if period is None:
+            # one wingbeat, as the nearest whole number of the packed model's steps (the step
+            # may be the design's automatic one, which need not divide a wingbeat)
             period = 1.0 / ctrl.flap_hz if ctrl.flap_hz > 0 else 0.1
+            period = max(1, round(period / self.dt)) * self.dt
         n_sub = round(period / self.dt)
         if n_sub < 1 or abs(n_sub * self.dt - period) > 1e-9 * max(1.0, period):
             raise DesignError(
