@@ -3,10 +3,11 @@ numbers (tests/mujoco_reference.py).
 
 Term by term at random states — both wings independent, any attitude, gravity on and off, on
 ``mimic``, ``ks7``, every design file under tests/data/designs and a Model whose masses,
-geometry and inertias (with products) are drawn at random: the mass matrix M2, the bias h2 and the forward dynamics, once as −M⁻¹h through the
-kernel's own solver and once as the kernel's state derivative under its own Q (springs, rods,
-aero). Then whole flights: aerobat's RK4 steps replayed with MuJoCo's accelerations at every
-stage stay on aerobat's flight.
+geometry and inertias (with products) are drawn at random: the mass matrix M2, the bias h2
+and the forward dynamics, once as −M⁻¹h through the kernel's own solver and once as the
+kernel's state derivative under its own Q (springs, rods, aero). Then whole flights:
+aerobat's RK4 steps replayed with MuJoCo's accelerations at every stage stay on aerobat's
+flight.
 
 Error measures (dimensionless, so that the body's 16 g and the radius's 1e-7 kg m² count
 alike):
