@@ -86,6 +86,9 @@ class Trajectory:
         ``"ok"``, ``"failed"`` or ``"interrupted"``.
     reason : str
         Why and when a failed or interrupted run stopped ("" when ok).
+    dt_s : float
+        The RK4 step the run took, s: ``settings.sim.dt_s`` or, when that is None, the
+        automatic step of :func:`aerobat.sim.resolve_step` (HDF5 attribute ``dt_s``).
     """
 
     data: dict[str, np.ndarray]
@@ -97,6 +100,7 @@ class Trajectory:
     wall_time_s: float = 0.0
     design_json: str = ""  # the whole validated design, so a file is self-contained
     extra: dict = field(default_factory=dict)
+    dt_s: float = math.nan
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[name]
@@ -124,6 +128,7 @@ class Trajectory:
             "reason": self.reason,
             "wall_time_s": self.wall_time_s,
             "design_json": self.design_json,
+            "dt_s": self.dt_s,
         }
         return write_h5(path, signals, attrs, overwrite=overwrite)
 
@@ -169,15 +174,19 @@ class Trajectory:
             config = json.loads(attrs["config"])
         except (TypeError, json.JSONDecodeError) as err:
             raise ValueError(f"{path}: attribute 'config' is not settings JSON ({err})") from None
+        settings = settings_from_dict(config, where=f"{path} (attribute 'config')")
+        # files from before the automatic step carry their step in the config only
+        dt_s = attrs.get("dt_s", settings.sim.dt_s)
         return cls(
             data={k: signals[k].data for k in DATASETS},
             design=str(attrs["design"]),
-            settings=settings_from_dict(config, where=f"{path} (attribute 'config')"),
+            settings=settings,
             fdc_names=tuple(fdc_names),
             status=str(attrs["status"]),
             reason=str(attrs.get("reason", "")),
             wall_time_s=float(attrs.get("wall_time_s", 0.0)),
             design_json=str(attrs.get("design_json", "")),
+            dt_s=math.nan if dt_s is None else float(dt_s),
         )
 
     def plot(self, out: str | Path | None = None):
@@ -252,10 +261,18 @@ def simulate(
         Asked after each piece: a reason (e.g. ``"interrupted by SIGINT"``) stops the run,
         None goes on.
 
+    Raises
+    ------
+    ValueError
+        (DesignError, LinkageError) before the run, for settings the design cannot take: a
+        ``sim.dt_s`` above what its rods allow, a design that does not revolve at its FDC
+        bounds (:func:`aerobat.sim.pack_model`).
+
     Returns
     -------
     Trajectory
-        With status ``"failed"`` and the reason when the run blew up (NaN, a KS loop that
+        Its ``dt_s`` is the step the run took. With status ``"failed"`` and the reason when the
+        run blew up (NaN, a KS loop that
         could not close, a rod past its stretch limit), or ``"interrupted"`` and the reason
         when ``should_stop`` gave one; the samples up to then are kept. The last sample is the
         final state, also when ``t_end`` is not a multiple of ``dt × save_every``.
@@ -308,6 +325,7 @@ def simulate(
         reason=reason,
         wall_time_s=time.perf_counter() - start,
         design_json=design.model_dump_json(),
+        dt_s=packed.dt,
     )
 
 

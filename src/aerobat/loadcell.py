@@ -51,6 +51,7 @@ RESULTS = {
     "thrust_N": ("N", "force_W x"),
     "weight_N": ("N", "robot weight, m g"),
     "com_B_m": ("m", "cycle-mean robot CoM from the body origin, B"),
+    "dt_s": ("s", "RK4 step of the run: sim.dt_s, or the automatic one (aerobat.steps)"),
 }
 
 
@@ -69,6 +70,7 @@ class LoadCell:
     moment_B: np.ndarray
     weight_N: float
     com_B_m: np.ndarray
+    dt_s: float = math.nan
 
     @property
     def lift_N(self) -> float:
@@ -146,10 +148,10 @@ def loadcell(
     s = clamped_settings(settings or Settings(), pitch_deg, wind_m_s, fdc_mm, flap_hz)
     f = s.control.flap_hz
     period = 1.0 / f if f > 0 else STILL_WING_PERIOD_S
-    dt = s.sim.dt_s
+    packed = S.pack_model(design, s)
+    dt = packed.dt
     n_spin = round(spinup_beats * period / dt)
     n_avg = round(beats * period / dt)
-    packed = S.pack_model(design, s)
     m = packed.model
     _, status, _, y, r, q1 = S.rollout(
         m, packed.y0, packed.r0, packed.q1_0, dt, n_spin, max(n_spin, 1), 0.0, False
@@ -183,6 +185,7 @@ def loadcell(
         moment_B=moment_o - np.cross(com_b, force_b),
         weight_N=float(mass * ph.g_m_s2),
         com_B_m=com_b,
+        dt_s=float(dt),
     )
 
 

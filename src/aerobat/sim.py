@@ -13,6 +13,8 @@ counts on them are a null test, not an atomic operation, which had been 45 % of 
 
 from __future__ import annotations
 
+import hashlib
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -20,12 +22,15 @@ import numba as nb
 import numpy as np
 
 from aerobat import dynamics as dyn
+from aerobat import steps
 from aerobat._borrow import borrowed
 from aerobat.design import GROUND, Design, DesignError, tree_order
 from aerobat.design.settings import SegmentPlanform, Settings
 from aerobat.integrate import new_workspace, pitch_angle, rk4_step, solve_ks
 from aerobat.linkage import (
     Linkage,
+    LinkageError,
+    all_points,
     build,
     closest_gaps,
     loop_residual,
@@ -40,6 +45,7 @@ from aerobat.planform import (
     spanwise_strips,
 )
 from aerobat.so3 import rot_y
+from aerobat.steps import MODE_CRANK_POINTS, StepLimit
 from aerobat.units import deg_to_rad, mm_to_m
 
 # columns of a saved sample
@@ -394,7 +400,12 @@ def pack_planform(
 
 @dataclass(frozen=True)
 class Packed:
-    """A design + settings packed for the kernel, with the initial state."""
+    """A design + settings packed for the kernel, with the initial state.
+
+    ``dt`` is the step the flight takes (``Settings.sim.dt_s``, or the automatic one of
+    :func:`resolve_step`) and ``save_every`` the steps between saved samples; ``step_limit``
+    what the design's rods allow (:class:`aerobat.steps.StepLimit`).
+    """
 
     model: dyn.Model
     y0: np.ndarray
@@ -407,56 +418,45 @@ class Packed:
     settings: Settings
     ks_linkage: Linkage
     extra: dict = field(default_factory=dict)
+    step_limit: StepLimit | None = None
 
 
-def pack_model(design: Design, settings: Settings) -> Packed:
-    """Pack a design and settings into the kernel's arrays and the initial state (at rest).
-
-    Raises
-    ------
-    ValueError
-        (LinkageError, DesignError) for FDC references outside the design, or a KS that cannot
-        assemble at the initial settings.
-    """
-    ph, sp, ae, ct, sm = (
-        settings.physical,
-        settings.springs,
-        settings.aero,
-        settings.control,
-        settings.sim,
-    )
-    ks = build(design, "ks")
-    rigid = build(design, "rigid")
-    shoulder, elbow = wing_joints(design)
+def _rods_of(design: Design) -> tuple:
+    """(humerus rod, radius rod) of a design: one each."""
     hum, rad = design.wing.humerus, design.wing.radius
-    st = design.stationary[shoulder]
-    p_shoulder = np.array([ph.ks_offset_x_m, mm_to_m(st.y_mm), mm_to_m(st.z_mm)])
-    fdc_names = tuple(design.fdcs)
-    l_zp = rigid.fdc_vector(ct.fdc_ref_mm)  # bounds-checked
-    # the massed humerus and radius are rigid: their shape is taken at the FDC references
-    fdc_mm = {n: 1000.0 * v for n, v in zip(fdc_names, l_zp, strict=True)}
-    massed_fdcs = {
-        ln
-        for link in (hum, rad)
-        for segs in design.links[link].points.values()
-        for ln, _ in segs
-        if ln in design.fdcs
-    }
-    if massed_fdcs and ct.controller == "pitch":
-        raise DesignError(
-            f"design {design.name}: FDCs {sorted(massed_fdcs)} change the shape of the massed "
-            f"humerus/radius ({hum}, {rad}); the closed loop would reshape a rigid body, which "
-            "the model does not support yet. Use the open loop for this design"
-        )
-    l_elbow = _link_point_seg(design, hum, elbow, fdc_mm)
-    l_tip = _link_point_seg(design, rad, design.wing.tip, fdc_mm)
     rods = {r.massed_link: r for r in design.rods}
     if set(rods) != {hum, rad}:
         raise DesignError(
             f"design {design.name}: [[rods]] must drive the humerus {hum} and the radius {rad} "
             f"(one each); it drives {sorted(rods)}"
         )
-    rod_h, rod_r = rods[hum], rods[rad]
+    return rods[hum], rods[rad]
+
+
+def _massed_arrays(
+    design: Design, settings: Settings, fdc_mm: dict[str, float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple]:
+    """The Model's scalars, vectors, inertias and strips for the massed humerus and radius
+    shaped at the FDC lengths ``fdc_mm`` (mm): everything but the KS assembly's entries of
+    ``s`` (``S_KS_DET_SIGN``, ``S_TH0_S``, ``S_TH0_E``).
+
+    Returns
+    -------
+    s : (N_S,) array
+    vec : (N_V, 3) array
+    inertia : (3, 3, 3) array
+    strips : array
+        :func:`pack_planform`'s.
+    rods : (humerus rod, radius rod)
+    """
+    ph, sp, ae, ct = settings.physical, settings.springs, settings.aero, settings.control
+    shoulder, elbow = wing_joints(design)
+    hum, rad = design.wing.humerus, design.wing.radius
+    st = design.stationary[shoulder]
+    p_shoulder = np.array([ph.ks_offset_x_m, mm_to_m(st.y_mm), mm_to_m(st.z_mm)])
+    l_elbow = _link_point_seg(design, hum, elbow, fdc_mm)
+    l_tip = _link_point_seg(design, rad, design.wing.tip, fdc_mm)
+    rod_h, rod_r = _rods_of(design)
 
     def rod_rest(rod) -> float:
         if rod.link is None:
@@ -469,6 +469,89 @@ def pack_model(design: Design, settings: Settings) -> Packed:
             )
         )
 
+    s = np.zeros(dyn.N_S)
+    s[dyn.S_G] = ph.g_m_s2
+    s[dyn.S_RHO] = ph.rho_kg_m3
+    s[dyn.S_M_BODY] = ph.body_mass_kg
+    s[dyn.S_M_HUM] = ph.humerus_mass_kg
+    s[dyn.S_M_RAD] = ph.radius_mass_kg
+    s[dyn.S_X_KS] = ph.ks_offset_x_m
+    s[dyn.S_ROD_L0_H] = rod_rest(rod_h)
+    s[dyn.S_ROD_L0_R] = rod_rest(rod_r)
+    for rod, k_ix, b_ix in (
+        (rod_h, dyn.S_ROD_K_H, dyn.S_ROD_B_H),
+        (rod_r, dyn.S_ROD_K_R, dyn.S_ROD_B_R),
+    ):
+        s[k_ix] = rod.k_n_m if sp.rod_k_n_m is None else sp.rod_k_n_m
+        s[b_ix] = rod.b_ns_m if sp.rod_b_ns_m is None else sp.rod_b_ns_m
+    s[dyn.S_K_S], s[dyn.S_B_S] = sp.shoulder_k_nm_rad, sp.shoulder_b_nms_rad
+    s[dyn.S_K_E], s[dyn.S_B_E] = sp.elbow_k_nm_rad, sp.elbow_b_nms_rad
+    s[dyn.S_KD1], s[dyn.S_KP2], s[dyn.S_KD2] = ct.kd1_1_s, ct.kp2_1_s2, ct.kd2_1_s
+    s[dyn.S_OMEGA_REF] = 2 * math.pi * ct.flap_hz
+    s[dyn.S_PITCH_REF] = deg_to_rad(ct.pitch_ref_deg)
+    s[dyn.S_AERO_SCALE] = ae.scale
+    s[dyn.S_ROD_LIMIT] = sp.rod_stretch_limit_m
+    strips, plates, coms = pack_planform(settings, l_elbow, l_tip)
+    vec = np.zeros((dyn.N_V, 3))
+    vec[dyn.V_P_SHOULDER] = p_shoulder
+    vec[dyn.V_L_ELBOW] = l_elbow
+    vec[dyn.V_L_TIP] = l_tip
+    vec[dyn.V_C_HUM] = coms[0]
+    vec[dyn.V_C_RAD] = coms[1]
+    vec[dyn.V_Q_ROD_H] = _link_point_seg(design, hum, rod_h.massed_point, fdc_mm)
+    vec[dyn.V_Q_ROD_R] = _link_point_seg(design, rad, rod_r.massed_point, fdc_mm)
+    vec[dyn.V_V_INF] = ae.wind_m_s
+    inertia = np.zeros((3, 3, 3))
+    inertia[dyn.I_BODY] = np.diag(ph.body_inertia_kgm2)
+    # about the CoM, the membrane's central plate inertia (the lab's thin plates), wherever the
+    # mass placement puts the CoM
+    inertia[dyn.I_HUM] = ph.humerus_mass_kg * plates[0].inertia_per_kg
+    inertia[dyn.I_RAD] = ph.radius_mass_kg * plates[1].inertia_per_kg
+    return s, vec, inertia, strips, (rod_h, rod_r)
+
+
+def _massed_fdcs(design: Design) -> set[str]:
+    """The FDCs that shape the massed humerus or radius (ks7's L3b, L3c)."""
+    return {
+        ln
+        for link in (design.wing.humerus, design.wing.radius)
+        for segs in design.links[link].points.values()
+        for ln, _ in segs
+        if ln in design.fdcs
+    }
+
+
+def pack_model(design: Design, settings: Settings) -> Packed:
+    """Pack a design and settings into the kernel's arrays and the initial state (at rest).
+
+    The step is ``settings.sim.dt_s`` or, when it is None, the automatic one the design's rods
+    allow (:func:`resolve_step`, :mod:`aerobat.steps`); both are checked against the rods'
+    limit before anything runs.
+
+    Raises
+    ------
+    ValueError
+        (LinkageError, DesignError) for FDC references outside the design, a KS that cannot
+        assemble at the initial settings, a design that does not revolve at its nominal FDCs or
+        at a low/nominal/high corner of its FDC bounds, or a step the rods cannot take.
+    """
+    ct, sm = settings.control, settings.sim
+    ks = build(design, "ks")
+    rigid = build(design, "rigid")
+    wing_joints(design)
+    hum, rad = design.wing.humerus, design.wing.radius
+    fdc_names = tuple(design.fdcs)
+    l_zp = rigid.fdc_vector(ct.fdc_ref_mm)  # bounds-checked
+    # the massed humerus and radius are rigid: their shape is taken at the FDC references
+    fdc_mm = {n: 1000.0 * v for n, v in zip(fdc_names, l_zp, strict=True)}
+    massed_fdcs = _massed_fdcs(design)
+    if massed_fdcs and ct.controller == "pitch":
+        raise DesignError(
+            f"design {design.name}: FDCs {sorted(massed_fdcs)} change the shape of the massed "
+            f"humerus/radius ({hum}, {rad}); the closed loop would reshape a rigid body, which "
+            "the model does not support yet. Use the open loop for this design"
+        )
+    s, vec, inertia, strips, (rod_h, rod_r) = _massed_arrays(design, settings, fdc_mm)
     n_f = len(fdc_names)
     kc = np.zeros(n_f) if ct.kc_mm_per_deg is None else np.asarray(ct.kc_mm_per_deg, float)
     if kc.shape != (n_f,):
@@ -476,6 +559,9 @@ def pack_model(design: Design, settings: Settings) -> Packed:
             f"K_c (kc_mm_per_deg) needs {n_f} values, one per FDC ({', '.join(fdc_names)}); "
             f"got {kc.size}"
         )
+    check_revolves(design)
+    limit = step_limit(design, settings)
+    dt, save_every = steps.resolve_step(limit, sm.dt_s, sm.save_every, design.name)
     kc_si = kc * 1e-3 * (180.0 / math.pi)  # mm/deg -> m/rad
     fdc = np.array(
         [
@@ -498,50 +584,14 @@ def pack_model(design: Design, settings: Settings) -> Packed:
         )
     q_rigid = rigid.assemble(crank0, l_zp)
     th_s, th_e = rigid.shoulder_elbow(q_rigid)
-    s = np.zeros(dyn.N_S)
     s[dyn.S_KS_DET_SIGN] = math.copysign(1.0, ks_det)
-    s[dyn.S_G] = ph.g_m_s2
-    s[dyn.S_RHO] = ph.rho_kg_m3
-    s[dyn.S_M_BODY] = ph.body_mass_kg
-    s[dyn.S_M_HUM] = ph.humerus_mass_kg
-    s[dyn.S_M_RAD] = ph.radius_mass_kg
-    s[dyn.S_X_KS] = ph.ks_offset_x_m
-    s[dyn.S_ROD_L0_H] = rod_rest(rod_h)
-    s[dyn.S_ROD_L0_R] = rod_rest(rod_r)
-    for rod, k_ix, b_ix in (
-        (rod_h, dyn.S_ROD_K_H, dyn.S_ROD_B_H),
-        (rod_r, dyn.S_ROD_K_R, dyn.S_ROD_B_R),
-    ):
-        s[k_ix] = rod.k_n_m if sp.rod_k_n_m is None else sp.rod_k_n_m
-        s[b_ix] = rod.b_ns_m if sp.rod_b_ns_m is None else sp.rod_b_ns_m
-    s[dyn.S_K_S], s[dyn.S_B_S], s[dyn.S_TH0_S] = sp.shoulder_k_nm_rad, sp.shoulder_b_nms_rad, th_s
-    s[dyn.S_K_E], s[dyn.S_B_E], s[dyn.S_TH0_E] = sp.elbow_k_nm_rad, sp.elbow_b_nms_rad, th_e
-    s[dyn.S_KD1], s[dyn.S_KP2], s[dyn.S_KD2] = ct.kd1_1_s, ct.kp2_1_s2, ct.kd2_1_s
-    s[dyn.S_OMEGA_REF] = 2 * math.pi * ct.flap_hz
-    s[dyn.S_PITCH_REF] = deg_to_rad(ct.pitch_ref_deg)
-    s[dyn.S_AERO_SCALE] = ae.scale
-    s[dyn.S_ROD_LIMIT] = sp.rod_stretch_limit_m
-    strips, plates, coms = pack_planform(settings, l_elbow, l_tip)
-    vec = np.zeros((dyn.N_V, 3))
-    vec[dyn.V_P_SHOULDER] = p_shoulder
-    vec[dyn.V_L_ELBOW] = l_elbow
-    vec[dyn.V_L_TIP] = l_tip
-    vec[dyn.V_C_HUM] = coms[0]
-    vec[dyn.V_C_RAD] = coms[1]
-    vec[dyn.V_Q_ROD_H] = _link_point_seg(design, hum, rod_h.massed_point, fdc_mm)
-    vec[dyn.V_Q_ROD_R] = _link_point_seg(design, rad, rod_r.massed_point, fdc_mm)
-    vec[dyn.V_V_INF] = ae.wind_m_s
-    inertia = np.zeros((3, 3, 3))
-    inertia[dyn.I_BODY] = np.diag(ph.body_inertia_kgm2)
-    # about the CoM, the membrane's central plate inertia (the lab's thin plates), wherever the
-    # mass placement puts the CoM
-    inertia[dyn.I_HUM] = ph.humerus_mass_kg * plates[0].inertia_per_kg
-    inertia[dyn.I_RAD] = ph.radius_mass_kg * plates[1].inertia_per_kg
+    s[dyn.S_TH0_S] = th_s
+    s[dyn.S_TH0_E] = th_e
     ints = np.zeros(dyn.N_INT, dtype=np.int64)
-    ints[dyn.N_SPAN] = ae.n_span
-    ints[dyn.N_CHORD] = ae.n_chord
-    ints[dyn.F_AERO] = int(ae.enabled)
-    ints[dyn.F_CHORDWISE] = int(ae.chordwise)
+    ints[dyn.N_SPAN] = settings.aero.n_span
+    ints[dyn.N_CHORD] = settings.aero.n_chord
+    ints[dyn.F_AERO] = int(settings.aero.enabled)
+    ints[dyn.F_CHORDWISE] = int(settings.aero.chordwise)
     ints[dyn.F_CLOSED_LOOP] = int(ct.controller == "pitch")
     ints[dyn.F_GRAVITY] = int(sm.gravity)
     ints[dyn.F_MIRROR] = int(sm.mirror_fast_path)
@@ -554,17 +604,268 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     y0[dyn.Y_CRANK : dyn.Y_CRANK + 2] = q_ks[ks.packed.crank_link[0]]
     y0[dyn.Y_FDC : dyn.Y_FDC + 2 * n_f] = np.concatenate([l_zp, l_zp])
     r0 = rot_y(deg_to_rad(sm.pitch_deg))  # R_y(θ_y): positive θ_y is nose-down
-    n_steps = round(sm.t_end_s / sm.dt_s)
+    n_steps = round(sm.t_end_s / dt)
     return Packed(
         model=model,
         y0=y0,
         r0=r0,
         q1_0=np.array([q_ks, q_ks]),
-        dt=sm.dt_s,
+        dt=dt,
         n_steps=n_steps,
-        save_every=sm.save_every,
+        save_every=save_every,
         fdc_names=fdc_names,
         settings=settings,
         ks_linkage=ks,
         extra={"rod_rest_m": (s[dyn.S_ROD_L0_H], s[dyn.S_ROD_L0_R])},
+        step_limit=limit,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# The step rule (aerobat.steps): every FDC corner's revolution, the rods' modes over them
+
+
+def fdc_corners(design: Design) -> list[np.ndarray]:
+    """All 3^m combinations of low/nominal/high FDC lengths (m), in the order of
+    ``itertools.product`` over the design's FDCs (the all-nominal one in the middle)."""
+    levels = [
+        [mm_to_m(f.min_mm), mm_to_m(f.nominal_mm), mm_to_m(f.max_mm)] for f in design.fdcs.values()
+    ]
+    return [np.array(c) for c in itertools.product(*levels)]
+
+
+@dataclass(frozen=True)
+class CornerSweep:
+    """One FDC setting's crank revolution in the ``"rigid"`` system (rods rigid).
+
+    Attributes
+    ----------
+    fdc_m : (m,) array
+        FDC lengths, m.
+    crank : (N,) array or None
+        Crank angles, rad (None when it does not revolve).
+    q : (N, n_q) array or None
+        The configurations.
+    error : str
+        Why it does not revolve (the :class:`~aerobat.linkage.LinkageError`), "" when it does.
+    """
+
+    fdc_m: np.ndarray
+    crank: np.ndarray | None
+    q: np.ndarray | None
+    error: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return not self.error
+
+
+#: per design digest: its nominal revolution and its FDC corners' (a few designs at a time)
+_SWEEPS: dict[str, tuple[CornerSweep, tuple[CornerSweep, ...]]] = {}
+#: per design digest and the settings the rods' modes depend on: the step limit
+_LIMITS: dict[tuple[str, str], StepLimit] = {}
+_CACHE_SIZE = 16
+
+
+def design_digest(design: Design) -> str:
+    """sha256 of the validated design's JSON: equal designs, equal digests."""
+    return hashlib.sha256(design.model_dump_json().encode()).hexdigest()
+
+
+def _remember(cache: dict, key, value):
+    if len(cache) >= _CACHE_SIZE:
+        cache.pop(next(iter(cache)))
+    cache[key] = value
+    return value
+
+
+def corner_sweeps(
+    design: Design, points: int = MODE_CRANK_POINTS
+) -> tuple[CornerSweep, tuple[CornerSweep, ...]]:
+    """The nominal FDCs' revolution and every low/nominal/high corner's (:func:`fdc_corners`),
+    in the ``"rigid"`` system, cached per design.
+
+    The continuation between samples steps the crank by at most 2°, so a lock anywhere in the
+    revolution is found whatever ``points`` is.
+
+    Raises
+    ------
+    LinkageError
+        When the design cannot even assemble at its reference crank (``linkage.build``).
+    """
+    key = f"{design_digest(design)}:{points}"
+    hit = _SWEEPS.get(key)
+    if hit is not None:
+        return hit
+    rigid = build(design, "rigid")
+
+    def sweep(fdc_m: np.ndarray) -> CornerSweep:
+        try:
+            crank, q = rigid.sweep(fdc_m, points=points)
+        except LinkageError as err:
+            return CornerSweep(fdc_m, None, None, str(err))
+        return CornerSweep(fdc_m, crank, q)
+
+    nominal = sweep(rigid.fdc_nominal_m)
+    corners = tuple(
+        nominal if np.array_equal(c, rigid.fdc_nominal_m) else sweep(c)
+        for c in fdc_corners(design)
+    )
+    return _remember(_SWEEPS, key, (nominal, corners))
+
+
+def _why(design: Design, error: str) -> str:
+    """A LinkageError's message without the design's name and the advice after it."""
+    text = error.removeprefix(f"design {design.name}: ")
+    return text.rsplit("; ", 1)[0] if "; " in text else text
+
+
+def check_revolves(design: Design) -> None:
+    """Refuse, before a flight, a design that does not revolve at its nominal FDCs or at a
+    low/nominal/high corner of its FDC bounds: the controller's saturation, the optimisers'
+    search and the step rule all range over those bounds.
+
+    Raises
+    ------
+    DesignError
+        One line naming the FDC bounds (``fdcs.NAME``) and the failing corner, pointing at
+        ``aerobat design check``.
+    """
+    nominal, corners = corner_sweeps(design)
+    check = f"aerobat design check {design.name}"
+    if not nominal.ok:
+        raise DesignError(
+            f"design {design.name} does not revolve at its nominal FDC lengths: "
+            f"{_why(design, nominal.error)}; check the lengths and the [assembly] branch "
+            f"({check} reports the design)"
+        )
+    failed = [c for c in corners if not c.ok]
+    if not failed:
+        return
+    names = list(design.fdcs)
+    nominal_m = nominal.fdc_m
+
+    def off(c: CornerSweep) -> list[int]:
+        return [j for j in range(len(names)) if c.fdc_m[j] != nominal_m[j]]
+
+    worst = min(failed, key=lambda c: len(off(c)))  # the fewest FDCs away from nominal
+    keys = " and ".join(f"fdcs.{names[j]}" for j in off(worst))
+    corner = ", ".join(
+        f"{names[j]} = {1e3 * worst.fdc_m[j]:g} mm "
+        f"({'max' if worst.fdc_m[j] > nominal_m[j] else 'min'})"
+        for j in off(worst)
+    )
+    raise DesignError(
+        f"design {design.name}: the bounds {keys} reach a setting that does not revolve: at "
+        f"{corner} (others nominal) {_why(design, worst.error)}; narrow the bounds "
+        f"({len(failed)} of {len(corners)} low/nominal/high corners fail: {check} lists them)"
+    )
+
+
+def _limit_key(design: Design, settings: Settings) -> tuple[str, str]:
+    """What the rods' modes depend on: the design and the masses, planform and springs."""
+    return (
+        design_digest(design),
+        settings.physical.model_dump_json()
+        + settings.planform.model_dump_json()
+        + settings.springs.model_dump_json(),
+    )
+
+
+def step_limit(design: Design, settings: Settings | None = None) -> StepLimit:
+    """What the design's rods allow RK4 (:mod:`aerobat.steps`), cached per design and per
+    physical, planform and spring settings (an optimisation packs once per rollout).
+
+    The modes are taken at every crank sample (:data:`aerobat.steps.MODE_CRANK_POINTS`) of the
+    nominal FDCs and of every low/nominal/high corner that revolves, the massed wing in the
+    pose the KS gives it with the rods rigid, shaped at that setting (ks7's FDCs shape its
+    humerus). They do not depend on the FDC references, so every rollout of an optimisation
+    takes the same step.
+
+    Returns
+    -------
+    StepLimit
+        ``max_stable_dt_s`` is inf when no setting revolves (nothing to analyse).
+    """
+    settings = Settings() if settings is None else settings
+    key = _limit_key(design, settings)
+    hit = _LIMITS.get(key)
+    if hit is not None:
+        return hit
+    nominal, corners = corner_sweeps(design)
+    revolving = [c for c in corners if c.ok]
+    if nominal.ok and not any(np.array_equal(c.fdc_m, nominal.fdc_m) for c in revolving):
+        revolving.append(nominal)
+    rigid = build(design, "rigid")
+    names = list(design.fdcs)
+    rod_h, rod_r = _rods_of(design)
+    shoulder, elbow = wing_joints(design)
+    ix = rigid.index
+    i_joint = [ix.point(design.wing.humerus, shoulder), ix.point(design.wing.humerus, elbow)]
+    i_q = [ix.point(r.massed_link, r.massed_point) for r in (rod_h, rod_r)]
+    i_p = [ix.point(r.ks_link, r.ks_point) for r in (rod_h, rod_r)]
+    i_hum, i_rad = ix.links.index(design.wing.humerus), ix.links.index(design.wing.radius)
+    shaped = bool(_massed_fdcs(design))
+    arrays = None
+    mass_all, k_all, c_all, crank_all, fdc_all = [], [], [], [], []
+    work, mass, bias, trig = np.empty((7, 3)), np.empty((10, 10)), np.empty(10), np.empty((2, 2, 2))
+    r_wb, v, ints = np.eye(3), np.zeros(10), np.zeros(dyn.N_INT, dtype=np.int64)
+    for corner in revolving:
+        fdc_mm = {n: 1e3 * x for n, x in zip(names, corner.fdc_m, strict=True)}
+        if arrays is None or shaped:
+            arrays = _massed_arrays(design, settings, fdc_mm)
+        s, vec, inertia = arrays[0], arrays[1], arrays[2]
+        th_s = corner.q[:, i_hum]
+        th_e = corner.q[:, i_rad] - th_s
+        for a, b in zip(th_s, th_e, strict=True):
+            dyn.segment_trig(np.array([a, b, a, b]), trig)
+            dyn.mass_matrix_and_bias(
+                s, vec, inertia, ints, v, r_wb, 2, 1.0, trig, work, mass, bias
+            )
+            mass_all.append(mass.copy())
+        zero = np.zeros(corner.q.shape[1])
+        pts = np.array([all_points(rigid.packed, q, zero, zero)[0] for q in corner.q])
+        k_b = np.array(
+            [[s[dyn.S_ROD_K_H], s[dyn.S_ROD_B_H]], [s[dyn.S_ROD_K_R], s[dyn.S_ROD_B_R]]]
+        )
+        k_rod, c_rod = steps.rod_matrices(
+            k_b,
+            (s[dyn.S_ROD_L0_H] > 0.0, s[dyn.S_ROD_L0_R] > 0.0),
+            pts[:, i_joint[0]],
+            pts[:, i_joint[1]],
+            pts[:, i_q],
+            pts[:, i_p],
+        )
+        k_all.append(k_rod)
+        c_all.append(c_rod)
+        crank_all.append(corner.crank)
+        fdc_all += [{n: round(x, 6) for n, x in fdc_mm.items()}] * len(corner.crank)
+    if not mass_all:
+        return StepLimit((), math.inf, math.inf, 0)
+    k_joint, c_joint = steps.joint_matrices(s)
+    md = steps.modes(
+        np.array(mass_all), np.concatenate(k_all), np.concatenate(c_all), k_joint, c_joint
+    )
+    rods = steps.rod_modes((rod_h.name, rod_r.name), k_b, md, np.concatenate(crank_all), fdc_all)
+    limit = StepLimit(
+        rods=rods,
+        max_stable_dt_s=float(md.max_dt.min()),
+        max_stable_dt_symmetric_s=float(md.max_dt[:, 0].min()),
+        configurations=len(mass_all),
+    )
+    return _remember(_LIMITS, key, limit)
+
+
+def resolve_step(design: Design, settings: Settings) -> tuple[float, int]:
+    """The step (s) a flight of ``design`` with ``settings`` takes and its saving interval in
+    steps (:func:`aerobat.steps.resolve_step`), without packing the flight.
+
+    Raises
+    ------
+    DesignError
+        A given ``sim.dt_s`` above the rods' limit, naming the rod, its mode and the step it
+        needs; an automatic step below the floor.
+    """
+    return steps.resolve_step(
+        step_limit(design, settings), settings.sim.dt_s, settings.sim.save_every, design.name
     )

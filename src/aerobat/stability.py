@@ -95,12 +95,12 @@ class WingbeatMap:
             raise DesignError("the wingbeat map needs a flapping frequency > 0 Hz")
         self.packed = S.pack_model(self.design, s)
         self.period_s = 1.0 / f
-        steps = self.period_s / s.sim.dt_s
+        steps = self.period_s / self.packed.dt
         self.n_steps = round(steps)
         if abs(steps - self.n_steps) > 1e-6 * steps:
             raise DesignError(
                 f"a wingbeat of {self.period_s:g} s is not a whole number of steps of "
-                f"dt_s = {s.sim.dt_s:g} s: choose dt so that 1/(f dt) is an integer"
+                f"dt = {self.packed.dt:g} s: choose sim.dt_s so that 1/(f dt) is an integer"
             )
         wind = s.aero.wind_m_s
         self.heading_cyclic = wind[0] == 0.0 and wind[1] == 0.0
@@ -308,6 +308,7 @@ RESULTS = {
     "orbit": ("", "the orbit at the section: pitch_deg, velocity_W_m_s"),
     "state_names": ("", "the section state's components (symmetric: longitudinal only)"),
     "pitch_mode": ("", "the mode with the largest pitch share: multiplier, |λ|, |eigenvector|"),
+    "dt_s": ("s", "RK4 step of the wingbeat map: sim.dt_s, or the automatic one"),
     "wall_s": ("s", "wall time"),
 }
 
@@ -328,6 +329,7 @@ class Stability:
     monodromy: np.ndarray
     scale: np.ndarray
     wall_s: float
+    dt_s: float = math.nan
 
     @property
     def max_abs(self) -> float:
@@ -379,6 +381,7 @@ class Stability:
                 "abs": float(abs(self.values[k])),
                 "eigenvector_abs": np.abs(self.vectors[:, k]).tolist(),
             },
+            "dt_s": self.dt_s,
             "wall_s": self.wall_s,
         }
 
@@ -429,6 +432,7 @@ def stability(
         monodromy=fp.monodromy,
         scale=wmap.scale,
         wall_s=time.perf_counter() - start,
+        dt_s=wmap.packed.dt,
     )
 
 
@@ -476,6 +480,7 @@ SYNTHESIS = {
     "pitch_ref_deg": ("deg", "θ_y,ref: the open-loop orbit's pitch at the section"),
     "q_pitch": ("1", "LQR weight on pitch (rad²)"),
     "r_fdc": ("1", "LQR weight on each FDC reference (mm²)"),
+    "dt_s": ("s", "RK4 step of the wingbeat map: sim.dt_s, or the automatic one"),
     "wall_s": ("s", "wall time"),
 }
 
@@ -493,6 +498,7 @@ class Synthesis:
     r_fdc: float
     wall_s: float
     full_state_gain: np.ndarray = field(repr=False)
+    dt_s: float = math.nan
 
     def to_json(self) -> dict:
         return {k: getattr(self, k) for k in SYNTHESIS}
@@ -572,4 +578,5 @@ def synthesize_kc(
         r_fdc=r_fdc,
         wall_s=time.perf_counter() - start,
         full_state_gain=k_full,
+        dt_s=wmap.packed.dt,
     )

@@ -15,6 +15,7 @@ each FDC's nominal length, kept inside its bounds).
 
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
+from aerobat import sim as S
 from aerobat.design import Design, load_design
 from aerobat.design.settings import Settings
 from aerobat.loadcell import LoadCell, loadcell
@@ -47,6 +49,7 @@ RESULTS = {
     "weight_N": ("N", "robot weight"),
     "roots_deg": ("deg", "every pitch in the range where the moment vanishes"),
     "pitch_range_deg": ("deg", "the range searched"),
+    "dt_s": ("s", "RK4 step of the load-cell runs: sim.dt_s, or the automatic one"),
 }
 
 
@@ -68,6 +71,7 @@ class Trim:
     pitch_range_deg: tuple[float, float]
     grid_deg: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     grid_moment_Nm: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    dt_s: float = math.nan
 
     @property
     def trimmed(self) -> bool:
@@ -237,6 +241,7 @@ def trim(
         pitch_range_deg=(float(lo), float(hi)),
         grid_deg=grid,
         grid_moment_Nm=values,
+        dt_s=S.resolve_step(design, settings)[0],
     )
 
 

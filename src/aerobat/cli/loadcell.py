@@ -118,7 +118,8 @@ def loadcell_cmd(
 
     JSON keys: design, pitch_deg, wind_m_s, fdc_mm, flap_hz, beats, spinup_s, force_W (N, W),
     moment_B (N·m, about the cycle-mean CoM, body axes; + y is nose-down), lift_N (force_W z),
-    thrust_N (force_W x), weight_N, com_B_m. With --sweep, a list of them (JSON) or a table.
+    thrust_N (force_W x), weight_N, com_B_m, dt_s (the RK4 step, s). With --sweep, a list of
+    them (JSON) or a table.
     """
     from aerobat.design import load_design
     from aerobat.design.settings import load_settings

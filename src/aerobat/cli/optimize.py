@@ -174,16 +174,19 @@ def optimize_gait_cmd(
     from aerobat.optimize import gait_problem
 
     with bad_input_exits(RunFolderError):
-        budget, seed, refine = _prepare(out, resume, force, budget, seed, refine, 300)
+        # the design and the step are checked before the folder is touched
         check_flaps(load_design(design))
         problem = gait_problem(
             str(design), load_settings(config).with_overrides(control={"controller": "open"})
         )
+        budget, seed, refine = _prepare(out, resume, force, budget, seed, refine, 300)
         again = _again("gait", design, out, config, _pool_flags(workers, ray))
         result = _run_optimisation(
             problem, out, budget, seed, workers, ray, resume, force, refine, again
         )
-    print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})
+    print_json(
+        {k: result.get(k) for k in ("parameters", "cost", "evaluations", "wall_time_s", "dt_s")}
+    )
 
 
 def read_gait_result(path: Path) -> tuple[dict[str, float], float]:
@@ -251,16 +254,19 @@ def optimize_pitch_cmd(
 
     with bad_input_exits(RunFolderError):
         params, pitch = read_gait_result(gait)
-        budget, seed, refine = _prepare(out, resume, force, budget, seed, refine, 200)
         base = load_settings(config).with_overrides(
             control={"fdc_ref_mm": params, "pitch_ref_deg": pitch}, sim={"pitch_deg": pitch}
         )
+        # the design and the step are checked before the folder is touched
         check_flaps(load_design(design), params)
         problem = pitch_problem(str(design), base, kc_bound)
+        budget, seed, refine = _prepare(out, resume, force, budget, seed, refine, 200)
         more = ["--gait", str(gait), "--kc-bound-mm-per-deg", repr(kc_bound)]
         more += _pool_flags(workers, ray)
         again = _again("pitch", design, out, config, more)
         result = _run_optimisation(
             problem, out, budget, seed, workers, ray, resume, force, refine, again
         )
-    print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})
+    print_json(
+        {k: result.get(k) for k in ("parameters", "cost", "evaluations", "wall_time_s", "dt_s")}
+    )

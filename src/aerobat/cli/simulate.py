@@ -52,7 +52,14 @@ def simulate_cmd(
         float | None, typer.Option("--t-end", metavar="S", help="Simulated time, s [1].")
     ] = None,
     dt: Annotated[
-        float | None, typer.Option("--dt", metavar="S", help="RK4 step, s [1e-4].")
+        float | None,
+        typer.Option(
+            "--dt",
+            metavar="S",
+            help="RK4 step, s [automatic: the largest 1e-4/k s the design's rods allow, 1e-4 "
+            "for mimic and ks7; see aerobat design check]. A step above the rods' limit is "
+            "refused.",
+        ),
     ] = None,
     pitch_deg: Annotated[
         float | None,
@@ -95,7 +102,13 @@ def simulate_cmd(
     ] = None,
     save_every: Annotated[
         int | None,
-        typer.Option("--save-every", metavar="K", min=1, help="Keep every K-th step [10]."),
+        typer.Option(
+            "--save-every",
+            metavar="K",
+            min=1,
+            help="Keep every K-th step [10]; with the automatic step, every K-th step of 1e-4 s "
+            "(samples K × 0.1 ms apart).",
+        ),
     ] = None,
     force: Annotated[
         bool, typer.Option("--force", help="Overwrite an existing --out file.")
@@ -161,7 +174,8 @@ def simulate_cmd(
             )
             raise typer.Exit(stop.exit_code) from None
     note(
-        f"wrote {out} ({traj.status}, {traj['t'][-1]:.3f} s simulated in {traj.wall_time_s:.1f} s)"
+        f"wrote {out} ({traj.status}, {traj['t'][-1]:.3f} s simulated at dt = {traj.dt_s:.3g} s "
+        f"in {traj.wall_time_s:.1f} s)"
     )
     if traj.status == "interrupted":
         console(stderr=True).print(

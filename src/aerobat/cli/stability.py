@@ -101,7 +101,7 @@ def stability_cmd(
     (one batch of rollouts on all cores), its eigenvalues labelled by their dominant states.
 
     JSON keys: design, controller, period_s, orbit_residual, converged, multipliers ([re, im],
-    largest |λ| first), max_abs, modes, orbit, state_names, wall_s.
+    largest |λ| first), max_abs, modes, orbit, state_names, dt_s (the RK4 step, s), wall_s.
     """
     from aerobat.plots.common import FigureFormatError, check_figure_path
     from aerobat.stability import stability
@@ -173,7 +173,7 @@ def synthesize_kc_cmd(
     l_ref = l_ref,zp + K_c (θ_y,ref − θ_y) (aerobat.stability.synthesize_kc).
 
     JSON keys: kc_mm_per_deg, closed_loop_max_abs, open_loop_max_abs, lqr_max_abs,
-    pitch_ref_deg, q_pitch, r_fdc, wall_s.
+    pitch_ref_deg, q_pitch, r_fdc, dt_s (the RK4 step, s), wall_s.
     """
     from aerobat.stability import synthesize_kc
 

@@ -55,7 +55,7 @@ def trim_cmd(
 
     JSON keys: design, wind_m_s, fdc_mm, trim_pitch_deg (null: no trim in [-89°, 89°]),
     dM_dpitch_Nm_per_deg, dM_dfdc_Nm_per_mm, trim_at_fdc_bounds_deg, lift_N, thrust_N,
-    weight_N, roots_deg, pitch_range_deg.
+    weight_N, roots_deg, pitch_range_deg, dt_s (the RK4 step of the runs, s).
     """
     from aerobat.design.settings import load_settings
     from aerobat.plots.common import FigureFormatError, check_figure_path

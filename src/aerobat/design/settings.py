@@ -211,12 +211,33 @@ class Control(_Section):
     pitch_ref_deg: float = Field(33.0, description="θ_y,ref, positive nose-down (seed: 33°)")
 
 
+#: the seed's RK4 step, s, and the largest automatic one (aerobat.steps): a design whose rods
+#: allow it flies at exactly this step (docs/performance.md, step-size study)
+NOMINAL_DT_S = 1e-4
+
+
 class Sim(_Section):
     """Numerics and initial conditions."""
 
     t_end_s: float = Field(1.0, gt=0, le=600)
-    dt_s: float = Field(1e-4, gt=0, le=1e-2, description="RK4 step (docs/performance.md study)")
-    save_every: int = Field(10, ge=1, description="keep every k-th step")
+    dt_s: float | None = Field(
+        None,
+        gt=0,
+        le=1e-2,
+        description=(
+            "RK4 step, s. None (the default): automatic, the largest 1e-4/k s (k whole) that "
+            "the design's rods allow with a margin of 1.25 (aerobat.steps; 1e-4 s for mimic "
+            "and ks7, docs/performance.md). A given step above the rods' limit is refused"
+        ),
+    )
+    save_every: int = Field(
+        10,
+        ge=1,
+        description=(
+            "keep every k-th step; with the automatic step, every k-th step of 1e-4 s (the "
+            "saved samples stay k × 1e-4 s apart whatever step the rods need)"
+        ),
+    )
     pitch_deg: float = Field(
         0.0,
         ge=-89,
@@ -241,7 +262,12 @@ class Sim(_Section):
 
     @model_validator(mode="after")
     def _at_least_one_step(self):
-        if self.t_end_s < self.dt_s:
+        if self.dt_s is None and self.t_end_s < NOMINAL_DT_S:
+            raise ValueError(
+                f"t_end_s = {self.t_end_s} is shorter than the automatic step's bound "
+                f"{NOMINAL_DT_S:g} s; simulate longer or give dt_s"
+            )
+        if self.dt_s is not None and self.t_end_s < self.dt_s:
             raise ValueError(
                 f"t_end_s = {self.t_end_s} is shorter than one step dt_s = {self.dt_s}"
             )

@@ -106,7 +106,8 @@ class PitchHoldEnv(gym.Env):
         ``control.fdc_ref_mm`` the FDC references at reset.
     control_period_s
         Time between actions, s, a whole number of RK4 steps (default: one wingbeat,
-        1 / ``control.flap_hz``; ``settings.sim.dt_s`` acts at every step).
+        1 / ``control.flap_hz``; the stabiliser acts at every RK4 step, :attr:`dt`: the
+        settings' ``sim.dt_s`` or the automatic step of :func:`aerobat.sim.resolve_step`).
     episode_s
         Time limit, s.
     action_mode

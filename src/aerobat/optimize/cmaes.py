@@ -11,7 +11,7 @@ Files in the output folder::
     checkpoint.npz    every full generation's samples (scaled box), costs, and numpy's random
                       state before its samples were drawn
     result.json       the best parameters with units, cost, evaluations, wall time, seed, config,
-                      and status: "ok", or "interrupted" with the reason (the best so far)
+                      the RK4 step of the rollouts (dt_s), and status: "ok", or "interrupted" with the reason (the best so far)
 
 No pickle: loading a pickle from a shared run folder would run whatever code it holds. A
 resume instead *replays* the run: a fresh optimiser with the run's seed is asked for each saved
@@ -594,4 +594,5 @@ class _Loop:
             "seed": seed,
             "config": p.base,
             "weights": asdict(p.weights),
+            "dt_s": getattr(p, "dt_s", None),
         }

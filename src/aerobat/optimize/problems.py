@@ -85,6 +85,9 @@ class Problem:
         The settings (``Settings.model_dump()``) every rollout starts from.
     lower, upper : tuple of float
         Box bounds of x (the units of x).
+    dt_s : float or None
+        The RK4 step every rollout takes (the base settings' ``sim.dt_s`` or the automatic
+        step: it depends on neither l_ref, θ_y nor K_c, so all rollouts share it).
     """
 
     kind: str
@@ -94,6 +97,7 @@ class Problem:
     upper: tuple[float, ...]
     names: tuple[str, ...]
     weights: Weights = field(default_factory=Weights)
+    dt_s: float | None = None
 
     def definition(self) -> dict:
         """What defines the problem, as a run folder records it (``run.json``): kind, design
@@ -149,22 +153,53 @@ class Problem:
         )
 
 
+def _flight_step(d, base: Settings) -> float:
+    """The step of every rollout, checked before any runs: a design that does not revolve at
+    its FDC bounds or a ``sim.dt_s`` its rods cannot take is bad input, not a failed rollout.
+
+    Raises
+    ------
+    DesignError
+        (:func:`aerobat.sim.check_revolves`, :func:`aerobat.sim.resolve_step`).
+    """
+    from aerobat import sim as S
+
+    S.check_revolves(d)
+    return S.resolve_step(d, base)[0]
+
+
 def gait_problem(design: str, base: Settings, weights: Weights | None = None) -> Problem:
     """Seed eq. 21: x = [l_ref (mm) for every FDC, θ_y (deg)], bounds: the design's FDC bounds
-    and θ_y in [0°, 60°]."""
+    and θ_y in [0°, 60°].
+
+    Raises
+    ------
+    DesignError
+        Before any rollout, for a design or step no rollout could fly (:func:`_flight_step`).
+    """
     d = load_design(design)
+    dt = _flight_step(d, base)
     names = (*d.fdcs, "pitch_deg")
     lower = (*(f.min_mm for f in d.fdcs.values()), 0.0)
     upper = (*(f.max_mm for f in d.fdcs.values()), 60.0)
-    return Problem("gait", design, base.model_dump(), lower, upper, names, weights or Weights())
+    return Problem(
+        "gait", design, base.model_dump(), lower, upper, names, weights or Weights(), dt
+    )
 
 
 def pitch_problem(
     design: str, base: Settings, kc_bound_mm_per_deg: float = 1.0, weights: Weights | None = None
 ) -> Problem:
     """Seed eq. 23: x = K_c (mm/deg) for every FDC within ±kc_bound; ``base`` carries
-    l_ref,zp, θ_y and θ_y,ref."""
+    l_ref,zp, θ_y and θ_y,ref.
+
+    Raises
+    ------
+    DesignError
+        Before any rollout, for a design or step no rollout could fly (:func:`_flight_step`).
+    """
     d = load_design(design)
+    dt = _flight_step(d, base)
     names = tuple(f"kc_{n}" for n in d.fdcs)
     n = len(names)
     return Problem(
@@ -175,6 +210,7 @@ def pitch_problem(
         (kc_bound_mm_per_deg,) * n,
         names,
         weights or Weights(),
+        dt,
     )
 
 
