@@ -33,8 +33,8 @@ Modelled (the numbers are the packed kernel's, not retyped here)::
   per segment covering its membrane (the default rectangle: chord ``physical.chord_m`` = 20 cm,
   leading edge as ``planform.outlines_mm``, the segment's span, 1 mm thick) and on the body's
   ellipsoid, so every body gets the ellipsoid fluid model;
-- RK4 (``integrator="RK4"``) at dt = ``sim.dt_s`` = 1e-4 s, contacts off (aerobat has none),
-  the body starting at rest at the settings' pitch (``sim.pitch_deg``) and falling.
+- RK4 (``integrator="RK4"``) at aerobat's step (``Packed.dt``: 1e-4 s for mimic), contacts
+  off (aerobat has none), the body starting at rest at the settings' pitch (``sim.pitch_deg``) and falling.
 
 Not modelled: the KS linkage itself (no crank, no FDCs, no Newton solve of the loops: the wing
 angles it imposes are precomputed set points), the rods as elastic links between moving KS
@@ -257,7 +257,7 @@ def build_mujoco_mimic(settings: Settings | None = None, design: str = "mimic") 
     pitch = math.radians(settings.sim.pitch_deg)
     xml = f"""<mujoco model="aerobat_{design}_five_bodies">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{settings.sim.dt_s:.17g}" integrator="RK4"
+  <option timestep="{packed.dt:.17g}" integrator="RK4"
           gravity="0 0 {-ph.g_m_s2 if settings.sim.gravity else 0.0:.17g}"
           density="{ph.rho_kg_m3:.17g}" viscosity="{AIR_VISCOSITY_PA_S:.17g}">
     <flag contact="disable"/>
@@ -285,7 +285,7 @@ def build_mujoco_mimic(settings: Settings | None = None, design: str = "mimic") 
         crank_rad=crank,
         setpoint_rad=setpoint,
         omega_rad_s=2.0 * math.pi * settings.control.flap_hz,
-        dt=settings.sim.dt_s,
+        dt=packed.dt,
     )
 
 

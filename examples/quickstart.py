@@ -157,7 +157,8 @@ while not done:
     done = terminated or truncated
 env.close()
 reference = simulate(design, closed)  # the kernel's own stabiliser
-beat = round(env.unwrapped.control_period_s / (closed.sim.dt_s * closed.sim.save_every))
+spacing = float(reference["t"][1] - reference["t"][0])  # the saved samples' spacing, s
+beat = round(env.unwrapped.control_period_s / spacing)
 n = min(len(pitch_env), len(reference["pitch"][::beat]))
 gap = np.max(np.abs(np.array(pitch_env[:n]) - np.degrees(reference["pitch"][::beat][:n])))
 print(f"episode return {total:.4f} ({info['status']}); largest pitch gap to simulate: {gap:.2e}°")

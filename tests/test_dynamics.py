@@ -313,7 +313,8 @@ def test_rk4_converges_at_fourth_order():
         p = packed(
             "mimic",
             sim={"t_end_s": t_end, "dt_s": dt, "pitch_deg": 10.0},
-            springs={"rod_k_n_m": 3e3},
+            # soft, lightly damped rods (ks7's damping): the rods allow RK4 every step here
+            springs={"rod_k_n_m": 3e3, "rod_b_ns_m": 5.0},
             aero={"enabled": False},
         )
         p.y0[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 2] = 2 * math.pi * 10
@@ -339,7 +340,7 @@ def test_simulate_reports_a_blow_up_with_time_and_reason():
     traj = simulate(
         "mimic",
         Settings().with_overrides(
-            sim={"t_end_s": 0.05, "dt_s": 1e-4}, springs={"rod_b_ns_m": 3000.0}
+            sim={"t_end_s": 0.05}, springs={"rod_stretch_limit_m": 1e-5}
         ),
     )
     assert not traj.ok

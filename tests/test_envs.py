@@ -15,7 +15,7 @@ gym = pytest.importorskip("gymnasium")
 
 from aerobat import sim as S  # noqa: E402
 from aerobat.cli import app  # noqa: E402
-from aerobat.design import DesignError  # noqa: E402
+from aerobat.design import DesignError, load_design  # noqa: E402
 from aerobat.design.settings import Settings  # noqa: E402
 from aerobat.envs import PITCH_HOLD_ID, PitchHoldEnv, PitchHoldVectorEnv  # noqa: E402  (registers it)
 from aerobat.flight import Trajectory, simulate  # noqa: E402
@@ -95,7 +95,7 @@ def test_the_seed_kc_policy_flies_the_flight_of_simulate_pitch(simulated_pitch_l
     pitch, info = run_policy(
         env, policy, {"pitch_deg": PITCH_DEG, "wind_m_s": settings.aero.wind_m_s}
     )
-    per_beat = round(env.control_period_s / (settings.sim.dt_s * settings.sim.save_every))
+    per_beat = round(env.control_period_s / (env.dt * env.packed.save_every))
     reference = np.degrees(traj["pitch"][::per_beat])
     n = min(len(pitch), len(reference))
     assert n == len(reference) or not traj.ok  # both ran the whole 4 s, or both failed
@@ -111,7 +111,7 @@ def test_a_held_reference_is_the_open_loop_flight_exactly():
     pitch, _ = run_policy(
         env, lambda obs: action, {"pitch_deg": PITCH_DEG, "wind_m_s": settings.aero.wind_m_s}
     )
-    per_beat = round(env.control_period_s / (settings.sim.dt_s * settings.sim.save_every))
+    per_beat = round(env.control_period_s / (env.dt * env.packed.save_every))
     assert np.array_equal(pitch, np.degrees(traj["pitch"][::per_beat]))
 
 
@@ -120,7 +120,7 @@ def test_the_kc_policy_on_the_references_at_every_step_tracks_simulate():
     traj = simulate("mimic", settings)
     env = PitchHoldEnv(
         settings=settings,
-        control_period_s=settings.sim.dt_s,
+        control_period_s=S.resolve_step(load_design("mimic"), settings)[0],
         episode_s=SAMPLED_WINDOW_S,
         tumble_deg=None,
     )
@@ -130,8 +130,9 @@ def test_the_kc_policy_on_the_references_at_every_step_tracks_simulate():
         {"pitch_deg": PITCH_DEG, "wind_m_s": settings.aero.wind_m_s},
     )
     reference = np.degrees(traj["pitch"])
-    n = min(len(pitch[:: settings.sim.save_every]), len(reference))
-    assert np.max(np.abs(pitch[:: settings.sim.save_every][:n] - reference[:n])) < AGREEMENT_DEG
+    every = env.packed.save_every
+    n = min(len(pitch[::every]), len(reference))
+    assert np.max(np.abs(pitch[::every][:n] - reference[:n])) < AGREEMENT_DEG
 
 
 def test_stepping_never_compiles_the_kernel_again():

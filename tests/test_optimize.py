@@ -82,8 +82,8 @@ def test_resume_without_a_checkpoint_says_so(tmp_path):
 
 
 def test_failed_rollouts_get_a_penalty_and_their_reason(tmp_path):
-    # rod damping far past what RK4 at 1e-4 s can take: every rollout blows up early
-    base = Settings().with_overrides(sim={"t_end_s": 0.02}, springs={"rod_b_ns_m": 3000.0})
+    # a rod allowed to stretch 1 µm only: every rollout stops early
+    base = Settings().with_overrides(sim={"t_end_s": 0.02}, springs={"rod_stretch_limit_m": 1e-6})
     problem = gait_problem("mimic", base)
     result = run_cmaes(problem, SerialEvaluator(), tmp_path, Budget(evaluations=4, popsize=2))
     rows = [json.loads(x) for x in (tmp_path / "history.jsonl").read_text().splitlines()]

@@ -167,7 +167,8 @@ def test_bad_config_file_is_rejected_naming_the_key(tmp_path):
 
 def test_failed_run_is_written_marked_failed_and_exits_1(tmp_path):
     cfg = tmp_path / "stiff.toml"
-    cfg.write_text("[springs]\nrod_b_ns_m = 3000.0\n")  # unstable at dt 1e-4: the run blows up
+    # a rod allowed to stretch 10 µm only: the run stops at its first wingbeats
+    cfg.write_text("[springs]\nrod_stretch_limit_m = 1e-5\n")
     out = tmp_path / "failed.h5"
     result = invoke(
         "simulate", "--design", "mimic", "--config", str(cfg), "--t-end", "0.05", "--out", str(out)

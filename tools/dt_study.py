@@ -5,7 +5,8 @@ changes by less than a tolerance.
 
 For each dt it prints the largest change, relative to the run's range, of the body position,
 velocity, pitch and wing angles between dt and dt/2 over the whole run (samples every 1 ms).
-The results are recorded in docs/performance.md.
+The results are recorded in docs/performance.md. Steps above what the design's rods allow
+(aerobat.steps: 1.39e-4 s for mimic) are refused by the kernel and skipped here.
 """
 
 from __future__ import annotations
@@ -50,7 +51,11 @@ def main() -> None:
             aero={"enabled": not args.no_aero},
         )
         t0 = time.perf_counter()
-        traj = simulate(args.design, settings)
+        try:
+            traj = simulate(args.design, settings)
+        except ValueError as err:  # the rods' limit (aerobat.steps)
+            print(f"dt {dt:.3e} s: refused: {err}")
+            continue
         runs[dt] = traj
         print(f"dt {dt:.3e} s: {traj.status} {traj.reason} ({time.perf_counter() - t0:.1f} s)")
     dts = sorted(runs, reverse=True)

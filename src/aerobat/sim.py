@@ -772,7 +772,9 @@ def _limit_key(design: Design, settings: Settings) -> tuple[str, str]:
     )
 
 
-def step_limit(design: Design, settings: Settings | None = None) -> StepLimit:
+def step_limit(
+    design: Design, settings: Settings | None = None, fdc_m: list[np.ndarray] | None = None
+) -> StepLimit:
     """What the design's rods allow RK4 (:mod:`aerobat.steps`), cached per design and per
     physical, planform and spring settings (an optimisation packs once per rollout).
 
@@ -782,12 +784,22 @@ def step_limit(design: Design, settings: Settings | None = None) -> StepLimit:
     humerus). They do not depend on the FDC references, so every rollout of an optimisation
     takes the same step.
 
+    Parameters
+    ----------
+    fdc_m : list of (m,) arrays, optional
+        Analyse these FDC settings (m) instead of the corners, not cached (e.g. one gait's
+        limit). Each must revolve.
+
     Returns
     -------
     StepLimit
         ``max_stable_dt_s`` is inf when no setting revolves (nothing to analyse).
     """
     settings = Settings() if settings is None else settings
+    if fdc_m is not None:
+        rig = build(design, "rigid")
+        sweeps = [CornerSweep(f, *rig.sweep(f, points=MODE_CRANK_POINTS)) for f in fdc_m]
+        return _limit_over(design, settings, sweeps)
     key = _limit_key(design, settings)
     hit = _LIMITS.get(key)
     if hit is not None:
@@ -796,6 +808,11 @@ def step_limit(design: Design, settings: Settings | None = None) -> StepLimit:
     revolving = [c for c in corners if c.ok]
     if nominal.ok and not any(np.array_equal(c.fdc_m, nominal.fdc_m) for c in revolving):
         revolving.append(nominal)
+    return _remember(_LIMITS, key, _limit_over(design, settings, revolving))
+
+
+def _limit_over(design: Design, settings: Settings, revolving: list[CornerSweep]) -> StepLimit:
+    """:func:`step_limit` over the revolutions ``revolving``."""
     rigid = build(design, "rigid")
     names = list(design.fdcs)
     rod_h, rod_r = _rods_of(design)
@@ -847,13 +864,12 @@ def step_limit(design: Design, settings: Settings | None = None) -> StepLimit:
         np.array(mass_all), np.concatenate(k_all), np.concatenate(c_all), k_joint, c_joint
     )
     rods = steps.rod_modes((rod_h.name, rod_r.name), k_b, md, np.concatenate(crank_all), fdc_all)
-    limit = StepLimit(
+    return StepLimit(
         rods=rods,
         max_stable_dt_s=float(md.max_dt.min()),
         max_stable_dt_symmetric_s=float(md.max_dt[:, 0].min()),
         configurations=len(mass_all),
     )
-    return _remember(_LIMITS, key, limit)
 
 
 def resolve_step(design: Design, settings: Settings) -> tuple[float, int]:

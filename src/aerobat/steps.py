@@ -57,7 +57,8 @@ from aerobat.design.settings import NOMINAL_DT_S
 #: measured failures to within 10 %, erring on the safe side (module docstring), and are taken
 #: on a grid (crank every 10°, the low/nominal/high FDC corners) whose gaps move a lever or an
 #: inertia a little; 1.25 covers both and leaves the fastest mode well damped by RK4
-#: (|R(λh)| ≤ 0.93 at ζ = 0.5). A larger margin would cost steps that no measurement asks for:
+#: (|R(λh)| = 0.61 per step at ζ = 0.5, 0.57 at ζ = 0). A larger margin would cost steps that
+#: no measurement asks for:
 #: mimic's limit over its FDC range is 1.39e-4 s, so its step stays the seed's 1e-4 s
 STEP_MARGIN = 1.25
 #: the smallest automatic step: below it the rods are too stiff for an explicit integrator
@@ -94,6 +95,13 @@ def rk4_amplification(z):
 _RAY_END = 3.0
 _RAY_GRID = np.linspace(0.0, _RAY_END, 61)[1:]
 _BISECTIONS = 50  # 0.05 / 2⁵⁰: below rounding
+#: Re λ/|λ| above which a mode grows (RK4 takes no step of it); below it, rounding of an
+#: undamped mode's eigenvalues (1e-15 relative)
+GROWING_RE = 1e-9
+#: h|λ| at the limit lies between these for every eigenvalue of the closed left half-plane
+#: (2.6156 at ζ ≈ 0.54, 2.9601 at ζ ≈ 0.14: tests/test_steps.py), so only the eigenvalues
+#: whose lower bound undercuts the others' upper bounds can set a limit
+RAY_X_MIN, RAY_X_MAX = 2.615, 2.961
 
 
 def rk4_step_limit(lam) -> np.ndarray:
@@ -138,6 +146,9 @@ def rk4_step_limit(lam) -> np.ndarray:
         hi = np.where(bad, mid, hi)
         lo = np.where(bad, lo, mid)
     x = np.where(crosses, lo, np.inf)
+    # a growing mode: |R| grows from x = 0 (d|R|²/dx = 2 Re e there); an undamped one's
+    # eigenvalues carry rounding in their real part, whichever its sign
+    x = np.where(e.real > GROWING_RE, 0.0, x)
     out[live] = x[back.ravel()] / mag[live]
     return out
 
@@ -225,7 +236,8 @@ class Modes:
     share : (N, 2, 4, 2) array
         Each rod's (humerus, radius) share of each mode's rod-spring energy.
     max_dt : (N, 2, 4) array
-        :func:`rk4_step_limit` of each eigenvalue, s.
+        :func:`rk4_step_limit` of each eigenvalue that can set a minimum (every rod's, the
+        symmetric modes', all modes'), s; a lower bound for the others.
     """
 
     lam: np.ndarray
@@ -274,13 +286,45 @@ def modes(mass: np.ndarray, k_rod: np.ndarray, c_rod: np.ndarray, k_joint, c_joi
         a[:, :2, 2:] = np.eye(2)
         a[:, 2:, :2] = -np.linalg.solve(m_eff, k_r)
         a[:, 2:, 2:] = -np.linalg.solve(m_eff, c_r)
-        w, vecs = np.linalg.eig(a)
-        x = vecs[:, :2, :]  # the angles' part of each eigenvector (N, 2, 4)
-        energy = np.abs(np.einsum("nim,nrij,njm->nmr", x.conj(), kr, x))  # (N, 4, 2 rods)
+        w = np.linalg.eigvals(a)  # (N, 4)
+        # each eigenvector's angles x span the null space of Q(λ) = λ² M + λ C + K (2 × 2): of
+        # its two candidate null vectors, the one of the larger norm (Q ≠ 0 for a mode)
+        q = (
+            w[..., None, None] ** 2 * m_eff[:, None]
+            + w[..., None, None] * c_r[:, None]
+            + k_r[:, None]
+        )
+        x1 = np.stack([-q[..., 0, 1], q[..., 0, 0]], axis=-1)
+        x2 = np.stack([q[..., 1, 1], -q[..., 1, 0]], axis=-1)
+        pick = np.linalg.norm(x1, axis=-1) >= np.linalg.norm(x2, axis=-1)
+        x = np.where(pick[..., None], x1, x2)  # (N, 4, 2)
+        energy = np.abs(np.einsum("nmi,nrij,nmj->nmr", x.conj(), kr, x))  # (N, 4, 2 rods)
         total = energy.sum(axis=-1, keepdims=True)
         share[:, sym] = np.where(total > 0.0, energy / np.where(total > 0.0, total, 1.0), 0.0)
         lam[:, sym] = w
-    return Modes(lam=lam, share=share, max_dt=rk4_step_limit(lam))
+    return Modes(lam=lam, share=share, max_dt=_candidate_limits(lam, share))
+
+
+def _candidate_limits(lam: np.ndarray, share: np.ndarray) -> np.ndarray:
+    """:func:`rk4_step_limit` of the eigenvalues that can set a minimum (of every rod's modes,
+    of the symmetric ones, of all): exact for them, the lower bound RAY_X_MIN/|λ| for the rest
+    (which no minimum reaches: each is above some other eigenvalue's exact limit)."""
+    mag = np.abs(lam)
+    with np.errstate(divide="ignore"):
+        lower = np.where(mag > 0.0, RAY_X_MIN / mag, np.inf)
+        upper = np.where(mag > 0.0, RAY_X_MAX / mag, np.inf)
+    held = share.sum(axis=-1) > 0.0
+    owner = np.where(held, share.argmax(axis=-1), -1)
+    symmetric = np.zeros(lam.shape, dtype=bool)
+    symmetric[:, 0] = True
+    candidate = np.zeros(lam.shape, dtype=bool)
+    for group in (owner == 0, owner == 1, symmetric, np.ones(lam.shape, dtype=bool)):
+        if group.any():
+            candidate |= group & (lower <= upper[group].min())
+    candidate |= np.real(lam) > 0.0  # growing: its limit is 0
+    out = lower.copy()
+    out[candidate] = rk4_step_limit(lam[candidate])
+    return out
 
 
 @dataclass(frozen=True)
@@ -405,8 +449,8 @@ def rod_modes(
                 k_n_m=float(k_b[rod, 0]),
                 b_ns_m=float(k_b[rod, 1]),
                 mode_hz=float(mag / (2 * math.pi)),
-                zeta=float(-lam.real / mag) if mag > 0 else 0.0,
-                max_dt_s=float(md.max_dt[idx]),
+                zeta=max(0.0, float(-lam.real / mag)) if mag > 0 else 0.0,
+                max_dt_s=float(rk4_step_limit(lam)),
                 symmetry=SYMMETRIES[idx[1]],
                 crank_deg=float(math.degrees(crank_rad[idx[0]]) % 360.0),
                 fdc_mm=dict(fdc_mm[idx[0]]),

@@ -166,6 +166,7 @@ def simulate_cmd(
                     f"pitch, or drop {'it' if one else 'them'}"
                 )
             check_flaps(d, settings.control.fdc_ref_mm)
+            _say_step(d, settings, from_flag=dt is not None)
             traj = _fly(d, settings, stop)
             traj.save(out, overwrite=force)
         except KeyboardInterrupt as err:
@@ -185,6 +186,30 @@ def simulate_cmd(
     if not traj.ok:
         console(stderr=True).print(f"[bold red]failed:[/] {escape(traj.reason)}")
         raise typer.Exit(1)
+
+
+def _say_step(d, settings, from_flag: bool) -> None:
+    """Check the step before the run (refusing one the rods cannot take, exit 2, in the words
+    of --dt when the flag gave it) and say so when the automatic step is below the seed's
+    1e-4 s."""
+    from aerobat import sim
+    from aerobat.design.settings import NOMINAL_DT_S
+
+    sim.check_revolves(d)
+    try:
+        dt, _ = sim.resolve_step(d, settings)
+    except DesignError as err:
+        given = settings.sim.dt_s
+        text = str(err)
+        if from_flag:
+            text = text.replace(f"sim.dt_s = {given:g} s", f"--dt {given:g} s (sim.dt_s)", 1)
+        raise BadInput(text) from None
+    if settings.sim.dt_s is None and dt < NOMINAL_DT_S:
+        worst = sim.step_limit(d, settings).limiting
+        note(
+            f"automatic step {dt:.3g} s: {worst.describe()}, which RK4 takes up to "
+            f"{worst.max_dt_s:.3g} s (aerobat design check {d.name})"
+        )
 
 
 def _fly(d, settings, stop: StopRequest):
