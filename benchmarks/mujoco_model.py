@@ -34,7 +34,8 @@ Modelled (the numbers are the packed kernel's, not retyped here)::
   leading edge as ``planform.outlines_mm``, the segment's span, 1 mm thick) and on the body's
   ellipsoid, so every body gets the ellipsoid fluid model;
 - RK4 (``integrator="RK4"``) at aerobat's step (``Packed.dt``: 1e-4 s for mimic), contacts
-  off (aerobat has none), the body starting at rest at the settings' pitch (``sim.pitch_deg``) and falling.
+  off (aerobat has none), the body starting at rest at the settings' pitch
+  (``sim.pitch_deg``) and falling.
 
 Not modelled: the KS linkage itself (no crank, no FDCs, no Newton solve of the loops: the wing
 angles it imposes are precomputed set points), the rods as elastic links between moving KS

@@ -129,7 +129,7 @@ def test_flying_a_design_whose_corners_do_not_revolve_is_bad_input(wide_bounds, 
     assert "fdcs.l2" in result.output and "l2 = 29 mm (min)" in result.output
     assert "aerobat design check wide_bounds" in result.output
     assert not out.exists()
-    with pytest.raises(DesignError, match="fdcs.l2"):
+    with pytest.raises(DesignError, match=r"fdcs\.l2"):
         S.pack_model(load_design(wide_bounds), Settings())
 
 

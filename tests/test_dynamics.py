@@ -339,9 +339,7 @@ def test_state_derivative_at_rest_is_zero_without_gravity():
 def test_simulate_reports_a_blow_up_with_time_and_reason():
     traj = simulate(
         "mimic",
-        Settings().with_overrides(
-            sim={"t_end_s": 0.05}, springs={"rod_stretch_limit_m": 1e-5}
-        ),
+        Settings().with_overrides(sim={"t_end_s": 0.05}, springs={"rod_stretch_limit_m": 1e-5}),
     )
     assert not traj.ok
     assert "stopped at t =" in traj.reason and "rod" in traj.reason

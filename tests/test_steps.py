@@ -77,8 +77,9 @@ def test_rod_matrices_are_the_derivatives_of_the_kernels_rod_forces(design):
     pts = np.zeros((2, 2, 2, 3))
     zero = np.zeros(p.q1_0.shape[1])
     for side in range(2):
-        dyn.ks_rod_points(m.ks, m.s, m.ints, p.q1_0[side], zero, side, zero, np.empty((3, 2)),
-                          pts[side])
+        dyn.ks_rod_points(
+            m.ks, m.s, m.ints, p.q1_0[side], zero, side, zero, np.empty((3, 2)), pts[side]
+        )
 
     def q_rod(theta, thetad):
         v = np.zeros(10)
@@ -104,7 +105,9 @@ def test_rod_matrices_are_the_derivatives_of_the_kernels_rod_forces(design):
     ix = rigid.index
     shoulder, elbow = S.wing_joints(d)
     rods = S._rods_of(d)
-    k_b = np.array([[m.s[dyn.S_ROD_K_H], m.s[dyn.S_ROD_B_H]], [m.s[dyn.S_ROD_K_R], m.s[dyn.S_ROD_B_R]]])
+    k_b = np.array(
+        [[m.s[dyn.S_ROD_K_H], m.s[dyn.S_ROD_B_H]], [m.s[dyn.S_ROD_K_R], m.s[dyn.S_ROD_B_R]]]
+    )
     k_rod, c_rod = steps.rod_matrices(
         k_b,
         (m.s[dyn.S_ROD_L0_H] > 0, m.s[dyn.S_ROD_L0_R] > 0),

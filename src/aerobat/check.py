@@ -131,7 +131,11 @@ def _mm(design: Design, fdc_m: np.ndarray) -> dict[str, float]:
 
 def _loop_kind(design: Design, joint: str) -> str:
     members = design.joints[joint]
-    return "rod" if any(design.links[m].kind == "rod" for m in members if m in design.links) else "loop"
+    return (
+        "rod"
+        if any(design.links[m].kind == "rod" for m in members if m in design.links)
+        else "loop"
+    )
 
 
 def _transmission(design: Design, sweeps: list[S.CornerSweep]) -> list[LoopMargin]:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numba as nb
@@ -665,6 +666,10 @@ _SWEEPS: dict[str, tuple[CornerSweep, tuple[CornerSweep, ...]]] = {}
 #: per design digest and the settings the rods' modes depend on: the step limit
 _LIMITS: dict[tuple[str, str], StepLimit] = {}
 _CACHE_SIZE = 16
+#: one computation per key when threads pack at once (flight.simulate_batch, a load-cell sweep):
+#: the others wait for it and take the cached result
+_SWEEPS_LOCK = threading.Lock()
+_LIMITS_LOCK = threading.Lock()
 
 
 def design_digest(design: Design) -> str:
@@ -694,9 +699,12 @@ def corner_sweeps(
         When the design cannot even assemble at its reference crank (``linkage.build``).
     """
     key = f"{design_digest(design)}:{points}"
-    hit = _SWEEPS.get(key)
-    if hit is not None:
-        return hit
+    with _SWEEPS_LOCK:
+        hit = _SWEEPS.get(key)
+        return hit if hit is not None else _remember(_SWEEPS, key, _sweep_corners(design, points))
+
+
+def _sweep_corners(design: Design, points: int) -> tuple[CornerSweep, tuple[CornerSweep, ...]]:
     rigid = build(design, "rigid")
 
     def sweep(fdc_m: np.ndarray) -> CornerSweep:
@@ -708,10 +716,9 @@ def corner_sweeps(
 
     nominal = sweep(rigid.fdc_nominal_m)
     corners = tuple(
-        nominal if np.array_equal(c, rigid.fdc_nominal_m) else sweep(c)
-        for c in fdc_corners(design)
+        nominal if np.array_equal(c, rigid.fdc_nominal_m) else sweep(c) for c in fdc_corners(design)
     )
-    return _remember(_SWEEPS, key, (nominal, corners))
+    return nominal, corners
 
 
 def _why(design: Design, error: str) -> str:
@@ -801,14 +808,15 @@ def step_limit(
         sweeps = [CornerSweep(f, *rig.sweep(f, points=MODE_CRANK_POINTS)) for f in fdc_m]
         return _limit_over(design, settings, sweeps)
     key = _limit_key(design, settings)
-    hit = _LIMITS.get(key)
-    if hit is not None:
-        return hit
-    nominal, corners = corner_sweeps(design)
-    revolving = [c for c in corners if c.ok]
-    if nominal.ok and not any(np.array_equal(c.fdc_m, nominal.fdc_m) for c in revolving):
-        revolving.append(nominal)
-    return _remember(_LIMITS, key, _limit_over(design, settings, revolving))
+    with _LIMITS_LOCK:
+        hit = _LIMITS.get(key)
+        if hit is not None:
+            return hit
+        nominal, corners = corner_sweeps(design)
+        revolving = [c for c in corners if c.ok]
+        if nominal.ok and not any(np.array_equal(c.fdc_m, nominal.fdc_m) for c in revolving):
+            revolving.append(nominal)
+        return _remember(_LIMITS, key, _limit_over(design, settings, revolving))
 
 
 def _limit_over(design: Design, settings: Settings, revolving: list[CornerSweep]) -> StepLimit:
@@ -836,15 +844,11 @@ def _limit_over(design: Design, settings: Settings, revolving: list[CornerSweep]
         th_e = corner.q[:, i_rad] - th_s
         for a, b in zip(th_s, th_e, strict=True):
             dyn.segment_trig(np.array([a, b, a, b]), trig)
-            dyn.mass_matrix_and_bias(
-                s, vec, inertia, ints, v, r_wb, 2, 1.0, trig, work, mass, bias
-            )
+            dyn.mass_matrix_and_bias(s, vec, inertia, ints, v, r_wb, 2, 1.0, trig, work, mass, bias)
             mass_all.append(mass.copy())
         zero = np.zeros(corner.q.shape[1])
         pts = np.array([all_points(rigid.packed, q, zero, zero)[0] for q in corner.q])
-        k_b = np.array(
-            [[s[dyn.S_ROD_K_H], s[dyn.S_ROD_B_H]], [s[dyn.S_ROD_K_R], s[dyn.S_ROD_B_R]]]
-        )
+        k_b = np.array([[s[dyn.S_ROD_K_H], s[dyn.S_ROD_B_H]], [s[dyn.S_ROD_K_R], s[dyn.S_ROD_B_R]]])
         k_rod, c_rod = steps.rod_matrices(
             k_b,
             (s[dyn.S_ROD_L0_H] > 0.0, s[dyn.S_ROD_L0_R] > 0.0),

@@ -96,9 +96,10 @@ def _print(r) -> None:
     verdict = "[bold green]ok[/]" if r.ok else "[bold red]not ok[/]"
     out.print(f"design [bold]{escape(r.design)}[/]: {verdict}")
     nominal = "revolves" if r.nominal_ok else f"does not revolve ({escape(r.nominal_reason)})"
+    nominal_mm = _fdcs({n: f["nominal_mm"] for n, f in r.fdcs.items()})
     out.print(
-        f"assembly: the nominal FDCs ({escape(_fdcs({n: f['nominal_mm'] for n, f in r.fdcs.items()}))}) "
-        f"{nominal}; {r.corners_ok} of {r.corners_total} low/nominal/high corners revolve"
+        f"assembly: the nominal FDCs ({escape(nominal_mm)}) {nominal}; {r.corners_ok} of "
+        f"{r.corners_total} low/nominal/high corners revolve"
     )
     for c in r.failed_corners:
         out.print(f"  [red]fails[/] at {escape(_corner(r, c['fdc_mm']))}: {escape(c['reason'])}")

@@ -128,8 +128,10 @@ class Wing(_Frozen):
 #: a rod's default stiffness and damping (seed eq. 11; docs/designs.md, docs/performance.md):
 #: stiff enough that the massed wing follows the KS within a few degrees on the clamped bench
 #: (the fit keeps every rod's lever r sin γ ≥ 3.2 mm, so its torsional stiffness k (r sin γ)² is
-#: ≥ 10 N·m/rad), damped to ζ ≈ 0.5 on the fastest wing mode, which stays at |λ| dt ≈ 1.7 for
-#: RK4 at dt = 1e-4 s; research §4 gives 16–65 N·s/m for the damping
+#: ≥ 10 N·m/rad), damped to ζ ≈ 0.57 on mimic's fastest wing mode (rod L11 against the body's
+#: roll, 3.0 kHz at |λ| dt = 1.9 for dt = 1e-4 s), which RK4 takes up to 1.39e-4 s
+#: (aerobat.steps); research §4 gives 16–65 N·s/m for the damping. Another design's levers and
+#: inertias give other modes: the step rule picks its step (``aerobat design check``)
 ROD_K_N_M = 1.0e6
 ROD_B_NS_M = 60.0
 

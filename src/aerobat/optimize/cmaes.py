@@ -11,7 +11,8 @@ Files in the output folder::
     checkpoint.npz    every full generation's samples (scaled box), costs, and numpy's random
                       state before its samples were drawn
     result.json       the best parameters with units, cost, evaluations, wall time, seed, config,
-                      the RK4 step of the rollouts (dt_s), and status: "ok", or "interrupted" with the reason (the best so far)
+                      the RK4 step of the rollouts (dt_s), and status: "ok", or "interrupted"
+                      with the reason (the best so far)
 
 No pickle: loading a pickle from a shared run folder would run whatever code it holds. A
 resume instead *replays* the run: a fresh optimiser with the run's seed is asked for each saved

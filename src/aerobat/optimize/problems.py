@@ -182,9 +182,7 @@ def gait_problem(design: str, base: Settings, weights: Weights | None = None) ->
     names = (*d.fdcs, "pitch_deg")
     lower = (*(f.min_mm for f in d.fdcs.values()), 0.0)
     upper = (*(f.max_mm for f in d.fdcs.values()), 60.0)
-    return Problem(
-        "gait", design, base.model_dump(), lower, upper, names, weights or Weights(), dt
-    )
+    return Problem("gait", design, base.model_dump(), lower, upper, names, weights or Weights(), dt)
 
 
 def pitch_problem(
