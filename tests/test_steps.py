@@ -64,6 +64,24 @@ def test_no_ray_into_the_left_half_plane_leaves_rk4s_region_twice():
         first_out = int(np.argmin(inside))
         assert not inside[first_out:].any(), math.degrees(phi)
         assert steps.rk4_step_limit(np.exp(1j * phi)) == pytest.approx(x[first_out], abs=3e-4)
+        assert steps.RAY_X_MIN <= steps.rk4_step_limit(np.exp(1j * phi)) <= steps.RAY_X_MAX
+
+
+def test_the_limits_computed_only_where_a_minimum_can_be_keep_every_minimum_exact():
+    """modes() bisects only the eigenvalues whose bound can undercut the others': every rod's
+    smallest limit, the symmetric ones' and the overall one are those of all eigenvalues."""
+    rng = np.random.default_rng(3)
+    n = 500
+    mag = 10 ** rng.uniform(2, 5, (n, 2, 4))
+    lam = mag * np.exp(1j * rng.uniform(math.pi / 2, math.pi, (n, 2, 4)))
+    share = rng.dirichlet([1.0, 1.0], (n, 2, 4))
+    fast = steps._candidate_limits(lam, share)
+    exact = steps.rk4_step_limit(lam)
+    assert np.all(fast <= exact * (1 + 1e-12))  # a bound where not computed
+    owner = share.argmax(axis=-1)
+    for group in (owner == 0, owner == 1):
+        assert fast[group].min() == exact[group].min()
+    assert fast[:, 0].min() == exact[:, 0].min() and fast.min() == exact.min()
 
 
 @pytest.mark.parametrize("design", ["mimic", "ks7"])

@@ -16,13 +16,15 @@ damping (it damps; the measurements below agree without it) and the KS's own mot
 prescribed: the massless KS takes no rod load back).
 
 The robot is mirror-symmetric, so its motions split exactly into symmetric ones (θ_L = θ_R,
-body x, z and pitch) and antisymmetric ones (θ_L = −θ_R, body y, roll and yaw), each a
-five-coordinate problem. A longitudinal flight stays exactly symmetric (the kernel's mirror
-path), but a side wind, a stability analysis's perturbations or the Gym environment's winds
-excite the antisymmetric modes too, which are the faster ones (the body's roll inertia is the
-smallest); the rule takes both.
+body x, z and pitch) and antisymmetric ones (θ_L = −θ_R, body y, roll and yaw); in each the
+body's three coordinates carry no spring and are eliminated exactly (the wing sees the effective
+mass M_θθ − M_θb M_bb⁻¹ M_bθ), leaving two modes of the wing against its rods. A
+longitudinal flight stays exactly symmetric (the kernel's mirror path), but a side wind, a
+stability analysis's perturbations or the Gym environment's winds excite the antisymmetric
+modes too, which are the faster ones (the body's roll inertia is the smallest); the rule takes
+both.
 
-Each eigenvalue λ of the first-order form [[0, I], [−M⁻¹K, −M⁻¹C]] (a damped mode
+Each eigenvalue λ of the first-order form [[0, I], [−M_eff⁻¹K, −M_eff⁻¹C]] (a damped mode
 λ = −ζω ± iω√(1 − ζ²), or a real one when it is overdamped) is stable under RK4 at step h when
 |R(λh)| ≤ 1, with R(z) = 1 + z + z²/2 + z³/6 + z⁴/24 RK4's amplification factor (its
 stability function). :func:`rk4_step_limit` finds the largest h such that every step up to it
@@ -34,7 +36,9 @@ Measured against real flights (docs/performance.md, step-size study): mimic's sy
 at nominal FDCs is 3.5e-4 s (it flies at 3.5e-4 s and a rod over-stretches at 4e-4 s), its
 antisymmetric one 1.56e-4 s (with a side wind of 0.5 m/s it flies at 1.6e-4 s and fails at
 1.7e-4 s); ks7: 6.2e-4 s symmetric (flies 6.5e-4, fails 7e-4), 2.4e-4 s antisymmetric (flies
-2.3e-4, fails 2.5e-4).
+2.3e-4, fails 2.5e-4); a new user's design with zero-length bushings at the defaults
+(tests/data/designs/new_user_two_fourbars.toml): 6.2e-5 s symmetric (flies 7e-5, fails 8e-5),
+1.76e-5 s antisymmetric (flies 1.75e-5, fails 1.9e-5).
 
 The step rule (:func:`resolve_step`): without a given step, the largest ``NOMINAL_DT_S / k``
 (k a whole number) at most the limit over :data:`STEP_MARGIN`, so that wingbeats (0.1 s),
@@ -58,12 +62,12 @@ from aerobat.design.settings import NOMINAL_DT_S
 #: on a grid (crank every 10°, the low/nominal/high FDC corners) whose gaps move a lever or an
 #: inertia a little; 1.25 covers both and leaves the fastest mode well damped by RK4
 #: (|R(λh)| = 0.61 per step at ζ = 0.5, 0.57 at ζ = 0). A larger margin would cost steps that
-#: no measurement asks for:
-#: mimic's limit over its FDC range is 1.39e-4 s, so its step stays the seed's 1e-4 s
+#: no measurement asks for: mimic's limit over its FDC range is 1.39e-4 s, so its step stays
+#: the seed's 1e-4 s
 STEP_MARGIN = 1.25
 #: the smallest automatic step: below it the rods are too stiff for an explicit integrator
-#: (a one-second flight would need more than a million steps, minutes of wall time); soften or
-#: damp them less, or give the step yourself
+#: (a one-second flight would take more than a million steps, 10–20 s of wall time per
+#: simulated second); soften or damp them less, or give the step yourself
 MIN_DT_S = 1e-6
 #: crank samples per revolution of the mode analysis (the lever and the inertia vary slowly:
 #: 36 samples find mimic's limit within 0.1 % of 180)
