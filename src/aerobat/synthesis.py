@@ -23,6 +23,7 @@ import numpy as np
 
 from aerobat.design import Design, tree_order
 from aerobat.linkage import Linkage, LinkageError, build
+from aerobat.sim import fdc_corners
 from aerobat.units import mm_to_m
 
 
@@ -36,11 +37,9 @@ def revolves(lk: Linkage, fdc_m: np.ndarray, points: int = 180) -> bool:
 
 
 def corner_settings(design: Design) -> list[np.ndarray]:
-    """All 3^m combinations of low/nominal/high FDC lengths (m)."""
-    levels = [
-        [mm_to_m(f.min_mm), mm_to_m(f.nominal_mm), mm_to_m(f.max_mm)] for f in design.fdcs.values()
-    ]
-    return [np.array(c) for c in itertools.product(*levels)]
+    """All 3^m combinations of low/nominal/high FDC lengths (m): :func:`aerobat.sim.fdc_corners`,
+    the corners the step rule and the flights' check sweep."""
+    return fdc_corners(design)
 
 
 def failing_corners(design: Design, system: str = "rigid", points: int = 180) -> list[np.ndarray]:
