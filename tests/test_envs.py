@@ -97,7 +97,7 @@ def test_the_seed_kc_policy_flies_the_flight_of_simulate_pitch(simulated_pitch_l
     pitch, info = run_policy(
         env, policy, {"pitch_deg": PITCH_DEG, "wind_m_s": settings.aero.wind_m_s}
     )
-    per_beat = round(env.control_period_s / (env.dt * settings.sim.save_every))
+    per_beat = round(env.control_period_s / (env.dt * env.packed.save_every))
     reference = np.degrees(traj["pitch"][::per_beat])
     # both flew the whole 4 s: every wingbeat compared, none dropped
     assert info["status"] == "ok" and env.t == pytest.approx(4.0)
@@ -113,7 +113,7 @@ def test_a_held_reference_is_the_open_loop_flight_exactly():
     pitch, _ = run_policy(
         env, lambda obs: action, {"pitch_deg": PITCH_DEG, "wind_m_s": settings.aero.wind_m_s}
     )
-    per_beat = round(env.control_period_s / (env.dt * settings.sim.save_every))
+    per_beat = round(env.control_period_s / (env.dt * env.packed.save_every))
     assert traj.ok and len(pitch) == 11
     assert np.array_equal(pitch, np.degrees(traj["pitch"][::per_beat]))
 
@@ -134,7 +134,7 @@ def test_the_kc_policy_on_the_references_at_every_step_tracks_simulate():
         {"pitch_deg": PITCH_DEG, "wind_m_s": settings.aero.wind_m_s},
     )
     reference = np.degrees(traj["pitch"])
-    sampled = pitch[:: settings.sim.save_every]
+    sampled = pitch[:: env.packed.save_every]
     assert traj.ok and info["status"] == "ok" and len(sampled) == len(reference)
     assert np.max(np.abs(sampled - reference)) < AGREEMENT_DEG
 

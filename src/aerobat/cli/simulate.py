@@ -52,7 +52,14 @@ def simulate_cmd(
         float | None, typer.Option("--t-end", metavar="S", help="Simulated time, s [1].")
     ] = None,
     dt: Annotated[
-        float | None, typer.Option("--dt", metavar="S", help="RK4 step, s [1e-4].")
+        float | None,
+        typer.Option(
+            "--dt",
+            metavar="S",
+            help="RK4 step, s [automatic: the largest 1e-4/k s the design's rods allow, 1e-4 "
+            "for mimic and ks7; see aerobat design check]. A step above the rods' limit is "
+            "refused.",
+        ),
     ] = None,
     pitch_deg: Annotated[
         float | None,
@@ -95,7 +102,13 @@ def simulate_cmd(
     ] = None,
     save_every: Annotated[
         int | None,
-        typer.Option("--save-every", metavar="K", min=1, help="Keep every K-th step [10]."),
+        typer.Option(
+            "--save-every",
+            metavar="K",
+            min=1,
+            help="Keep every K-th step [10]; with the automatic step, every K-th step of 1e-4 s "
+            "(samples K × 0.1 ms apart).",
+        ),
     ] = None,
     force: Annotated[
         bool, typer.Option("--force", help="Overwrite an existing --out file.")
@@ -153,6 +166,7 @@ def simulate_cmd(
                     f"pitch, or drop {'it' if one else 'them'}"
                 )
             check_flaps(d, settings.control.fdc_ref_mm)
+            _say_step(d, settings, from_flag=dt is not None)
             traj = _fly(d, settings, stop)
             traj.save(out, overwrite=force)
         except KeyboardInterrupt as err:
@@ -161,7 +175,8 @@ def simulate_cmd(
             )
             raise typer.Exit(stop.exit_code) from None
     note(
-        f"wrote {out} ({traj.status}, {traj['t'][-1]:.3f} s simulated in {traj.wall_time_s:.1f} s)"
+        f"wrote {out} ({traj.status}, {traj['t'][-1]:.3f} s simulated at dt = {traj.dt_s:.3g} s "
+        f"in {traj.wall_time_s:.1f} s)"
     )
     if traj.status == "interrupted":
         console(stderr=True).print(
@@ -171,6 +186,30 @@ def simulate_cmd(
     if not traj.ok:
         console(stderr=True).print(f"[bold red]failed:[/] {escape(traj.reason)}")
         raise typer.Exit(1)
+
+
+def _say_step(d, settings, from_flag: bool) -> None:
+    """Check the step before the run (refusing one the rods cannot take, exit 2, in the words
+    of --dt when the flag gave it) and say so when the automatic step is below the seed's
+    1e-4 s."""
+    from aerobat import sim
+    from aerobat.design.settings import NOMINAL_DT_S
+
+    sim.check_revolves(d)
+    try:
+        dt, _ = sim.resolve_step(d, settings)
+    except DesignError as err:
+        given = settings.sim.dt_s
+        text = str(err)
+        if from_flag:
+            text = text.replace(f"sim.dt_s = {given:g} s", f"--dt {given:g} s (sim.dt_s)", 1)
+        raise BadInput(text) from None
+    if settings.sim.dt_s is None and dt < NOMINAL_DT_S:
+        worst = sim.step_limit(d, settings).limiting
+        note(
+            f"automatic step {dt:.3g} s: {worst.describe()}, which RK4 takes up to "
+            f"{worst.max_dt_s:.3g} s (aerobat design check {d.name})"
+        )
 
 
 def _fly(d, settings, stop: StopRequest):
