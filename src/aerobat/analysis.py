@@ -401,16 +401,125 @@ def sweep_summary(sw: WingSweep) -> dict:
     }
 
 
-def compare_wingbeats(sw: WingSweep, ref: WingSweep) -> dict:
-    """How closely one wingbeat follows another: the shoulder angle and the absolute radius
-    angle (shoulder + elbow) of ``sw`` against ``ref`` over the revolution, after the crank
-    phase shift that minimises their summed mean squared error (on the samples' grid).
+@dataclass(frozen=True)
+class Wingbeat:
+    """A wingbeat without its linkage: the shoulder and elbow angles over one crank revolution.
+
+    What :func:`compare_wingbeats` reads; a :class:`WingSweep` has the same attributes, and a
+    wingbeat target (:class:`aerobat.synthesis.Target`) gives one.
+
+    Attributes
+    ----------
+    design : str
+        Name of the design it comes from.
+    crank : (N,) array
+        Input crank angle, rad, evenly spaced over one revolution.
+    shoulder, elbow : (N,) arrays
+        Shoulder and elbow angles, rad, continuous.
+    """
+
+    design: str
+    crank: np.ndarray
+    shoulder: np.ndarray
+    elbow: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number of samples N."""
+        return self.crank.shape[0]
+
+
+#: Newton iterations of the sub-sample shift (:func:`wingbeat_errors` with ``refine``)
+SHIFT_NEWTON_ITER = 20
+
+
+def wingbeat_errors(
+    sw: WingSweep | Wingbeat, ref: WingSweep | Wingbeat, refine: bool = False
+) -> tuple[float, np.ndarray]:
+    """The best crank phase shift of one wingbeat against another and the errors after it.
+
+    The traces compared are the shoulder angle θ_s and the absolute radius angle
+    θ_r = θ_s + θ_e; ``sw``'s are first moved by whole turns to ``ref``'s means. The shift s
+    (``sw`` at crank c against ``ref`` at c − s) minimises the summed mean squared error of both
+    traces: over the samples' grid (s = 360° k / N), and with ``refine`` then continuously,
+    ``ref`` being read between its samples by trigonometric interpolation (the trace of a
+    periodic motion sampled evenly is its Fourier series). The refinement is Newton on the
+    correlation of the traces, a trigonometric polynomial in s, from the best grid shift; a
+    shift on the grid is kept exactly (the correlation is stationary there).
 
     Parameters
     ----------
-    sw, ref : WingSweep
-        Sweeps with the same number of samples, both from the same crank angle
-        (:func:`sweep_wing` with the same ``points`` and ``crank0_rad``).
+    sw, ref : WingSweep or Wingbeat
+        Wingbeats of the same number of samples N, both evenly spaced over a revolution.
+    refine : bool
+        Refine the shift between grid points (default: the grid's best).
+
+    Returns
+    -------
+    shift_deg : float
+        s in [0, 360), degrees.
+    errors_deg : (2, N) array
+        θ_s(c) − θ_s,ref(c − s) and θ_r(c) − θ_r,ref(c − s) at ``sw``'s samples, degrees.
+
+    Raises
+    ------
+    ValueError
+        When the wingbeats have different numbers of samples.
+    """
+    if sw.n != ref.n:
+        raise ValueError(f"sweeps of {sw.n} and {ref.n} samples: sweep both with the same points")
+    n = sw.n
+    a = np.degrees(np.stack([sw.shoulder, sw.shoulder + sw.elbow]))
+    b = np.degrees(np.stack([ref.shoulder, ref.shoulder + ref.elbow]))
+    a = a + 360.0 * np.round((b.mean(axis=1) - a.mean(axis=1)) / 360.0)[:, None]  # whole turns
+    # summed correlation of the traces at every grid shift k: Σ_i a[i] b[i − k] (circular)
+    fa, fb = np.fft.rfft(a, axis=1), np.fft.rfft(b, axis=1)
+    corr = np.fft.irfft((fa * np.conj(fb)).sum(axis=0), n=n)
+    k = int(np.argmax(corr))
+    if not refine:
+        shifted = np.roll(b, k, axis=1)
+        return 360.0 * k / n, a - shifted
+    # one-sided weights of the real Fourier series (the Nyquist bin, for even N, counted once)
+    j = np.arange(fa.shape[1])
+    weight = np.full(j.shape, 2.0)
+    weight[0] = 1.0
+    if n % 2 == 0:
+        weight[-1] = 1.0
+    cross = weight * (fa * np.conj(fb)).sum(axis=0)  # C(s) = Re Σ_j cross_j e^{i j s} / N
+    step = 2.0 * math.pi / n
+    s = k * step
+    for _ in range(SHIFT_NEWTON_ITER):
+        phase = np.exp(1j * j * s)
+        d1 = float(np.real(1j * j * cross * phase).sum())
+        d2 = float(np.real(-(j**2) * cross * phase).sum())
+        if d2 >= 0.0:  # not a maximum: keep the grid's best
+            s = k * step
+            break
+        ds = -d1 / d2
+        s_new = min(max(s + ds, (k - 1) * step), (k + 1) * step)
+        if s_new == s:
+            break
+        s = s_new
+    shifted_fb = fb * np.exp(-1j * j * s)[None, :]
+    shifted = np.fft.irfft(shifted_fb, n=n, axis=1)
+    return math.degrees(s) % 360.0, a - shifted
+
+
+def compare_wingbeats(
+    sw: WingSweep | Wingbeat, ref: WingSweep | Wingbeat, refine: bool = False
+) -> dict:
+    """How closely one wingbeat follows another: the shoulder angle and the absolute radius
+    angle (shoulder + elbow) of ``sw`` against ``ref`` over the revolution, after the crank
+    phase shift that minimises their summed mean squared error (:func:`wingbeat_errors`: on
+    the samples' grid, or with ``refine`` between them).
+
+    Parameters
+    ----------
+    sw, ref : WingSweep or Wingbeat
+        Wingbeats with the same number of samples, both evenly spaced over a revolution
+        (:func:`sweep_wing` with the same ``points``).
+    refine : bool
+        Refine the shift between the samples' grid points.
 
     Returns
     -------
@@ -424,20 +533,15 @@ def compare_wingbeats(sw: WingSweep, ref: WingSweep) -> dict:
     ValueError
         When the sweeps have different numbers of samples.
     """
-    if sw.n != ref.n:
-        raise ValueError(f"sweeps of {sw.n} and {ref.n} samples: sweep both with the same points")
-    a = np.degrees(np.stack([sw.shoulder, sw.shoulder + sw.elbow]))
-    b = np.degrees(np.stack([ref.shoulder, ref.shoulder + ref.elbow]))
-    a = a + 360.0 * np.round((b.mean(axis=1) - a.mean(axis=1)) / 360.0)[:, None]  # whole turns
-    mse = np.stack([((a - np.roll(b, k, axis=1)) ** 2).mean(axis=1) for k in range(sw.n)])
-    k = int(np.argmin(mse.sum(axis=1)))
+    shift_deg, errors = wingbeat_errors(sw, ref, refine=refine)
+    rms = np.sqrt((errors**2).mean(axis=1))
     return {
         "reference": ref.design,
-        "shift_deg": 360.0 * k / sw.n,
-        "shoulder_rms_deg": float(np.sqrt(mse[k, 0])),
-        "radius_rms_deg": float(np.sqrt(mse[k, 1])),
-        "radius_swing_deg": float(np.ptp(a[1])),
-        "reference_radius_swing_deg": float(np.ptp(b[1])),
+        "shift_deg": shift_deg,
+        "shoulder_rms_deg": float(rms[0]),
+        "radius_rms_deg": float(rms[1]),
+        "radius_swing_deg": float(np.ptp(np.degrees(sw.shoulder + sw.elbow))),
+        "reference_radius_swing_deg": float(np.ptp(np.degrees(ref.shoulder + ref.elbow))),
     }
 
 

@@ -706,6 +706,254 @@ def sweep(pk, q0, crank0, crank_angles, fdc, max_step):
 
 
 @nb.njit(cache=True, error_model="numpy")
+def newton_many(pk, q0s, cranks, fdcs, qs, status):
+    """Newton from each start q0s[b] to the assembly at (cranks[b], fdcs[b]), no continuation.
+
+    For warm starts: each configuration is solved from a nearby solution (the same crank angle
+    and FDCs of a slightly different geometry), so Newton converges in a few iterations and no
+    path has to be followed. Which branch it lands on is the caller's to check (Newton's clipped
+    steps keep the branch of a close start, not of a far one).
+
+    Parameters
+    ----------
+    q0s : (B, n_q) array
+        Starting configurations q1 (rad, m).
+    cranks : (B,) array
+        Input crank angles, rad.
+    fdcs : (B, m) array
+        FDC lengths, m.
+    qs : (B, n_q) array
+        Written with the solutions (the last iterate where Newton failed).
+    status : (B,) int array
+        Written with STATUS_OK, STATUS_NO_CLOSURE or STATUS_SINGULAR.
+    """
+    n_b, n_q = q0s.shape
+    n_r = pk.dep_col.shape[0]
+    f = np.empty(n_r)
+    jac = np.empty((n_r, n_q))
+    jd = np.empty((n_r, n_r))
+    qd = np.empty(n_q)
+    q = np.empty(n_q)
+    zero = np.zeros(fdcs.shape[1])
+    for b in range(n_b):
+        st, _ = solve_with_rates_into(pk, q0s[b], cranks[b], fdcs[b], 0.0, zero, q, qd, f, jac, jd)
+        for c in range(n_q):
+            qs[b, c] = q[c]
+        status[b] = st
+
+
+@nb.njit(cache=True, error_model="numpy")
+def positions_many(pk, qs, which, out):
+    """Positions of the packed points ``which`` (W,) at each configuration: out (B, W, 2), KS
+    plane, m."""
+    tmp = np.empty(2)
+    for b in range(qs.shape[0]):
+        for w in range(which.shape[0]):
+            point_position(pk, qs[b], which[w], tmp)
+            out[b, w, 0] = tmp[0]
+            out[b, w, 1] = tmp[1]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _point_differential(pk, i, ct, st, lt, dq, d_lengths0, d_phi, d_ground, out):
+    """dp_i (2,) into out: the change of packed point i's position (seed eq. 1) for changes dq
+    of q1 and, at fixed q1, of the sub-lengths (d_lengths0 (L,), FDC entries excepted: those are
+    columns of q1), the directions (d_phi (T,)) and the stationary joints (d_ground (P, 2)).
+    ct, st, lt (T,): each chain term's cos, sin and length at the configuration."""
+    dx = d_ground[i, 0]
+    dy = d_ground[i, 1]
+    for t in range(pk.term_ptr[i], pk.term_ptr[i + 1]):
+        ln_ix = pk.term_len[t]
+        col = pk.len_col[ln_ix]
+        dl = dq[col] if col >= 0 else d_lengths0[ln_ix]
+        da = dq[pk.term_link[t]] + d_phi[t]
+        s = pk.term_sign[t]
+        # d(l u(a)) = dl u(a) + l da u⊥(a)
+        dx += s * (dl * ct[t] - lt[t] * da * st[t])
+        dy += s * (dl * st[t] + lt[t] * da * ct[t])
+    out[0] = dx
+    out[1] = dy
+
+
+@nb.njit(cache=True, error_model="numpy")
+def sensitivities_many(
+    pk, qs, d_lengths0, d_phi, d_ground, d_phase, d_fdc, which, pairs, dq, dpair
+):
+    """How assembled configurations move with the geometry: implicit differentiation of the
+    loop closures C(q1, x) = 0 (seed eq. 2) in parameters x_j.
+
+    For each parameter j the inputs move by their own derivatives (the cranks geared to the
+    input by d_phase, the FDC columns by d_fdc); the loop gaps that opens at fixed dependent
+    angles, g = ∂C/∂x_j + J_in q̇_in, are closed by the dependent angles: J_d dq_d = −g (J_d the
+    Newton block of :func:`solve_with_rates`). Exact to first order, for one factorisation per
+    configuration.
+
+    Parameters
+    ----------
+    qs : (B, n_q) array
+        Assembled configurations.
+    d_lengths0 : (J, L) array
+        Change of ``pk.lengths0`` per unit of each parameter, m (FDC entries unused).
+    d_phi : (J, T) array
+        Change of ``pk.term_phi``, rad.
+    d_ground : (J, P, 2) array
+        Change of ``pk.point_ground``, m.
+    d_phase : (J, c) array
+        Change of ``pk.crank_phase``, rad.
+    d_fdc : (B, J, m) array
+        Change of each configuration's FDC lengths, m.
+    which : (W,) int array
+        Packed points of the vector pairs.
+    pairs : (K, 4) int array
+        Vector pairs u = p_a − p_b, v = p_c − p_d as indices [a, b, c, d] into ``which``.
+    dq : (B, J, n_q) array
+        Written with dq1/dx_j (rad, m per unit).
+    dpair : (B, J, K, 4) array
+        Written with the change per unit of x_j of [u × v, u · v, |u|, |v|] of each pair
+        (:func:`vector_pairs_many`).
+    """
+    n_b, n_q = qs.shape
+    n_j = d_lengths0.shape[0]
+    n_r = pk.dep_col.shape[0]
+    n_t = pk.term_link.shape[0]
+    n = n_q - pk.fdc_len.shape[0]
+    f = np.empty(n_r)
+    jac = np.empty((n_r, n_q))
+    jd = np.empty((n_r, n_r))
+    rhs = np.empty((n_r, n_j))
+    ct = np.empty(n_t)
+    st = np.empty(n_t)
+    lt = np.empty(n_t)
+    pa = np.empty(2)
+    pb = np.empty(2)
+    n_w = which.shape[0]
+    pw = np.empty((n_w, 2))
+    dpw = np.empty((n_w, 2))
+    for b in range(n_b):
+        q = qs[b]
+        _loop_rows_into(pk, q, f, jac)
+        for w in range(n_w):
+            point_position(pk, q, which[w], pa)
+            pw[w, 0] = pa[0]
+            pw[w, 1] = pa[1]
+        for t in range(n_t):
+            a = q[pk.term_link[t]] + pk.term_phi[t]
+            ct[t] = math.cos(a)
+            st[t] = math.sin(a)
+            col = pk.len_col[pk.term_len[t]]
+            lt[t] = q[col] if col >= 0 else pk.lengths0[pk.term_len[t]]
+        for j in range(n_j):
+            dqj = dq[b, j]
+            dqj[:] = 0.0
+            for k in range(1, pk.crank_link.shape[0]):
+                dqj[pk.crank_link[k]] = d_phase[j, k]
+            for m_ in range(n_q - n):
+                dqj[n + m_] = d_fdc[b, j, m_]
+            for i in range(pk.loop_a.shape[0]):
+                _point_differential(
+                    pk, pk.loop_a[i], ct, st, lt, dqj, d_lengths0[j], d_phi[j], d_ground[j], pa
+                )
+                _point_differential(
+                    pk, pk.loop_b[i], ct, st, lt, dqj, d_lengths0[j], d_phi[j], d_ground[j], pb
+                )
+                rhs[2 * i, j] = pb[0] - pa[0]
+                rhs[2 * i + 1, j] = pb[1] - pa[1]
+        for r in range(n_r):
+            for c in range(n_r):
+                jd[r, c] = jac[r, pk.dep_col[c]]
+        _lu_solve_columns(jd, rhs)
+        for j in range(n_j):
+            dqj = dq[b, j]
+            for c in range(n_r):
+                dqj[pk.dep_col[c]] = rhs[c, j]
+            for w in range(n_w):
+                _point_differential(
+                    pk, which[w], ct, st, lt, dqj, d_lengths0[j], d_phi[j], d_ground[j], pa
+                )
+                dpw[w, 0] = pa[0]
+                dpw[w, 1] = pa[1]
+            for k in range(pairs.shape[0]):
+                a_, b_, c_, d_ = pairs[k, 0], pairs[k, 1], pairs[k, 2], pairs[k, 3]
+                ux = pw[a_, 0] - pw[b_, 0]
+                uy = pw[a_, 1] - pw[b_, 1]
+                vx = pw[c_, 0] - pw[d_, 0]
+                vy = pw[c_, 1] - pw[d_, 1]
+                dux = dpw[a_, 0] - dpw[b_, 0]
+                duy = dpw[a_, 1] - dpw[b_, 1]
+                dvx = dpw[c_, 0] - dpw[d_, 0]
+                dvy = dpw[c_, 1] - dpw[d_, 1]
+                dpair[b, j, k, 0] = dux * vy - duy * vx + ux * dvy - uy * dvx
+                dpair[b, j, k, 1] = dux * vx + duy * vy + ux * dvx + uy * dvy
+                dpair[b, j, k, 2] = (ux * dux + uy * duy) / math.hypot(ux, uy)
+                dpair[b, j, k, 3] = (vx * dvx + vy * dvy) / math.hypot(vx, vy)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _lu_solve_columns(m, x):
+    """Solve m y = x for every column of x (n, J) in place (Gaussian elimination with partial
+    pivoting, as :func:`lu_solve_inplace`; m is destroyed). A vanishing pivot leaves NaN."""
+    n, n_j = x.shape
+    for col in range(n):
+        piv = col
+        big = abs(m[col, col])
+        for r in range(col + 1, n):
+            if abs(m[r, col]) > big:
+                big = abs(m[r, col])
+                piv = r
+        if big == 0.0:
+            x[:, :] = np.nan
+            return
+        if piv != col:
+            for c in range(n):
+                tmp = m[col, c]
+                m[col, c] = m[piv, c]
+                m[piv, c] = tmp
+            for c in range(n_j):
+                tmp = x[col, c]
+                x[col, c] = x[piv, c]
+                x[piv, c] = tmp
+        inv = 1.0 / m[col, col]
+        for r in range(col + 1, n):
+            f = m[r, col] * inv
+            if f != 0.0:
+                for c in range(col + 1, n):
+                    m[r, c] -= f * m[col, c]
+                for c in range(n_j):
+                    x[r, c] -= f * x[col, c]
+    for r in range(n - 1, -1, -1):
+        for j in range(n_j):
+            s = x[r, j]
+            for c in range(r + 1, n):
+                s -= m[r, c] * x[c, j]
+            x[r, j] = s / m[r, r]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def vector_pairs_many(pk, qs, pairs, out):
+    """For each pair of point-to-point vectors u = p_a − p_b, v = p_c − p_d (pairs (K, 4) of
+    packed point indices [a, b, c, d]) at each configuration: out (B, K, 4) with
+    [u × v, u · v, |u|, |v|] (m², m², m, m) in the KS plane."""
+    pa = np.empty(2)
+    pb = np.empty(2)
+    pc = np.empty(2)
+    pd = np.empty(2)
+    for b in range(qs.shape[0]):
+        for k in range(pairs.shape[0]):
+            point_position(pk, qs[b], pairs[k, 0], pa)
+            point_position(pk, qs[b], pairs[k, 1], pb)
+            point_position(pk, qs[b], pairs[k, 2], pc)
+            point_position(pk, qs[b], pairs[k, 3], pd)
+            ux = pa[0] - pb[0]
+            uy = pa[1] - pb[1]
+            vx = pc[0] - pd[0]
+            vy = pc[1] - pd[1]
+            out[b, k, 0] = ux * vy - uy * vx
+            out[b, k, 1] = ux * vx + uy * vy
+            out[b, k, 2] = math.hypot(ux, uy)
+            out[b, k, 3] = math.hypot(vx, vy)
+
+
+@nb.njit(cache=True, error_model="numpy")
 def all_points(pk, q, qd, qdd):
     """Positions, velocities, accelerations of every packed point: (3, P, 2)."""
     n_pts = pk.term_ptr.shape[0] - 1
@@ -919,6 +1167,123 @@ class Linkage:
             f"{self.index.loop_joints[worst]}) cannot close at crank {crank_deg:.2f}°: the gap is "
             f"at least {m_to_mm(gaps[worst]):.3f} mm with {settings}; {advice}"
         )
+
+
+def assemble_many(
+    pk: PackedLinkage, q0s: np.ndarray, cranks: np.ndarray, fdcs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Newton from warm starts at many (crank, FDC) settings at once (:func:`newton_many`).
+
+    Parameters
+    ----------
+    pk : PackedLinkage
+        The system, possibly with changed lengths, stationary joints, directions or crank
+        phases (``pk._replace(...)``; the topology must be the one of ``q0s``).
+    q0s : (B, n_q) array
+        Starts, rad and m.
+    cranks : (B,) array
+        Input crank angles, rad.
+    fdcs : (B, m) array
+        FDC lengths, m.
+
+    Returns
+    -------
+    qs : (B, n_q) array
+    status : (B,) int array
+        STATUS_OK where a configuration assembled. The branch is not checked.
+    """
+    q0s = np.ascontiguousarray(q0s, dtype=float)
+    qs = np.empty_like(q0s)
+    status = np.empty(q0s.shape[0], dtype=np.int64)
+    newton_many(
+        pk,
+        q0s,
+        np.ascontiguousarray(cranks, dtype=float),
+        np.ascontiguousarray(fdcs, dtype=float),
+        qs,
+        status,
+    )
+    return qs, status
+
+
+def point_positions(
+    pk: PackedLinkage, qs: np.ndarray, which: np.ndarray | None = None
+) -> np.ndarray:
+    """Positions (B, W, 2) m of packed points at configurations qs (B, n_q), KS plane.
+
+    Parameters
+    ----------
+    which : (W,) int array, optional
+        Packed point indices (default every point, W = P).
+    """
+    qs = np.ascontiguousarray(np.atleast_2d(qs), dtype=float)
+    if which is None:
+        which = np.arange(pk.term_ptr.shape[0] - 1)
+    which = np.ascontiguousarray(which, dtype=np.int64)
+    out = np.empty((qs.shape[0], which.shape[0], 2))
+    positions_many(pk, qs, which, out)
+    return out
+
+
+def sensitivities(
+    pk: PackedLinkage,
+    qs: np.ndarray,
+    d_packed: dict[str, np.ndarray],
+    d_fdc: np.ndarray,
+    pairs: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """How assembled configurations and vector pairs move with J geometry parameters x
+    (:func:`sensitivities_many`).
+
+    Parameters
+    ----------
+    qs : (B, n_q) array
+    d_packed : dict
+        Per unit of each parameter, the change of the packed arrays ``lengths0`` (J, L),
+        ``term_phi`` (J, T), ``point_ground`` (J, P, 2) and ``crank_phase`` (J, c).
+    d_fdc : (B, J, m) array
+        Change of each configuration's FDC lengths per unit of each parameter, m.
+    pairs : (K, 4) int array, optional
+        Vector pairs as packed point indices, as :func:`vector_pairs` takes them.
+
+    Returns
+    -------
+    dq : (B, J, n_q) array
+        dq1/dx_j.
+    dpair : (B, J, K, 4) array
+        d/dx_j of [u × v, u · v, |u|, |v|] of each pair.
+    """
+    qs = np.ascontiguousarray(np.atleast_2d(qs), dtype=float)
+    pairs = np.zeros((0, 4), dtype=np.int64) if pairs is None else np.asarray(pairs)
+    which, inverse = np.unique(pairs.astype(np.int64), return_inverse=True)
+    n_b, n_j = qs.shape[0], d_packed["lengths0"].shape[0]
+    dq = np.empty((n_b, n_j, qs.shape[1]))
+    dpair = np.empty((n_b, n_j, pairs.shape[0], 4))
+    sensitivities_many(
+        pk,
+        qs,
+        np.ascontiguousarray(d_packed["lengths0"], dtype=float),
+        np.ascontiguousarray(d_packed["term_phi"], dtype=float),
+        np.ascontiguousarray(d_packed["point_ground"], dtype=float),
+        np.ascontiguousarray(d_packed["crank_phase"], dtype=float),
+        np.ascontiguousarray(d_fdc, dtype=float),
+        np.ascontiguousarray(which, dtype=np.int64),
+        np.ascontiguousarray(inverse.reshape(pairs.shape), dtype=np.int64),
+        dq,
+        dpair,
+    )
+    return dq, dpair
+
+
+def vector_pairs(pk: PackedLinkage, qs: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Products of point-to-point vector pairs at configurations qs (B, n_q): (B, K, 4) with
+    [u × v, u · v, |u|, |v|] for u = p_a − p_b, v = p_c − p_d, pairs (K, 4) = [a, b, c, d]
+    packed point indices (:func:`vector_pairs_many`)."""
+    qs = np.ascontiguousarray(np.atleast_2d(qs), dtype=float)
+    pairs = np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 4)
+    out = np.empty((qs.shape[0], pairs.shape[0], 4))
+    vector_pairs_many(pk, qs, pairs, out)
+    return out
 
 
 def wrap_angle(a):

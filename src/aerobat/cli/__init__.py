@@ -15,6 +15,7 @@ import typer
 
 from aerobat.cli import (
     animate,
+    design,
     linkage,
     loadcell,
     optimize,
@@ -36,6 +37,7 @@ app = typer.Typer(
     rich_markup_mode="markdown",
 )
 app.add_typer(linkage.app, name="linkage")
+app.add_typer(design.app, name="design")
 app.add_typer(plot.app, name="plot")
 app.command("simulate")(simulate.simulate_cmd)
 app.command("animate")(animate.animate_cmd)
