@@ -22,6 +22,7 @@ import itertools
 import json
 import math
 import os
+import textwrap
 import time
 import tomllib
 from collections.abc import Callable
@@ -981,12 +982,12 @@ def check_fit(
             n["min_transmission_deg"] is not None
             and n["min_transmission_deg"] >= criteria.transmission_min_deg
         ),
-        f"rod levers ≥ {criteria.lever_min_mm:.3g} mm": all(
+    }
+    if rods:  # zero-length rods (bushings) have no lever
+        ok[f"rod levers ≥ {criteria.lever_min_mm:.3g} mm"] = not failed and all(
             v is not None and v["lever_mm"] >= criteria.lever_min_mm
             for v in n["min_rod_lever_mm"].values()
         )
-        and not failed,
-    }
     if ref:
         ok["reference inside the FDC bounds"] = bool(n["reference_inside_bounds"])
     if criteria.radius_swing_min_deg is not None:
@@ -1776,14 +1777,13 @@ def write_design(result: FitResult, path: str | os.PathLike, overwrite: bool = F
 
 
 def _fit_header(template: Design, target: Target, seed: int, budget: int, params) -> str:
+    free = textwrap.wrap(", ".join(p.name for p in params), 92)
     return (
         f"The {template.name} KS design, written by aerobat design fit: regenerate it, do not "
         "edit.\n"
         f"Template {template.name}, target: the {target.design} wingbeat ({target.n} samples), "
         f"seed {seed}, budget {budget} evaluations, {len(params)} free parameters:\n"
-        + "\n".join(
-            "  " + ", ".join(p.name for p in params[i : i + 6]) for i in range(0, len(params), 6)
-        )
+        + "\n".join("  " + line for line in free)
     )
 
 
