@@ -134,6 +134,39 @@ def test_a_wingbeat_compared_with_itself_shifted_recovers_the_shift_with_no_erro
     assert c["radius_swing_deg"] == pytest.approx(c["reference_radius_swing_deg"])
 
 
+def test_a_refined_shift_recovers_a_shift_between_the_samples():
+    wl = analysis.wing_linkages(load_design("ks7"))
+    sw = analysis.sweep_wing(wl, points=72)
+    shifted = analysis.sweep_wing(wl, points=72, crank0_rad=math.radians(52.3))
+    grid = analysis.compare_wingbeats(shifted, sw)
+    c = analysis.compare_wingbeats(shifted, sw, refine=True)
+    assert grid["shift_deg"] == pytest.approx(310.0)  # the nearest grid shift, 5° steps
+    assert grid["radius_rms_deg"] > 1.0
+    assert c["shift_deg"] == pytest.approx(360.0 - 52.3, abs=1e-6)
+    assert c["shoulder_rms_deg"] < 1e-6 and c["radius_rms_deg"] < 1e-6
+    # on the grid the refinement keeps the grid's shift
+    on_grid = analysis.sweep_wing(wl, points=72, crank0_rad=math.radians(50.0))
+    assert analysis.compare_wingbeats(on_grid, sw, refine=True)["shift_deg"] == pytest.approx(
+        310.0, abs=1e-9
+    )
+
+
+def test_wingbeat_errors_are_the_difference_with_the_shifted_reference():
+    wl = analysis.wing_linkages(load_design("mimic"))
+    sw = analysis.sweep_wing(wl, points=36)
+    ref = analysis.sweep_wing(analysis.wing_linkages(load_design("ks7")), points=36)
+    shift, errors = analysis.wingbeat_errors(sw, ref)
+    k = round(shift / 10.0)
+    turns = 360.0 * np.round(
+        (np.degrees(ref.shoulder).mean() - np.degrees(sw.shoulder).mean()) / 360.0
+    )
+    assert np.allclose(
+        errors[0], np.degrees(sw.shoulder) + turns - np.roll(np.degrees(ref.shoulder), k)
+    )
+    c = analysis.compare_wingbeats(sw, ref)
+    assert c["shoulder_rms_deg"] == pytest.approx(np.sqrt((errors[0] ** 2).mean()))
+
+
 def test_mimic_flaps_like_ks7_within_the_fit_bounds():
     """Issue 8's acceptance, as `aerobat linkage sweep --design mimic --compare ks7` shows it."""
     c = analysis.compare_wingbeats(

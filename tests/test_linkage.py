@@ -323,3 +323,20 @@ def test_lock_is_blamed_on_the_loop_whose_transmission_vanishes():
     i = int(np.argmin(mu[k]))
     assert math.degrees(mu[k, i]) < 2.0
     assert lk.index.loops[singular_loop(lk, qs[i])] == "rod_L11"
+
+
+def test_warm_started_assembly_is_the_continuations(linkage):
+    """assemble_many from nearby configurations lands where the continuation does, and
+    point_positions are the points' positions."""
+    from aerobat.linkage import STATUS_OK, assemble_many, point_positions
+
+    cranks, qs = linkage.sweep(points=24)
+    fdc = np.broadcast_to(linkage.fdc_nominal_m, (24, linkage.fdc_nominal_m.size))
+    starts = qs + 1e-3 * np.sin(np.arange(qs.size)).reshape(qs.shape)  # a little off
+    starts[:, len(linkage.index.links) :] = qs[:, len(linkage.index.links) :]
+    got, status = assemble_many(linkage.packed, starts, cranks, fdc)
+    assert np.all(status == STATUS_OK)
+    assert np.allclose(got, qs, atol=1e-10)
+    p = point_positions(linkage.packed, qs)
+    for k in (0, 11):
+        assert np.allclose(p[k], linkage.points(qs[k])[0], atol=1e-15)

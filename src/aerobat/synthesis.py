@@ -1350,6 +1350,8 @@ class _Objective:
             warm = self.best[2] if self.best is not None else self.template_state
             state = self.evaluate(x, warm)
         self.evaluations += 1
+        if self.on_evaluation is not None:
+            self.on_evaluation(None if self.best is None else self.best[0])
         c = self.criteria
         pk = self.packed_at(x)
         n_j = x.shape[0]
