@@ -193,7 +193,9 @@ def test_objective_traces_are_compare_wingbeats_errors(fourbars, ks7_target):
 
 def test_analytic_jacobian_matches_central_differences(fourbars, ks7_target):
     # high floors make every hinge active somewhere, so each block is checked
-    criteria = synthesis.Criteria(transmission_min_deg=40.0, radius_swing_min_deg=120.0)
+    criteria = synthesis.Criteria(
+        transmission_min_deg=40.0, radius_swing_min_deg=120.0, fdc_ref_mm={"h": 12.3, "r": 10.5}
+    )
     params = synthesis.select_parameters(fourbars)
     obj = synthesis._Objective(fourbars, ks7_target, params, criteria, 72, 24)
     rng = np.random.default_rng(1)
@@ -231,6 +233,21 @@ def test_a_tiny_fit_recovers_a_deliberately_perturbed_design(fourbars):
     fitted = result.design.lengths
     assert fitted["b"].value_mm == pytest.approx(fourbars.lengths["b"].value_mm, abs=0.02)
     assert fitted["d"].value_mm == pytest.approx(fourbars.lengths["d"].value_mm, abs=0.02)
+
+
+def test_a_reference_outside_the_bounds_is_brought_inside(fourbars, ks7_target):
+    criteria = synthesis.Criteria(fdc_ref_mm={"h": 12.5})  # above h's 12.1 mm at nominal 11
+    result = synthesis.fit_design(
+        fourbars, ks7_target, free=["fdcs.h"], budget=10, starts=1, criteria=criteria
+    )
+    assert result.template_check.ok["reference inside the FDC bounds"] is False
+    assert result.ok and result.check.ok["reference inside the FDC bounds"]
+    h = result.design.fdcs["h"]
+    assert h.min_mm <= 12.5 <= h.max_mm and h.max_mm / h.nominal_mm == pytest.approx(1.1)
+    with pytest.raises(synthesis.FitInputError, match="nope"):
+        synthesis.fit_design(
+            fourbars, ks7_target, budget=1, criteria=synthesis.Criteria(fdc_ref_mm={"nope": 1})
+        )
 
 
 def test_the_fit_is_deterministic_for_a_seed(fourbars, ks7_target):

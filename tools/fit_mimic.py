@@ -34,7 +34,15 @@ from aerobat.design import load_design
 from aerobat.io import check_output_path
 
 TARGET = Path(__file__).resolve().parent / "mimic_target.json"
-CRITERIA = synthesis.Criteria(radius_swing_min_deg=100.0)  # DESIGN.md §2
+#: the seed's optimum l_ref (§IV-A) must lie inside the FDC bounds; the library reads it from
+#: the design's [reference] table, given here while mimic.toml does not carry one
+SEED_L_REF_MM = {"l3b": 7.8, "l3c": 10.5, "l8b": 6.2, "l10b": 7.2}
+MIMIC = load_design("mimic")
+CRITERIA = synthesis.Criteria(
+    radius_swing_min_deg=100.0,  # DESIGN.md §2
+    fdc_ref_mm=None if getattr(MIMIC, "reference", None) is not None else SEED_L_REF_MM,
+)
+BUDGET, STARTS = 1600, 8  # the run of docs/designs.md
 PROVENANCE = "fitted by tools/fit_mimic.py to tools/mimic_target.json (ks7 shoulder/radius traces)"
 
 
@@ -45,8 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", nargs="?", const="mimic", metavar="FILE", help="only check")
     parser.add_argument("--target", action="store_true", help="regenerate the target from ks7")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--budget", type=int, default=synthesis.DEFAULT_BUDGET)
-    parser.add_argument("--starts", type=int, default=synthesis.DEFAULT_STARTS)
+    parser.add_argument("--budget", type=int, default=BUDGET)
+    parser.add_argument("--starts", type=int, default=STARTS)
     args = parser.parse_args(argv)
     if args.target:
         synthesis.write_target(
@@ -61,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if args.target else parser.error("give --out FILE.toml (or --check, --target)")
     check_output_path(args.out, overwrite=args.force)
     result = synthesis.fit_design(
-        load_design("mimic"),
+        MIMIC,
         target,
         seed=args.seed,
         budget=args.budget,

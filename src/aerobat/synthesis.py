@@ -843,11 +843,32 @@ class Criteria:
     radius_swing_min_deg : float or None
         Smallest peak to peak of the absolute radius angle at nominal, deg (None: no bound;
         the mimic reconstruction asks 100°, DESIGN.md §2).
+    fdc_ref_mm : dict or None
+        FDC lengths (mm) that must lie inside the design's FDC bounds (None: the design's
+        reference table's ``fdc_ref_mm``, if it has one).
     """
 
     transmission_min_deg: float = 5.0
     lever_min_mm: float = LEVER_MIN_MM
     radius_swing_min_deg: float | None = None
+    fdc_ref_mm: dict[str, float] | None = None
+
+    def reference_fdc_mm(self, design: Design) -> dict[str, float]:
+        """The FDC lengths that must lie inside the bounds of ``design``, mm (may be empty).
+
+        Raises
+        ------
+        FitInputError
+            For a name that is not one of the design's FDCs.
+        """
+        ref = _reference_fdc_mm(design) if self.fdc_ref_mm is None else dict(self.fdc_ref_mm)
+        unknown = sorted(set(ref) - set(design.fdcs))
+        if unknown:
+            raise FitInputError(
+                f"reference FDC lengths {unknown} are not FDCs of design {design.name} "
+                f"({', '.join(design.fdcs)})"
+            )
+        return {k: float(v) for k, v in ref.items()}
 
 
 def _reference_fdc_mm(design: Design) -> dict[str, float]:
@@ -969,7 +990,7 @@ def check_fit(
     n["min_rod_lever_mm"] = {
         r: (v if math.isfinite(v["lever_mm"]) else None) for r, v in worst_lever.items()
     }
-    ref = _reference_fdc_mm(design)
+    ref = criteria.reference_fdc_mm(design)
     n["reference_fdc_mm"] = ref or None
     n["reference_inside_bounds"] = (
         all(design.fdcs[k].min_mm <= v <= design.fdcs[k].max_mm for k, v in ref.items())
@@ -1085,8 +1106,7 @@ class _Objective:
         self.branch = np.sign(sin[0])  # (K,): the template's assembly branch, loop by loop
         self.reference = [
             (self.fdc_col[k], v, ratios[self.fdc_col[k]][0], ratios[self.fdc_col[k]][2])
-            for k, v in _reference_fdc_mm(template).items()
-            if k in self.fdc_col
+            for k, v in criteria.reference_fdc_mm(template).items()
         ]
         self.n_b, self.n_m = self.ratios.shape[0], corner_points
         self.n_r = len(self.rod_names)
