@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import tomllib
 from pathlib import Path
 
@@ -116,6 +117,14 @@ def test_a_file_that_is_not_a_target_is_refused(tmp_path):
     bad.write_text("[1, 2]")
     with pytest.raises(synthesis.FitInputError, match="JSON object"):
         synthesis.load_target(bad)
+    with pytest.raises(synthesis.FitInputError, match="not a regular file"):
+        synthesis.load_target(tmp_path)  # a folder
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(synthesis.FitInputError, match="not a regular file"):
+        synthesis.load_target(fifo)  # refused, not read (which would block)
+    with pytest.raises(synthesis.FitInputError, match="does not exist"):
+        synthesis.load_target(tmp_path / "missing.json")
 
 
 # ---------------------------------------------------------------------------------------------

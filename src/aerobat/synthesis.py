@@ -571,6 +571,11 @@ def load_target(path: str | os.PathLike) -> Target:
         For a file that cannot be read, is not JSON, or not a target of this format.
     """
     path = Path(path)
+    if not path.is_file():  # a folder or FIFO would fail, or block, when read
+        what = "does not exist" if not path.exists() else "is not a regular file"
+        raise FitInputError(
+            f"{path}: the target file {what}; give a file from `aerobat design target`"
+        )
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
