@@ -249,8 +249,8 @@ def test_a_reference_outside_the_bounds_is_brought_inside(fourbars, ks7_target):
     result = synthesis.fit_design(
         fourbars, ks7_target, free=["fdcs.h"], budget=10, starts=1, criteria=criteria
     )
-    assert result.template_check.ok["reference inside the FDC bounds"] is False
-    assert result.ok and result.check.ok["reference inside the FDC bounds"]
+    assert result.template_check.ok["reference_inside_bounds"] is False
+    assert result.ok and result.check.ok["reference_inside_bounds"]
     h = result.design.fdcs["h"]
     assert h.min_mm <= 12.5 <= h.max_mm and h.max_mm / h.nominal_mm == pytest.approx(1.1)
     with pytest.raises(synthesis.FitInputError, match="nope"):
@@ -314,6 +314,9 @@ def test_fit_summary_has_the_json_keys(fourbars, ks7_target):
     "kwargs, match",
     [
         ({"budget": 0}, "--budget 0"),
+        ({"budget": 10**7}, "--budget 10000000"),
+        ({"seed": -1}, "--seed -1"),
+        ({"spread": float("nan")}, "--spread nan"),
         ({"starts": 0}, "--starts 0"),
         ({"spread": 1.5}, "--spread 1.5"),
         ({"free": ["stationary.nowhere"]}, "stationary.nowhere"),
@@ -361,12 +364,38 @@ def test_design_target_and_fit_from_the_command_line(tmp_path):
     assert r.exit_code == 2 and "--force" in r.output
 
 
+def test_design_fit_writes_nothing_and_exits_1_when_no_candidate_meets_the_criteria(tmp_path):
+    target = synthesis.write_target(
+        synthesis.wingbeat_target(load_design("ks7"), points=24), tmp_path / "t.json"
+    )
+    out = tmp_path / "fit.toml"
+    r = _run(
+        "design",
+        "fit",
+        "-t",
+        str(FOURBARS),
+        "--target",
+        str(target),
+        "-o",
+        str(out),
+        "--budget",
+        "2",
+        "--starts",
+        "1",
+        "--min-radius-swing-deg",
+        "300",
+    )
+    assert r.exit_code == 1 and "radius swing ≥ 300°" in r.output and "nothing written" in r.output
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     "extra, text",
     [
         (("--free", "lengths.nope"), "lengths.nope"),
         (("--budget", "0"), "--budget 0"),
         (("--starts", "-1"), "--starts -1"),
+        (("--seed", "-1"), "--seed -1"),
     ],
 )
 def test_design_fit_bad_options_exit_2_writing_nothing(tmp_path, ks7_target, extra, text):

@@ -899,12 +899,27 @@ class FitCheck:
         ``min_rod_lever_mm`` (rod -> lever_mm, fdc_mm, crank_deg; rods with a rod link),
         ``reference_inside_bounds`` (None without a reference).
     ok : dict
-        Criterion -> met.
+        Criterion -> met: ``corners_revolve``, ``transmission``, ``rod_levers`` (where rods
+        have a rod link), ``reference_inside_bounds`` (where there is a reference),
+        ``radius_swing`` (where one is asked); :meth:`describe` says each in words.
+    criteria : Criteria
     """
 
     design: str
     numbers: dict
     ok: dict
+    criteria: Criteria = field(default_factory=lambda: Criteria())
+
+    def describe(self, key: str) -> str:
+        """A criterion of :attr:`ok` in words, with its threshold."""
+        c = self.criteria
+        return {
+            "corners_revolve": "every low/nominal/high FDC corner revolves (both systems)",
+            "transmission": f"transmission angles ≥ {c.transmission_min_deg:g}°",
+            "rod_levers": f"rod levers ≥ {c.lever_min_mm:.3g} mm",
+            "reference_inside_bounds": "the reference FDC lengths inside the bounds",
+            "radius_swing": f"radius swing ≥ {c.radius_swing_min_deg or 0:g}°",
+        }[key]
 
     @property
     def passes(self) -> bool:
@@ -1003,24 +1018,22 @@ def check_fit(
         else None
     )
     ok = {
-        "every corner revolves": not failed,
-        f"transmission ≥ {criteria.transmission_min_deg:g}°": (
+        "corners_revolve": not failed,
+        "transmission": (
             n["min_transmission_deg"] is not None
             and n["min_transmission_deg"] >= criteria.transmission_min_deg
         ),
     }
     if rods:  # zero-length rods (bushings) have no lever
-        ok[f"rod levers ≥ {criteria.lever_min_mm:.3g} mm"] = not failed and all(
+        ok["rod_levers"] = not failed and all(
             v is not None and v["lever_mm"] >= criteria.lever_min_mm
             for v in n["min_rod_lever_mm"].values()
         )
     if ref:
-        ok["reference inside the FDC bounds"] = bool(n["reference_inside_bounds"])
+        ok["reference_inside_bounds"] = bool(n["reference_inside_bounds"])
     if criteria.radius_swing_min_deg is not None:
-        ok[f"radius swing ≥ {criteria.radius_swing_min_deg:g}°"] = (
-            n["radius_swing_deg"] >= criteria.radius_swing_min_deg
-        )
-    return FitCheck(design=design.name, numbers=n, ok=ok)
+        ok["radius_swing"] = n["radius_swing_deg"] >= criteria.radius_swing_min_deg
+    return FitCheck(design=design.name, numbers=n, ok=ok, criteria=criteria)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1607,15 +1620,25 @@ class FitResult:
         return out
 
 
-def check_fit_options(budget: int, starts: int, spread: float) -> None:
-    """Refuse a budget or number of starts below 1 or a spread outside [0, 1] (FitInputError,
-    naming the value)."""
-    if not isinstance(budget, int) or budget < 1:
-        raise FitInputError(f"--budget {budget}: a fit needs at least 1 evaluation")
-    if not isinstance(starts, int) or starts < 1:
-        raise FitInputError(f"--starts {starts}: a fit needs at least 1 start")
+#: the largest budget and number of starts a fit takes (a run that stays finite: ~1e6
+#: evaluations are days of work on one core)
+MAX_BUDGET = 1_000_000
+MAX_STARTS = 1000
+
+
+def check_fit_options(budget: int, starts: int, spread: float, seed: int = 0) -> None:
+    """Refuse a budget or number of starts outside [1, MAX_BUDGET] and [1, MAX_STARTS], a spread
+    outside [0, 1] or a negative seed (FitInputError, naming the value)."""
+    if not isinstance(budget, int) or not 1 <= budget <= MAX_BUDGET:
+        raise FitInputError(
+            f"--budget {budget}: give at least 1 and at most {MAX_BUDGET} evaluations"
+        )
+    if not isinstance(starts, int) or not 1 <= starts <= MAX_STARTS:
+        raise FitInputError(f"--starts {starts}: give at least 1 and at most {MAX_STARTS} starts")
     if not (0.0 <= spread <= 1.0):  # NaN fails too
         raise FitInputError(f"--spread {spread:g}: give a fraction of each range in [0, 1]")
+    if not isinstance(seed, int) or seed < 0:
+        raise FitInputError(f"--seed {seed}: give a whole number ≥ 0")
 
 
 def fit_design(
@@ -1681,7 +1704,7 @@ def fit_design(
     from scipy.optimize import least_squares  # here: importing synthesis stays light (CLI)
 
     t0 = time.perf_counter()
-    check_fit_options(budget, starts, spread)
+    check_fit_options(budget, starts, spread, seed)
     for name, value in (("points", points), ("corner points", corner_points)):
         if value < MIN_TARGET_POINTS:
             raise FitInputError(f"{name} {value}: at least {MIN_TARGET_POINTS} are needed")

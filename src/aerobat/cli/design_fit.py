@@ -191,7 +191,7 @@ def fit_cmd(
             "starts": synthesis.DEFAULT_STARTS if starts is None else starts,
             "spread": synthesis.DEFAULT_SPREAD if spread is None else spread,
         }
-        synthesis.check_fit_options(**options)
+        synthesis.check_fit_options(**options, seed=seed)
         synthesis.select_parameters(design, free)  # names checked before the long work
         result = _fit(design, wanted, free, seed, criteria, options, target)
         if result.ok:
@@ -200,11 +200,12 @@ def fit_cmd(
     if as_json:
         print_json(summary)
     else:
-        _print(summary)
+        _print(summary, result)
     if result.ok:
         note(f"wrote {out}")
     else:
-        failed = [k for k, v in summary["criteria"].items() if not v]
+        check = result.check
+        failed = [check.describe(k) for k, v in check.ok.items() if not v] if check else []
         why = ", ".join(failed) if failed else "no start gave a design that assembles"
         console(stderr=True).print(
             f"[bold red]failed:[/] no candidate meets every criterion ({why}); nothing written. "
@@ -254,7 +255,7 @@ def _fit(design, wanted, free, seed, criteria, options, target_path):
         )
 
 
-def _print(s: dict) -> None:
+def _print(s: dict, result) -> None:
     t = s["template_check"]
     table = Table(
         title=f"{s['template']} fitted to the {s['target']} wingbeat: "
@@ -284,5 +285,6 @@ def _print(s: dict) -> None:
     for name, cell in rows:
         table.add_row(name, cell(t), cell(fitted) if fitted else "—")
     console().print(table)
-    for name, met in s["criteria"].items():
-        console().print(f"{'ok  ' if met else 'FAIL'} {name}")
+    if result.check is not None:
+        for key, met in result.check.ok.items():
+            console().print(f"{'ok  ' if met else 'FAIL'} {result.check.describe(key)}")
