@@ -68,8 +68,10 @@ def main() -> None:
     t_jac = best_of(args.runs, lambda: (setattr(obj, "last", None), obj.jacobian(x)), 2)
     print(f"objective: {len(params)} parameters, {n_conf} configurations per evaluation")
     print(f"  residuals          {1e3 * t_eval:8.1f} ms")
-    print(f"  analytic Jacobian  {1e3 * t_jac:8.1f} ms  (forward differences: "
-          f"{1e3 * t_eval * (len(params) + 1):.0f} ms)")
+    print(
+        f"  analytic Jacobian  {1e3 * t_jac:8.1f} ms  (forward differences: "
+        f"{1e3 * t_eval * (len(params) + 1):.0f} ms)"
+    )
 
     def continuation_evaluation():
         rigid = obj.rigid

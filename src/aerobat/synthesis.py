@@ -1612,6 +1612,7 @@ class FitResult:
                 "shoulder_rms_deg": c.check.numbers["shoulder_rms_deg"] if c.check else None,
                 "radius_rms_deg": c.check.numbers["radius_rms_deg"] if c.check else None,
                 "ok": c.check.passes if c.check else False,
+                "failed": [k for k, v in c.check.ok.items() if not v] if c.check else None,
                 "error": c.error,
             }
             for c in self.candidates
