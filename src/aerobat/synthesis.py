@@ -1,7 +1,11 @@
-"""Designing KS geometry with the solver: FDC ranges that assemble, margins, dimension fitting.
+"""Designing KS geometry with the solver: FDC ranges that assemble, margins, and mechanism
+synthesis (a design's dimensions fitted to a wingbeat: :func:`wingbeat_target`,
+:func:`fit_design`, :func:`check_fit`; the commands ``aerobat design target`` and
+``aerobat design fit``).
 
 Above the linkage solver in the layer order (DESIGN.md §3): a design is data, and finding data
-that works needs the solver.
+that works needs the solver. The wingbeats are compared by :mod:`aerobat.analysis` (same layer,
+imported: it knows nothing of this module).
 
 Margins of an assembled linkage, evaluated on solver configurations q1:
 
@@ -1670,13 +1674,16 @@ def fit_design(
 
     Starts: the template's own values, then ``starts − 1`` draws from
     ``numpy.random.default_rng(seed)``, each parameter moved by up to ``spread`` of its range
-    (a draw must assemble on the template's branch). Each start has an equal share of
-    ``budget`` objective evaluations (the finite-difference ones included). Each start's best
-    is written as a design and checked with the solver (:func:`check_fit`, ``check_points``);
-    the one with the smallest combined RMS that meets every criterion is returned.
+    (a draw, or the first of its halvings towards the template that does, must revolve at
+    nominal FDCs on the template's branch). Each start has an equal share of ``budget``
+    objective evaluations (a residual vector or a Jacobian each count one; where the analytic
+    Jacobian is not available, the finite-difference evaluations count). Each start's best is
+    written as a design and checked with the solver (:func:`check_fit`, ``check_points``); the
+    one with the smallest combined RMS that meets every criterion is returned.
 
-    Deterministic for a seed (on one BLAS thread: set ``OPENBLAS_NUM_THREADS=1`` before numpy
-    loads).
+    Deterministic for a seed: runs are bit-identical on one BLAS thread (``tools/fit_mimic.py``
+    sets ``OPENBLAS_NUM_THREADS=1`` before numpy loads; with several BLAS threads the least
+    squares' linear algebra may round differently).
 
     Parameters
     ----------
@@ -1694,11 +1701,18 @@ def fit_design(
     provenance : str, optional
         The source written beside every fitted number (default: names the target and seed).
 
+    Returns
+    -------
+    FitResult
+        The chosen design (``ok`` when it meets every criterion), the template's check and
+        every start's candidate.
+
     Raises
     ------
     FitInputError
-        For an unknown free parameter, a budget or number of starts below 1, a spread outside
-        [0, 1] or too few samples.
+        For an unknown free parameter, a budget or number of starts outside [1, MAX_BUDGET]
+        and [1, MAX_STARTS], a spread outside [0, 1], a negative seed, too few samples or
+        reference FDC lengths naming no FDC.
     LinkageError
         When the template does not assemble or revolve at nominal FDCs.
     """
