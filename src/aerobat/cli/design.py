@@ -1,4 +1,5 @@
-"""``aerobat design``: what a design is before it flies (``check``)."""
+"""``aerobat design``: a KS design before it flies: ``check`` it, take its wingbeat as a fit
+target (``target``), fit a design's dimensions to a target (``fit``)."""
 
 from __future__ import annotations
 
@@ -9,11 +10,13 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
+from aerobat.cli import design_fit
 from aerobat.cli.common import bad_input_exits, console, print_json
 from aerobat.design import shipped_designs
 
 app = typer.Typer(
-    help="Check a KS design before it flies.",
+    help="Work on a KS design before it flies: check it, take its wingbeat as a fit target, "
+    "fit a design's dimensions to a target.",
     no_args_is_help=True,
     rich_markup_mode="markdown",
 )
@@ -148,3 +151,7 @@ def _print(r) -> None:
         out.print(f"[bold red]finding:[/] {escape(f)}")
     for n in r.notes:
         out.print(f"[yellow]note:[/] {escape(n)}")
+
+
+app.command("target")(design_fit.target_cmd)
+app.command("fit")(design_fit.fit_cmd)
