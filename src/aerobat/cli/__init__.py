@@ -38,7 +38,6 @@ app = typer.Typer(
 )
 app.add_typer(design.app, name="design")
 app.add_typer(linkage.app, name="linkage")
-app.add_typer(design.app, name="design")
 app.add_typer(plot.app, name="plot")
 app.command("simulate")(simulate.simulate_cmd)
 app.command("animate")(animate.animate_cmd)
