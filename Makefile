@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: all reproduce wingbeat figures test lint format bench clean
+.PHONY: all reproduce wingbeat figures schema-doc test lint format bench clean
 
 # The main job: the seed's whole MIMIC pipeline (gait and pitch-gain optimisation, flights,
 # figures, report) -> results/reproduce/report.md
@@ -39,6 +39,11 @@ figures: $(STAMP)
 	$(BIN)/aerobat simulate --design mimic --t-end 4 --pitch-deg 33 $(SEED_GAIT) --controller pitch \
 	    --pitch-ref-deg 33 --kc-mm-per-deg $(KC_SYNTH) --out results/flight_mimic_kc.h5 --force
 	$(BIN)/aerobat animate results/flight_mimic_kc.h5 --out docs/figures/flight_pitch_kc.gif $(GIF)
+
+# The design and settings schema reference, generated from the pydantic models (a test checks
+# that the committed file is what the code generates).
+schema-doc: $(STAMP)
+	$(BIN)/python -c "from aerobat.design import schema_reference; print(schema_reference(), end='')" > docs/design-schema.md
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py

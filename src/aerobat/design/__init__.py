@@ -2,6 +2,7 @@
 
 from aerobat.design.loader import design_from_dict, design_path, load_design, shipped_designs
 from aerobat.design.schema import GROUND, Design, DesignError, mirror_design, tree_order
+from aerobat.design.schema_doc import schema_reference
 
 __all__ = [
     "GROUND",
@@ -11,6 +12,7 @@ __all__ = [
     "design_path",
     "load_design",
     "mirror_design",
+    "schema_reference",
     "shipped_designs",
     "tree_order",
 ]

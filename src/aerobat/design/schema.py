@@ -43,6 +43,9 @@ GROUND = "ground"
 
 Name = Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
 
+#: the description of every ``source`` key
+SOURCE = "where the number comes from: a publication, a CAD file, a fit, or your own choice"
+
 
 #: the configuration of every model of a design and of the settings (aerobat.design.settings):
 #: unknown keys refused, frozen, and every float finite — NaN and ±inf are refused wherever they
@@ -55,74 +58,143 @@ class _Frozen(BaseModel):
 
 
 class DesignInfo(_Frozen):
-    name: Name
-    description: str = ""
-    reference: str = ""
+    """What the design is and where it comes from."""
+
+    name: Name = Field(
+        description="the design's name, as commands and reports print it (a shipped design's "
+        "is its file name: ks7, mimic)"
+    )
+    description: str = Field("", description="one line saying what the design is")
+    reference: str = Field(
+        "", description="citation of the design's source: a paper, a repository and file, a CAD"
+    )
 
 
 class Length(_Frozen):
     """A constant sub-length. Offsets may be negative (a point on the other side of an axis)."""
 
-    value_mm: float
-    source: str = Field(min_length=1)
+    value_mm: float = Field(
+        description="the sub-length, mm (negative: the other way along its direction)"
+    )
+    source: str = Field(min_length=1, description=SOURCE)
 
 
 class FDC(_Frozen):
-    """A feedback-driven component: a sub-length the controller can change within bounds."""
+    """A feedback-driven component: a sub-length the controller can change within bounds.
 
-    nominal_mm: float = Field(gt=0)
-    min_mm: float = Field(gt=0)
-    max_mm: float = Field(gt=0)
-    source: str = Field(min_length=1)
-    source_min_mm: float | None = None
-    source_max_mm: float | None = None
-    bounds_source: str = ""
+    The FDCs are the q1 coordinates after the link angles, in the order of this table; K_c
+    (``control.kc_mm_per_deg``) and the gait's l_ref follow the same order.
+    """
+
+    nominal_mm: float = Field(
+        gt=0,
+        description="nominal length l0, mm: the design assembles at it, and it is the FDC "
+        "reference l_ref where a flight sets none",
+    )
+    min_mm: float = Field(
+        gt=0,
+        description="lower bound l_min, mm: the stabiliser saturates l_ref here (seed eq. 22) "
+        "and the optimisers search above it; every low/nominal/high corner of the bounds must "
+        "revolve",
+    )
+    max_mm: float = Field(gt=0, description="upper bound l_max, mm (as min_mm)")
+    source: str = Field(min_length=1, description=SOURCE)
+    source_min_mm: float | None = Field(
+        None,
+        description="the source's own lower bound, kept for the record where min_mm is narrower",
+    )
+    source_max_mm: float | None = Field(
+        None,
+        description="the source's own upper bound, kept for the record where max_mm is narrower",
+    )
+    bounds_source: str = Field("", description="where min_mm and max_mm come from")
 
 
 class Stationary(_Frozen):
     """A joint fixed in the body, in the KS plane (body y, body z)."""
 
-    y_mm: float
-    z_mm: float
-    source: str = Field(min_length=1)
+    y_mm: float = Field(
+        description="body y (outward for the left wing; KS x), mm from the body CoM"
+    )
+    z_mm: float = Field(description="body z (up; KS y), mm from the body CoM")
+    source: str = Field(min_length=1, description=SOURCE)
 
 
 class Link(_Frozen):
-    angle: Name
-    kind: Literal["ks", "rod", "massed"] = "ks"
-    points: dict[Name, list[tuple[Name, float]]]
-    source: str = Field(min_length=1)
+    """A rigid link of the KS plane with named points in its own frame.
+
+    Point ``J`` sits at ``r_J = sum_k l_k [cos phi_k, sin phi_k]`` in the link frame for its
+    segments ``[[LENGTH, phi_deg], ...]``; ``[]`` is the frame's origin. The frame turns with
+    the link's angle coordinate, measured from the KS x axis (body y), as the seed's θ_i.
+    """
+
+    angle: Name = Field(
+        description="name of the link's angle coordinate in q1 (unique): the direction of the "
+        "link frame's x axis from the KS x axis (body y), counter-clockwise towards body z"
+    )
+    kind: Literal["ks", "rod", "massed"] = Field(
+        "ks",
+        description="ks: a massless KS link (seed §III-A); rod: a rod to a massed link, rigid "
+        "in the 'rigid' system only (seed L4, L11); massed: the massed humerus or radius (seed "
+        "L5, L12), driven through the rods",
+    )
+    points: dict[Name, list[tuple[Name, float]]] = Field(
+        description="point name = [[LENGTH, direction_deg], ...]: the point's segments in the "
+        "link frame, each a [lengths] or [fdcs] name and its direction from the link's x axis, "
+        "deg; a joint's name on every link it joins"
+    )
+    source: str = Field(min_length=1, description="what the link is (crank, coupler, humerus …)")
 
     @field_validator("points")
     @classmethod
     def _at_least_two_points(cls, points):
+        """a link has at least two points"""
         if len(points) < 2:
             raise ValueError(f"a link needs at least two points, got {sorted(points)}")
         return points
 
 
 class Loop(_Frozen):
-    name: Name
-    closes_at: Name
+    """A loop closure (seed eq. 2): two chains from the ground meet at a joint."""
+
+    name: Name = Field(description="the loop's name (unique), as errors and reports print it")
+    closes_at: Name = Field(
+        description="the joint where the two chains meet: it joins exactly two members and is "
+        "left out of the tree the other joints form"
+    )
 
 
 class Crank(_Frozen):
-    link: Name
-    joint: Name
-    phase_deg: float = 0.0
-    source: str = ""
+    """A crank turned by the motor; two cranks are gear-coupled (θ_k = θ_input + phase_k)."""
+
+    link: Name = Field(description="the crank link (kind ks)")
+    joint: Name = Field(description="its stationary joint on the crank link: the crank axis")
+    phase_deg: float = Field(
+        0.0, description="θ_crank − θ_input, deg (seed Δφ, eq. 2); the first crank is the input, 0"
+    )
+    source: str = Field("", description=SOURCE)
 
 
 class Assembly(_Frozen):
-    crank_deg: float
-    guess_deg: dict[Name, float]
-    source: str = ""
+    """Where the linkage assembles first; every other pose is reached by continuation from it."""
+
+    crank_deg: float = Field(description="the input crank angle of the first assembly, deg")
+    guess_deg: dict[Name, float] = Field(
+        description="angle name = deg: a guess of every link angle but the input crank's; "
+        "Newton closes the loops from it, so it picks the branch (e.g. wing outward)"
+    )
+    source: str = Field("", description="where the guess comes from")
 
 
 class Wing(_Frozen):
-    humerus: Name
-    radius: Name
-    tip: Name
+    """Which links are the wing. To fly, the humerus pivots at one stationary joint (the
+    shoulder) and shares one joint with the radius (the elbow)."""
+
+    humerus: Name = Field(description="the humerus link: its angle is the shoulder angle θ_s")
+    radius: Name = Field(
+        description="the radius link: its angle minus the humerus's is the elbow angle θ_e"
+    )
+    tip: Name = Field(description="the radius's point at the wing tip (its end effector)")
 
 
 #: a rod's default stiffness and damping (seed eq. 11; docs/designs.md, docs/performance.md):
@@ -135,31 +207,58 @@ ROD_B_NS_M = 60.0
 
 
 class Rod(_Frozen):
-    name: Name
-    ks_link: Name
-    ks_point: Name
-    massed_link: Name
-    massed_point: Name
-    link: Name | None = None
-    k_n_m: float = Field(ROD_K_N_M, gt=0)
-    b_ns_m: float = Field(ROD_B_NS_M, ge=0)
-    source: str = ""
+    """A rod (seed eq. 11): a linear spring-damper from a point of the massless KS to a point of
+    the massed humerus or radius, rest length at its length in the design. To fly, a design has
+    exactly one rod to the humerus and one to the radius."""
+
+    name: Name = Field(description="the rod's name, as errors and `aerobat design check` print it")
+    ks_link: Name = Field(description="the KS link that drives the rod")
+    ks_point: Name = Field(description="the point of ks_link where the rod attaches (seed j5, j16)")
+    massed_link: Name = Field(description="the link the rod drives: the wing's humerus or radius")
+    massed_point: Name = Field(
+        description="the point of massed_link where the rod attaches (seed j6, j17)"
+    )
+    link: Name | None = Field(
+        None,
+        description="the rod's own link (kind rod), whose two points give the rest length and "
+        "which the 'rigid' system keeps rigid; unset: a zero-length bushing from ks_point to the "
+        "same-named point of a massed copy of a KS link (ks7)",
+    )
+    k_n_m: float = Field(ROD_K_N_M, gt=0, description="axial stiffness k, N/m (seed eq. 11)")
+    b_ns_m: float = Field(ROD_B_NS_M, ge=0, description="axial damping b, N·s/m (seed eq. 11)")
+    source: str = Field("", description=SOURCE)
 
 
 class Design(_Frozen):
     """A validated KS design (see the module docstring for the schema)."""
 
     design: DesignInfo
-    lengths: dict[Name, Length] = Field(default_factory=dict)
-    fdcs: dict[Name, FDC] = Field(default_factory=dict)
-    stationary: dict[Name, Stationary]
-    links: dict[Name, Link]
-    joints: dict[Name, list[Name]]
-    loops: list[Loop]
-    cranks: list[Crank] = Field(min_length=1, max_length=2)
+    lengths: dict[Name, Length] = Field(
+        default_factory=dict, description="constant sub-lengths, by name"
+    )
+    fdcs: dict[Name, FDC] = Field(
+        default_factory=dict,
+        description="feedback-driven components: the sub-lengths the controller sets, by name",
+    )
+    stationary: dict[Name, Stationary] = Field(
+        description="joints fixed in the body, by joint name"
+    )
+    links: dict[Name, Link] = Field(description="the links, by name")
+    joints: dict[Name, list[Name]] = Field(
+        description="revolute joints: J = [MEMBER, MEMBER, ...], each member a link name or "
+        "'ground' (the body; the joint then needs a [stationary] entry)"
+    )
+    loops: list[Loop] = Field(description="one entry per loop closure")
+    cranks: list[Crank] = Field(
+        min_length=1,
+        max_length=2,
+        description="the motor's crank and, optionally, a geared second one",
+    )
     assembly: Assembly
     wing: Wing
-    rods: list[Rod] = Field(default_factory=list)
+    rods: list[Rod] = Field(
+        default_factory=list, description="the rods from the KS to the massed humerus and radius"
+    )
 
     @property
     def name(self) -> str:
@@ -188,7 +287,27 @@ class DesignError(ValueError):
 
 
 def check_design(d: Design, where: str) -> None:
-    """Cross-reference checks the field types cannot express. Raises DesignError."""
+    """Cross-reference checks the field types cannot express. Raises DesignError.
+
+    The rules (docs/design-schema.md prints this list):
+
+    - a name is a [lengths] or an [fdcs] entry, not both; every FDC has
+      min_mm < nominal_mm < max_mm
+    - 'ground' is not a link name; link angle names are unique; every segment of a point names
+      a [lengths] or [fdcs] entry
+    - a joint joins at least two distinct members, each a link with a point of the joint's name,
+      or 'ground', and then the joint has a [stationary] entry; every [stationary] joint lists
+      'ground' in [joints]
+    - a loop closes at a known joint of exactly two members; loop names are unique
+    - a crank is a 'ks' link turning about a stationary joint on it, with an arm longer than
+      zero at nominal lengths; the first crank is the input, phase 0
+    - [assembly] guesses every link angle but the input crank's, and nothing else
+    - the wing's humerus and radius are links; the tip is a point of the radius
+    - a rod's links and points exist; its `link`, when given, is a link
+    - in both systems — 'ks' (the ks links) and 'rigid' (every link, rods rigid) — the joints
+      other than the loop closures form a tree from the ground that reaches every link, and
+      2 × loops + cranks = links: one degree of freedom, the input crank
+    """
 
     def fail(key: str, value, why: str):
         raise DesignError(f"{where}: key '{key}' = {value!r}: {why}")

@@ -51,12 +51,20 @@ class SegmentPlanform(_Section):
     the bone line along body x (+ forward, mm) at span stations (fractions of the segment's span
     from its pivot), piecewise linear in between."""
 
-    span_fraction: tuple[float, ...] = Field(min_length=2)
-    leading_edge_mm: tuple[float, ...] = Field(min_length=2)
-    trailing_edge_mm: tuple[float, ...] = Field(min_length=2)
+    span_fraction: tuple[float, ...] = Field(
+        min_length=2, description="stations along the span, 0 (pivot) … 1 (segment end)"
+    )
+    leading_edge_mm: tuple[float, ...] = Field(
+        min_length=2, description="leading edge at each station, mm ahead of the bone line"
+    )
+    trailing_edge_mm: tuple[float, ...] = Field(
+        min_length=2, description="trailing edge at each station, mm ahead of the bone line"
+    )
 
     @model_validator(mode="after")
     def _an_outline(self):
+        """one value per station; the stations increase from 0 to 1; the trailing edge never
+        lies ahead of the leading edge, and the membrane has an area"""
         f, le, te = self.span_fraction, self.leading_edge_mm, self.trailing_edge_mm
         if not len(f) == len(le) == len(te):
             raise ValueError(
@@ -119,8 +127,12 @@ class Planform(_Section):
             "data: 64–118 mm ahead, 0.32–0.59 of 20 cm)"
         ),
     )
-    humerus: SegmentPlanform | None = None
-    radius: SegmentPlanform | None = None
+    humerus: SegmentPlanform | None = Field(
+        None, description="the humerus's outline, with shape = 'custom' only"
+    )
+    radius: SegmentPlanform | None = Field(
+        None, description="the radius's outline, with shape = 'custom' only"
+    )
     mass_placement: Literal["bone", "membrane"] = Field(
         "bone",
         description=(
@@ -132,6 +144,7 @@ class Planform(_Section):
 
     @model_validator(mode="after")
     def _outlines_for_custom_only(self):
+        """shape 'custom' needs both outlines, and the other shapes take none"""
         given = self.humerus is not None or self.radius is not None
         if self.shape == "custom" and (self.humerus is None or self.radius is None):
             raise ValueError("shape 'custom' needs both [planform.humerus] and [planform.radius]")
@@ -161,9 +174,9 @@ class Springs(_Section):
     """Joint torsion springs (seed u_i) and the rods (seed eq. 11)."""
 
     shoulder_k_nm_rad: float = Field(1e-3, ge=0, description="living-hinge stiffness (estimate)")
-    shoulder_b_nms_rad: float = Field(1e-5, ge=0)
-    elbow_k_nm_rad: float = Field(1e-3, ge=0)
-    elbow_b_nms_rad: float = Field(1e-5, ge=0)
+    shoulder_b_nms_rad: float = Field(1e-5, ge=0, description="living-hinge damping (estimate)")
+    elbow_k_nm_rad: float = Field(1e-3, ge=0, description="living-hinge stiffness (estimate)")
+    elbow_b_nms_rad: float = Field(1e-5, ge=0, description="living-hinge damping (estimate)")
     rod_k_n_m: float | None = Field(
         None,
         gt=0,
@@ -182,7 +195,7 @@ class Springs(_Section):
 class Aero(_Section):
     """Strip-theory aerodynamics (seed eqs. 14–19)."""
 
-    enabled: bool = True
+    enabled: bool = Field(True, description="false: no aerodynamic force (a vacuum)")
     n_span: int = Field(10, ge=1, le=200, description="spanwise strips per segment")
     n_chord: int = Field(10, ge=1, le=200, description="chordwise strips per radius")
     chordwise: bool = Field(True, description="add the radius's chordwise strips (seed)")
@@ -195,7 +208,11 @@ class Aero(_Section):
 class Control(_Section):
     """Crank and FDC PD loops and the pitch stabiliser (seed eqs. 21–22)."""
 
-    controller: Literal["open", "pitch"] = "open"
+    controller: Literal["open", "pitch"] = Field(
+        "open",
+        description="open: constant l_ref = fdc_ref_mm; pitch: the stabiliser "
+        "l_ref = l_ref,zp + K_c (θ_y,ref − θ_y) (seed eq. 22)",
+    )
     flap_hz: float = Field(
         10.0, ge=0, description="ω_ref / 2π (seed: 10 Hz); 0 holds the wings still"
     )
@@ -214,7 +231,7 @@ class Control(_Section):
 class Sim(_Section):
     """Numerics and initial conditions."""
 
-    t_end_s: float = Field(1.0, gt=0, le=600)
+    t_end_s: float = Field(1.0, gt=0, le=600, description="simulated time")
     dt_s: float = Field(1e-4, gt=0, le=1e-2, description="RK4 step (docs/performance.md study)")
     save_every: int = Field(10, ge=1, description="keep every k-th step")
     pitch_deg: float = Field(
@@ -223,7 +240,7 @@ class Sim(_Section):
         le=89,
         description="initial pitch θ_y, positive nose-down (the lab's convention: research §2.1)",
     )
-    gravity: bool = True
+    gravity: bool = Field(True, description="false: no gravity")
     clamped: bool = Field(
         False,
         description=(
@@ -241,6 +258,7 @@ class Sim(_Section):
 
     @model_validator(mode="after")
     def _at_least_one_step(self):
+        """t_end_s is at least one step dt_s"""
         if self.t_end_s < self.dt_s:
             raise ValueError(
                 f"t_end_s = {self.t_end_s} is shorter than one step dt_s = {self.dt_s}"
@@ -249,6 +267,8 @@ class Sim(_Section):
 
 
 class Settings(_Section):
+    """Everything a flight needs besides the design; a config file has these sections."""
+
     physical: Physical = Physical()
     planform: Planform = Planform()
     springs: Springs = Springs()
