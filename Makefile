@@ -31,6 +31,7 @@ GIF := --view 3d --follow --forces --speed 0.5 --fps 20 --size 400x304
 figures: $(STAMP)
 	$(BIN)/aerobat plot wingbeat --design mimic --out docs/figures/wingbeat_mimic.png
 	$(BIN)/aerobat plot wingbeat --design ks7 --out docs/figures/wingbeat_ks7.png
+	$(BIN)/aerobat plot wingbeat --design examples/designs/oneloop.toml --out docs/figures/wingbeat_oneloop.png
 	$(BIN)/aerobat plot sensitivity --design mimic --out docs/figures/sensitivity_mimic.png
 	$(BIN)/aerobat plot sensitivity --design ks7 --out docs/figures/sensitivity_ks7.png
 	$(BIN)/aerobat simulate --design mimic --t-end 4 --pitch-deg 33 $(SEED_GAIT) --out results/flight_mimic.h5 --force
