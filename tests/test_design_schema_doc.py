@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import inspect
+import types
 from pathlib import Path
-from typing import Literal
+from typing import Literal, Union, get_args, get_origin
 
 from pydantic import BaseModel, Field
 
@@ -35,6 +36,13 @@ def _models(root: type[BaseModel]) -> list[type[BaseModel]]:
     return found
 
 
+def _is_table(annotation) -> bool:
+    """A model, or a model or None (an optional table such as ``[reference]``)."""
+    union = get_origin(annotation) in (Union, types.UnionType)
+    options = [a for a in get_args(annotation) if a is not type(None)] if union else [annotation]
+    return len(options) == 1 and inspect.isclass(options[0]) and issubclass(options[0], BaseModel)
+
+
 def test_the_committed_reference_is_what_the_code_generates():
     assert COMMITTED.read_text(encoding="utf-8") == schema_reference(), (
         "docs/design-schema.md is out of date: run `make schema-doc` and commit it"
@@ -47,8 +55,7 @@ def test_every_key_has_a_description_and_a_row_in_the_reference():
         for model in _models(root):
             assert inspect.getdoc(model), f"{model.__name__} has no docstring"
             for key, field in model.model_fields.items():
-                sub = field.annotation
-                if inspect.isclass(sub) and issubclass(sub, BaseModel):
+                if _is_table(field.annotation):
                     continue  # a sub-table: documented by its model's docstring
                 assert field.description, f"{model.__name__}.{key} has no Field(description=...)"
                 as_row, as_table = f"| `{key}` |", (f"`[{key}", f"`[[{key}]]`")

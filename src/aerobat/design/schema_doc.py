@@ -245,12 +245,14 @@ def _key_table(model: type[BaseModel]) -> list[str]:
 def _section_text(heading: str, model, field: FieldInfo, level: str) -> list[str]:
     out = [f"{level} `{heading}`", ""]
     where = []
-    if field.description and (model is None or _table_kind(field)[1] in ("named", "array")):
+    if field.description:
         where.append(field.description[0].upper() + field.description[1:] + ".")
     if field.is_required():
         where.append("Required.")
     elif _table_kind(field)[1] in ("named", "array"):
         where.append("Optional (none by default).")
+    elif field.default is None:
+        where.append("Optional (unset by default).")
     constraints = constraint_text(field)
     if constraints:
         where.append(f"Entries: {constraints}.")
