@@ -20,7 +20,7 @@ from aerobat.design.settings import NOMINAL_DT_S, Settings
 from aerobat.optimize import gait_problem
 from aerobat.synthesis import dump_design_toml
 
-NEW_USER = Path(__file__).parent / "data" / "designs" / "new_user_two_fourbars.toml"
+NEW_USER = Path(__file__).parent / "data" / "designs" / "stiff_bushing_fourbars.toml"
 runner = CliRunner()
 
 #: the JSON keys issue 18 asks of design check
@@ -70,7 +70,7 @@ def test_design_check_reports_the_new_users_design(tmp_path):
     assert result.exit_code == 0, result.output
     doc = json.loads(result.output)
     assert KEYS <= set(doc) and doc["ok"] is True
-    assert doc["design"] == "new_user_two_fourbars" and set(doc["fdcs"]) == {"l2", "l4"}
+    assert doc["design"] == "stiff_bushing_fourbars" and set(doc["fdcs"]) == {"l2", "l4"}
     assert doc["corners_total"] == doc["corners_ok"] == 9 and doc["failed_corners"] == []
     assert [r["name"] for r in doc["rods"]] == ["humerus_drive", "radius_drive"]
     for rod in doc["rods"]:

@@ -15,7 +15,7 @@ from aerobat.design import DesignError, load_design
 from aerobat.design.settings import NOMINAL_DT_S, Settings
 from aerobat.linkage import all_points, build
 
-NEW_USER = Path(__file__).parent / "data" / "designs" / "new_user_two_fourbars.toml"
+NEW_USER = Path(__file__).parent / "data" / "designs" / "stiff_bushing_fourbars.toml"
 
 
 def rk4_step_matrix(a: np.ndarray, h: float) -> np.ndarray:

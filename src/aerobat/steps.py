@@ -37,7 +37,7 @@ at nominal FDCs is 3.5e-4 s (it flies at 3.5e-4 s and a rod over-stretches at 4e
 antisymmetric one 1.56e-4 s (with a side wind of 0.5 m/s it flies at 1.6e-4 s and fails at
 1.7e-4 s); ks7: 6.2e-4 s symmetric (flies 6.5e-4, fails 7e-4), 2.4e-4 s antisymmetric (flies
 2.3e-4, fails 2.5e-4); a new user's design with zero-length bushings at the defaults
-(tests/data/designs/new_user_two_fourbars.toml): 6.2e-5 s symmetric (flies 7e-5, fails 8e-5),
+(tests/data/designs/stiff_bushing_fourbars.toml): 6.2e-5 s symmetric (flies 7e-5, fails 8e-5),
 1.76e-5 s antisymmetric (flies 1.75e-5, fails 1.9e-5).
 
 The step rule (:func:`resolve_step`): without a given step, the largest ``NOMINAL_DT_S / k``
