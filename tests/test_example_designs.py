@@ -103,15 +103,18 @@ def test_each_fdc_of_oneloop_moves_the_wing_by_degrees():
 @pytest.mark.parametrize(
     ("name", "dt_s"),
     [
-        ("oneloop", 1e-4),  # the default step: the fixed one before the automatic step
-        ("new_user", 2e-5),  # its bushings fail at 1e-4 s (docs/bring-your-own-robot.md)
+        ("oneloop", 1e-4),  # its rods allow the nominal step
+        ("new_user", 1e-4 / 7),  # its bushings fail at 1e-4 s (docs/bring-your-own-robot.md)
     ],
 )
-def test_a_short_open_loop_flight_of_each_design_follows_its_linkage(name, dt_s):
+def test_a_short_open_loop_flight_of_each_design_follows_its_linkage_at_its_automatic_step(
+    name, dt_s
+):
     design = load_design(DESIGNS[name])
-    settings = Settings().with_overrides(sim={"t_end_s": 0.2, "dt_s": dt_s, "pitch_deg": 33.0})
+    settings = Settings().with_overrides(sim={"t_end_s": 0.2, "pitch_deg": 33.0})
     traj = simulate(design, settings)
     assert traj.ok, traj.reason
+    assert traj.dt_s == pytest.approx(dt_s, rel=1e-12)
     assert np.max(traj["loop_residual"]) < 1e-9
     _, shoulder, radius = _angles_deg(design)
     late = traj["t"] >= 0.1  # after the crank's spin-up
