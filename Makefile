@@ -21,20 +21,21 @@ $(STAMP): pyproject.toml
 
 # The wingbeat cycle of the mimic design (seed Fig. 2C).
 wingbeat: $(STAMP)
-	$(BIN)/aerobat plot wingbeat --design mimic --out results/wingbeat_mimic.png
+	$(BIN)/aerobat plot wingbeat --design mimic --out results/wingbeat_mimic.png --force
 
-# The figures committed under docs/ (regenerate on purpose). The flights fly the seed's gait;
-# the closed loop uses the K_c that `aerobat reproduce --quick` synthesises for it.
+# The figures committed under docs/ (regenerate on purpose: --force replaces them). The
+# flights fly the seed's gait; the closed loop uses the K_c that `aerobat reproduce --quick`
+# synthesises for it.
 SEED_GAIT := --fdc l3b=7.8 --fdc l3c=10.5 --fdc l8b=6.2 --fdc l10b=7.2
 KC_SYNTH := -0.0952,-0.0029,0.0989,-0.1486
-GIF := --view 3d --follow --forces --speed 0.5 --fps 20 --size 400x304
+GIF := --view 3d --follow --forces --speed 0.5 --fps 20 --size 400x304 --force
 figures: $(STAMP)
-	$(BIN)/aerobat plot wingbeat --design mimic --out docs/figures/wingbeat_mimic.png
-	$(BIN)/aerobat plot wingbeat --design ks7 --out docs/figures/wingbeat_ks7.png
-	$(BIN)/aerobat plot sensitivity --design mimic --out docs/figures/sensitivity_mimic.png
-	$(BIN)/aerobat plot sensitivity --design ks7 --out docs/figures/sensitivity_ks7.png
+	$(BIN)/aerobat plot wingbeat --design mimic --out docs/figures/wingbeat_mimic.png --force
+	$(BIN)/aerobat plot wingbeat --design ks7 --out docs/figures/wingbeat_ks7.png --force
+	$(BIN)/aerobat plot sensitivity --design mimic --out docs/figures/sensitivity_mimic.png --force
+	$(BIN)/aerobat plot sensitivity --design ks7 --out docs/figures/sensitivity_ks7.png --force
 	$(BIN)/aerobat simulate --design mimic --t-end 4 --pitch-deg 33 $(SEED_GAIT) --out results/flight_mimic.h5 --force
-	$(BIN)/aerobat plot flight results/flight_mimic.h5 --out docs/figures/flight_mimic.png
+	$(BIN)/aerobat plot flight results/flight_mimic.h5 --out docs/figures/flight_mimic.png --force
 	$(BIN)/aerobat animate results/flight_mimic.h5 --out docs/figures/flight_seed_gait_open.gif $(GIF)
 	$(BIN)/aerobat simulate --design mimic --t-end 4 --pitch-deg 33 $(SEED_GAIT) --controller pitch \
 	    --pitch-ref-deg 33 --kc-mm-per-deg $(KC_SYNTH) --out results/flight_mimic_kc.h5 --force

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aerobat import limits
 from aerobat.design import GROUND, Design, DesignError, tree_order
 from aerobat.io import Signal
 from aerobat.linkage import Linkage, LinkageIndex, build, wrap_angle
@@ -329,7 +330,10 @@ def sweep_wing(
     ------
     LinkageError
         When a loop cannot close somewhere in the revolution, or the assembly changes branch.
+    aerobat.limits.LimitError
+        For more than ``MAX_SWEEP_POINTS`` points.
     """
+    limits.check_points(points, "points")
     rigid, ks = wl.rigid, wl.ks
     fdc = rigid.fdc_nominal_m if fdc_m is None else np.asarray(fdc_m, dtype=float)
     crank, qs = rigid.sweep(fdc, points=points, crank0_rad=crank0_rad)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aerobat import __version__
+from aerobat import __version__, limits
 from aerobat import sim as S
 from aerobat.design import Design, load_design
 from aerobat.design.settings import Settings, settings_from_dict
@@ -68,6 +68,10 @@ SHAPES = {
     "aero_moment_B": (3,),
 }
 STATUSES = ("ok", "failed", "interrupted")
+#: the largest magnitude a trajectory's numbers may have, SI units: far beyond any flight (a
+#: million km, km/s, N), below where a plot's axes overflow; a file beyond it was edited or
+#: damaged
+MAX_MAGNITUDE = 1e9
 
 
 @dataclass(frozen=True)
@@ -135,7 +139,9 @@ class Trajectory:
         ------
         ValueError
             Naming the file and what is wrong: not HDF5, a dataset or attribute missing, a
-            dataset of the wrong shape (:data:`SHAPES`), settings that do not validate.
+            dataset of the wrong shape (:data:`SHAPES`), no samples, a number that is not
+            finite or beyond :data:`MAX_MAGNITUDE`, times that do not increase, settings that
+            do not validate.
         """
         try:
             signals, attrs = read_h5(path)
@@ -161,6 +167,24 @@ class Trajectory:
                     f"{path}: dataset '{name}' has shape {np.shape(signals[name].data)}, expected "
                     f"{expected} ({n} samples, {len(fdc_names)} FDCs)"
                 )
+        if n == 0:
+            raise ValueError(
+                f"{path}: the trajectory has no samples (aerobat simulate writes at least the "
+                "initial state): nothing to plot or animate"
+            )
+        for name in DATASETS:
+            values = np.asarray(signals[name].data, dtype=float)
+            bad = ~np.isfinite(values) | (np.abs(values) > MAX_MAGNITUDE)
+            if bad.any():
+                where = tuple(np.argwhere(bad)[0])
+                k = int(where[0])
+                raise ValueError(
+                    f"{path}: dataset '{name}' holds {values[where]:g} "
+                    f"({DATASETS[name][0]}) at sample {k}: not finite or beyond "
+                    f"±{MAX_MAGNITUDE:g}, which no flight reaches (an edited or damaged file)"
+                )
+        if np.any(np.diff(signals["t"].data) <= 0):
+            raise ValueError(f"{path}: dataset 't' does not increase: not a trajectory in time")
         if attrs["status"] not in STATUSES:
             raise ValueError(
                 f"{path}: attribute 'status' = {attrs['status']!r}, not one of {STATUSES}"
@@ -230,6 +254,20 @@ def _as_design(design: Design | str) -> Design:
 MAX_CHUNK_STEPS = 10_000
 
 
+def check_work(packed: S.Packed, **names: str) -> int:
+    """The RK4 steps of a packed flight, refused above the limits of :mod:`aerobat.limits`
+    (steps, and the memory of its saved samples) before it starts; ``names`` name the values
+    in the message (``t_end="--t-end"``; settings keys by default).
+
+    Raises
+    ------
+    aerobat.limits.LimitError
+    """
+    columns = S.C_FDC + 2 * len(packed.fdc_names)
+    sm = packed.settings.sim
+    return limits.check_flight(sm.t_end_s, packed.dt, packed.save_every, columns, **names)
+
+
 def simulate(
     design: Design | str,
     settings: Settings | None = None,
@@ -258,11 +296,19 @@ def simulate(
         With status ``"failed"`` and the reason when the run blew up (NaN, a KS loop that
         could not close, a rod past its stretch limit), or ``"interrupted"`` and the reason
         when ``should_stop`` gave one; the samples up to then are kept. The last sample is the
-        final state, also when ``t_end`` is not a multiple of ``dt × save_every``.
+        final state, also when ``t_end`` is not a multiple of ``dt × save_every``; when it is
+        not a whole number of steps the run covers it, to the next whole step
+        (:func:`aerobat.limits.step_count`).
+
+    Raises
+    ------
+    aerobat.limits.LimitError
+        Before any step, for a run above the limits (:func:`check_work`).
     """
     design = _as_design(design)
     settings = Settings() if settings is None else settings
     packed = S.pack_model(design, settings)
+    check_work(packed)
     n_f = len(packed.fdc_names)
     start = time.perf_counter()
     k = packed.save_every

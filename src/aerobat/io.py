@@ -12,14 +12,23 @@ power cut leaves the previous file intact. :func:`check_output_path` refuses, be
 work, a path that cannot take a file: one that names a folder, a device, a FIFO or a symbolic
 link (which the rename would replace), or lies in a folder that cannot be written.
 
+A write that fails once these checks passed (a full disk, an I/O error, a file-size limit, a
+folder removed meanwhile) raises :class:`WriteError`: the machine's fault, not the user's input
+(:func:`is_input_error` is the one mapping the command line uses: exit 1 against exit 2). HDF5
+files are built in memory and written with plain file I/O, because HDF5 itself does not survive
+a failed write: h5py raises, then the process crashes when the half-closed file is released
+(h5py/h5py#914, "bug-in-external-lib": a segfault after "Can't decrement id ref count … errno
+= 28, no space left on device").
+
 This module knows nothing of the physics: :mod:`aerobat.analysis` decides what a sweep holds.
 """
 
 from __future__ import annotations
 
+import errno
+import io
 import os
 import secrets
-import stat
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -27,6 +36,8 @@ from typing import Any, NamedTuple
 
 import h5py
 import numpy as np
+
+from aerobat.files import FILE_KINDS
 
 
 class Signal(NamedTuple):
@@ -59,14 +70,67 @@ class OutputPathError(ValueError):
     """A path that cannot take an output file; the message says why and what to give instead."""
 
 
-#: what a non-regular file is, by its stat mode
-_FILE_KINDS = (
-    (stat.S_ISDIR, "a folder"),
-    (stat.S_ISFIFO, "a FIFO (named pipe)"),
-    (stat.S_ISCHR, "a character device"),
-    (stat.S_ISBLK, "a block device"),
-    (stat.S_ISSOCK, "a socket"),
+class WriteError(OSError):
+    """Writing an output failed after its checks passed: the machine's fault (a full disk, an
+    I/O error, a file-size limit, a folder removed meanwhile), not the user's input.
+
+    Attributes
+    ----------
+    path : Path
+        The output file.
+    kept : bool
+        Whether an earlier file at ``path`` is still there, unchanged.
+    """
+
+    def __init__(self, path: str | os.PathLike, cause: BaseException, kept: bool = False):
+        why = getattr(cause, "strerror", None) or str(cause) or type(cause).__name__
+        super().__init__(getattr(cause, "errno", None), why)
+        self.path = Path(path)
+        self.kept = kept
+        self.why = why
+
+    def __str__(self) -> str:
+        earlier = "the earlier file is kept" if self.kept else "nothing was written there"
+        return f"cannot write {self.path}: {self.why}; {earlier}"
+
+
+#: errno values of an OSError about a path the user gave that cannot be used as asked (a file
+#: or folder that does not exist, is not a folder, or may not be read or written): bad input
+INPUT_ERRNOS = frozenset(
+    {
+        errno.ENOENT,
+        errno.ENOTDIR,
+        errno.EISDIR,
+        errno.EACCES,
+        errno.EPERM,
+        errno.ENAMETOOLONG,
+        errno.ELOOP,
+        errno.EEXIST,
+        errno.ENXIO,
+    }
 )
+
+
+def is_input_error(err: OSError) -> bool:
+    """Whether an OSError is the user's input (exit 2) rather than the machine's fault (exit 1).
+
+    A :class:`WriteError` (a write that failed after the checks) is always the machine's; any
+    other OSError is the user's when its errno says the path given cannot be used
+    (:data:`INPUT_ERRNOS`), and the machine's otherwise (ENOSPC, EDQUOT, EFBIG, EIO, ENOMEM,
+    no errno at all: an internal I/O fault must not read as the user's mistake).
+    """
+    return not isinstance(err, WriteError) and err.errno in INPUT_ERRNOS
+
+
+@contextmanager
+def writing(path: str | os.PathLike, kept: bool = False) -> Iterator[None]:
+    """Turn an OSError inside the block, which writes ``path``, into a :class:`WriteError`."""
+    try:
+        yield
+    except WriteError:
+        raise
+    except OSError as err:
+        raise WriteError(path, err, kept=kept) from err
 
 
 def check_output_path(
@@ -113,7 +177,7 @@ def check_output_path(
         )
     if path.exists():
         mode = path.stat().st_mode
-        for is_kind, kind in _FILE_KINDS:
+        for is_kind, kind in FILE_KINDS:
             if is_kind(mode):
                 raise OutputPathError(
                     f"{path} is {kind}, not a regular file: give the path of a file "
@@ -154,17 +218,67 @@ def check_output_folder(path: str | os.PathLike, files: tuple[str, ...] = ()) ->
     Raises
     ------
     OutputPathError
-        For an empty path, a path that exists but is not a folder, a folder that cannot be
-        written, or one of ``files`` that is not a regular file.
+        For an empty path (or the current folder), a path that exists but is not a folder, a
+        folder that cannot be written, or one of ``files`` that is not a regular file.
     """
-    if os.fspath(path) == "":
-        raise OutputPathError("the output folder is empty; give a folder name")
+    # Path("") is Path("."): an empty --out reaches here as the current folder, which a run
+    # must not take over (a fresh run with --force deletes its files there)
+    if os.fspath(path) in ("", "."):
+        raise OutputPathError(
+            "the output folder is empty (or '.', the current folder): give a folder of its own "
+            "for the results, e.g. --out results/run1"
+        )
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputPathError(f"{path} exists and is not a folder: give a folder for the results")
     for name in files or ("probe",):
         check_output_path(path / name, overwrite=True)
     return path
+
+
+def check_free_space(path: str | os.PathLike, needed_bytes: float) -> None:
+    """Refuse, before a long run, to write a file of about ``needed_bytes`` where the file
+    system holds less free space (a :class:`WriteError`, ENOSPC: the machine's state, exit 1).
+
+    The nearest existing folder of ``path`` is asked (:func:`shutil.disk_usage`); a file system
+    that cannot say is not refused.
+    """
+    import shutil
+
+    folder = Path(path).parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        return
+    if free < needed_bytes:
+        raise WriteError(
+            path,
+            OSError(
+                errno.ENOSPC,
+                f"it needs about {_size(needed_bytes)} and the file system of {folder} has "
+                f"{_size(free)} free (free some space, or write elsewhere)",
+            ),
+            kept=Path(path).exists(),
+        )
+
+
+def _size(n_bytes: float) -> str:
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n_bytes >= scale:
+            return f"{n_bytes / scale:.3g} {unit}"
+    return f"{int(n_bytes)} bytes"
+
+
+#: the files this process has written, in order (:func:`atomic_output`): what a command stopped
+#: at once by a signal reports as complete
+_WRITTEN: list[Path] = []
+
+
+def written() -> tuple[Path, ...]:
+    """The files this process has written (moved into place) so far."""
+    return tuple(_WRITTEN)
 
 
 def _fsync_path(path: Path) -> None:
@@ -198,19 +312,44 @@ def atomic_output(path: str | os.PathLike, overwrite: bool = True) -> Iterator[P
         When ``path`` exists and ``overwrite`` is False.
     OutputPathError
         When ``path`` cannot take a file (:func:`check_output_path`).
+    WriteError
+        When the write fails once the checks passed (the body's OSError, the flush or the
+        rename): an earlier file at ``path`` is then kept.
     """
     path = check_output_path(path, overwrite=overwrite)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    existed = path.exists()
+    with writing(path, kept=existed):
+        path.parent.mkdir(parents=True, exist_ok=True)
     # a hidden name in the same folder, so os.replace is a rename on one file system; not
     # tempfile.mkstemp, whose 0600 mode would stick to the final file
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    replaced = False
     try:
-        yield tmp
-        _fsync_path(tmp)
-        os.replace(tmp, path)
-        _fsync_path(path.parent)
+        try:
+            yield tmp
+            _fsync_path(tmp)
+            os.replace(tmp, path)
+            replaced = True
+            _WRITTEN.append(path)
+            _fsync_path(path.parent)
+        except OSError as err:
+            if replaced:
+                raise WriteError(
+                    path,
+                    OSError(
+                        err.errno,
+                        f"written, but its folder was not flushed to disk ({err.strerror or err})",
+                    ),
+                    kept=False,
+                ) from err
+            if isinstance(err, WriteError):
+                raise
+            raise WriteError(path, err, kept=existed) from err
     finally:
-        tmp.unlink(missing_ok=True)
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass  # the folder itself is gone or unreadable: the error above says so
 
 
 def write_h5(
@@ -246,7 +385,20 @@ def write_h5(
         When ``path`` cannot take a file (:func:`check_output_path`).
     """
     path = Path(path)
-    with atomic_output(path, overwrite=overwrite) as tmp, h5py.File(tmp, "w") as f:
+    with atomic_output(path, overwrite=overwrite) as tmp:
+        tmp.write_bytes(h5_image(signals, attrs))
+    return path
+
+
+def h5_image(signals: Mapping[str, Signal], attrs: Mapping[str, Any]) -> memoryview:
+    """The bytes of an HDF5 results file (:func:`write_h5`), built in memory.
+
+    HDF5 never touches the disk here: a write that fails (a full disk) fails in plain Python
+    file I/O with an OSError, where HDF5's own would crash the process at exit (module
+    docstring).
+    """
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w") as f:
         for key, value in attrs.items():
             f.attrs[key] = value
         for name, sig in signals.items():
@@ -254,7 +406,7 @@ def write_h5(
             ds.attrs["units"] = sig.units
             if sig.description:
                 ds.attrs["description"] = sig.description
-    return path
+    return buffer.getbuffer()
 
 
 def read_h5(path: str | os.PathLike) -> tuple[dict[str, Signal], dict[str, Any]]:

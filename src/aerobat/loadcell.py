@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aerobat import limits
 from aerobat import sim as S
 from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
@@ -146,10 +147,11 @@ def loadcell(
     s = clamped_settings(settings or Settings(), pitch_deg, wind_m_s, fdc_mm, flap_hz)
     f = s.control.flap_hz
     period = 1.0 / f if f > 0 else STILL_WING_PERIOD_S
-    dt = s.sim.dt_s
+    packed = S.pack_model(design, s)
+    dt = packed.dt
+    check_work(packed, beats, spinup_beats)
     n_spin = round(spinup_beats * period / dt)
     n_avg = round(beats * period / dt)
-    packed = S.pack_model(design, s)
     m = packed.model
     _, status, _, y, r, q1 = S.rollout(
         m, packed.y0, packed.r0, packed.q1_0, dt, n_spin, max(n_spin, 1), 0.0, False
@@ -184,6 +186,45 @@ def loadcell(
         weight_N=float(mass * ph.g_m_s2),
         com_B_m=com_b,
     )
+
+
+def check_work(packed: S.Packed, beats: int, spinup_beats: int, runs: int = 1) -> int:
+    """The RK4 steps of ``runs`` load-cell measurements of a packed clamped model, refused
+    above the limits of :mod:`aerobat.limits` before any step: a wingbeat of at most
+    ``MAX_WINGBEAT_STEPS`` (a frequency not too low for the step), all the wingbeats of all
+    the runs at most ``MAX_RK4_STEPS``, the averaged samples (kept at every step) within
+    ``MAX_MEMORY_BYTES``.
+
+    Raises
+    ------
+    aerobat.limits.LimitError
+        Naming ``control.flap_hz``, ``beats`` and ``spinup_beats``.
+    """
+    f = packed.settings.control.flap_hz
+    if f > 0:
+        per_beat = limits.check_wingbeat(f, packed.dt)
+    else:
+        per_beat = round(STILL_WING_PERIOD_S / packed.dt)
+    steps = per_beat * (beats + spinup_beats) * runs
+    of = f"{runs} measurements" if runs > 1 else "a measurement"
+    limits.refuse_above(
+        steps,
+        "MAX_RK4_STEPS",
+        unit="RK4 steps",
+        what=f"{of} of spinup_beats = {spinup_beats} and beats = {beats} wingbeats of "
+        f"{per_beat} steps (control.flap_hz = {f:g} Hz)",
+        way_out="give fewer beats or spinup_beats, fewer sweep points, or a higher flap_hz",
+    )
+    columns = S.C_FDC + 2 * len(packed.fdc_names)
+    limits.refuse_above(
+        per_beat * beats * columns * 8 * 2,
+        "MAX_MEMORY_BYTES",
+        unit="of memory",
+        what=f"keeping every step of beats = {beats} wingbeats of {per_beat} steps",
+        way_out="give fewer beats or a higher flap_hz",
+        shown=limits.gigabytes,
+    )
+    return steps
 
 
 #: variables a sweep can change: pitch_deg, flap_hz, or any FDC of the design (mm)
@@ -222,6 +263,21 @@ def loadcell_sweep(
         return loadcell(design, settings, **kw)
 
     values = [float(v) for v in values]
+    limits.refuse_above(
+        len(values),
+        "MAX_LOADCELL_POINTS",
+        unit="points",
+        what=f"a sweep of {variable}",
+        way_out="give a larger step or a narrower range",
+    )
+    # the whole sweep's work, before any of it: the lowest frequency's wingbeat is the longest
+    base = clamped_settings(settings or Settings(), kwargs.get("pitch_deg"), kwargs.get("wind_m_s"))
+    slowest = {"flap_hz": min(values)} if variable == "flap_hz" else {}
+    if "flap_hz" in kwargs and kwargs["flap_hz"] is not None and not slowest:
+        slowest = {"flap_hz": kwargs["flap_hz"]}
+    packed = S.pack_model(design, base.with_overrides(control=slowest))
+    beats = kwargs.get("beats", 5)
+    check_work(packed, beats, kwargs.get("spinup_beats", SPINUP_BEATS), runs=len(values))
     with ThreadPoolExecutor(min(workers or os.cpu_count() or 1, max(1, len(values)))) as pool:
         return list(pool.map(one, values))
 

@@ -24,6 +24,7 @@ from aerobat._borrow import borrowed
 from aerobat.design import GROUND, Design, DesignError, tree_order
 from aerobat.design.settings import SegmentPlanform, Settings
 from aerobat.integrate import new_workspace, pitch_angle, rk4_step, solve_ks
+from aerobat.limits import step_count
 from aerobat.linkage import (
     Linkage,
     build,
@@ -554,7 +555,7 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     y0[dyn.Y_CRANK : dyn.Y_CRANK + 2] = q_ks[ks.packed.crank_link[0]]
     y0[dyn.Y_FDC : dyn.Y_FDC + 2 * n_f] = np.concatenate([l_zp, l_zp])
     r0 = rot_y(deg_to_rad(sm.pitch_deg))  # R_y(θ_y): positive θ_y is nose-down
-    n_steps = round(sm.t_end_s / sm.dt_s)
+    n_steps = step_count(sm.t_end_s, sm.dt_s)  # whole steps covering t_end (limits.py)
     return Packed(
         model=model,
         y0=y0,

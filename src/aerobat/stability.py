@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from aerobat import dynamics as dyn
-from aerobat import floquet
+from aerobat import floquet, limits
 from aerobat import sim as S
 from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
@@ -94,6 +94,7 @@ class WingbeatMap:
         if f <= 0:
             raise DesignError("the wingbeat map needs a flapping frequency > 0 Hz")
         self.packed = S.pack_model(self.design, s)
+        limits.check_wingbeat(f, self.packed.dt)  # a wingbeat not too long for the step
         self.period_s = 1.0 / f
         steps = self.period_s / s.sim.dt_s
         self.n_steps = round(steps)
@@ -267,6 +268,13 @@ class WingbeatMap:
     def settle(self, n_beats: int = SETTLE_BEATS) -> np.ndarray:
         """The section state after n_beats wingbeats from the settings' initial state (the
         orbit's first guess); it also fixes the KS warm start and the crank reference."""
+        limits.refuse_above(
+            self.n_steps * n_beats,
+            "MAX_RK4_STEPS",
+            unit="RK4 steps",
+            what=f"a settling run of {n_beats} wingbeats of {self.n_steps} steps",
+            way_out="give fewer settle beats (--settle-beats) or a higher control.flap_hz",
+        )
         p = self.packed
         y, r, q1, status = self.flow(p.y0, p.r0, p.q1_0, n_beats)
         if status != dyn.STATUS_OK:

@@ -9,6 +9,7 @@ prints one paragraph to stderr and exits with code :data:`EXIT_BAD_INPUT`
 
 from __future__ import annotations
 
+import signal
 import sys
 
 import typer
@@ -24,7 +25,8 @@ from aerobat.cli import (
     stability,
     trim,
 )
-from aerobat.cli.common import EXIT_BAD_INPUT
+from aerobat.cli.common import EXIT_BAD_INPUT, EXIT_MACHINE_FAULT
+from aerobat.signals import STOP_SIGNALS, exit_code
 
 app = typer.Typer(
     name="aerobat",
@@ -46,16 +48,20 @@ app.add_typer(stability.app, name="synthesize")
 app.add_typer(optimize.app, name="optimize")
 app.command("reproduce")(reproduce.reproduce_cmd)
 
-__all__ = ["EXIT_BAD_INPUT", "app", "main"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_MACHINE_FAULT", "app", "main"]
 
 
 def main() -> None:
-    """Entry point of the ``aerobat`` script and ``python -m aerobat``.
+    """Run the command line (the ``aerobat`` script and ``python -m aerobat`` start here through
+    :func:`aerobat.__main__.main`, which handles the signals from the first moment).
 
     ``simulate``, ``optimize`` and ``reproduce`` turn SIGINT and SIGTERM into a request to stop
-    and save (:func:`aerobat.cli.common.stop_signals`). Elsewhere Ctrl-C interrupts at once; when
-    it lands inside compiled code Python reports it as a ``SystemError`` chained to the
-    ``KeyboardInterrupt``: that is an interruption, said in one line (exit 130), not a crash.
+    and save (:func:`aerobat.signals.stop_signals`). Elsewhere a signal stops at once
+    (:class:`aerobat.signals.Interrupted`, a ``KeyboardInterrupt``); when Ctrl-C lands inside
+    compiled code Python reports it as a ``SystemError`` chained to the ``KeyboardInterrupt``.
+    Either way: one line saying what stopped it and what had been written, exit 128 + the
+    signal (130, 143), never a traceback. Memory exhaustion, which the limits of
+    :mod:`aerobat.limits` are there to prevent, is one line too, exit 1.
     """
     try:
         app(prog_name="aerobat")
@@ -63,14 +69,35 @@ def main() -> None:
         interrupt = _keyboard_interrupt(err)
         if interrupt is None:
             raise
-        # a second signal's KeyboardInterrupt says why ("stopped at once by a second signal")
-        print(str(interrupt) or "interrupted (Ctrl-C)", file=sys.stderr)
-        raise SystemExit(130) from None
+        _stopped(interrupt)
     except SystemExit as err:
         interrupt = _keyboard_interrupt(err)
         if err.code == 130 and interrupt is not None:  # typer's silent exit on Ctrl-C
-            print(str(interrupt) or "interrupted (Ctrl-C)", file=sys.stderr)
+            _stopped(interrupt)
         raise
+    except MemoryError:
+        print(
+            "failed: out of memory (a MemoryError); ask for less work (see aerobat.limits and "
+            "docs/reliability.md) or free some memory",
+            file=sys.stderr,
+        )
+        raise SystemExit(EXIT_MACHINE_FAULT) from None
+
+
+def _stopped(interrupt: KeyboardInterrupt) -> None:
+    """One line for a stop at once by a signal, and its exit code (raises SystemExit)."""
+    from aerobat.io import written
+
+    signum = getattr(interrupt, "signum", signal.SIGINT)
+    why = str(interrupt) or f"interrupted by {STOP_SIGNALS[signal.SIGINT]}"
+    files = written()
+    kept = (
+        f"; written before it, complete: {', '.join(map(str, files))}"
+        if files
+        else "; nothing was written"
+    )
+    print(f"interrupted: {why}, stopped at once{kept}", file=sys.stderr)
+    raise SystemExit(exit_code(signum)) from None
 
 
 def _keyboard_interrupt(err: BaseException) -> KeyboardInterrupt | None:

@@ -1,9 +1,12 @@
 """What every ``aerobat`` command shares: options, input parsing, errors and printing.
 
 Bad input (unknown design, malformed design or config file, FDC out of bounds or malformed, a
-loop that cannot close, an existing output file, an output path that cannot take a file) prints
-one paragraph to stderr and exits with code :data:`EXIT_BAD_INPUT`, never a traceback; click's
-own usage errors use the same code.
+loop that cannot close, an existing output file, an output path that cannot take a file, work
+above a limit of :mod:`aerobat.limits`) prints one paragraph to stderr and exits with code
+:data:`EXIT_BAD_INPUT`, never a traceback; click's own usage errors use the same code. The
+machine's faults (a full disk, an I/O error, a write that fails once the checks passed:
+:func:`aerobat.io.is_input_error` tells them apart) exit with :data:`EXIT_MACHINE_FAULT`.
+Printed text never goes through rich's markup or emoji codes: echoed input stays as typed.
 """
 
 from __future__ import annotations
@@ -11,7 +14,6 @@ from __future__ import annotations
 import json
 import math
 import re
-import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -25,10 +27,19 @@ from typer.core import TyperOption
 
 from aerobat import analysis
 from aerobat.design import Design, DesignError, load_design, shipped_designs
-from aerobat.io import OutputExistsError, OutputPathError
+from aerobat.io import OutputExistsError, OutputPathError, is_input_error
+from aerobat.limits import MAX_ROLLOUTS, MAX_SWEEP_POINTS, LimitError
 from aerobat.linkage import LinkageError
+from aerobat.optimize.cmaes import GAIT_ROLLOUTS, PITCH_ROLLOUTS
+
+# the signal handling lives in aerobat.signals (light, for the entry point); re-exported here
+from aerobat.signals import STOP_SIGNALS as STOP_SIGNALS
+from aerobat.signals import Interrupted as Interrupted
+from aerobat.signals import StopRequest as StopRequest
+from aerobat.signals import stop_signals as stop_signals
 
 EXIT_BAD_INPUT = 2  # as click's usage errors
+EXIT_MACHINE_FAULT = 1  # a full disk, an I/O error: the machine's fault, not the input
 
 
 def _flags_show_no_value_type() -> None:
@@ -51,6 +62,58 @@ def _flags_show_no_value_type() -> None:
 
 _flags_show_no_value_type()
 
+
+def _floats_are_finite() -> None:
+    """Every float option refuses NaN and ±inf at parsing (exit 2), in one line that says so:
+    ``Invalid value for '--q-pitch': Input should be a finite number``.
+
+    NaN passes a range check (every comparison with it is false; pydantic's ``ge=0`` then says
+    "should be greater than or equal to 0", which misleads), and ``inf`` passes ``min=0``: so
+    ``--kc-bound-mm-per-deg inf`` reached the library and ±Infinity its run.json. No option of
+    aerobat takes an infinite or undefined value; this checks them all in one place. typer
+    from 0.2x parses numbers through pydantic TypeAdapters (``typer._adapters``), where a float
+    gets ``allow_inf_nan=False`` (checked before the range); earlier typer parsed them through
+    click's ``FloatParamType``, checked the same way.
+    """
+    try:
+        from typer import _adapters
+    except ImportError:  # click-based typer
+        _adapters = None
+    if _adapters is not None and hasattr(_adapters, "_build_number_adapter"):
+        build = _adapters._build_number_adapter
+        if getattr(build, "finite_only", False):
+            return
+        from pydantic import Field, TypeAdapter
+
+        def build_finite(number_class, *, min, max, clamp):  # typer's keyword names
+            if number_class is not float or clamp:
+                return build(number_class, min=min, max=max, clamp=clamp)
+            bounds = {"ge": min, "le": max}
+            field = Field(allow_inf_nan=False, **{k: v for k, v in bounds.items() if v is not None})
+            return TypeAdapter(Annotated[float, field])
+
+        build_finite.finite_only = True
+        _adapters._build_number_adapter = build_finite
+        return
+    import click  # typer before 0.2x: click's own float type
+
+    convert = click.types.FloatParamType.convert
+    if getattr(convert, "finite_only", False):
+        return
+
+    def convert_finite(self, value, param, ctx):
+        number = convert(self, value, param, ctx)
+        if isinstance(number, float) and not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return number
+
+    convert_finite.finite_only = True
+    click.types.FloatParamType.convert = convert_finite
+
+
+_floats_are_finite()
+
+
 DesignOpt = Annotated[
     str,
     typer.Option(
@@ -66,15 +129,19 @@ FdcOpt = Annotated[
     typer.Option(
         "--fdc",
         metavar="NAME=MM",
-        help="Set one FDC length in mm, e.g. --fdc L3b=6.5; repeat for several. FDCs not set "
-        "take their nominal length; every value must lie within the design's bounds.",
+        help="Set one FDC length in mm, e.g. --fdc l3b=7.8 (mimic's FDCs: l3b, l3c, l8b, l10b; "
+        "ks7's: L3b, …, as the design names them); repeat for several. FDCs not set take their "
+        "nominal length; every value must lie within the design's bounds.",
         show_default=False,
     ),
 ]
 PointsOpt = Annotated[
     int,
     typer.Option(
-        "--points", min=3, help="Samples per crank revolution (crank step 360°/N).", metavar="N"
+        "--points",
+        min=3,
+        help=f"Samples per crank revolution (crank step 360°/N), at most {MAX_SWEEP_POINTS}.",
+        metavar="N",
     ),
 ]
 
@@ -84,68 +151,45 @@ class BadInput(ValueError):
 
 
 def console(stderr: bool = False) -> Console:
-    # soft_wrap: no hard line breaks inside messages, so they stay one paragraph when piped
-    return Console(stderr=stderr, soft_wrap=True, highlight=False)
+    # soft_wrap: no hard line breaks inside messages, so they stay one paragraph when piped;
+    # emoji off: echoed input such as "0:100:50" must not print as "0💯50"
+    return Console(stderr=stderr, soft_wrap=True, highlight=False, emoji=False)
 
 
 def fail(message: str) -> None:
+    """Bad input: ``error: …`` on stderr, exit :data:`EXIT_BAD_INPUT`."""
     console(stderr=True).print(f"[bold red]error:[/] {escape(message)}")
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
+def machine_fault(message: str) -> None:
+    """The machine's fault (a full disk, an I/O error): ``failed: …`` on stderr, exit
+    :data:`EXIT_MACHINE_FAULT`."""
+    console(stderr=True).print(f"[bold red]failed:[/] {escape(message)}")
+    raise typer.Exit(EXIT_MACHINE_FAULT)
+
+
+def os_error_text(err: OSError) -> str:
+    """An OSError in one line: ``path: No space left on device`` (not ``[Errno 28] …``)."""
+    if type(err).__str__ is not OSError.__str__:  # WriteError and others word their own
+        return str(err)
+    where = f"{err.filename}: " if err.filename else ""
+    return f"{where}{err.strerror or err}"
+
+
 @contextmanager
 def bad_input_exits(*more: type[Exception]) -> Iterator[None]:
-    """Turn the errors a user can cause (and ``more``) into one paragraph on stderr, exit 2."""
+    """Turn the errors a user can cause (and ``more``) into one paragraph on stderr, exit 2,
+    and the machine's faults (:func:`aerobat.io.is_input_error`) into one, exit 1."""
     try:
         yield
     except OutputExistsError as err:
         fail(f"{err.path} already exists; pass --force to overwrite it")
-    except (DesignError, LinkageError, BadInput, OutputPathError, OSError, *more) as err:
-        fail(str(err))
-
-
-#: the signals that ask a command to stop, with how the messages name them
-STOP_SIGNALS = {signal.SIGINT: "SIGINT (Ctrl-C)", signal.SIGTERM: "SIGTERM"}
-
-
-class StopRequest:
-    """SIGINT (Ctrl-C) and SIGTERM, turned into a request to stop and save.
-
-    The first signal is recorded: :meth:`reason` (the library's ``should_stop`` callback) then
-    names it, and the command finishes the step in hand (a piece of a flight, a generation),
-    saves what it computed and exits with :attr:`exit_code`. A second signal stops at once
-    (``KeyboardInterrupt``): what was not saved by then is lost, the temporary files are not.
-    """
-
-    def __init__(self) -> None:
-        self.signum: int | None = None
-
-    def handle(self, signum: int, frame) -> None:
-        if self.signum is not None:
-            raise KeyboardInterrupt(f"stopped at once by a second signal, {STOP_SIGNALS[signum]}")
-        self.signum = signum
-
-    def reason(self) -> str | None:
-        """``"interrupted by SIGINT (Ctrl-C)"`` once a signal came, else None."""
-        return None if self.signum is None else f"interrupted by {STOP_SIGNALS[self.signum]}"
-
-    @property
-    def exit_code(self) -> int:
-        """128 + the signal's number, as a shell reports a process the signal ended: 130 for
-        SIGINT, 143 for SIGTERM."""
-        return 128 + (self.signum or signal.SIGINT)
-
-
-@contextmanager
-def stop_signals() -> Iterator[StopRequest]:
-    """Handle SIGINT and SIGTERM with a :class:`StopRequest` inside the block."""
-    stop = StopRequest()
-    previous = {s: signal.signal(s, stop.handle) for s in STOP_SIGNALS}
-    try:
-        yield stop
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+    except OSError as err:
+        (fail if is_input_error(err) else machine_fault)(os_error_text(err))
+    except (DesignError, LinkageError, BadInput, OutputPathError, LimitError, *more) as err:
+        text = str(err)
+        fail(name_flags(text) if text.startswith("overrides: ") else text)
 
 
 def parse_fdc(items: list[str] | None) -> dict[str, float]:
@@ -161,7 +205,7 @@ def parse_fdc(items: list[str] | None) -> dict[str, float]:
         if not sep or not name or not math.isfinite(mm):
             raise BadInput(
                 f"--fdc {item!r} is not of the form NAME=MM with a finite length in mm "
-                "(e.g. --fdc L3b=6.5)"
+                "(e.g. --fdc l3b=7.8)"
             )
         if name in out:
             raise BadInput(
@@ -224,7 +268,8 @@ OutOpt = Annotated[
         "--out",
         "-o",
         metavar="FILE.png",
-        help="Figure file (overwritten; parent folders are created).",
+        help="Figure file (an existing one is replaced only with --force; parent folders are "
+        "created).",
         show_default=False,
     ),
 ]
@@ -255,6 +300,15 @@ FLAG_OF_KEY = {
     "control.kc_mm_per_deg": "--kc-mm-per-deg",
     "control.fdc_ref_mm": "--fdc",
 }
+
+
+def with_flags(message: str, flags: dict[str, str]) -> str:
+    """A library message naming settings keys or parameters (``control.flap_hz``, ``beats``)
+    in the words of the command line: each key followed by the flag that set it,
+    ``--flap-hz (control.flap_hz)``; keys of ``flags`` only (the flags the user gave)."""
+    for key, flag in flags.items():
+        message = re.sub(rf"(?<![\w.-]){re.escape(key)}(?![\w])", f"{flag} ({key})", message)
+    return message
 
 
 def name_flags(message: str) -> str:
@@ -291,19 +345,28 @@ BudgetOpt = Annotated[
     typer.Option(
         "--budget",
         min=2,
+        max=MAX_ROLLOUTS,
         metavar="N",
-        help="CMA-ES rollouts at most (the last generation is trimmed to fit) [gait 300, pitch "
-        "200]; with --resume the run's own, and a larger one extends the run.",
+        help="CMA-ES rollouts at most (the last generation is trimmed to fit) [gait "
+        f"{GAIT_ROLLOUTS}, pitch {PITCH_ROLLOUTS}]; with --resume the run's own, and a larger "
+        "one extends the run.",
         show_default=False,
     ),
 ]
-SeedOpt = Annotated[int, typer.Option("--seed", metavar="S", help="CMA-ES seed.")]
+#: the seeds numpy's generator (and so CMA-ES) takes: 0 … 2³² − 1
+SEED_MAX = 2**32 - 1
+SeedOpt = Annotated[
+    int,
+    typer.Option("--seed", metavar="S", min=0, max=SEED_MAX, help=f"CMA-ES seed, 0 to {SEED_MAX}."),
+]
 RunSeedOpt = Annotated[
     int | None,
     typer.Option(
         "--seed",
         metavar="S",
-        help="CMA-ES seed [1]; with --resume the run's own.",
+        min=0,
+        max=SEED_MAX,
+        help=f"CMA-ES seed, 0 to {SEED_MAX} [1]; with --resume the run's own.",
         show_default=False,
     ),
 ]
@@ -345,6 +408,7 @@ RefineOpt = Annotated[
     typer.Option(
         "--refine",
         min=0,
+        max=MAX_ROLLOUTS,
         metavar="N",
         help="Then at most N rollouts of a bounded local search (Powell) from the CMA-ES best "
         "[0]; with --resume the run's own.",

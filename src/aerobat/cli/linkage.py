@@ -22,6 +22,7 @@ from aerobat.cli.common import (
     wing,
 )
 from aerobat.io import check_output_path, write_h5
+from aerobat.limits import check_points
 from aerobat.units import deg_to_rad, m_to_mm, rad_to_deg
 
 app = typer.Typer(
@@ -124,6 +125,7 @@ def linkage_sweep(
     angles and the loop residual.
     """
     with bad_input_exits():
+        check_points(points)
         if out is not None:
             check_output_path(out, overwrite=force)
         wl, fdc_m = wing(design, fdc)

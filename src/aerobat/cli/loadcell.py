@@ -12,6 +12,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
+from aerobat import limits
 from aerobat.cli.common import (
     BadInput,
     ConfigOpt,
@@ -23,6 +24,7 @@ from aerobat.cli.common import (
     note,
     parse_fdc,
     print_json,
+    with_flags,
 )
 from aerobat.io import check_output_path
 
@@ -49,8 +51,13 @@ def parse_sweep(text: str) -> tuple[str, np.ndarray]:
             "(e.g. --sweep pitch_deg=-60:60:10 or --sweep l3b=6.4:9.6:0.4)"
         )
     n = math.floor((stop - start) / step + 1e-9) + 1
-    if n > 1000:
-        raise BadInput(f"--sweep {text!r} asks for {n} points; at most 1000")
+    limits.refuse_above(
+        n,
+        "MAX_LOADCELL_POINTS",
+        unit="points",
+        what=f"--sweep {text!r}",
+        way_out="give a larger STEP or a narrower START:STOP",
+    )
     return name.strip(), start + step * np.arange(n)
 
 
@@ -108,7 +115,7 @@ def loadcell_cmd(
         ),
     ] = None,
     force: Annotated[
-        bool, typer.Option("--force", help="Overwrite an existing --out file.")
+        bool, typer.Option("--force", help="Overwrite existing --out and --plot files.")
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
 ) -> None:
@@ -125,7 +132,12 @@ def loadcell_cmd(
     from aerobat.loadcell import loadcell, loadcell_sweep, write_sweep
     from aerobat.plots.common import check_figure_path
 
-    with bad_input_exits(ValueError), _failed_run_exits():
+    given = {
+        "control.flap_hz": "--flap-hz",
+        "spinup_beats": "--spinup-beats",
+        "beats": "--beats",
+    }
+    with bad_input_exits(ValueError), _failed_run_exits(), _flag_names(given):
         if beats < 1:
             raise BadInput(f"--beats {beats}: average over at least 1 wingbeat")
         if spinup_beats < 0:
@@ -135,7 +147,7 @@ def loadcell_cmd(
         if flap_hz is not None and not (math.isfinite(flap_hz) and flap_hz >= 0):
             raise BadInput(f"--flap-hz {flap_hz}: give a finite frequency ≥ 0 Hz")
         if plot is not None:
-            check_figure_path(plot)
+            check_figure_path(plot, overwrite=force)
         if (out is not None or plot is not None) and sweep is None:
             raise BadInput("--out and --plot write a sweep's table and figure: add --sweep")
         if out is not None:
@@ -166,7 +178,7 @@ def loadcell_cmd(
                 from aerobat.plots.common import save_figure
                 from aerobat.plots.loadcell import loadcell_sweep_figure
 
-                save_figure(loadcell_sweep_figure(variable, results), plot)
+                save_figure(loadcell_sweep_figure(variable, results), plot, overwrite=force)
             if out is not None:
                 write_sweep(out, variable, results, overwrite=force)
     if sweep is None:
@@ -182,6 +194,15 @@ def loadcell_cmd(
     for path in (out, plot):
         if path is not None:
             note(f"wrote {path}")
+
+
+@contextmanager
+def _flag_names(flags: dict[str, str]):
+    """The library's limit messages in the words of the command line (--flap-hz, --beats)."""
+    try:
+        yield
+    except limits.LimitError as err:
+        raise limits.LimitError(with_flags(str(err), flags)) from None
 
 
 @contextmanager

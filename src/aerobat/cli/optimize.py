@@ -10,7 +10,9 @@ from typing import Annotated
 import typer
 from rich.markup import escape
 
+from aerobat import limits
 from aerobat.cli.common import (
+    EXIT_MACHINE_FAULT,
     BadInput,
     BudgetOpt,
     ConfigOpt,
@@ -30,8 +32,17 @@ from aerobat.cli.common import (
     stop_signals,
 )
 from aerobat.design import load_design
-from aerobat.io import check_output_folder
-from aerobat.optimize.cmaes import RUN_FILES, RunFolderError, check_run_folder, read_run
+from aerobat.io import WriteError, check_output_folder
+from aerobat.optimize.cmaes import (
+    DEFAULT_ROLLOUTS,
+    RESULT_FILE,
+    RUN_FILE,
+    RUN_FILES,
+    RunFolderError,
+    check_run_folder,
+    read_run,
+)
+from aerobat.optimize.evaluators import RayAddressError, check_ray_address
 
 app = typer.Typer(
     help="Gait and pitch-gain optimisation (seed §IV-A, IV-B) with CMA-ES.",
@@ -43,23 +54,42 @@ BEST_FILE = "best.h5"
 DEFAULT_SEED = 1
 
 
-def _prepare(out: Path, resume: bool, force: bool, budget, seed, refine, default: int):
-    """Check the run folder before any work; (budget, seed, refine): as given, the run's own
-    on --resume, else the defaults."""
+def _prepare(out: Path, resume: bool, force: bool, budget, seed, refine, kind: str, ray):
+    """Check the run folder and the Ray address before any work (nothing is written yet);
+    (budget, seed, refine): as given, the run's own on --resume, else the defaults
+    (:data:`aerobat.optimize.cmaes.DEFAULT_ROLLOUTS`)."""
     check_output_folder(out, files=(*RUN_FILES, BEST_FILE))
     check_run_folder(out, resume, force)
+    if ray:
+        check_ray_address(ray)
     if resume:
         run = read_run(out)
         budget = run["budget"]["evaluations"] if budget is None else budget
         seed = run["seed"] if seed is None else seed
         refine = run["budget"]["refine"] if refine is None else refine
-    else:
-        (out / BEST_FILE).unlink(missing_ok=True)
-    return (
-        default if budget is None else budget,
-        DEFAULT_SEED if seed is None else seed,
-        0 if refine is None else refine,
+    budget = DEFAULT_ROLLOUTS[kind] if budget is None else budget
+    refine = 0 if refine is None else refine
+    limits.refuse_above(
+        budget + refine,
+        "MAX_ROLLOUTS",
+        unit="rollouts",
+        what=f"--budget {budget} and --refine {refine}",
+        way_out="give a smaller --budget or --refine",
     )
+    return budget, DEFAULT_SEED if seed is None else seed, refine
+
+
+def _check_rollout(problem) -> None:
+    """One rollout of the problem within the limits (aerobat.limits), before the pool starts:
+    a rollout above them would fail in every worker, as a penalty."""
+    from aerobat import sim as S
+    from aerobat.design.settings import settings_from_dict
+    from aerobat.flight import check_work
+
+    # the base settings (their FDCs assemble: check_flaps); t_end, dt and save_every are the
+    # same in every rollout
+    base = settings_from_dict(problem.base, where="the run's settings")
+    check_work(S.pack_model(load_design(problem.design), base))
 
 
 def _run_optimisation(
@@ -70,7 +100,6 @@ def _run_optimisation(
     what was saved and ``again``, the command that continues the run (exit 130 or 143)."""
     from rich.progress import BarColumn, Progress, TextColumn
 
-    from aerobat.flight import simulate
     from aerobat.optimize import Budget, EvaluatorError, make_evaluator, run_cmaes
     from aerobat.optimize.cmaes import Interrupted
 
@@ -79,6 +108,8 @@ def _run_optimisation(
         evaluator = None
         try:
             evaluator = make_evaluator(workers, ray)
+            if stop.reason():  # a signal during the start-up: nothing computed, nothing to save
+                raise Interrupted(f"{stop.reason()} before the first generation")
             err = console(stderr=True)
             # a bar only on a terminal: piped into a log it would leave blank lines
             with Progress(
@@ -107,38 +138,67 @@ def _run_optimisation(
                     should_stop=stop.reason,
                     overwrite=force,
                     log=note,
+                    finish=lambda result: _write_best(problem, result, out),
                 )
             evaluator.close()
-        except (Interrupted, KeyboardInterrupt, EvaluatorError) as why:
+        except (Interrupted, KeyboardInterrupt, EvaluatorError, WriteError) as why:
             if evaluator is not None:
                 evaluator.close(cancel=True)
-            failed = isinstance(why, EvaluatorError)
+            failed = isinstance(why, EvaluatorError | WriteError)
+            if (out / RUN_FILE).exists():
+                then = f"continue with: {again}"
+            else:  # nothing to resume: the same command without --resume
+                then = f"start it again with: {again.removesuffix(' --resume')}"
             console(stderr=True).print(
                 f"[bold yellow]{'failed' if failed else 'interrupted'}:[/] "
                 f"{escape(str(why) or 'interrupted')}; saved in {escape(_saved(out))}; "
-                f"continue with: {escape(again)}"
+                f"{escape(then)}"
             )
-            raise typer.Exit(1 if failed else stop.exit_code) from None
-        best = simulate(problem.design, problem.settings(list(result["parameters"].values())))
-        best.save(out / BEST_FILE, overwrite=True)
+            raise typer.Exit(EXIT_MACHINE_FAULT if failed else stop.exit_code) from None
+        except BaseException:
+            if evaluator is not None:
+                evaluator.close(cancel=True)
+            raise
+        if stop.reason():  # the signal came after the last generation: the run is complete
+            note(f"wrote {out / RESULT_FILE} (ok) and {out / BEST_FILE}")
+            console(stderr=True).print(
+                f"[bold yellow]interrupted:[/] {escape(stop.reason())} after the run finished; "
+                f"its results in {escape(str(out))} are complete"
+            )
+            raise typer.Exit(stop.exit_code)
     return result
 
 
+def _write_best(problem, result: dict, out: Path) -> None:
+    """The best rollout, DIR/best.h5: written before result.json says ok (run_cmaes)."""
+    from aerobat.flight import simulate
+
+    best = simulate(problem.design, problem.settings(list(result["parameters"].values())))
+    best.save(out / BEST_FILE, overwrite=True)
+
+
 def _saved(out: Path) -> str:
-    """What an interrupted run left in its folder, for the message."""
-    from aerobat.optimize.cmaes import CHECKPOINT_FILE, RESULT_FILE, RUN_FILE
+    """What an interrupted run left in its folder, for the message: the files that are there."""
+    from aerobat.optimize.cmaes import CHECKPOINT_ARRAYS, CHECKPOINT_FILE, HISTORY_FILE
 
     if not (out / RUN_FILE).exists():
         return f"{out}: nothing (the run had not started)"
+    parts = [RUN_FILE]
     try:
         meta = json.loads((out / CHECKPOINT_FILE).read_text(encoding="utf-8"))
         done = f"generation {meta['generations']}, {meta['evaluations']} rollouts"
-    except (OSError, ValueError, KeyError):
-        done = "no generation finished yet"
-    result = ", result.json (status interrupted, the best so far)"
-    return f"{out}: run.json, checkpoint.json and .npz ({done}), history.jsonl" + (
-        result if (out / RESULT_FILE).exists() else ""
-    )
+        if (out / CHECKPOINT_ARRAYS).exists():
+            parts.append(f"checkpoint.json and .npz ({done})")
+    except (OSError, ValueError, KeyError, TypeError):
+        parts.append("no checkpoint (no generation finished)")
+    if (out / HISTORY_FILE).exists():
+        parts.append(HISTORY_FILE)
+    try:
+        result = json.loads((out / RESULT_FILE).read_text(encoding="utf-8"))
+        parts.append(f"{RESULT_FILE} (status {result.get('status')}, the best so far)")
+    except (OSError, ValueError, AttributeError):
+        pass
+    return f"{out}: {', '.join(parts)}"
 
 
 def _pool_flags(workers: int | None, ray: str | None) -> list[str]:
@@ -173,12 +233,13 @@ def optimize_gait_cmd(
     from aerobat.design.settings import load_settings
     from aerobat.optimize import gait_problem
 
-    with bad_input_exits(RunFolderError):
-        budget, seed, refine = _prepare(out, resume, force, budget, seed, refine, 300)
+    with bad_input_exits(RunFolderError, RayAddressError):
+        budget, seed, refine = _prepare(out, resume, force, budget, seed, refine, "gait", ray)
         check_flaps(load_design(design))
         problem = gait_problem(
             str(design), load_settings(config).with_overrides(control={"controller": "open"})
         )
+        _check_rollout(problem)
         again = _again("gait", design, out, config, _pool_flags(workers, ray))
         result = _run_optimisation(
             problem, out, budget, seed, workers, ray, resume, force, refine, again
@@ -186,16 +247,26 @@ def optimize_gait_cmd(
     print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})
 
 
-def read_gait_result(path: Path) -> tuple[dict[str, float], float]:
+def read_gait_result(path: Path, design=None) -> tuple[dict[str, float], float]:
     """The l_ref (mm, by FDC) and θ_y (deg) of an ``aerobat optimize gait`` result file.
+
+    With ``design`` (a :class:`aerobat.design.Design`), the result must be one of it: a value
+    for each of its FDCs and none other, and, when the run's ``run.json`` lies beside the file,
+    the same design (its SHA-256).
 
     Raises
     ------
     BadInput
         Naming the file and what is missing or wrong in it.
     """
-    if not path.is_file():
-        raise BadInput(f"--gait {path}: no such result file (run aerobat optimize gait)")
+    import hashlib
+    import math
+
+    from aerobat.files import input_problem
+
+    why = input_problem(path, "result file")
+    if why is not None:
+        raise BadInput(f"--gait {why} (run aerobat optimize gait)")
     try:
         g = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
@@ -212,10 +283,49 @@ def read_gait_result(path: Path) -> tuple[dict[str, float], float]:
     if not isinstance(params, dict) or "pitch_deg" not in params:
         what = "'parameters'" if not isinstance(params, dict) else "'parameters.pitch_deg'"
         raise BadInput(f"--gait {path}: no {what}: not an aerobat optimize gait result.json")
-    if not all(isinstance(v, int | float) for v in params.values()):
-        raise BadInput(f"--gait {path}: 'parameters' must be numbers (mm and deg), got {params}")
+    for name, v in params.items():
+        # json reads NaN and Infinity, which are not JSON: a finite number or nothing
+        if not isinstance(v, int | float) or isinstance(v, bool) or not math.isfinite(v):
+            raise BadInput(
+                f"--gait {path}: 'parameters.{name}' = {v!r}: the parameters must be numbers "
+                "(mm and deg), and finite"
+            )
     params = {k: float(v) for k, v in params.items()}
-    return params, params.pop("pitch_deg")
+    pitch = params.pop("pitch_deg")
+    if design is not None:
+        fdcs = list(design.fdcs)
+        if sorted(params) != sorted(fdcs):
+            missing = [n for n in fdcs if n not in params]
+            extra = [n for n in params if n not in fdcs]
+            said = "; ".join(
+                part
+                for part in (
+                    f"no value for {', '.join(missing)}" if missing else "",
+                    f"values for {', '.join(extra)}, which design {design.name} has not"
+                    if extra
+                    else "",
+                )
+                if part
+            )
+            raise BadInput(
+                f"--gait {path}: {said} (design {design.name}'s FDCs: {', '.join(fdcs)}): a "
+                f"gait result of another design (it says {g.get('design')!r}); give one of "
+                f"{design.name}'s"
+            )
+        run_file = path.parent / RUN_FILE
+        try:
+            recorded = json.loads(run_file.read_text(encoding="utf-8"))["problem"]
+            theirs = recorded["design_sha256"]
+        except (OSError, ValueError, KeyError, TypeError):
+            theirs = None
+        ours = hashlib.sha256(design.model_dump_json().encode()).hexdigest()
+        if theirs is not None and theirs != ours:
+            raise BadInput(
+                f"--gait {path}: made for design {recorded.get('design')!r} (SHA-256 "
+                f"{str(theirs)[:12]}… in {run_file}), not design {design.name} ({ours[:12]}…); "
+                f"give a gait result of {design.name}"
+            )
+    return params, pitch
 
 
 @app.command("pitch")
@@ -249,14 +359,15 @@ def optimize_pitch_cmd(
     from aerobat.design.settings import load_settings
     from aerobat.optimize import pitch_problem
 
-    with bad_input_exits(RunFolderError):
-        params, pitch = read_gait_result(gait)
-        budget, seed, refine = _prepare(out, resume, force, budget, seed, refine, 200)
+    with bad_input_exits(RunFolderError, RayAddressError):
+        params, pitch = read_gait_result(gait, load_design(design))
+        budget, seed, refine = _prepare(out, resume, force, budget, seed, refine, "pitch", ray)
         base = load_settings(config).with_overrides(
             control={"fdc_ref_mm": params, "pitch_ref_deg": pitch}, sim={"pitch_deg": pitch}
         )
         check_flaps(load_design(design), params)
         problem = pitch_problem(str(design), base, kc_bound)
+        _check_rollout(problem)
         more = ["--gait", str(gait), "--kc-bound-mm-per-deg", repr(kc_bound)]
         more += _pool_flags(workers, ray)
         again = _again("pitch", design, out, config, more)

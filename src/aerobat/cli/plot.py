@@ -20,7 +20,9 @@ from aerobat.cli.common import (
     wing,
 )
 from aerobat.design import load_design
+from aerobat.files import input_problem
 from aerobat.io import check_output_path
+from aerobat.limits import check_points
 
 app = typer.Typer(
     help="Figures of a design (PNG, or any format matplotlib writes, by the --out suffix).",
@@ -29,12 +31,16 @@ app = typer.Typer(
 )
 
 
-def _check_out(out: Path) -> None:
-    """The figure's format (its suffix) and path, checked before any work."""
+def _check_out(out: Path, force: bool) -> None:
+    """The figure's format (its suffix) and path, checked before any work; an existing file is
+    replaced only with --force."""
     from aerobat.plots.common import check_figure_path
 
-    check_figure_path(out)
-    check_output_path(out, overwrite=True)
+    check_figure_path(out, overwrite=force)
+    check_output_path(out, overwrite=force)
+
+
+ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite an existing --out file.")]
 
 
 @app.command("wingbeat")
@@ -49,6 +55,7 @@ def plot_wingbeat(
         ),
     ] = 8,
     dpi: DpiOpt = 150,
+    force: ForceOpt = False,
 ) -> None:
     """The wingbeat cycle (seed Fig. 2C): the linkage at evenly spaced crank angles, downstroke
     and upstroke marked, and the shoulder and elbow angles over one revolution. Lengths in mm."""
@@ -57,10 +64,10 @@ def plot_wingbeat(
     from aerobat.plots.common import FigureFormatError
 
     with bad_input_exits(FigureFormatError):
-        _check_out(out)
+        _check_out(out, force)
         wl, fdc_m = wing(design, fdc)
         sw = analysis.sweep_wing(wl, fdc_m)
-        save_figure(wingbeat_figure(sw, frames=frames), out, dpi=dpi)
+        save_figure(wingbeat_figure(sw, frames=frames), out, dpi=dpi, overwrite=force)
     note(f"wrote {out}")
 
 
@@ -70,6 +77,7 @@ def plot_sensitivity(
     out: OutOpt,
     points: PointsOpt = analysis.SWEEP_POINTS,
     dpi: DpiOpt = 150,
+    force: ForceOpt = False,
 ) -> None:
     """FDC sensitivity (seed Fig. 2D): per FDC, the humerus (elbow) and radius (tip) end-effector
     paths over one revolution at the FDC's min, nominal and max length, others nominal. In mm."""
@@ -77,10 +85,11 @@ def plot_sensitivity(
     from aerobat.plots.common import FigureFormatError
 
     with bad_input_exits(FigureFormatError):
-        _check_out(out)
+        check_points(points)
+        _check_out(out, force)
         wl = analysis.wing_linkages(load_design(design))
         cases = analysis.fdc_sensitivity(wl, points=points)
-        save_figure(sensitivity_figure(cases), out, dpi=dpi)
+        save_figure(sensitivity_figure(cases), out, dpi=dpi, overwrite=force)
     note(f"wrote {out}")
 
 
@@ -91,6 +100,7 @@ def plot_flight(
     ],
     out: OutOpt,
     dpi: DpiOpt = 150,
+    force: ForceOpt = False,
 ) -> None:
     """The flight (seed Fig. 4/5): body position, velocity, pitch, wing angles and aero force
     over time, read from an `aerobat simulate` file."""
@@ -99,9 +109,10 @@ def plot_flight(
     from aerobat.plots.flight import flight_figure
 
     with bad_input_exits(FigureFormatError, KeyError, ValueError):
-        if not trajectory.is_file():
-            raise BadInput(f"{trajectory}: no such trajectory file")
-        _check_out(out)
+        why = input_problem(trajectory, "trajectory file")
+        if why is not None:
+            raise BadInput(why)
+        _check_out(out, force)
         traj = Trajectory.load(trajectory)
-        save_figure(flight_figure(traj), out, dpi=dpi)
+        save_figure(flight_figure(traj), out, dpi=dpi, overwrite=force)
     note(f"wrote {out}")

@@ -111,6 +111,7 @@ def simulate_cmd(
     """
     from aerobat.design.settings import load_settings
 
+    saved = False
     with stop_signals() as stop, bad_input_exits():
         try:
             check_output_path(out, overwrite=force)
@@ -153,24 +154,76 @@ def simulate_cmd(
                     f"pitch, or drop {'it' if one else 'them'}"
                 )
             check_flaps(d, settings.control.fdc_ref_mm)
+            steps = _check_work(d, settings, out)
             traj = _fly(d, settings, stop)
             traj.save(out, overwrite=force)
+            saved = True
+            _report(traj, out, steps, stop)
         except KeyboardInterrupt as err:
+            what = (
+                f"{out} was written before it ({traj.status})"
+                if saved
+                else f"nothing was written to {out}"
+            )
             console(stderr=True).print(
-                f"[bold red]interrupted:[/] {escape(str(err))}; nothing was written to {out}"
+                f"[bold red]interrupted:[/] {escape(str(err))}; {escape(what)}"
             )
             raise typer.Exit(stop.exit_code) from None
+
+
+#: the flags of the settings keys a flight's limits name
+_FLIGHT_FLAGS = {"t_end": "--t-end", "dt": "--dt", "save": "--save-every"}
+
+
+def _check_work(d, settings, out: Path) -> int:
+    """The flight's steps, after refusing work above aerobat.limits (exit 2) and a file the
+    disk has no room for (exit 1), before it starts."""
+    from aerobat import sim as S
+    from aerobat.flight import check_work
+    from aerobat.io import check_free_space
+
+    packed = S.pack_model(d, settings)
+    steps = check_work(packed, **_FLIGHT_FLAGS)
+    columns = S.C_FDC + 2 * len(packed.fdc_names)
+    samples = steps // packed.save_every + 2
+    check_free_space(out, 8 * columns * samples + HDF5_OVERHEAD_BYTES)
+    return steps
+
+
+#: an HDF5 trajectory file's size beyond its samples (its attributes, the design and settings
+#: JSON, the datasets' headers): about 40 kB for mimic; twice that, to be safe
+HDF5_OVERHEAD_BYTES = 80_000
+
+
+def _report(traj, out: Path, steps: int, stop: StopRequest) -> None:
+    """What was written, what was run (a t_end that is not a whole number of steps), and the
+    exit: 1 for a failed flight, 130/143 for one interrupted, or stopped after it finished."""
     note(
-        f"wrote {out} ({traj.status}, {traj['t'][-1]:.3f} s simulated in {traj.wall_time_s:.1f} s)"
+        f"wrote {out} ({traj.status}, {traj['t'][-1]:.4g} s simulated in {traj.wall_time_s:.1f} s)"
     )
+    t_end, end = traj.settings.sim.t_end_s, float(traj["t"][-1])
+    if traj.ok and abs(end - t_end) > 1e-9 * max(1.0, t_end):
+        dt = end / steps  # the step used (given, or the automatic one)
+        note(
+            f"note: t_end {t_end:g} s is {t_end / dt:.6g} steps of {dt:.6g} s: the flight ran "
+            f"{steps} whole steps, to t = {end:.6g} s (a t_end of a whole number of steps ends "
+            "exactly there)"
+        )
     if traj.status == "interrupted":
         console(stderr=True).print(
-            f"[bold yellow]interrupted:[/] {escape(traj.reason)}; the samples so far are in {out}"
+            f"[bold yellow]interrupted:[/] {escape(traj.reason)}; the samples so far are in "
+            f"{escape(str(out))}"
         )
         raise typer.Exit(stop.exit_code)
     if not traj.ok:
         console(stderr=True).print(f"[bold red]failed:[/] {escape(traj.reason)}")
         raise typer.Exit(1)
+    if stop.reason():  # the signal came after the last step: the file holds the whole flight
+        console(stderr=True).print(
+            f"[bold yellow]interrupted:[/] {escape(stop.reason())} after the flight finished; "
+            f"{escape(str(out))} holds the whole flight (status ok)"
+        )
+        raise typer.Exit(stop.exit_code)
 
 
 def _fly(d, settings, stop: StopRequest):

@@ -94,6 +94,9 @@ def stability_cmd(
         int, typer.Option("--settle-beats", min=1, metavar="N", help="Wingbeats before Newton.")
     ] = 20,
     plot: PlotOpt = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite an existing --plot file.")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
 ) -> None:
     """Floquet multipliers of the wingbeat: the periodic orbit by Newton shooting on the
@@ -123,13 +126,14 @@ def stability_cmd(
         }
         settings = _settings(config, fdc, wind_ms, pitch_deg, control)
         if plot is not None:
-            check_figure_path(plot)
+            check_figure_path(plot, overwrite=force)
         result = stability(d, settings, symmetric=symmetric, settle_beats=settle_beats)
         if plot is not None:
             from aerobat.plots.common import save_figure
             from aerobat.plots.stability import multipliers_figure
 
-            save_figure(multipliers_figure({settings.control.controller: result.to_json()}), plot)
+            figure = multipliers_figure({settings.control.controller: result.to_json()})
+            save_figure(figure, plot, overwrite=force)
     if as_json:
         print_json(result.to_json())
     else:

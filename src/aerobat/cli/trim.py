@@ -47,6 +47,9 @@ def trim_cmd(
             show_default=False,
         ),
     ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite an existing --plot file.")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
 ) -> None:
     """Trim the clamped robot: the pitch θ* (nose-down) where the wingbeat-mean pitch moment
@@ -68,14 +71,14 @@ def trim_cmd(
         settings = load_settings(config)
         wind = floats(wind_ms, 3, "--wind-ms", "m/s")
         if plot is not None:
-            check_figure_path(plot)
+            check_figure_path(plot, overwrite=force)
         result = trim(d, settings, wind_m_s=wind, fdc_mm=fdc_mm, beats=beats)
         if plot is not None:
             from aerobat.plots.common import save_figure
             from aerobat.plots.trim import trim_figure
 
             curves = moment_curves(d, settings, wind_m_s=wind, fdc_mm=fdc_mm, beats=beats)
-            save_figure(trim_figure(curves, f"{d.name}: {result.summary()}"), plot)
+            save_figure(trim_figure(curves, f"{d.name}: {result.summary()}"), plot, overwrite=force)
     if as_json:
         print_json(result.to_json())
     else:

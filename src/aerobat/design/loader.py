@@ -9,6 +9,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from aerobat.design.schema import Design, DesignError, check_design
+from aerobat.files import input_problem
 
 
 def shipped_designs() -> list[str]:
@@ -26,8 +27,9 @@ def design_path(name_or_path: str | Path) -> Path:
         return Path(str(resources.files("aerobat.design.designs") / f"{text}.toml"))
     path = Path(text)
     if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise DesignError(f"{path}: no such design file; shipped designs: {shipped_designs()}")
+        why = input_problem(path, "design file")
+        if why is not None:
+            raise DesignError(f"{why}; shipped designs: {', '.join(shipped_designs())}")
         return path
     raise DesignError(
         f"unknown design {text!r}: give a shipped name ({', '.join(shipped_designs())}) "

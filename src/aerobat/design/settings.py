@@ -18,6 +18,7 @@ from typing import Literal
 from pydantic import BaseModel, Field, PositiveFloat, ValidationError, model_validator
 
 from aerobat.design.schema import STRICT, DesignError
+from aerobat.files import input_problem
 
 
 class _Section(BaseModel):
@@ -282,6 +283,9 @@ def load_settings(path: str | Path | None) -> Settings:
     if path is None:
         return Settings()
     path = Path(path)
+    why = input_problem(path, "config file")  # a FIFO would block the read
+    if why is not None:
+        raise DesignError(why)
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from aerobat import __version__
-from aerobat.io import atomic_output
+from aerobat.io import WriteError, atomic_output, writing
 from aerobat.optimize.problems import Problem
 
 FORMAT_VERSION = 1  # of run.json and the checkpoint; a different one is refused on resume
@@ -54,11 +54,20 @@ LEGACY_CHECKPOINT = "checkpoint.pkl"  # aerobat before format 1: never loaded (a
 RUN_FILES = (RUN_FILE, HISTORY_FILE, CHECKPOINT_FILE, CHECKPOINT_ARRAYS, RESULT_FILE)
 
 
+#: the default rollout budgets of ``aerobat optimize gait`` and ``aerobat optimize pitch``:
+#: whole generations of CMA-ES's default population (4 + 3 ln n: 8 for the gait's 5 parameters
+#: and the pitch gains' 4), 40 and 30 of them. The one home of these numbers: the CLI's
+#: defaults and help, :class:`Budget` and the pipeline's budgets read them
+GAIT_ROLLOUTS = 320
+PITCH_ROLLOUTS = 240
+DEFAULT_ROLLOUTS = {"gait": GAIT_ROLLOUTS, "pitch": PITCH_ROLLOUTS}
+
+
 @dataclass(frozen=True)
 class Budget:
     """How long a run may be."""
 
-    evaluations: int = 200  # CMA-ES rollouts at most (the last generation is trimmed)
+    evaluations: int = GAIT_ROLLOUTS  # CMA-ES rollouts at most (the last generation trimmed)
     popsize: int | None = None  # None: cma's default 4 + 3 ln n
     sigma0: float = 0.25  # initial step, as a fraction of each parameter's range
     refine: int = 0  # then at most this many rollouts of a bounded local search (Powell)
@@ -74,8 +83,11 @@ class RunFolderError(ValueError):
 
 
 def _write_json(path: Path, obj: dict) -> None:
+    # allow_nan=False: NaN and Infinity are not JSON; a run record never holds them (the
+    # inputs are checked finite), and if one slipped through this fails instead of writing it
+    text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
     with atomic_output(path) as tmp:
-        tmp.write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
+        tmp.write_text(text, encoding="utf-8")
 
 
 def _read_json(path: Path) -> dict:
@@ -100,10 +112,31 @@ def read_run(out: str | Path) -> dict:
     if not path.exists():
         raise RunFolderError(f"{path}: no such file; {out} holds no run")
     record = _read_json(path)
-    if record.get("format_version") != FORMAT_VERSION or not isinstance(record.get("budget"), dict):
+    if record.get("format_version") != FORMAT_VERSION:
         raise RunFolderError(
             f"{path}: format version {record.get('format_version')!r}, this aerobat reads "
             f"{FORMAT_VERSION}; start afresh (--force)"
+        )
+    budget = record.get("budget")
+    fields = {"evaluations": int, "refine": int, "sigma0": (int, float)}
+    bad = (
+        "is missing"
+        if budget is None
+        else "is not a table"
+        if not isinstance(budget, dict)
+        else next(
+            (
+                f"has {k} = {budget.get(k)!r}"
+                for k, kind in fields.items()
+                if not isinstance(budget.get(k), kind) or isinstance(budget.get(k), bool)
+            ),
+            None,
+        )
+    )
+    if bad:
+        raise RunFolderError(
+            f"{path}: damaged: its 'budget' {bad} (a table of evaluations, refine and sigma0 "
+            "numbers); start afresh (--force)"
         )
     return record
 
@@ -222,6 +255,7 @@ def run_cmaes(
     should_stop: Callable[[], str | None] | None = None,
     overwrite: bool = True,
     log: Callable[[str], None] | None = None,
+    finish: Callable[[dict], None] | None = None,
 ) -> dict:
     """Minimise a problem's cost with CMA-ES in the scaled box [0, 1]^n.
 
@@ -251,6 +285,11 @@ def run_cmaes(
         Start afresh even if ``out_dir`` holds a run (its files are deleted); False refuses.
     log
         Called with notes (a resumed or extended run, a dropped partial history line).
+    finish
+        Called with the result once the search is done, before ``result.json`` is written with
+        status ``"ok"`` (e.g. it writes the best rollout): if it fails to write
+        (:class:`aerobat.io.WriteError`) or is interrupted, ``result.json`` says so (status
+        ``"failed"`` or ``"interrupted"``) and the error is raised.
 
     Returns
     -------
@@ -286,9 +325,10 @@ def run_cmaes(
         state = _load_checkpoint(out, problem, identity, to_x, say)
         say(f"resuming after generation {state.generation} ({state.evaluations} rollouts)")
     else:
-        for name in (*RUN_FILES, LEGACY_CHECKPOINT):
-            (out / name).unlink(missing_ok=True)
-        out.mkdir(parents=True, exist_ok=True)
+        with writing(out):
+            for name in (*RUN_FILES, LEGACY_CHECKPOINT):
+                (out / name).unlink(missing_ok=True)
+            out.mkdir(parents=True, exist_ok=True)
         state = _Run.fresh(_new_es(identity), out)
     _write_json(out / RUN_FILE, {**identity, "aerobat_version": __version__})
     run = _Loop(problem, evaluator, out, budget, state, to_x, start, progress, should_stop)
@@ -298,9 +338,24 @@ def run_cmaes(
             run.refine(budget.refine)
     except (Interrupted, KeyboardInterrupt) as err:
         reason = str(err) or type(err).__name__
-        _write_json(out / RESULT_FILE, run.result(seed, "interrupted", reason))
+        try:
+            _write_json(out / RESULT_FILE, run.result(seed, "interrupted", reason))
+        except WriteError:
+            pass  # a full disk: the checkpoint of the last full generation stays
         raise
     result = run.result(seed, "ok", "")
+    if finish is not None:
+        # what the result stands for is written first (the best rollout): a result marked ok
+        # whose files are not there would be a lie
+        try:
+            finish(result)
+        except (OSError, Interrupted, KeyboardInterrupt) as err:
+            status = "failed" if isinstance(err, OSError) else "interrupted"
+            try:
+                _write_json(out / RESULT_FILE, run.result(seed, status, f"after the run: {err}"))
+            except WriteError:
+                pass  # the disk is full: the run's checkpoint stays, result.json does not lie
+            raise
     _write_json(out / RESULT_FILE, result)
     return result
 
@@ -335,7 +390,8 @@ class _Run:
 
     @classmethod
     def fresh(cls, es, out: Path) -> _Run:
-        (out / HISTORY_FILE).touch()
+        with writing(out / HISTORY_FILE):
+            (out / HISTORY_FILE).touch()
         return cls(es, [], [], [], 0, 0, 0.0, 0)
 
 
@@ -380,8 +436,19 @@ def _load_checkpoint(out: Path, problem, identity: dict, to_x, say) -> _Run:
     """Rebuild the optimiser by replaying the saved generations; check history and arrays."""
     es = _new_es(identity)
     path = out / CHECKPOINT_FILE
-    if not path.exists():  # stopped before its first generation finished: start from it
-        (out / HISTORY_FILE).write_bytes(b"")
+    if not path.exists():
+        if (out / CHECKPOINT_ARRAYS).exists():
+            # the arrays are written first and the JSON commits them; arrays without it mean
+            # the JSON was deleted (or the run killed between the two writes of its first
+            # generation): restarting from generation 0 would drop the run in silence
+            raise RunFolderError(
+                f"--resume: {out / CHECKPOINT_ARRAYS} is there but {path}, which commits it, is "
+                "missing: the folder was changed (or the run was killed while saving its first "
+                "generation); start afresh (--force)"
+            )
+        # stopped before its first generation finished: start from it
+        with writing(out / HISTORY_FILE):
+            (out / HISTORY_FILE).write_bytes(b"")
         return _Run.fresh(es, out)
     meta = _read_json(path)
     if meta.get("format_version") != FORMAT_VERSION:
@@ -495,7 +562,7 @@ class _Loop:
             self.best_z, self.best_cost = np.asarray(zs[k], float), float(costs[k])
 
     def _record(self, evals, **extra) -> None:
-        with self.history.open("a", encoding="utf-8") as f:
+        with writing(self.history, kept=True), self.history.open("a", encoding="utf-8") as f:
             for e in evals:
                 row = {"generation": self.generations, **extra, **asdict(e)}
                 f.write(json.dumps(row) + "\n")

@@ -49,6 +49,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch, Polygon
 
 from aerobat import dynamics as dyn
+from aerobat import limits
 from aerobat.analysis import WingSweep, link_outlines
 from aerobat.io import atomic_output
 from aerobat.linkage import CONTINUATION_STEP_RAD, Linkage, LinkageError, continue_to
@@ -159,14 +160,49 @@ def check_size(size_px: tuple[int, int]) -> tuple[int, int]:
             f"size {w}x{h} px: width and height must be multiples of 16, at least 160 "
             f"(e.g. {SIZE_PX[0]}x{SIZE_PX[1]})"
         )
+    limits.check_frame_size(w, h)
     return w, h
 
 
 def _check_rate(fps: float, speed: float) -> None:
-    if not (math.isfinite(fps) and fps > 0):
-        raise AnimationError(f"fps {fps!r}: must be a positive number of frames per second")
+    limits.check_fps(fps, "fps")
     if not (math.isfinite(speed) and speed > 0):
         raise AnimationError(f"speed {speed!r}: must be positive (simulated s per video s)")
+
+
+def frame_count(t: np.ndarray, fps: float, speed: float, t_start=None, t_end=None) -> float:
+    """Frames of the window [t_start, t_end] of samples at times t (s): max(1, round((t_end −
+    t_start) / speed · fps)), as a float (it may be huge: :func:`check_frame_count`).
+
+    Raises
+    ------
+    AnimationError
+        For a flight without samples, or a window outside the samples or empty (naming the
+        window as given).
+    """
+    _check_rate(fps, speed)
+    if len(t) == 0:
+        raise AnimationError("the flight has no samples: nothing to animate")
+    first, last = float(t[0]), float(t[-1])
+    t0 = first if t_start is None else float(t_start)
+    t1 = last if t_end is None else min(float(t_end), last)
+    if not first <= t0 <= last or (t1 <= t0 and last > first):
+        given = f"[{'start' if t_start is None else f'{t_start:g}'}, " + (
+            "end]" if t_end is None else f"{t_end:g}]"
+        )
+        raise AnimationError(
+            f"time window {given} s is empty or outside the flight ({first:g}–{last:g} s)"
+        )
+    n = (t1 - t0) / speed * fps
+    return max(1.0, float(round(n))) if math.isfinite(n) else math.inf
+
+
+def check_frame_count(frames: float, size_px, gif: bool, what: str, way_out: str) -> int:
+    """``frames`` within :data:`aerobat.limits.MAX_FRAMES` and, for a GIF (held in memory until
+    written), :data:`aerobat.limits.MAX_MEMORY_BYTES`."""
+    w, h = size_px
+    limits.check_frame_size(w, h)
+    return limits.check_frames(frames, w, h, gif, what=what, way_out=way_out)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -742,12 +778,14 @@ class GifPalette:
 
 
 @contextmanager
-def frame_writer(path: str | os.PathLike, fps: float, size_px: tuple[int, int]) -> Iterator:
+def frame_writer(
+    path: str | os.PathLike, fps: float, size_px: tuple[int, int], overwrite: bool = True
+) -> Iterator:
     """A function ``write(frame)`` for (h, w, 3) uint8 frames, writing ``path`` (.mp4 or .gif)
     atomically when the block ends without an error (nothing is left behind otherwise)."""
     fmt = check_animation_path(path)
     w, h = check_size(size_px)
-    with atomic_output(path) as tmp:
+    with atomic_output(path, overwrite=overwrite) as tmp:
         if fmt == "mp4":
             import imageio_ffmpeg
 
@@ -803,16 +841,16 @@ def frame_times(t: np.ndarray, fps: float, speed: float, t_start=None, t_end=Non
     AnimationError
         For a window outside the samples or empty.
     """
-    _check_rate(fps, speed)
-    first, last = float(t[0]), float(t[-1])
-    t0 = first if t_start is None else float(t_start)
-    t1 = last if t_end is None else min(float(t_end), last)
-    if not first <= t0 <= last or (t1 <= t0 and last > first):
-        raise AnimationError(
-            f"time window [{t0:g}, {t1:g}] s is empty or outside the flight ({first:g}–{last:g} s)"
-        )
-    n = max(1, round((t1 - t0) / speed * fps))
-    return t0 + np.arange(n) * (speed / fps)
+    n = frame_count(t, fps, speed, t_start, t_end)
+    limits.refuse_above(
+        n,
+        "MAX_FRAMES",
+        unit="frames",
+        what=f"speed {speed:g} at fps {fps:g}",
+        way_out="give a larger speed, a lower fps or a shorter window",
+    )
+    t0 = float(t[0]) if t_start is None else float(t_start)
+    return t0 + np.arange(int(n)) * (speed / fps)
 
 
 def nearest_samples(t: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -870,6 +908,7 @@ def animate_trajectory(
     t_end: float | None = None,
     size_px: tuple[int, int] = SIZE_PX,
     progress: Callable[[float], None] | None = None,
+    overwrite: bool = True,
 ) -> Path:
     """Render a flight to an MP4 or GIF file (by the suffix of ``out``).
 
@@ -897,6 +936,8 @@ def animate_trajectory(
         (width, height), multiples of 16.
     progress
         Called with the fraction of frames done (0…1).
+    overwrite
+        Replace an existing file (else :class:`aerobat.io.OutputExistsError`).
 
     Returns
     -------
@@ -907,14 +948,24 @@ def animate_trajectory(
     ------
     AnimationError
         For an unknown view, a suffix other than .mp4/.gif, a bad size, fps, speed or window.
+    aerobat.limits.LimitError
+        For more frames, or a GIF of more memory, than :mod:`aerobat.limits` allows.
     """
     from aerobat import sim as S
 
-    check_animation_path(out)
+    fmt = check_animation_path(out)
     check_view(view)
     check_size(size_px)
     d = traj.data
     t = d["t"]
+    n = frame_count(t, fps, speed, t_start, t_end)
+    check_frame_count(
+        n,
+        size_px,
+        fmt == "gif",
+        what=f"speed {speed:g} at fps {fps:g}",
+        way_out="give a larger speed, a lower fps or a shorter window",
+    )
     times = frame_times(t, fps, speed, t_start, t_end)
     idx = nearest_samples(t, times)
     shape = RobotShape.from_packed(S.pack_model(_design_of(traj), traj.settings))
@@ -936,7 +987,7 @@ def animate_trajectory(
     period = 1.0 / shape.flap_hz if shape.flap_hz > 0 else 0.1
     aero = cycle_mean(t, d["aero_force_W"], period, t[idx]) if forces else None
     start = int(idx[0])
-    with frame_writer(out, fps, size_px) as write:
+    with frame_writer(out, fps, size_px, overwrite=overwrite) as write:
         for k, i in enumerate(idx):
             state = FrameState(
                 t=float(t[i]),
@@ -982,6 +1033,7 @@ def animate_wingbeat(
     cycles: int = 1,
     size_px: tuple[int, int] = WINGBEAT_SIZE_PX,
     progress: Callable[[float], None] | None = None,
+    overwrite: bool = True,
 ) -> Path:
     """One frame per sample of a crank revolution (:func:`aerobat.analysis.sweep_wing`): the
     linkage in the KS plane (mm), the elbow and tip paths, and below it the shoulder and elbow
@@ -1002,12 +1054,21 @@ def animate_wingbeat(
     ------
     AnimationError
         For a suffix other than .mp4/.gif, a bad size, fps or cycle count.
+    aerobat.limits.LimitError
+        For more frames, or a GIF of more memory, than :mod:`aerobat.limits` allows.
     """
-    check_animation_path(out)
+    fmt = check_animation_path(out)
     w, h = check_size(size_px)
     _check_rate(fps, 1.0)
     if cycles < 1:
         raise AnimationError(f"cycles {cycles}: show at least one revolution")
+    check_frame_count(
+        sw.n * cycles,
+        (w, h),
+        fmt == "gif",
+        what=f"cycles {cycles} of {sw.n} frames",
+        way_out="give fewer cycles or fewer samples per revolution",
+    )
     fig = Figure(figsize=(w / DPI, h / DPI), dpi=DPI)
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes((0.1, 0.36, 0.86, 0.53))
@@ -1028,7 +1089,7 @@ def animate_wingbeat(
     fig.suptitle(f"{sw.design}: wingbeat (FDCs {fdcs} mm)", fontsize=10, y=0.985)
     down = sw.downstroke
     n = sw.n * cycles
-    with frame_writer(out, fps, (w, h)) as write:
+    with frame_writer(out, fps, (w, h), overwrite=overwrite) as write:
         for k in range(n):
             i = k % sw.n
             color = DOWNSTROKE_COLOR if down[i] else UPSTROKE_COLOR

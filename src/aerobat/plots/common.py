@@ -39,10 +39,10 @@ def new_figure(width_in: float, height_in: float) -> Figure:
     return fig
 
 
-def check_figure_path(path: str | os.PathLike) -> str:
+def check_figure_path(path: str | os.PathLike, overwrite: bool = True) -> str:
     """The format of a figure file from its suffix (``png`` when it has none), checked before
-    any long work, with the path itself (:func:`aerobat.io.check_output_path`: figures are
-    overwritten, but only a regular file may be).
+    any long work, with the path itself (:func:`aerobat.io.check_output_path`: only a regular
+    file may be replaced, and with ``overwrite`` False none).
 
     Raises
     ------
@@ -62,7 +62,9 @@ def check_figure_path(path: str | os.PathLike) -> str:
     return fmt
 
 
-def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = DPI) -> Path:
+def save_figure(
+    fig: Figure, path: str | os.PathLike, dpi: int = DPI, overwrite: bool = True
+) -> Path:
     """Write a figure atomically (temporary file + :func:`os.replace`); parents are created.
 
     The format follows the file suffix (``.png`` by default, or any format matplotlib writes).
@@ -71,10 +73,12 @@ def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = DPI) -> Path:
     ------
     FigureFormatError
         For a suffix matplotlib cannot write.
+    aerobat.io.OutputExistsError
+        When the file exists and ``overwrite`` is False.
     """
     path = Path(path)
-    fmt = check_figure_path(path)
-    with atomic_output(path) as tmp:
+    fmt = check_figure_path(path, overwrite=overwrite)
+    with atomic_output(path, overwrite=overwrite) as tmp:
         fig.savefig(tmp, format=fmt, dpi=dpi)
     return path
 
