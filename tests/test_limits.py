@@ -79,10 +79,10 @@ def test_a_limit_is_inclusive_and_nan_is_refused():
 
 
 def test_a_flight_above_the_limits_is_refused_before_its_first_step():
-    with pytest.raises(limits.LimitError, match=r"sim.dt_s = 1e-300 s .* MAX_RK4_STEPS"):
+    with pytest.raises(limits.LimitError, match=r"sim.dt_s = 1e-300 s .*MAX_RK4_STEPS"):
         simulate("mimic", Settings().with_overrides(sim={"dt_s": 1e-300}))
     memory = Settings().with_overrides(sim={"t_end_s": 600.0, "save_every": 1})
-    with pytest.raises(limits.LimitError, match=r"sim.save_every = 1 .* MAX_MEMORY_BYTES"):
+    with pytest.raises(limits.LimitError, match=r"sim.save_every = 1 .*MAX_MEMORY_BYTES"):
         simulate("mimic", memory)
 
 

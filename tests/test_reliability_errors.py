@@ -11,6 +11,7 @@ import time
 import h5py
 import numpy as np
 import pytest
+import typer
 from typer.testing import CliRunner
 
 from aerobat.cli import EXIT_BAD_INPUT, app
@@ -219,9 +220,9 @@ def test_a_damaged_budget_says_what_is_wrong_with_it(tmp_path, budget, needle):
 
 def test_an_override_error_names_the_flag_and_key(capsys):
     err = DesignError("overrides: key 'sim.pitch_deg' = nan: Input should be a finite number")
-    with pytest.raises(SystemExit) as stop, bad_input_exits():
+    with pytest.raises(typer.Exit) as stop, bad_input_exits():
         raise err
-    assert stop.value.code == EXIT_BAD_INPUT
+    assert stop.value.exit_code == EXIT_BAD_INPUT
     said = capsys.readouterr().err.strip()
     assert said == (
         "error: --pitch-deg nan (settings key sim.pitch_deg): Input should be a finite number"
@@ -258,9 +259,19 @@ def test_a_special_file_given_as_input_is_named_for_what_it_is(tmp_path, kind):
         refused(invoke(*args), f"{path} is {kind}, not a {what}", absent=("no such",))
 
 
+def option_help(command: tuple[str, ...], option: str) -> str:
+    """The help text of an option of a command, as --help shows it."""
+    import typer.main
+
+    group = typer.main.get_command(app)
+    for name in command:
+        group = group.commands[name]
+    (param,) = [p for p in group.params if option in p.opts]
+    return param.help
+
+
 def test_the_fdc_example_of_the_help_works_on_the_default_design():
-    text = runner.invoke(app, ["linkage", "solve", "--help"], terminal_width=300).stdout
-    assert "--fdc l3b=7.8" in " ".join(text.split())
+    assert "--fdc l3b=7.8" in option_help(("linkage", "solve"), "--fdc")
     result = invoke("linkage", "solve", "-d", "mimic", "--crank-deg", "0", "--fdc", "l3b=7.8")
     assert result.exit_code == 0, result.output
 
@@ -278,9 +289,7 @@ def test_the_budget_defaults_have_one_home(tmp_path):
     assert Budget().evaluations == GAIT_ROLLOUTS
     assert DEFAULT_ROLLOUTS == {"gait": GAIT_ROLLOUTS, "pitch": PITCH_ROLLOUTS}
     for kind in ("gait", "pitch"):
-        text = " ".join(
-            runner.invoke(app, ["optimize", kind, "--help"], terminal_width=300).stdout.split()
-        )
+        text = option_help(("optimize", kind), "--budget")
         assert f"[gait {GAIT_ROLLOUTS}, pitch {PITCH_ROLLOUTS}]" in text
     from aerobat.cli.optimize import _prepare
 

@@ -17,6 +17,7 @@ import subprocess
 import sys
 
 import pytest
+import typer
 from typer.testing import CliRunner
 
 from aerobat import analysis
@@ -63,9 +64,9 @@ def disk_full(*args, **kwargs):
 )
 def test_an_os_error_is_bad_input_only_when_it_is_about_a_path_the_user_gave(err, input_error):
     assert is_input_error(err) is input_error
-    with pytest.raises(SystemExit) as stop, bad_input_exits():
+    with pytest.raises(typer.Exit) as stop, bad_input_exits():
         raise err
-    assert stop.value.code == (EXIT_BAD_INPUT if input_error else EXIT_MACHINE_FAULT)
+    assert stop.value.exit_code == (EXIT_BAD_INPUT if input_error else EXIT_MACHINE_FAULT)
 
 
 def test_a_failed_write_keeps_the_earlier_file_and_leaves_no_temporary(tmp_path, monkeypatch):
@@ -124,7 +125,7 @@ def test_simulate_refuses_before_flying_when_the_disk_has_no_room(tmp_path, monk
     out = tmp_path / "flight.h5"
     result = invoke("simulate", "-d", "mimic", "--t-end", "60", "--out", str(out))
     assert result.exit_code == EXIT_MACHINE_FAULT, result.output
-    assert "1000 bytes free" in result.stderr and "free some space" in result.stderr
+    assert "has 1 kB free" in result.stderr and "free some space" in result.stderr
     assert not out.exists()
 
 

@@ -127,24 +127,37 @@ def test_a_signal_before_the_first_generation_saves_nothing_and_says_so(tmp_path
     assert not (out / "run.json").exists()
 
 
+def importing_numpy(pid: int) -> bool:
+    """Whether the process has begun to import numpy (its compiled core is mapped): aerobat's
+    entry point, which sets the signal handlers first, is then running the start-up imports."""
+    try:
+        with open(f"/proc/{pid}/maps") as maps:
+            return "_multiarray_umath" in maps.read()
+    except OSError:
+        return False
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_at_any_moment_of_start_up_is_one_line_and_128_plus_it(tmp_path, signum):
-    """From the first instant to the flight: the imports (about a second), the checks, the
-    kernel's start. Whenever it lands, no traceback and 128 + the signal (a signal before the
-    interpreter has set any handler ends it by the default action, which the shell reports as
-    the same 130/143)."""
-    for k, delay in enumerate((0.05, 0.3, 0.8, 1.5, 3.0)):
+    """From the start-up imports (numpy, numba, typer, the library: about a second) through the
+    checks to the flight: whenever the signal lands, one line, no traceback, 128 + the signal.
+    The clock starts when the child imports numpy, i.e. once aerobat's entry point runs (the
+    interpreter's own first instants, importing its site module, are CPython's: a Ctrl-C there
+    is CPython's "Fatal Python error", docs/reliability.md §3)."""
+    for k, delay in enumerate((0.0, 0.2, 0.6, 1.2, 2.5)):
         out = tmp_path / f"flight{k}.h5"
         args = ["simulate", "-d", "mimic", "--t-end", "60", "--out", str(out)]
         proc = in_own_group(args=aerobat(*args))
+        deadline = time.time() + 60
+        while not importing_numpy(proc.pid) and time.time() < deadline:
+            time.sleep(0.002)
         time.sleep(delay)
         os.killpg(proc.pid, signum)
         _, err = proc.communicate(timeout=120)
-        assert proc.returncode in (EXIT[signum], -signum), (delay, err)
-        assert "Traceback" not in err, (delay, err)
-        if proc.returncode > 0:
-            assert "interrupted" in err and len(err.strip().splitlines()) <= 2, (delay, err)
+        assert proc.returncode == EXIT[signum], (delay, err)
+        assert "Traceback" not in err and "interrupted" in err, (delay, err)
+        assert len(err.strip().splitlines()) <= 2, (delay, err)
         if out.exists():  # the flight had begun: the samples so far, marked interrupted
             assert Trajectory.load(out).status == "interrupted"
         assert leftovers(tmp_path) == []

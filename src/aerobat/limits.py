@@ -68,11 +68,11 @@ class LimitError(ValueError):
 
 
 def amount(value: float) -> str:
-    """A count or size as people read it: 36000, 1.5e+10, 2.1 GB."""
+    """A count as people read it: 36000, 60,000,000, 1.5e+10."""
     if not math.isfinite(value):
         return str(value)
-    if value == int(value) and abs(value) < 1e7:
-        return f"{int(value)}"
+    if value == int(value) and abs(value) < 1e10:
+        return f"{int(value):,}" if abs(value) >= 1e5 else f"{int(value)}"
     return f"{value:.3g}"
 
 

@@ -128,12 +128,15 @@ def check_ray_address(address: str, timeout_s: float = RAY_CONNECT_S) -> None:
     try:
         socket.create_connection((host.strip("[]"), port), timeout=timeout_s).close()
     except OSError as err:
-        why = "no answer" if isinstance(err, TimeoutError) else (err.strerror or str(err))
-        if isinstance(err, socket.gaierror):
-            why = f"no such host ({err.strerror})"
+        if isinstance(err, TimeoutError):
+            why = f"no answer within {timeout_s:g} s"
+        elif isinstance(err, socket.gaierror):
+            why = f"no such host: {err.strerror}"
+        else:
+            why = err.strerror or str(err)
         raise RayAddressError(
-            f"--ray {address}: no Ray cluster answers there ({why} within {timeout_s:g} s); "
-            "start one (ray start --head), give its address, or use --ray local"
+            f"--ray {address}: no Ray cluster answers there ({why}); start one (ray start "
+            "--head), give its address, or use --ray local"
         ) from None
 
 
@@ -141,8 +144,8 @@ class RayEvaluator:
     """Ray remote tasks: ``address="auto"`` joins a running cluster, ``"local"`` starts one.
 
     An address is tried first (:func:`check_ray_address`), and ``ray.init`` is given
-    :data:`RAY_INIT_S` (it retries an address that takes connections but is no Ray cluster for
-    minutes otherwise).
+    :data:`RAY_INIT_S` to join it (it retries an address that takes connections but is no Ray
+    cluster for minutes otherwise); ``"local"`` starts a cluster here, without a deadline.
 
     Raises
     ------
@@ -160,11 +163,10 @@ class RayEvaluator:
         self._ray = ray
         if not ray.is_initialized():
             check_ray_address(address)
-            if address == "local":
-                kwargs = {"num_cpus": num_cpus, "include_dashboard": False}
-            else:
-                kwargs = {"address": address}
-            _init_within(ray, RAY_INIT_S, address, log_to_driver=False, **kwargs)
+            if address == "local":  # started here: it takes what it takes, in the main thread
+                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+            else:  # another machine's, or "auto": given RAY_INIT_S to answer
+                _init_within(ray, RAY_INIT_S, address, address=address, log_to_driver=False)
         self._task = ray.remote(_evaluate)
         self.workers = int(ray.cluster_resources().get("CPU", 1))
 
