@@ -102,6 +102,30 @@ def test_a_sigterm_just_after_the_flight_finished_exits_143_and_says_the_file_is
     assert Trajectory.load(out).status == "ok" and leftovers(tmp_path) == []
 
 
+def test_a_sigterm_after_the_best_rollout_is_written_says_the_run_is_complete(
+    tmp_path, monkeypatch
+):
+    import aerobat.cli.optimize as cli
+
+    write_best = cli._write_best
+
+    def write_best_then_sigterm(*args):
+        write_best(*args)
+        os.kill(os.getpid(), signal.SIGTERM)  # inside stop_signals: a request, recorded
+        time.sleep(0.01)
+
+    monkeypatch.setattr(cli, "_write_best", write_best_then_sigterm)
+    cfg = tmp_path / "short.toml"
+    cfg.write_text("[sim]\nt_end_s = 0.002\n")
+    out = tmp_path / "gait"
+    args = ["optimize", "gait", "-d", "mimic", "--config", str(cfg), "--budget", "8"]
+    result = runner.invoke(app, [*args, "--workers", "1", "--out", str(out)], prog_name="a")
+    assert result.exit_code == 143, result.output
+    assert "after the run finished; its results in" in result.stderr
+    assert json.loads((out / "result.json").read_text())["status"] == "ok"
+    assert (out / "best.h5").exists()
+
+
 def test_a_signal_before_the_first_generation_saves_nothing_and_says_so(tmp_path, monkeypatch):
     import aerobat.optimize as opt
 

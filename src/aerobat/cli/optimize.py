@@ -307,10 +307,14 @@ def read_gait_result(path: Path, design=None) -> tuple[dict[str, float], float]:
                 )
                 if part
             )
+            what = (
+                f"a gait result of another design (it says {g.get('design')!r})"
+                if extra
+                else "an incomplete gait result"
+            )
             raise BadInput(
-                f"--gait {path}: {said} (design {design.name}'s FDCs: {', '.join(fdcs)}): a "
-                f"gait result of another design (it says {g.get('design')!r}); give one of "
-                f"{design.name}'s"
+                f"--gait {path}: {said} (design {design.name}'s FDCs: {', '.join(fdcs)}): "
+                f"{what}; give a result of aerobat optimize gait --design {design.name}"
             )
         run_file = path.parent / RUN_FILE
         try:
