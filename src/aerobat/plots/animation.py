@@ -917,7 +917,7 @@ def animate_trajectory(
     traj : Trajectory
         A flight (:func:`aerobat.flight.simulate` or ``Trajectory.load``).
     out
-        ``.mp4`` or ``.gif``; written atomically, parents created, overwritten.
+        ``.mp4`` or ``.gif``; written atomically, parents created (replaced if ``overwrite``).
     fps
         Frames per video second.
     speed
