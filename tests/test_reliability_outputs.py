@@ -1,5 +1,6 @@
 """Every output path of every command: an existing file is replaced only with --force, and the
-refusal comes before any work (exit 2, the file as it was)."""
+refusal comes before any work (exit 2, the file as it was; the work itself is replaced by a
+function that fails, so a refusal that came after it would show)."""
 
 from __future__ import annotations
 
@@ -42,8 +43,22 @@ COMMANDS = {
 }  # fmt: skip
 
 
+def no_work(*args, **kwargs):
+    raise AssertionError("the command started its work before refusing its output path")
+
+
 @pytest.mark.parametrize("command", list(COMMANDS))
-def test_an_existing_output_is_kept_without_force(flight, tmp_path, command):
+def test_an_existing_output_is_kept_without_force(flight, tmp_path, monkeypatch, command):
+    for work in (
+        "aerobat.trim.trim",
+        "aerobat.stability.stability",
+        "aerobat.loadcell.loadcell_sweep",
+        "aerobat.analysis.sweep_wing",
+        "aerobat.analysis.fdc_sensitivity",
+        "aerobat.flight.simulate",
+        "aerobat.plots.animation.animate_trajectory",
+    ):
+        monkeypatch.setattr(work, no_work)
     args, suffix = COMMANDS[command]
     path = tmp_path / f"precious{suffix}"
     path.write_bytes(EARLIER)

@@ -50,8 +50,10 @@ def check_figure_path(path: str | os.PathLike, overwrite: bool = True) -> str:
         For a suffix matplotlib cannot write.
     aerobat.io.OutputPathError
         For a path that is not a regular file or cannot be written.
+    aerobat.io.OutputExistsError
+        When the file exists and ``overwrite`` is False.
     """
-    path = check_output_path(path, overwrite=True)
+    path = check_output_path(path, overwrite=overwrite)
     fmt = path.suffix.lstrip(".").lower() or "png"
     supported = FigureCanvasAgg.get_supported_filetypes()
     if fmt not in supported:
