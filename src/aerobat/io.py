@@ -383,6 +383,9 @@ def write_h5(
         When ``path`` exists and ``overwrite`` is False.
     OutputPathError
         When ``path`` cannot take a file (:func:`check_output_path`).
+    WriteError
+        When the write fails (a full disk): the earlier file is kept. The file is built in
+        memory first (:func:`h5_image`), so HDF5 never meets the failure.
     """
     path = Path(path)
     with atomic_output(path, overwrite=overwrite) as tmp:
