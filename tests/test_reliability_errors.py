@@ -175,7 +175,7 @@ def test_an_infinite_bound_is_refused_at_parsing(tmp_path):
 
 @pytest.mark.parametrize(
     ("args", "end", "steps"),
-    [(["--t-end", "0.00015"], 0.0002, 2), (["--t-end", "0.0019", "--dt", "0.001"], 0.002, 2)],
+    [(["--t-end", "0.00015"], 0.0002, 2), (["--t-end", "0.00012", "--dt", "5e-05"], 0.00015, 3)],
 )
 def test_a_t_end_between_steps_runs_to_the_next_step_and_says_so(tmp_path, args, end, steps):
     out = tmp_path / "x.h5"
