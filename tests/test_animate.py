@@ -4,7 +4,6 @@ that move, the geometry of the drawing, and bad input that writes nothing."""
 from __future__ import annotations
 
 import itertools
-import math
 
 import h5py
 import numpy as np
@@ -185,15 +184,6 @@ def test_nearest_samples_picks_the_closest_time():
     assert A.nearest_samples(t, np.array([0.0, 0.4, 0.6, 2.5001, 3.0, 9.0])).tolist() == [
         0, 0, 1, 3, 3, 3,
     ]  # fmt: skip
-
-
-def test_cycle_mean_averages_a_wingbeat():
-    t = np.linspace(0.0, 1.0, 1001)
-    f = np.column_stack([np.full_like(t, 2.0), np.sin(2 * math.pi * 10 * t), t])
-    mean = A.cycle_mean(t, f, 0.1, np.array([0.5]))[0]
-    assert mean[0] == pytest.approx(2.0)
-    assert abs(mean[1]) < 0.02  # one period of a sine (101 samples: one extra)
-    assert mean[2] == pytest.approx(0.5)
 
 
 def test_wings_at_zero_angles_lie_along_their_span_vectors(shape):

@@ -120,3 +120,61 @@ def test_unknown_design_lists_the_shipped_ones():
         load_design("nope")
     with pytest.raises(DesignError, match="no such design file"):
         load_design("missing.toml")
+
+
+# -- the reference table: a paper's numbers are data of the design they describe ---------------
+
+
+def test_mimic_carries_the_seeds_numbers_as_its_reference_each_with_a_source():
+    from aerobat.design.schema import REFERENCE_NUMBERS
+
+    ref = load_design("mimic").reference
+    assert ref.fdc_ref_mm == {"l3b": 7.8, "l3c": 10.5, "l8b": 6.2, "l10b": 7.2}
+    assert ref.pitch_deg == 33.0 and ref.mean_velocity_m_s == (-1.52, 0.0, -0.96)
+    assert ref.kc_mm_per_deg == {"l3b": 0.42, "l3c": -0.26, "l8b": -0.38, "l10b": -0.097}
+    assert ref.settling_s == 2.0
+    assert all("seed" in ref.source_of(f) for f in REFERENCE_NUMBERS)
+
+
+def test_a_design_without_a_reference_has_none():
+    assert load_design("ks7").reference is None
+    assert design_from_dict(four_bar()).reference is None
+
+
+def with_reference(**fields):
+    raw = copy.deepcopy(four_bar())
+    raw["reference"] = {"source": "a paper", "fdc_ref_mm": {"c": 31.0}, "pitch_deg": 10.0}
+    raw["reference"].update(fields)
+    return raw
+
+
+def test_a_valid_reference_round_trips_through_toml():
+    raw = with_reference(kc_mm_per_deg={"c": 0.5}, sources={"kc_mm_per_deg": "its Table 2"})
+    d = design_from_dict(raw)
+    assert d.reference.source_of("kc_mm_per_deg") == "its Table 2"
+    assert d.reference.source_of("pitch_deg") == "a paper"
+    assert design_from_dict(tomllib.loads(dump_design_toml(raw))) == d
+
+
+@pytest.mark.parametrize(
+    ("fields", "key", "why"),
+    [
+        ({"fdc_ref_mm": {"c": 40.0}}, "reference.fdc_ref_mm.c", "outside the FDC's bounds"),
+        ({"fdc_ref_mm": {"c": 31.0, "q": 1.0}}, "reference.fdc_ref_mm.q", "not an FDC"),
+        ({"fdc_ref_mm": {}}, "reference.fdc_ref_mm", "no value for the FDC c"),
+        ({"kc_mm_per_deg": {"zz": 0.1}}, "reference.kc_mm_per_deg.zz", "not an FDC"),
+        ({"pitch_deg": 95.0}, "reference.pitch_deg", "less than or equal to 89"),
+        ({"mean_velocity_m_s": [1.0, 2.0]}, "reference.mean_velocity_m_s", ""),
+        ({"settling_s": -1.0}, "reference.settling_s", "greater than 0"),
+        ({"sources": {"colour": "x"}}, "reference.sources.colour", "not a field"),
+        ({"sources": {"settling_s": "x"}}, "reference.sources.settling_s", "no value"),
+        ({"source": ""}, "reference.source", ""),
+        ({"fdc_ref_mm": {"c": float("nan")}}, "reference.fdc_ref_mm.c", ""),
+    ],
+)
+def test_a_bad_reference_is_one_line_naming_its_key(fields, key, why):
+    with pytest.raises(DesignError) as err:
+        design_from_dict(with_reference(**fields), where="lab.toml")
+    message = str(err.value)
+    assert message.startswith(f"lab.toml: key '{key}"), message
+    assert why in message and "\n" not in message

@@ -9,7 +9,7 @@ openly, against the seed's own statements:
   periodic, approximately constant-velocity descent with the pitch drifting slowly. Criterion
   (the issue's, for 4 s): no tumble, |θ − 33°| ≤ 30°; a bounded descent, mean v_z over the
   last 10 wingbeats ≥ −2 m/s; periodic, the last 10 wingbeats' mean velocity within 0.2 m/s of
-  the 10 before (:func:`aerobat.report.open_loop_verdict`);
+  the 10 before (:func:`aerobat.metrics.open_loop_verdict`);
 - **trim at its own flight**: clamped in the relative wind of that flight (v_∞ − v̄, v̄ its
   mean velocity over the last 10 wingbeats), with the seed's gait, the robot trims at
   θ* = 33° ± 2° nose-down with a restoring stiffness (``aerobat trim``).
@@ -54,16 +54,21 @@ from pathlib import Path
 
 import numpy as np
 
+from aerobat.design import load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import simulate
-from aerobat.report import SEED_RELATIVE_WIND, flight_metrics, open_loop_verdict
+from aerobat.metrics import flight_metrics, open_loop_verdict, relative_wind_m_s
 from aerobat.trim import trim
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "tools" / "trim_calibration.json"
 DESIGN = "mimic"
-SEED_GAIT_MM = {"l3b": 7.8, "l3c": 10.5, "l8b": 6.2, "l10b": 7.2}
-SEED_PITCH_DEG = 33.0
+#: the seed's gait and θ_y: data of the design (its [reference] table)
+REFERENCE = load_design(DESIGN).reference
+SEED_GAIT_MM = dict(REFERENCE.fdc_ref_mm)
+SEED_PITCH_DEG = REFERENCE.pitch_deg
+#: the seed's steady relative wind: its wind minus its mean velocity (m/s, W)
+SEED_RELATIVE_WIND = relative_wind_m_s(Settings().aero.wind_m_s, REFERENCE.mean_velocity_m_s)
 TOLERANCE_DEG = 2.0
 PITCH_RANGE_DEG = (-10.0, 80.0)
 LE_GRID = np.round(np.arange(0.45, 0.5901, 0.01), 3)  # inside the lab's 0.32–0.59
@@ -174,7 +179,7 @@ def calibrate(design: str = DESIGN, workers: int | None = None) -> dict:
             "design": design,
             "gait_mm": SEED_GAIT_MM,
             "initial_pitch_deg": SEED_PITCH_DEG,
-            "flight": "aerobat.report.open_loop_verdict of the 4-s open-loop flight",
+            "flight": "aerobat.metrics.open_loop_verdict of the 4-s open-loop flight",
             "trim": f"{SEED_PITCH_DEG} ± {TOLERANCE_DEG} deg in the flight's own relative wind",
         },
         "calibrated": {

@@ -31,10 +31,10 @@ from aerobat import sim as S
 from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
 from aerobat.dynamics import STATUS_OK
+from aerobat.metrics import wingbeat_period_s, wingbeat_steps
 from aerobat.so3 import rot_y
 
 SPINUP_BEATS = 5  # wingbeats before the measurement: the crank settles in ≈ 0.1 s (kd1 = 50/s)
-STILL_WING_PERIOD_S = 0.1  # the averaging "wingbeat" of wings that do not flap (flap_hz = 0)
 
 #: name -> (units, description) of every number of a load-cell result (its JSON keys)
 RESULTS = {
@@ -145,10 +145,11 @@ def loadcell(
     design = design if isinstance(design, Design) else load_design(design)
     s = clamped_settings(settings or Settings(), pitch_deg, wind_m_s, fdc_mm, flap_hz)
     f = s.control.flap_hz
-    period = 1.0 / f if f > 0 else STILL_WING_PERIOD_S
+    # the wingbeat window of aerobat.metrics: whole wingbeats of steps, after the spin-up
+    period = wingbeat_period_s(f)
     dt = s.sim.dt_s
-    n_spin = round(spinup_beats * period / dt)
-    n_avg = round(beats * period / dt)
+    n_spin = wingbeat_steps(period, dt, spinup_beats)
+    n_avg = wingbeat_steps(period, dt, beats)
     packed = S.pack_model(design, s)
     m = packed.model
     _, status, _, y, r, q1 = S.rollout(

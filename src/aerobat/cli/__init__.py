@@ -1,10 +1,10 @@
 """The ``aerobat`` command line: parsing and printing only, one module per command group.
 
 The work is done by the library (:mod:`aerobat.analysis`, :mod:`aerobat.flight`,
-:mod:`aerobat.loadcell`, :mod:`aerobat.optimize`, :mod:`aerobat.report`, :mod:`aerobat.plots`)
-with the same Python API. Degrees and millimetres live here, at the edge (STYLE.md). Bad input
-prints one paragraph to stderr and exits with code :data:`EXIT_BAD_INPUT`
-(:mod:`aerobat.cli.common`).
+:mod:`aerobat.loadcell`, :mod:`aerobat.optimize`, :mod:`aerobat.pipeline`, :mod:`aerobat.report`,
+:mod:`aerobat.plots`) with the same Python API. Degrees and millimetres live here, at the edge
+(STYLE.md). Bad input prints one paragraph to stderr and exits with code
+:data:`EXIT_BAD_INPUT` (:mod:`aerobat.cli.common`).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from aerobat.cli import (
     linkage,
     loadcell,
     optimize,
+    pipeline,
     plot,
     reproduce,
     simulate,
@@ -44,6 +45,7 @@ app.command("trim")(trim.trim_cmd)
 app.command("stability")(stability.stability_cmd)
 app.add_typer(stability.app, name="synthesize")
 app.add_typer(optimize.app, name="optimize")
+app.command("pipeline")(pipeline.pipeline_cmd)
 app.command("reproduce")(reproduce.reproduce_cmd)
 
 __all__ = ["EXIT_BAD_INPUT", "app", "main"]
@@ -52,10 +54,11 @@ __all__ = ["EXIT_BAD_INPUT", "app", "main"]
 def main() -> None:
     """Entry point of the ``aerobat`` script and ``python -m aerobat``.
 
-    ``simulate``, ``optimize`` and ``reproduce`` turn SIGINT and SIGTERM into a request to stop
-    and save (:func:`aerobat.cli.common.stop_signals`). Elsewhere Ctrl-C interrupts at once; when
-    it lands inside compiled code Python reports it as a ``SystemError`` chained to the
-    ``KeyboardInterrupt``: that is an interruption, said in one line (exit 130), not a crash.
+    ``simulate``, ``optimize``, ``pipeline`` and ``reproduce`` turn SIGINT and SIGTERM into a
+    request to stop and save (:func:`aerobat.cli.common.stop_signals`). Elsewhere Ctrl-C
+    interrupts at once; when it lands inside compiled code Python reports it as a
+    ``SystemError`` chained to the ``KeyboardInterrupt``: that is an interruption, said in one
+    line (exit 130), not a crash.
     """
     try:
         app(prog_name="aerobat")

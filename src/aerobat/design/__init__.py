@@ -1,12 +1,20 @@
 """KS designs as data: schema, validation and loading."""
 
 from aerobat.design.loader import design_from_dict, design_path, load_design, shipped_designs
-from aerobat.design.schema import GROUND, Design, DesignError, mirror_design, tree_order
+from aerobat.design.schema import (
+    GROUND,
+    Design,
+    DesignError,
+    Reference,
+    mirror_design,
+    tree_order,
+)
 
 __all__ = [
     "GROUND",
     "Design",
     "DesignError",
+    "Reference",
     "design_from_dict",
     "design_path",
     "load_design",

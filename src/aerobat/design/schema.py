@@ -18,6 +18,9 @@ Schema (every number carries its unit in the key and a ``source`` note)::
     [assembly]        crank_deg, guess_deg = {angle: deg}    the branch to start from
     [wing]            humerus, radius, tip              links whose angles are shoulder/elbow
     [[rods]]          name, ks_link, ks_point, massed_link, massed_point, link
+    [reference]       source, fdc_ref_mm = {FDC: mm}, pitch_deg          optional: a published
+                      gait of this design and what it did (mean_velocity_m_s, kc_mm_per_deg,
+                      settling_s), sources = {field: source}
 
 A point's position in its link frame is the sum of its segments, each a sub-length times the unit
 vector at ``direction_deg`` from the link's x axis: ``r = sum_k l_k [cos phi_k, sin phi_k]``. So
@@ -146,6 +149,44 @@ class Rod(_Frozen):
     source: str = ""
 
 
+class Reference(_Frozen):
+    """A published result of this design: the gait (constant FDC references and initial pitch)
+    a paper reports and what it did with it. A paper's numbers are data of the design they
+    describe (DESIGN.md §2): the pipeline flies this gait and prints these numbers beside its
+    own where a design has a reference, and nowhere else.
+
+    Every number has a source: ``sources[field]`` where given, else ``source``.
+    """
+
+    source: str = Field(min_length=1, description="the citation every number comes from")
+    fdc_ref_mm: dict[Name, float] = Field(
+        description="the published gait: l_ref by FDC name, mm, within the FDC's bounds"
+    )
+    pitch_deg: float = Field(
+        ge=-89, le=89, description="its initial (and reference) pitch θ_y, deg, nose-down"
+    )
+    mean_velocity_m_s: tuple[float, float, float] | None = Field(
+        None, description="the gait's mean body velocity in flight, m/s, W"
+    )
+    kc_mm_per_deg: dict[Name, float] | None = Field(
+        None, description="the published pitch-stabiliser gain K_c by FDC name, mm/deg"
+    )
+    settling_s: float | None = Field(
+        None, gt=0, description="the published closed-loop settling time, s"
+    )
+    sources: dict[Name, str] = Field(
+        default_factory=dict, description="a field's own source, where it differs from source"
+    )
+
+    def source_of(self, field: str) -> str:
+        """The source of a field's numbers."""
+        return self.sources.get(field, self.source)
+
+
+#: the fields of a reference that hold numbers (the keys ``sources`` may name)
+REFERENCE_NUMBERS = ("fdc_ref_mm", "pitch_deg", "mean_velocity_m_s", "kc_mm_per_deg", "settling_s")
+
+
 class Design(_Frozen):
     """A validated KS design (see the module docstring for the schema)."""
 
@@ -160,6 +201,7 @@ class Design(_Frozen):
     assembly: Assembly
     wing: Wing
     rods: list[Rod] = Field(default_factory=list)
+    reference: Reference | None = None
 
     @property
     def name(self) -> str:
@@ -290,6 +332,50 @@ def check_design(d: Design, where: str) -> None:
             fail(f"rods[{i}].link", r.link, "unknown link")
     for system in ("ks", "rigid"):
         _check_system(d, system, fail)
+    if d.reference is not None:
+        _check_reference(d, fail)
+
+
+def _check_reference(d: Design, fail) -> None:
+    """The reference names the design's FDCs, each once, with its gait inside their bounds."""
+    ref = d.reference
+    for field in ("fdc_ref_mm", "kc_mm_per_deg"):
+        given = getattr(ref, field)
+        if given is None:
+            continue
+        unknown = [n for n in given if n not in d.fdcs]
+        if unknown:
+            fail(
+                f"reference.{field}.{unknown[0]}",
+                given[unknown[0]],
+                f"not an FDC of design {d.name} (its FDCs: {', '.join(d.fdcs)})",
+            )
+        missing = [n for n in d.fdcs if n not in given]
+        if missing:
+            fail(
+                f"reference.{field}",
+                sorted(given),
+                f"gives no value for the FDC {missing[0]}: give one for every FDC of design "
+                f"{d.name} ({', '.join(d.fdcs)})",
+            )
+    for name, mm in ref.fdc_ref_mm.items():
+        f = d.fdcs[name]
+        if not f.min_mm <= mm <= f.max_mm:
+            fail(
+                f"reference.fdc_ref_mm.{name}",
+                mm,
+                f"outside the FDC's bounds [{f.min_mm:g}, {f.max_mm:g}] mm (fdcs.{name}); a "
+                "reference gait the design cannot fly: widen the bounds or correct the value",
+            )
+    for field in ref.sources:
+        if field not in REFERENCE_NUMBERS:
+            fail(
+                f"reference.sources.{field}",
+                ref.sources[field],
+                f"not a field of the reference (fields: {', '.join(REFERENCE_NUMBERS)})",
+            )
+        if getattr(ref, field) is None:
+            fail(f"reference.sources.{field}", ref.sources[field], "a source of no value")
 
 
 #: a crank whose points all lie this close to its joint has no arm (designs are in mm; the

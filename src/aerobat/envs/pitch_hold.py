@@ -66,6 +66,7 @@ from aerobat import sim as S
 from aerobat.control import fdc_reference_np
 from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
+from aerobat.metrics import wingbeat_period_s
 from aerobat.so3 import rot_y
 from aerobat.units import deg_to_rad, rad_to_deg
 
@@ -177,7 +178,7 @@ class PitchHoldEnv(gym.Env):
         ctrl = self.settings.control
         period = control_period_s
         if period is None:
-            period = 1.0 / ctrl.flap_hz if ctrl.flap_hz > 0 else 0.1
+            period = wingbeat_period_s(ctrl.flap_hz)
         n_sub = round(period / self.dt)
         if n_sub < 1 or abs(n_sub * self.dt - period) > 1e-9 * max(1.0, period):
             raise DesignError(

@@ -53,6 +53,7 @@ from aerobat.analysis import WingSweep, link_outlines
 from aerobat.io import atomic_output
 from aerobat.linkage import CONTINUATION_STEP_RAD, Linkage, LinkageError, continue_to
 from aerobat.linkage import STATUS_OK as KS_OK
+from aerobat.metrics import centred_wingbeat_mean, wingbeat_period_s
 from aerobat.planform import Outline
 from aerobat.plots.common import (
     DOWNSTROKE_COLOR,
@@ -825,18 +826,6 @@ def nearest_samples(t: np.ndarray, times: np.ndarray) -> np.ndarray:
     return np.where(np.abs(times - t[lo]) <= np.abs(t[hi] - times), lo, hi)
 
 
-def cycle_mean(t: np.ndarray, values: np.ndarray, period: float, at: np.ndarray) -> np.ndarray:
-    """Mean of values (N, ...) over the samples within ±period/2 of each time in at (n,)."""
-    csum = np.concatenate([np.zeros((1, *values.shape[1:])), np.cumsum(values, axis=0)])
-    lo = np.searchsorted(t, at - 0.5 * period, side="left")
-    hi = np.searchsorted(t, at + 0.5 * period, side="right")
-    hi = np.maximum(hi, lo + 1)
-    hi = np.minimum(hi, len(t))
-    lo = np.minimum(lo, hi - 1)
-    count = (hi - lo).reshape(-1, *([1] * (values.ndim - 1)))
-    return (csum[hi] - csum[lo]) / count
-
-
 def _design_of(traj):
     from aerobat.design import load_design
     from aerobat.design.loader import design_from_dict
@@ -933,8 +922,8 @@ def animate_trajectory(
         ),
         speed=speed,
     )
-    period = 1.0 / shape.flap_hz if shape.flap_hz > 0 else 0.1
-    aero = cycle_mean(t, d["aero_force_W"], period, t[idx]) if forces else None
+    period = wingbeat_period_s(shape.flap_hz)
+    aero = centred_wingbeat_mean(t, d["aero_force_W"], period, t[idx]) if forces else None
     start = int(idx[0])
     with frame_writer(out, fps, size_px) as write:
         for k, i in enumerate(idx):

@@ -9,9 +9,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
 from matplotlib.figure import Figure
 
+from aerobat.metrics import METRIC_BEATS, window_mean, wingbeat_mean, wingbeat_period_s
 from aerobat.plots.common import new_figure, save_figure
 from aerobat.units import rad_to_deg
 
@@ -28,8 +28,12 @@ def flight_figure(traj) -> Figure:
         axes[1].plot(t, d["v_W"][:, k], label=lab)
     axes[0].set_ylabel("body position (m)")
     axes[1].set_ylabel("body velocity (m/s)")
-    axes[2].plot(t, rad_to_deg(d["pitch"]), color="k", label="pitch")
     ctrl = traj.settings.control
+    period = wingbeat_period_s(ctrl.flap_hz)
+    pitch_deg = rad_to_deg(d["pitch"])
+    axes[2].plot(t, pitch_deg, color="0.6", lw=0.8, label="pitch")
+    if len(t) > 1:  # what the pitch criteria read (aerobat.metrics)
+        axes[2].plot(t, wingbeat_mean(t, pitch_deg, period), color="k", label="wingbeat mean")
     if ctrl.controller == "pitch":
         axes[2].axhline(ctrl.pitch_ref_deg, color="tab:red", ls="--", label="reference")
     axes[2].set_ylabel("pitch θ_y (deg, nose-down)")
@@ -44,11 +48,12 @@ def flight_figure(traj) -> Figure:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8, ncols=3)
     status = "" if traj.ok else f" — FAILED: {traj.reason}"
-    mean_v = np.mean(d["v_W"][len(t) // 2 :], axis=0)
+    # the report's number (aerobat.metrics.flight_metrics): the last ten wingbeats' mean
+    mean_v = window_mean(t, d["v_W"], period, METRIC_BEATS)
     fig.suptitle(
         f"{traj.design}: {ctrl.controller} loop, {ctrl.flap_hz:g} Hz, wind "
-        f"{list(traj.settings.aero.wind_m_s)} m/s; mean velocity (2nd half) "
-        f"[{mean_v[0]:.2f}, {mean_v[1]:.2f}, {mean_v[2]:.2f}] m/s{status}",
+        f"{list(traj.settings.aero.wind_m_s)} m/s; mean velocity (last {METRIC_BEATS} "
+        f"wingbeats) [{mean_v[0]:.2f}, {mean_v[1]:.2f}, {mean_v[2]:.2f}] m/s{status}",
         fontsize=10,
     )
     return fig

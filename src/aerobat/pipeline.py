@@ -1,0 +1,785 @@
+"""The MIMIC pipeline for any design, as a graph of stages (``aerobat pipeline``, and
+``aerobat reproduce``: the seed's run of ``mimic``).
+
+    [reference gait, open loop 4 s → trims at the reference gait]    where the design has a
+                                                                      [reference] table
+    gait optimisation (seed eq. 21) → 4-s open-loop flight → its Floquet multipliers and drift
+    → pitch-gain optimisation (eq. 23) and K_c synthesis on the linearised wingbeat map
+    → 4-s and 10-s closed-loop flights with each K_c and their multipliers
+    → the trim curves → figures (seed Figs. 2C, 2D, 4, 5; trim; multipliers)
+    → ``summary.json`` and ``report.md`` (:mod:`aerobat.report`)
+
+The stages are data (:func:`pipeline_stages`, :mod:`aerobat.stages`): each has a content key
+(design digest, settings, budgets, seed, the keys of the stages it reads), stored beside its
+result; ``resume=True`` reuses a stage whose key matches and computes it otherwise (so a
+``--quick`` folder resumed as a full run recomputes every stage that depends on the gait), and
+an interrupted optimisation continues from its checkpoint when that belongs to the same key.
+The folder's manifest lists the files made; ``force=True`` removes exactly those, after every
+input is validated. What the flights show is measured (:mod:`aerobat.metrics`) and reported,
+never asserted into the model.
+
+A paper's numbers are data of the design they describe (DESIGN.md §2): the stages that fly the
+reference gait, and the report's reference column, exist only for a design with a reference
+(:class:`aerobat.design.schema.Reference`).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from aerobat.design import Design, load_design
+from aerobat.design.settings import Settings
+from aerobat.flight import Trajectory, simulate
+from aerobat.io import check_output_folder
+from aerobat.metrics import (
+    CRITERIA,
+    drift_per_wingbeat,
+    flight_metrics,
+    relative_wind_m_s,
+)
+from aerobat.optimize import Budget, gait_problem, make_evaluator, pitch_problem, run_cmaes
+from aerobat.optimize.cmaes import RUN_FILES, Interrupted
+from aerobat.optimize.problems import Weights
+from aerobat.stages import (
+    MANIFEST,
+    Inputs,
+    Manifest,
+    Outcome,
+    PipelineInterrupted,
+    Stage,
+    clear_manifest,
+    digest,
+    planned_files,
+    run_stages,
+    write_json,
+)
+
+__all__ = [
+    "QUICK",
+    "QUICK_SEARCH_ROLLOUTS",
+    "Budgets",
+    "PipelineInputError",
+    "PipelineInterrupted",
+    "pipeline_stages",
+    "prepare_folder",
+    "quick_budgets",
+    "run_pipeline",
+]
+
+
+class PipelineInputError(ValueError):
+    """Inputs the pipeline cannot run with (budgets, a folder's state); names the value and
+    the way out."""
+
+
+@dataclass(frozen=True)
+class Budgets:
+    """Rollouts of each optimisation and the rollout lengths they cost.
+
+    The default budgets stay here until the optimisers' own defaults have one home in
+    :mod:`aerobat.optimize` (then these read them).
+    """
+
+    # 0: no search; the design's reference gait (its l_ref and θ_y), or, for a design without
+    # a reference, its nominal FDCs at the settings' initial pitch
+    gait: int = 320
+    pitch: int = 240
+    # the seed optimises over 1 s (§IV-A); on the calibrated robot the 1-s optimum (θ_y ≈ 0,
+    # barely moving yet) tumbles after 2 s, so the gait is scored over the 4 s it must fly
+    gait_t_end_s: float = 4.0
+    # eq. 21's weights for the gait: Π·Π weighted 10× the scale match (w1 = 1e5, not 1e4) so
+    # that a slow pitch/speed oscillation costs what a steady descent does; with 1e4 the optimum
+    # is a near-hover whose forward speed swings 0.3 m/s over 3 s (not periodic over 4 s)
+    gait_weights: Weights = field(default_factory=lambda: Weights(w1=1.0e5))
+    pitch_t_end_s: float = 3.0  # long enough to see the transient settle (seed: ≈ 2 s)
+    trim_fdc_bounds: bool = True  # also trim with each FDC at its bounds (2 n_f more trims)
+    trim_curves: bool = True  # the moment-against-pitch figure with each FDC at its bounds
+    settle_beats: int = 20  # wingbeats before the Floquet analysis's Newton shooting
+    # |K_c| bound of the pitch-gain search: the trimmed robot's FDC authority needs ≈ 2 mm/deg
+    # (the seed's own K_c stays below 0.5 and leaves the calibrated robot ≈ 30° off θ_y,ref)
+    kc_bound_mm_per_deg: float = 3.0
+    # start both searches from the design's reference (l_ref, θ_y; K_c where it has one)
+    # instead of the middle of their boxes: what a short run needs to end anywhere useful
+    start_at_seed: bool = False
+
+    def check(self) -> None:
+        """Raise :class:`PipelineInputError` naming a budget that cannot run."""
+        if self.gait < 0 or self.pitch < 1:
+            raise PipelineInputError(
+                f"budgets: gait = {self.gait}, pitch = {self.pitch} rollouts: the gait search "
+                "needs 0 (none) or more, the pitch-gain search at least 1"
+            )
+        if min(self.gait_t_end_s, self.pitch_t_end_s, self.kc_bound_mm_per_deg) <= 0:
+            raise PipelineInputError("budgets: rollout lengths and the K_c bound must be positive")
+        if self.settle_beats < 1:
+            raise PipelineInputError(f"budgets: settle_beats = {self.settle_beats}: at least 1")
+
+
+#: a smoke run of every stage in about a minute: no gait search (the reference gait and θ_y),
+#: 16 pitch-gain rollouts started at the reference's K_c
+QUICK = Budgets(
+    gait=0,
+    pitch=16,
+    gait_t_end_s=0.5,
+    pitch_t_end_s=3.0,
+    trim_fdc_bounds=False,
+    trim_curves=False,
+    settle_beats=5,
+    start_at_seed=True,
+)
+#: a design without a reference has no published gait to fly: its quick run searches one
+#: short generation (this many rollouts of QUICK.gait_t_end_s) from the middle of the box, so
+#: that every stage, the gait search's included, runs on it
+QUICK_SEARCH_ROLLOUTS = 8
+#: the open-loop flight and the two closed-loop flights, s
+OPEN_LOOP_S = 4.0
+CLOSED_LOOP_S = (4.0, 10.0)
+#: the figures the pipeline draws
+FIGURES = (
+    "fig2c_wingbeat.png",
+    "fig2d_sensitivity.png",
+    "fig4_open_loop.png",
+    "fig5_closed_loop.png",
+    "fig5_closed_loop_synthesis.png",
+    "fig_trim.png",
+    "fig_multipliers.png",
+)
+#: the files written after the stages, from their results
+SUMMARY_FILES = ("summary.json", "report.md")
+#: the two sources of K_c: (label, tag of the stage names, the stage that gives it)
+GAINS = (("CMA-ES", "cmaes", "pitch"), ("synthesis", "synth", "synthesis"))
+
+
+def quick_budgets(design: Design) -> Budgets:
+    """The ``--quick`` budgets of a design: :data:`QUICK` (the reference gait, no search) for a
+    design with a reference; without one, a search of :data:`QUICK_SEARCH_ROLLOUTS` rollouts."""
+    return QUICK if design.reference is not None else replace(QUICK, gait=QUICK_SEARCH_ROLLOUTS)
+
+
+# ---------------------------------------------------------------------------------------------
+# What the stages share
+
+
+@dataclass
+class _Run:
+    """The inputs every stage sees (not part of any key but through ``depends``)."""
+
+    design: str  # as given (a shipped name or a path): what worker processes load
+    d: Design
+    base: Settings
+    budgets: Budgets
+    seed: int
+    workers: int | None
+    ray: str | None
+    evaluator: object = None
+
+    def pool(self):
+        if self.evaluator is None:
+            self.evaluator = make_evaluator(self.workers, self.ray)
+        return self.evaluator
+
+    def close(self) -> None:
+        if self.evaluator is not None:
+            self.evaluator.close()
+            self.evaluator = None
+
+
+def _gait_settings(run: _Run, gait: dict) -> tuple[Settings, float]:
+    """The open-loop settings of a gait result and its initial pitch θ_y (deg)."""
+    params = dict(gait["parameters"])
+    pitch0 = params.pop("pitch_deg")
+    settings = run.base.with_overrides(
+        control={"controller": "open", "fdc_ref_mm": params}, sim={"pitch_deg": pitch0}
+    )
+    return settings, pitch0
+
+
+def _pitch_base(run: _Run, gait: dict) -> Settings:
+    """The gait's settings with θ_y,ref = its initial pitch (what K_c holds)."""
+    settings, pitch0 = _gait_settings(run, gait)
+    return settings.with_overrides(control={"pitch_ref_deg": pitch0})
+
+
+def _reference_gait(run: _Run) -> dict:
+    """The gait stage's result without a search: the reference's l_ref and θ_y, or without one
+    the nominal FDCs at the settings' initial pitch."""
+    ref = run.d.reference
+    if ref is not None:
+        fdc = {n: ref.fdc_ref_mm[n] for n in run.d.fdcs}
+        pitch, source = ref.pitch_deg, f"the design's reference: {ref.source_of('fdc_ref_mm')}"
+    else:
+        fdc = {n: f.nominal_mm for n, f in run.d.fdcs.items()}
+        pitch, source = run.base.sim.pitch_deg, "the design's nominal FDCs (no reference)"
+    return {
+        "status": "ok",
+        "parameters": {**fdc, "pitch_deg": pitch},
+        "cost": None,
+        "evaluations": 0,
+        "wall_time_s": 0.0,
+        "source": f"{source} (no search)",
+    }
+
+
+def _optimise(inp: Inputs, run: _Run, problem, folder: str, budget: int, x0) -> dict:
+    """CMA-ES into ``folder``. Its ``stage.json`` names the stage key the run belongs to: a
+    resume continues an interrupted run (or takes a finished one) of the same key, and starts
+    afresh otherwise."""
+    where = inp.out / folder
+    marker = where / "stage.json"
+    same = False
+    if inp.resume and marker.is_file():
+        try:
+            same = json.loads(marker.read_text(encoding="utf-8")).get("key") == inp.key
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+            same = False
+    if same and (where / "result.json").is_file():
+        done = json.loads((where / "result.json").read_text(encoding="utf-8"))
+        if done.get("status", "ok") == "ok":
+            return done
+    inp.check_stop()
+    write_json(marker, {"stage": inp.stage.name, "key": inp.key})
+    try:
+        return run_cmaes(
+            problem,
+            run.pool(),
+            where,
+            Budget(evaluations=budget),
+            seed=run.seed,
+            x0=x0,
+            resume=same and (where / "run.json").is_file(),
+            should_stop=inp.stop,
+            overwrite=True,
+            log=inp.log,
+        )
+    except Interrupted as err:
+        raise PipelineInterrupted(str(err) or "interrupted") from None
+
+
+def _fly(inp: Inputs, run: _Run, file: str, settings: Settings, pitch_ref_deg=None) -> dict:
+    """A flight into ``file`` (HDF5); its result: the flight's metrics."""
+    traj = simulate(run.d, settings, should_stop=inp.stop)
+    if traj.status == "interrupted":
+        raise PipelineInterrupted(traj.reason)
+    traj.save(inp.path(file), overwrite=True)
+    return flight_metrics(traj, pitch_ref_deg)
+
+
+def _stability_json(run: _Run, settings: Settings) -> dict:
+    """The longitudinal stability result as JSON, or ``{"error": why}`` when the wingbeat map
+    fails near the orbit (a tumbling flight has no periodic orbit to linearise about)."""
+    from aerobat.floquet import FloquetError
+    from aerobat.stability import stability
+
+    try:
+        return stability(
+            run.d, settings, symmetric=True, settle_beats=run.budgets.settle_beats
+        ).to_json()
+    except FloquetError as err:
+        return {"error": str(err)}
+
+
+def _synthesis_json(run: _Run, settings: Settings) -> dict:
+    """K_c synthesis as JSON, or ``{"error": why}`` when the linearised map has no orbit or
+    no LQR solution."""
+    from aerobat.floquet import FloquetError
+    from aerobat.stability import synthesize_kc
+
+    try:
+        return synthesize_kc(run.d, settings, settle_beats=run.budgets.settle_beats).to_json()
+    except (FloquetError, np.linalg.LinAlgError, ValueError) as err:
+        return {"error": f"{type(err).__name__}: {err}"}
+
+
+def _gain(result: dict, source: str) -> tuple[float, ...] | None:
+    """K_c (mm/deg, one per FDC) from a pitch-gain search or a synthesis result."""
+    if source == "pitch":
+        return tuple(result["parameters"].values()) if result.get("parameters") else None
+    return None if "error" in result else tuple(result["kc_mm_per_deg"].values())
+
+
+# ---------------------------------------------------------------------------------------------
+# The stages
+
+
+def pipeline_stages(run: _Run) -> list[Stage]:
+    """The pipeline's stages, in order (each after the stages it reads).
+
+    With a reference: ``reference_gait_open_loop_4s``, ``trim_reference_gait`` and (with the
+    reference's mean velocity) ``trim_reference_gait_reference_wind`` first; then for every
+    design ``gait``, ``open_loop_4s``, ``stability_open``, ``drift``, ``pitch``, ``synthesis``,
+    ``closed_loop_{cmaes,synth}_{4,10}s``, ``stability_closed_{cmaes,synth}``, ``trim_curves``,
+    ``figures``.
+    """
+    d, b, ref = run.d, run.budgets, run.d.reference
+    settings_sha = digest(run.base.model_dump(mode="json"))
+
+    def depends(*fields: str, seed: bool = False) -> dict:
+        out = {"settings_sha256": settings_sha}
+        out.update({f: _budget(b, f) for f in fields})
+        if seed:
+            out["seed"] = run.seed
+        return out
+
+    stages: list[Stage] = []
+    if ref is not None:
+        ref_gait = {n: ref.fdc_ref_mm[n] for n in d.fdcs}
+        ref_flight = "reference_gait_open_loop_4s"
+
+        def ref_open_loop(inp):
+            settings = run.base.with_overrides(
+                control={"controller": "open", "fdc_ref_mm": ref_gait},
+                sim={"t_end_s": OPEN_LOOP_S, "pitch_deg": ref.pitch_deg},
+            )
+            return _fly(inp, run, f"{ref_flight}.h5", settings)
+
+        def trim_own_wind(inp):
+            from aerobat.trim import trim
+
+            wind = relative_wind_m_s(
+                run.base.aero.wind_m_s, inp.result(ref_flight)["mean_velocity_last_10_beats_m_s"]
+            )
+            return trim(
+                d, run.base, wind_m_s=wind, fdc_mm=ref_gait, fdc_bounds=b.trim_fdc_bounds
+            ).to_json()
+
+        stages += [
+            Stage(
+                ref_flight,
+                (),
+                ref_open_loop,
+                depends(),
+                (f"{ref_flight}.h5",),
+                "the reference gait, open loop (4 s)",
+            ),
+            Stage(
+                "trim_reference_gait",
+                (ref_flight,),
+                trim_own_wind,
+                depends("trim_fdc_bounds"),
+                label="trim (reference gait, its flight's wind)",
+            ),
+        ]
+        if ref.mean_velocity_m_s is not None:
+
+            def trim_ref_wind(inp):
+                from aerobat.trim import trim
+
+                wind = relative_wind_m_s(run.base.aero.wind_m_s, ref.mean_velocity_m_s)
+                return trim(d, run.base, wind_m_s=wind, fdc_mm=ref_gait, fdc_bounds=False).to_json()
+
+            stages.append(
+                Stage(
+                    "trim_reference_gait_reference_wind",
+                    (),
+                    trim_ref_wind,
+                    depends(),
+                    label="trim (reference gait, the reference's wind)",
+                )
+            )
+
+    def gait(inp):
+        if b.gait == 0:
+            return _reference_gait(run)
+        gait_base = run.base.with_overrides(
+            control={"controller": "open"}, sim={"t_end_s": b.gait_t_end_s}
+        )
+        x0 = None
+        if b.start_at_seed and ref is not None:
+            x0 = [*(ref.fdc_ref_mm[n] for n in d.fdcs), ref.pitch_deg]
+        problem = gait_problem(run.design, gait_base, b.gait_weights)
+        return _optimise(inp, run, problem, "gait", b.gait, x0)
+
+    def open_loop(inp):
+        settings, _ = _gait_settings(run, inp.result("gait"))
+        return _fly(
+            inp, run, "open_loop_4s.h5", settings.with_overrides(sim={"t_end_s": OPEN_LOOP_S})
+        )
+
+    def stability_open(inp):
+        return _stability_json(run, _gait_settings(run, inp.result("gait"))[0])
+
+    def drift(inp):
+        stab = inp.result("stability_open")
+        if "orbit" not in stab:
+            return {}
+        (path,) = inp.files("open_loop_4s", ".h5")
+        return drift_per_wingbeat(Trajectory.load(path), stab["orbit"]["pitch_deg"])
+
+    def pitch(inp):
+        base = _pitch_base(run, inp.result("gait"))
+        problem = pitch_problem(
+            run.design,
+            base.with_overrides(sim={"t_end_s": b.pitch_t_end_s}),
+            kc_bound_mm_per_deg=b.kc_bound_mm_per_deg,
+        )
+        x0 = None
+        if b.start_at_seed and ref is not None and ref.kc_mm_per_deg is not None:
+            x0 = [ref.kc_mm_per_deg[n] for n in d.fdcs]
+        return _optimise(inp, run, problem, "pitch", b.pitch, x0)
+
+    def synthesis(inp):
+        return _synthesis_json(run, _gait_settings(run, inp.result("gait"))[0])
+
+    gait_files = () if b.gait == 0 else tuple(f"gait/{f}" for f in (*RUN_FILES, "stage.json"))
+    stages += [
+        Stage(
+            "gait",
+            (),
+            gait,
+            depends("gait", "gait_t_end_s", "gait_weights", "start_at_seed", seed=b.gait > 0),
+            gait_files,
+            "gait optimisation",
+        ),
+        Stage(
+            "open_loop_4s",
+            ("gait",),
+            open_loop,
+            depends(),
+            ("open_loop_4s.h5",),
+            "open-loop flight (4 s)",
+        ),
+        Stage(
+            "stability_open",
+            ("gait",),
+            stability_open,
+            depends("settle_beats"),
+            label="stability (open loop)",
+        ),
+        Stage(
+            "drift",
+            ("open_loop_4s", "stability_open"),
+            drift,
+            depends(),
+            label="drift per wingbeat (open loop)",
+        ),
+        Stage(
+            "pitch",
+            ("gait",),
+            pitch,
+            depends("pitch", "pitch_t_end_s", "kc_bound_mm_per_deg", "start_at_seed", seed=True),
+            tuple(f"pitch/{f}" for f in (*RUN_FILES, "stage.json")),
+            "pitch-gain optimisation (CMA-ES)",
+        ),
+        Stage(
+            "synthesis",
+            ("gait",),
+            synthesis,
+            depends("settle_beats"),
+            label="K_c synthesis (LQR)",
+        ),
+    ]
+    for label, tag, source in GAINS:
+        stages += _closed_loop_stages(run, label, tag, source, depends)
+    gait_flight = ref_flight if ref is not None else "open_loop_4s"
+
+    def trim_curves(inp):
+        from aerobat.trim import moment_curves
+
+        mean_v = inp.result(gait_flight)["mean_velocity_last_10_beats_m_s"]
+        wind = relative_wind_m_s(run.base.aero.wind_m_s, mean_v)
+        if ref is not None:
+            fdc, what = ref_gait, "the reference gait"
+        else:
+            fdc, what = _gait_settings(run, inp.result("gait"))[0].control.fdc_ref_mm, "our gait"
+        curves = moment_curves(d, run.base, wind_m_s=wind, fdc_mm=fdc, bounds=b.trim_curves)
+        return {
+            "gait": what,
+            "fdc_mm": dict(fdc),
+            "wind_m_s": list(wind),
+            "curves_Nm": {k: np.asarray(v).tolist() for k, v in curves.items()},
+        }
+
+    stages.append(
+        Stage(
+            "trim_curves",
+            (gait_flight,) if ref is not None else ("gait", gait_flight),
+            trim_curves,
+            depends("trim_curves"),
+            label="trim curves (load cell)",
+        )
+    )
+    flights = ("open_loop_4s", "closed_loop_cmaes_10s", "closed_loop_synth_10s")
+    stabilities = ("stability_open", "stability_closed_cmaes", "stability_closed_synth")
+    stages.append(
+        Stage(
+            "figures",
+            (*flights, "trim_curves", *stabilities),
+            lambda inp: _figures(inp, run, flights, stabilities),
+            depends(),
+            FIGURES,
+            "figures",
+        )
+    )
+    return stages
+
+
+def _budget(b: Budgets, name: str):
+    value = getattr(b, name)
+    return asdict(value) if isinstance(value, Weights) else value
+
+
+def _closed_loop_stages(run: _Run, label: str, tag: str, source: str, depends) -> list[Stage]:
+    """The closed-loop flights (4 s, 10 s) and multipliers with the K_c of ``source``."""
+
+    def loop_settings(inp) -> tuple[Settings | None, float, str]:
+        gait = inp.result("gait")
+        kc = _gain(inp.result(source), source)
+        _, pitch0 = _gait_settings(run, gait)
+        if kc is None:
+            why = inp.result(source).get("error", "no result")
+            return None, pitch0, f"no K_c by {label}: {why}"
+        loop = _pitch_base(run, gait).with_overrides(
+            control={"controller": "pitch", "kc_mm_per_deg": kc}
+        )
+        return loop, pitch0, ""
+
+    stages = []
+    for t_end in CLOSED_LOOP_S:
+        name = f"closed_loop_{tag}_{t_end:g}s"
+
+        def fly(inp, name=name, t_end=t_end):
+            loop, pitch0, why = loop_settings(inp)
+            if loop is None:
+                return {"error": why}
+            return _fly(inp, run, f"{name}.h5", loop.with_overrides(sim={"t_end_s": t_end}), pitch0)
+
+        stages.append(
+            Stage(
+                name,
+                ("gait", source),
+                fly,
+                depends(),
+                (f"{name}.h5",),
+                f"closed-loop flight ({t_end:g} s, {label})",
+            )
+        )
+
+    def stab(inp):
+        loop, _, why = loop_settings(inp)
+        return {"error": why} if loop is None else _stability_json(run, loop)
+
+    stages.append(
+        Stage(
+            f"stability_closed_{tag}",
+            ("gait", source),
+            stab,
+            depends("settle_beats"),
+            label=f"stability (closed loop, {label})",
+        )
+    )
+    return stages
+
+
+def _figures(inp: Inputs, run: _Run, flights, stabilities) -> dict:
+    from aerobat import analysis
+    from aerobat.plots import save_figure, sensitivity_figure, wingbeat_figure
+    from aerobat.plots.flight import flight_figure
+    from aerobat.plots.stability import multipliers_figure
+    from aerobat.plots.trim import trim_figure
+
+    wl = analysis.wing_linkages(run.d)
+    save_figure(wingbeat_figure(analysis.sweep_wing(wl)), inp.path("fig2c_wingbeat.png"))
+    save_figure(sensitivity_figure(analysis.fdc_sensitivity(wl)), inp.path("fig2d_sensitivity.png"))
+    for flight, fig in zip(flights, FIGURES[2:5], strict=True):
+        inp.check_stop()
+        files = inp.files(flight, ".h5")
+        if files:
+            save_figure(flight_figure(Trajectory.load(files[0])), inp.path(fig))
+    tc = inp.result("trim_curves")
+    curves = {k: np.asarray(v) for k, v in tc["curves_Nm"].items()}
+    wind = "[" + ", ".join(f"{w:.2f}" for w in tc["wind_m_s"]) + "]"
+    save_figure(
+        trim_figure(curves, f"{run.d.name}: {tc['gait']}, relative wind {wind} m/s"),
+        inp.path("fig_trim.png"),
+    )
+    labels = ("open loop", "K_c by CMA-ES", "K_c by synthesis")
+    results = {
+        label: inp.result(name)
+        for label, name in zip(labels, stabilities, strict=True)
+        if "error" not in inp.result(name)
+    }
+    save_figure(multipliers_figure(results), inp.path("fig_multipliers.png"))
+    return {"figures": [f for f in FIGURES if inp.path(f).is_file()]}
+
+
+# ---------------------------------------------------------------------------------------------
+# The run
+
+
+def prepare_folder(
+    out: str | Path, planned: list[str], resume: bool = False, force: bool = False
+) -> Manifest:
+    """Check a results folder before any work, and (``force``) remove the files of the run it
+    holds — those its manifest lists, nothing else.
+
+    Raises
+    ------
+    PipelineInputError
+        ``resume`` and ``force`` together; a folder that holds results without either of them.
+    OutputPathError
+        An empty path, a path that is not a folder, a folder that cannot be written.
+    ManifestError
+        A damaged manifest (before anything is removed).
+    """
+    if resume and force:
+        raise PipelineInputError(
+            "resume reuses the folder's stages and force discards them: give one"
+        )
+    if str(out) == "":
+        from aerobat.io import OutputPathError
+
+        raise OutputPathError("the output folder is empty; give a folder name")
+    out = Path(out)
+    check_output_folder(out, (*SUMMARY_FILES, MANIFEST))
+    manifest = Manifest.read(out)
+    held = [f for f in (MANIFEST, *planned, *SUMMARY_FILES) if (out / f).exists()]
+    if held and not (resume or force):
+        shown = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
+        raise PipelineInputError(
+            f"{out} already holds results ({shown}); resume them (--resume) or run afresh "
+            f"(--force removes only the files the pipeline made, listed in {MANIFEST})"
+        )
+    if force:
+        clear_manifest(out)
+        manifest = Manifest(out)
+    return manifest
+
+
+def run_pipeline(
+    out_dir: str | Path,
+    design: str = "mimic",
+    budgets: Budgets | None = None,
+    workers: int | None = None,
+    ray: str | None = None,
+    seed: int = 1,
+    base: Settings | None = None,
+    log: Callable[[str], None] = print,
+    resume: bool = False,
+    force: bool = False,
+    should_stop: Callable[[], str | None] | None = None,
+) -> dict:
+    """Run every stage (or, ``resume``, reuse those whose key matches) and write the figures,
+    each stage's record, ``summary.json`` and ``report.md`` into ``out_dir``.
+
+    Parameters
+    ----------
+    design
+        A shipped design name or the path of a design file, with any number of FDCs (≥ 1).
+    budgets
+        Default :class:`Budgets`; :func:`quick_budgets` for a smoke run.
+    base
+        The settings every stage starts from (default: the seed's conditions).
+    force
+        Remove the files of the run the folder holds (its manifest's) first — after the
+        design, the budgets and the folder are validated.
+
+    Returns
+    -------
+    dict
+        The summary (also ``summary.json``).
+
+    Raises
+    ------
+    DesignError
+        A design that cannot be loaded (before anything is written or removed).
+    PipelineInputError
+        Budgets that cannot run, or a folder that holds results without ``resume``/``force``.
+    OutputPathError, ManifestError
+        A folder that cannot take the results; a damaged manifest.
+    PipelineInterrupted
+        When ``should_stop`` gives a reason: at the end of the stage in hand (a generation of
+        an optimisation, a piece of a flight), with the finished stages saved.
+    """
+    from aerobat.report import render_report
+
+    d = load_design(design)
+    budgets = budgets or Budgets()
+    budgets.check()
+    base = base or Settings()
+    run = _Run(str(design), d, base, budgets, seed, workers, ray)
+    stages = pipeline_stages(run)
+    manifest = prepare_folder(out_dir, planned_files(stages), resume, force)
+    out = Path(out_dir)
+    design_sha = digest(d.model_dump(mode="json"))
+    try:
+        done = run_stages(
+            stages,
+            out,
+            design_sha,
+            resume=resume,
+            log=log,
+            should_stop=should_stop,
+            manifest=manifest,
+        )
+    finally:
+        run.close()
+    summary = _summary(run, done, design_sha)
+    manifest.add(SUMMARY_FILES)
+    write_json(out / "summary.json", summary)
+    (out / "report.md").parent.mkdir(parents=True, exist_ok=True)
+    from aerobat.io import atomic_output
+
+    with atomic_output(out / "report.md") as tmp:
+        tmp.write_text(render_report(summary), encoding="utf-8")
+    return summary
+
+
+def _summary(run: _Run, done: dict[str, Outcome], design_sha: str) -> dict:
+    """Every stage's numbers, for ``summary.json`` and the report."""
+    d, ph = run.d, run.base.physical
+
+    def result(name):
+        return done[name].result if name in done else None
+
+    gait = result("gait")
+    _, pitch0 = _gait_settings(run, gait)
+    closed = {}
+    for _, tag, source in GAINS:
+        kc = _gain(result(source), source)
+        closed[tag] = {
+            "k_c_mm_per_deg": None if kc is None else list(kc),
+            "flight_4s": result(f"closed_loop_{tag}_4s"),
+            "flight_10s": result(f"closed_loop_{tag}_10s"),
+            "stability": result(f"stability_closed_{tag}"),
+        }
+    ref = d.reference
+    return {
+        "design": d.name,
+        "design_given": run.design,
+        "design_sha256": design_sha,
+        "fdcs": list(d.fdcs),
+        "reference": None if ref is None else ref.model_dump(mode="json"),
+        "seed": run.seed,
+        "budgets": asdict(run.budgets),
+        "criteria": CRITERIA,
+        "settings": {
+            "body_mass_kg": ph.body_mass_kg,
+            "humerus_mass_kg": ph.humerus_mass_kg,
+            "radius_mass_kg": ph.radius_mass_kg,
+            "planform": run.base.planform.model_dump(exclude_none=True),
+            "body_inertia_kgm2": list(ph.body_inertia_kgm2),
+            "wind_m_s": list(run.base.aero.wind_m_s),
+            "dt_s": run.base.sim.dt_s,
+        },
+        "reference_gait_open_loop_4s": result("reference_gait_open_loop_4s"),
+        "trim_reference_gait": result("trim_reference_gait"),
+        "trim_reference_gait_reference_wind": result("trim_reference_gait_reference_wind"),
+        "gait": gait,
+        "open_loop_4s": result("open_loop_4s"),
+        "stability_open": result("stability_open"),
+        "drift": result("drift"),
+        "pitch": result("pitch"),
+        "synthesis": result("synthesis"),
+        "closed_loop": closed,
+        "pitch_ref_deg": pitch0,
+        "wall_time_s": {o.stage.title: o.wall_s for o in done.values()},
+        "stages": [o.summary() for o in done.values()],
+        "weight_N": float(
+            ph.g_m_s2 * (ph.body_mass_kg + 2 * (ph.humerus_mass_kg + ph.radius_mass_kg))
+        ),
+    }
