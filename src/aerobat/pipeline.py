@@ -295,6 +295,28 @@ def _synthesis_json(run: _Run, settings: Settings) -> dict:
         return {"error": f"{type(err).__name__}: {err}"}
 
 
+def _closed_loop_refusal(run: _Run, settings: Settings) -> str | None:
+    """Why the design cannot fly the pitch stabiliser, or None: the kernel's own rule
+    (:func:`aerobat.sim.pack_model`), asked once before a search whose every rollout it would
+    refuse (e.g. ks7, whose FDCs reshape its massed humerus)."""
+    from aerobat.design import DesignError
+    from aerobat.sim import pack_model
+
+    closed = settings.with_overrides(
+        control={"controller": "pitch", "kc_mm_per_deg": (0.0,) * len(run.d.fdcs)}
+    )
+    try:
+        pack_model(run.d, closed)
+    except DesignError as err:
+        return str(err)
+    return None
+
+
+def _not_run(why: str) -> dict:
+    """The result of a stage the design cannot run (its reason in ``error``)."""
+    return {"status": "not run", "error": why, "parameters": None, "evaluations": 0}
+
+
 def _gain(result: dict, source: str) -> tuple[float, ...] | None:
     """K_c (mm/deg, one per FDC) from a pitch-gain search or a synthesis result."""
     if source == "pitch":
@@ -412,6 +434,9 @@ def pipeline_stages(run: _Run) -> list[Stage]:
 
     def pitch(inp):
         base = _pitch_base(run, inp.result("gait"))
+        refused = _closed_loop_refusal(run, base)
+        if refused:
+            return _not_run(refused)
         problem = pitch_problem(
             run.design,
             base.with_overrides(sim={"t_end_s": b.pitch_t_end_s}),
@@ -423,7 +448,9 @@ def pipeline_stages(run: _Run) -> list[Stage]:
         return _optimise(inp, run, problem, "pitch", b.pitch, x0)
 
     def synthesis(inp):
-        return _synthesis_json(run, _gait_settings(run, inp.result("gait"))[0])
+        settings = _gait_settings(run, inp.result("gait"))[0]
+        refused = _closed_loop_refusal(run, settings)
+        return {"error": refused} if refused else _synthesis_json(run, settings)
 
     gait_files = () if b.gait == 0 else tuple(f"gait/{f}" for f in (*RUN_FILES, "stage.json"))
     stages += [
@@ -530,12 +557,13 @@ def _closed_loop_stages(run: _Run, label: str, tag: str, source: str, depends) -
         gait = inp.result("gait")
         kc = _gain(inp.result(source), source)
         _, pitch0 = _gait_settings(run, gait)
-        if kc is None:
-            why = inp.result(source).get("error", "no result")
-            return None, pitch0, f"no K_c by {label}: {why}"
-        loop = _pitch_base(run, gait).with_overrides(
-            control={"controller": "pitch", "kc_mm_per_deg": kc}
-        )
+        base = _pitch_base(run, gait)
+        why = _closed_loop_refusal(run, base)
+        if kc is None and not why:
+            why = f"no K_c by {label}: {inp.result(source).get('error', 'no result')}"
+        if why:
+            return None, pitch0, why
+        loop = base.with_overrides(control={"controller": "pitch", "kc_mm_per_deg": kc})
         return loop, pitch0, ""
 
     stages = []

@@ -242,7 +242,7 @@ def _flights(s: dict) -> list[str]:
     for label, tag in (("CMA-ES", "cmaes"), ("synthesis", "synth")):
         f10 = s["closed_loop"][tag]["flight_10s"]
         if "error" in f10:
-            lines.append(f"- **Closed loop, 10 s, K_c by {label}**: not flown ({f10['error']}).")
+            lines.append(f"- **Closed loop, 10 s, K_c by {label}**: not flown ({f10['error']})")
             continue
         cv = closed_loop_verdict(f10)
         lines.append(
@@ -262,6 +262,15 @@ def _flights(s: dict) -> list[str]:
             f"{_yes(cv['within 5° from 3 s'])}."
         )
     return [*lines, ""]
+
+
+def _not_computed(errors: dict[str, str | None]) -> list[str]:
+    """One line per distinct reason: "Not computed (a, b): why."."""
+    why: dict[str, list[str]] = {}
+    for label, error in errors.items():
+        if error:
+            why.setdefault(error, []).append(label)
+    return [f"Not computed ({', '.join(labels)}): {error}." for error, labels in why.items()]
 
 
 def _stability(s: dict) -> list[str]:
@@ -297,13 +306,14 @@ def _stability(s: dict) -> list[str]:
         + " |",
         "| wall time (s) | " + " | ".join(wall(x) for x in stabs) + " |",
         "",
-        *[
-            f"Not computed ({label}): {x['error']}."
-            for label, x in zip(
-                ("open loop", "K_c by CMA-ES", "K_c by synthesis"), stabs, strict=True
-            )
-            if "error" in x
-        ],
+        *_not_computed(
+            {
+                label: x.get("error")
+                for label, x in zip(
+                    ("open loop", "K_c by CMA-ES", "K_c by synthesis"), stabs, strict=True
+                )
+            }
+        ),
         "",
         _drift_text(so, s["drift"] or {}),
         "",
@@ -332,7 +342,8 @@ def _gains(s: dict) -> list[str]:
         f"| wall time (s) | {s['pitch'].get('wall_time_s', 0.0):.1f} | "
         + (f"{synth['wall_s']:.1f}" if "wall_s" in synth else "—")
         + " |",
-        *(["", f"Synthesis failed: {synth['error']}."] if "error" in synth else []),
+        *(["", f"Synthesis: not computed ({synth['error']})."] if "error" in synth else []),
+        *(["", f"CMA-ES: not run ({s['pitch']['error']})."] if s["pitch"].get("error") else []),
         "",
     ]
 
