@@ -330,19 +330,20 @@ def test_force_removes_only_the_files_the_pipeline_made(quick_run, new_design):
 # -- an interrupted optimisation -------------------------------------------------------------
 
 
-class StopAfterGait:
-    """A stop request once ``rows`` rollouts of the gait search are in its history (or, with
-    ``rows=None``, as soon as the gait stage's record is written)."""
+def stop_once_written(path):
+    """A stop request once ``path`` (a stage's record) is written anew in this run."""
+    before = path.stat().st_mtime_ns if path.exists() else None
+    return lambda: "stop" if path.exists() and path.stat().st_mtime_ns != before else None
 
-    def __init__(self, out, rows):
-        self.out, self.rows = out, rows
 
-    def __call__(self):
-        if self.rows is None:
-            return "stop after the gait" if (self.out / "gait.json").exists() else None
-        history = self.out / "gait" / "history.jsonl"
+def stop_after_rows(history, rows: int):
+    """A stop request (as Ctrl-C gives) once ``rows`` rollouts are in an optimiser's history."""
+
+    def stop():
         n = len(history.read_text().splitlines()) if history.exists() else 0
-        return "interrupted by SIGINT (Ctrl-C)" if n >= self.rows else None
+        return "interrupted by SIGINT (Ctrl-C)" if n >= rows else None
+
+    return stop
 
 
 @pytest.mark.slow
@@ -360,13 +361,13 @@ def test_an_interrupted_gait_search_continues_from_its_checkpoint_when_its_key_m
             )  # fmt: skip
 
     whole = tmp_path / "whole"
-    go(whole, StopAfterGait(whole, None))
+    go(whole, stop_once_written(whole / "gait.json"))
     cut = tmp_path / "cut"
-    go(cut, StopAfterGait(cut, 1))  # stops after the first generation
+    go(cut, stop_after_rows(cut / "gait" / "history.jsonl", 1))  # after the first generation
     assert json.loads((cut / "gait" / "checkpoint.json").read_text())["generations"] == 1
     assert not (cut / "gait.json").exists()
     notes.clear()
-    go(cut, StopAfterGait(cut, None))
+    go(cut, stop_once_written(cut / "gait.json"))
     assert any("resuming after generation 1" in n for n in notes)
     result = json.loads((cut / "gait.json").read_text())["result"]
     assert (
@@ -376,7 +377,7 @@ def test_an_interrupted_gait_search_continues_from_its_checkpoint_when_its_key_m
     # another seed is another key: its search starts afresh, not from this checkpoint
     notes.clear()
     other = json.loads((cut / "gait" / "stage.json").read_text())["key"]
-    go(cut, StopAfterGait(cut, None), seed=2)
+    go(cut, stop_once_written(cut / "gait.json"), seed=2)
     assert not any("resuming" in n for n in notes)
     assert json.loads((cut / "gait" / "stage.json").read_text())["key"] != other
 
@@ -390,7 +391,7 @@ def test_the_open_loop_flight_of_a_resumed_run_flies_the_new_gait(new_design, tm
         with pytest.raises(PipelineInterrupted):
             run_pipeline(
                 out, new_design, budgets, workers=1, log=lambda m: None, resume=True,
-                should_stop=lambda: "stop" if (out / "drift.json").exists() else None,
+                should_stop=stop_once_written(out / "open_loop_4s.json"),
             )  # fmt: skip
         return json.loads((out / "gait.json").read_text())["result"]["parameters"]
 
@@ -401,3 +402,30 @@ def test_the_open_loop_flight_of_a_resumed_run_flies_the_new_gait(new_design, tm
     assert flown.control.fdc_ref_mm == {k: v for k, v in params.items() if k != "pitch_deg"}
     assert flown.sim.pitch_deg == params["pitch_deg"]
     assert flown != first
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_pipeline_with_143_and_the_command_that_resumes_it(new_design, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    args = ["pipeline", "--design", new_design, "--quick", "--workers", "1", "--out", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "aerobat", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.time() + 600
+    while not (out / "gait" / "stage.json").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err and "interrupted by SIGTERM" in err
+    again = err.split("continue with: ")[1].split()
+    assert again[:2] == ["aerobat", "pipeline"] and "--resume" in again and "--quick" in again
+    assert not (out / "report.md").exists()

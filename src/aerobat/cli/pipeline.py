@@ -15,6 +15,7 @@ from aerobat.cli.common import (
     SeedOpt,
     WorkersOpt,
     bad_input_exits,
+    check_flaps,
     note,
     stop_signals,
 )
@@ -96,6 +97,9 @@ def run_command(
                 "run of a design with a published result; run its pipeline with "
                 f"`aerobat pipeline --design {design}`"
             )
+        check_flaps(d)  # a design whose linkage locks is refused before anything is touched
+        if d.reference is not None:
+            check_flaps(d, d.reference.fdc_ref_mm)
         base = load_settings(config)
         folder = Path(out) if out is not None else Path("results") / "pipeline" / d.name
         start = time.perf_counter()
