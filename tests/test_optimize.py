@@ -34,6 +34,18 @@ def test_cmaes_finds_the_sphere_minimum(tmp_path):
     assert json.loads((tmp_path / "result.json").read_text())["cost"] == result["cost"]
 
 
+def test_cmaes_searches_one_parameter_and_resumes_it_exactly(tmp_path):
+    # the pitch gain of a design with one FDC
+    line = SphereProblem(centre=(0.3,), lower=(-1.0,), upper=(1.0,))
+    result = run_cmaes(line, SerialEvaluator(), tmp_path / "whole", Budget(evaluations=80), seed=2)
+    assert abs(result["parameters"]["x0"] - 0.3) < 1e-3 and result["evaluations"] == 80
+    run_cmaes(line, SerialEvaluator(), tmp_path / "cut", Budget(evaluations=40), seed=2)
+    resumed = run_cmaes(
+        line, SerialEvaluator(), tmp_path / "cut", Budget(evaluations=80), seed=2, resume=True
+    )
+    assert resumed["parameters"] == result["parameters"]
+
+
 def test_pool_evaluator_gives_the_serial_result(tmp_path):
     serial = run_cmaes(SPHERE, SerialEvaluator(), tmp_path / "s", BUDGET, seed=5)
     pool = PoolEvaluator(2)

@@ -30,6 +30,7 @@ the optimiser, since the run ends there).
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 import zipfile
@@ -315,6 +316,11 @@ def _new_es(identity: dict):
     x0 = identity["x0"]
     z0 = 0.5 * np.ones(n) if x0 is None else (np.asarray(x0, float) - lower) / span
     opts = {"bounds": [[0.0] * n, [1.0] * n], "seed": identity["seed"], "verbose": -9}
+    if n == 1:
+        # cma 4.6 cannot rescale the step of a one-parameter search once it passes its limit
+        # (a third of the box: DiagonalDecoding.set_i refuses a scaling of size 1, a
+        # ValueError in tell): the pitch gain of a design with one FDC. The box bounds it anyway.
+        opts["maxstd_boundrange"] = math.inf
     if budget["popsize"]:
         opts["popsize"] = budget["popsize"]
     return cma.CMAEvolutionStrategy(list(np.clip(z0, 0, 1)), budget["sigma0"], opts)
