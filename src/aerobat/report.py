@@ -69,6 +69,10 @@ def _by_fdc(values: dict | None, fdcs: list[str]) -> list | None:
     return None if values is None else [values[n] for n in fdcs]
 
 
+def _step(dt_s: float | None) -> str:
+    return "automatic (the design's rods)" if dt_s is None else f"{dt_s:g} s"
+
+
 def _header(s: dict) -> list[str]:
     b = s["budgets"]
     ref = s["reference"]
@@ -94,7 +98,7 @@ def _header(s: dict) -> list[str]:
         f"Seed {s['seed']}; budgets: gait {gait}; pitch {b['pitch']} rollouts of "
         f"{b['pitch_t_end_s']:g} s, |K_c| ≤ {b['kc_bound_mm_per_deg']:g} mm/deg"
         + (", started at the reference's K_c" if b["start_at_seed"] and ref else "")
-        + f"; RK4 step {s['settings']['dt_s']:g} s. The masses and planform placement the seed "
+        + f"; RK4 step {_step(s['settings']['dt_s'])}. The masses and planform placement the seed "
         "leaves open are calibrated to trim mimic (docs/designs.md); nothing in the model is "
         "tuned to print a reference's numbers. Pitch is positive nose-down.",
         "",
