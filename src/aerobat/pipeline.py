@@ -35,7 +35,7 @@ import numpy as np
 from aerobat.design import Design, load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import Trajectory, simulate
-from aerobat.io import check_output_folder
+from aerobat.io import OutputPathError, atomic_output, check_output_folder
 from aerobat.metrics import (
     CRITERIA,
     drift_per_wingbeat,
@@ -659,8 +659,6 @@ def prepare_folder(
             "resume reuses the folder's stages and force discards them: give one"
         )
     if str(out) == "":
-        from aerobat.io import OutputPathError
-
         raise OutputPathError("the output folder is empty; give a folder name")
     out = Path(out)
     check_output_folder(out, (*SUMMARY_FILES, MANIFEST))
@@ -749,9 +747,6 @@ def run_pipeline(
     summary = _summary(run, done, design_sha)
     manifest.add(SUMMARY_FILES)
     write_json(out / "summary.json", summary)
-    (out / "report.md").parent.mkdir(parents=True, exist_ok=True)
-    from aerobat.io import atomic_output
-
     with atomic_output(out / "report.md") as tmp:
         tmp.write_text(render_report(summary), encoding="utf-8")
     return summary
