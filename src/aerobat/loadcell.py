@@ -32,10 +32,10 @@ from aerobat import sim as S
 from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
 from aerobat.dynamics import STATUS_OK
+from aerobat.metrics import wingbeat_period_s, wingbeat_steps
 from aerobat.so3 import rot_y
 
 SPINUP_BEATS = 5  # wingbeats before the measurement: the crank settles in ≈ 0.1 s (kd1 = 50/s)
-STILL_WING_PERIOD_S = 0.1  # the averaging "wingbeat" of wings that do not flap (flap_hz = 0)
 
 #: name -> (units, description) of every number of a load-cell result (its JSON keys)
 RESULTS = {
@@ -148,12 +148,13 @@ def loadcell(
     design = design if isinstance(design, Design) else load_design(design)
     s = clamped_settings(settings or Settings(), pitch_deg, wind_m_s, fdc_mm, flap_hz)
     f = s.control.flap_hz
-    period = 1.0 / f if f > 0 else STILL_WING_PERIOD_S
+    # the wingbeat window of aerobat.metrics: whole wingbeats of steps, after the spin-up
+    period = wingbeat_period_s(f)
     packed = S.pack_model(design, s)
     dt = packed.dt
     check_work(packed, beats, spinup_beats)
-    n_spin = round(spinup_beats * period / dt)
-    n_avg = round(beats * period / dt)
+    n_spin = wingbeat_steps(period, dt, spinup_beats)
+    n_avg = wingbeat_steps(period, dt, beats)
     m = packed.model
     _, status, _, y, r, q1 = S.rollout(
         m, packed.y0, packed.r0, packed.q1_0, dt, n_spin, max(n_spin, 1), 0.0, False
@@ -207,7 +208,7 @@ def check_work(packed: S.Packed, beats: int, spinup_beats: int, runs: int = 1) -
     if f > 0:
         per_beat = limits.check_wingbeat(f, packed.dt)
     else:
-        per_beat = round(STILL_WING_PERIOD_S / packed.dt)
+        per_beat = wingbeat_steps(wingbeat_period_s(f), packed.dt)
     steps = per_beat * (beats + spinup_beats) * runs
     of = f"{runs} measurements" if runs > 1 else "a measurement"
     limits.refuse_above(

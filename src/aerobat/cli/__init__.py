@@ -1,10 +1,10 @@
 """The ``aerobat`` command line: parsing and printing only, one module per command group.
 
 The work is done by the library (:mod:`aerobat.analysis`, :mod:`aerobat.flight`,
-:mod:`aerobat.loadcell`, :mod:`aerobat.optimize`, :mod:`aerobat.report`, :mod:`aerobat.plots`)
-with the same Python API. Degrees and millimetres live here, at the edge (STYLE.md). Bad input
-prints one paragraph to stderr and exits with code :data:`EXIT_BAD_INPUT`
-(:mod:`aerobat.cli.common`).
+:mod:`aerobat.loadcell`, :mod:`aerobat.optimize`, :mod:`aerobat.pipeline`, :mod:`aerobat.report`,
+:mod:`aerobat.plots`) with the same Python API. Degrees and millimetres live here, at the edge
+(STYLE.md). Bad input prints one paragraph to stderr and exits with code
+:data:`EXIT_BAD_INPUT` (:mod:`aerobat.cli.common`).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from aerobat.cli import (
     linkage,
     loadcell,
     optimize,
+    pipeline,
     plot,
     reproduce,
     simulate,
@@ -48,6 +49,7 @@ app.command("trim")(trim.trim_cmd)
 app.command("stability")(stability.stability_cmd)
 app.add_typer(stability.app, name="synthesize")
 app.add_typer(optimize.app, name="optimize")
+app.command("pipeline")(pipeline.pipeline_cmd)
 app.command("reproduce")(reproduce.reproduce_cmd)
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_MACHINE_FAULT", "app", "main"]
@@ -57,9 +59,9 @@ def main() -> None:
     """Run the command line (the ``aerobat`` script and ``python -m aerobat`` start here through
     :func:`aerobat.__main__.main`, which handles the signals from the first moment).
 
-    ``simulate``, ``optimize`` and ``reproduce`` turn SIGINT and SIGTERM into a request to stop
-    and save (:func:`aerobat.signals.stop_signals`). Elsewhere a signal stops at once
-    (:class:`aerobat.signals.Interrupted`, a ``KeyboardInterrupt``); when Ctrl-C lands inside
+    ``simulate``, ``optimize``, ``pipeline`` and ``reproduce`` turn SIGINT and SIGTERM into a
+    request to stop and save (:func:`aerobat.signals.stop_signals`). Elsewhere a signal stops at
+    once (:class:`aerobat.signals.Interrupted`, a ``KeyboardInterrupt``); when Ctrl-C lands inside
     compiled code Python reports it as a ``SystemError`` chained to the ``KeyboardInterrupt``.
     Either way: one line saying what stopped it and what had been written, exit 128 + the
     signal (130, 143), never a traceback. Memory exhaustion, which the limits of
