@@ -69,6 +69,8 @@ def main() -> None:
     """
     try:
         app(prog_name="aerobat")
+    except KeyboardInterrupt as err:  # before click's own handling: while typer builds the app
+        _stopped(err)
     except SystemError as err:
         interrupt = _keyboard_interrupt(err)
         if interrupt is None:
