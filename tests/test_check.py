@@ -92,6 +92,28 @@ def test_design_check_of_mimic_is_ok_and_keeps_the_seeds_step():
     assert "a flight without --dt takes 0.0001 s" in result.output
 
 
+@pytest.mark.parametrize(
+    ("design", "corners"),
+    [
+        (str(Path(__file__).parents[1] / "examples" / "designs" / "oneloop.toml"), 27),
+        (str(Path(__file__).parent / "data" / "designs" / "new_user_two_fourbars.toml"), 9),
+        ("ks7", 81),
+    ],
+)
+def test_design_check_of_the_other_designs_is_ok(design, corners):
+    """The third example design (which CI also runs through the quick pipeline), the guide's
+    worked example and ks7: every corner revolves, every rod has a mode and a step."""
+    result = invoke("design", "check", design, "--json")
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.output)
+    assert doc["ok"] and doc["corners_total"] == doc["corners_ok"] == corners
+    assert not doc["failed_corners"] and doc["min_transmission_deg"] >= 5.0
+    assert len(doc["rods"]) == 2 and all(
+        r["mode_hz"] > 0 and r["max_dt_s"] > 0 for r in doc["rods"]
+    )
+    assert 0 < doc["max_stable_dt_s"]
+
+
 def test_a_loop_that_cannot_close_at_nominal_is_a_finding(short_coupler):
     result = invoke("design", "check", str(short_coupler))
     assert result.exit_code == 1

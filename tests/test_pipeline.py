@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -246,28 +247,35 @@ def test_budgets_that_cannot_run_are_refused_before_the_folder_is_touched(tmp_pa
 # -- a quick run of a design the project has never seen ---------------------------------------
 
 
+#: the third shipped example design (issue 18 item 6: CI runs it through the quick pipeline):
+#: one four-bar with a ternary coupler and rocker driving finite rods, 3 FDCs
+ONELOOP = str(Path(__file__).parents[1] / "examples" / "designs" / "oneloop.toml")
+
+
 @pytest.fixture(scope="module")
-def quick_run(new_design, tmp_path_factory):
-    """``aerobat pipeline --quick`` on the new design (one worker: the machine is shared)."""
+def quick_run(tmp_path_factory):
+    """``aerobat pipeline --quick`` on the third example design (one worker: CI has two cores)."""
     out = tmp_path_factory.mktemp("pipeline") / "run"
-    args = ["pipeline", "--design", new_design, "--quick", "--workers", "1", "--out", str(out)]
+    args = ["pipeline", "--design", ONELOOP, "--quick", "--workers", "1", "--out", str(out)]
     result = invoke(*args)
     assert result.exit_code == 0, result.output
     return out, args
 
 
 @pytest.mark.slow
-def test_the_quick_run_of_a_new_design_writes_a_report_without_reference_columns(quick_run):
+def test_the_quick_run_of_the_example_design_writes_a_report_without_reference_columns(
+    quick_run,
+):
     out, _ = quick_run
     summary = json.loads((out / "summary.json").read_text())
     report = (out / "report.md").read_text()
-    assert summary["reference"] is None and summary["fdcs"] == ["b", "e"]
+    assert summary["reference"] is None and summary["fdcs"] == ["l3", "l2b", "l3c"]
     assert "no reference" in report.splitlines()[2]
     assert "| quantity | ours |" in report and "| quantity | reference | ours |" not in report
     assert "## The reference gait" not in report
     assert not list(out.glob("*reference*"))
     assert summary["gait"]["evaluations"] == QUICK_SEARCH_ROLLOUTS
-    assert len(summary["closed_loop"]["cmaes"]["k_c_mm_per_deg"]) == 2
+    assert len(summary["closed_loop"]["cmaes"]["k_c_mm_per_deg"]) == 3
     assert {x["status"] for x in summary["stages"]} == {"computed"}
     assert (out / "fig4_open_loop.png").stat().st_size > 0
     # the manifest lists what was made, and only that
@@ -314,14 +322,14 @@ def test_force_with_a_bad_design_removes_nothing(quick_run, tmp_path):
 
 
 @pytest.mark.slow
-def test_force_removes_only_the_files_the_pipeline_made(quick_run, new_design):
+def test_force_removes_only_the_files_the_pipeline_made(quick_run):
     from aerobat.pipeline import prepare_folder
 
     out, _ = quick_run
     (out / "notes.txt").write_text("the user's")
     (out / "gait" / "notes").mkdir()
     (out / "gait" / "notes" / "n.txt").write_text("the user's too")
-    stages, _ = stages_of(new_design, quick_budgets(load_design(new_design)))
+    stages, _ = stages_of(ONELOOP, quick_budgets(load_design(ONELOOP)))
     prepare_folder(out, planned_files(stages), force=True)  # what --force does before the run
     left = sorted(str(p.relative_to(out)) for p in out.rglob("*"))
     assert left == ["gait", "gait/notes", "gait/notes/n.txt", "notes.txt"]
