@@ -182,10 +182,8 @@ def test_a_signal_during_simulate_writes_the_flight_so_far_marked_interrupted(tm
     )
     time.sleep(START_S)
     assert proc.poll() is None, proc.stderr.read()
-    sent = time.perf_counter()
     proc.send_signal(signum)
-    _, err = proc.communicate(timeout=60)
-    assert time.perf_counter() - sent < 5  # stopped at the next piece, not at t_end
+    _, err = proc.communicate(timeout=60)  # stopped at the next piece: t < t_end below
     assert proc.returncode == EXIT[signum], err
     assert "Traceback" not in err and "interrupted" in err
     traj = Trajectory.load(out)
