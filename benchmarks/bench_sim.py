@@ -1,35 +1,50 @@
-"""Speed and memory of the flight kernel as users meet it. A script, not a test.
+"""Speed at a stated accuracy, beside MuJoCo on the same bodies (issue 22). A script, not a test.
 
-    .venv/bin/python benchmarks/bench_sim.py [--quick] [--runs N]
+    .venv/bin/python benchmarks/bench_sim.py [--json] [--quick] [--runs N] [--no-cold]
+    make bench
 
 For the full two-wing ``mimic`` model with aerodynamics on (10 spanwise strips per segment,
-10 chordwise strips per radius) at dt = 1e-4 s, flapping at 10 Hz in the seed's wind, it prints:
+10 chordwise strips per radius) flying the seed's gait (the design's ``[reference]``: its FDC
+references and initial pitch 33°, 4 s), at the step and with the integrator a user gets, it
+measures in one run:
 
-- the kernel: µs per RK4 step and simulated seconds per wall second, one rollout on one core,
-  for a symmetric flight (the mirror fast path computes one wing) and a side wind (the general
-  path: both wings), best of 3;
-- the CLI as a user times it: (wall(4 s) − wall(1 s)) / 3 s of ``aerobat simulate`` (new
-  processes, kernel cached, each wall the best of 5), for the default flight and with
-  ``--wind-ms -2,0.5,0``;
+- the kernel: simulated seconds per wall second and µs per step, one rollout on one core
+  (``sim.rollout``, no Python per step), best of 3, for the symmetric flight (the seed's wind:
+  the mirror fast path computes one wing), the general path (a side wind of 0.5 m/s: both
+  wings) and the closed loop (the seed's K_c);
+- each flight's accuracy (:mod:`aerobat.accuracy`): the largest error over pitch, position and
+  velocity relative to each signal's range, against the same flight by fixed-step RK4 at
+  ``--reference-dt`` (3.125e-6 s: converged to about 2e-5);
 - one-second rollouts per second for a batch of 32 on all cores (``simulate_batch``: threads
-  over the one compiled kernel), both paths, best of 3;
-- the first run on an empty numba cache: ``aerobat simulate --t-end 0.2`` wall time with the
-  compilation, its peak memory, and the second run's wall time;
-- cached start-up (import, pack, first step) and the peak memory of a 4-s run;
-- a side-by-side row for MuJoCo (``benchmarks/mujoco_model.py``: the five bodies, the rods'
-  stiffness as hinge servos following the KS's wingbeat, its fluid model, RK4 at the same dt),
-  when the ``mujoco`` package imports (``pip install -e '.[bench]'``).
+  over the one compiled kernel), symmetric and general, best of 3;
+- MuJoCo on the same five bodies (``benchmarks/mujoco_model.py``: the rods' stiffness as hinge
+  servos following the KS's wingbeat, its fluid model, RK4 at the seed's 1e-4 s) through its
+  own C rollout (``mujoco.rollout``): one rollout on one thread, and the same batch size on
+  the same threads; each kernel figure is printed beside it with the ratio;
+- the first run on an empty numba cache (``aerobat simulate --t-end 0.2``: its wall time with
+  the compilation, its peak memory, the second run), cached start-up, the peak memory of a 4-s
+  run, and ``aerobat simulate`` timed from outside ((w(4 s) − w(1 s)) / 3 s, the CLI's rate).
 
-Targets (issue "first run in under a minute"): first ``simulate --t-end 0.2`` ≤ 60 s, second
-≤ 3 s, compile peak ≤ 1 GB; CLI rate ≥ 5 (symmetric) and ≥ 6 (side wind); batch ≥ 12/s
-(general). ``--runs N`` repeats the whole measurement and prints each figure's range.
+The machine is often shared: within a run every figure is the best of its repeats, over
+``--runs N`` runs the median (with the range), and the load average is recorded before and
+after each run (``load_average``). ``--json`` prints one JSON object (the keys of
+issue 22: ``kernel_sim_s_per_s_symmetric``, ``kernel_sim_s_per_s_general``,
+``mujoco_sim_s_per_s``, ``batch_rollouts_per_s_general``, ``mujoco_batch_rollouts_per_s``,
+``dt_s``, ``relative_error``, and the rest); ``--runs N`` repeats the measurement and reports each
+figure's median (the JSON gives all runs under ``runs``).
+
+Targets (issue 22): kernel general ≥ 2 × MuJoCo's one-thread rate, symmetric ≥ 2.5 ×, the
+general batch ≥ 1.5 × MuJoCo's batch, each at a relative error ≤ 4.3e-4; the first run
+≤ 60 s (issue 11: second run ≤ 3 s, compile peak ≤ 1 GB, 4-s run ≤ 500 MB).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -59,7 +74,11 @@ assert traj.ok, traj.reason
 print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
 """
 
-SIDE_WIND = (-2.0, 0.5, 0.0)
+#: the flights measured: (name, closed loop, side wind)
+CASES = (("symmetric", False, False), ("general", False, True), ("closed", True, False))
+#: issue 22's targets: kernel / MuJoCo ratios and the error bound
+TARGET_RATIO = {"symmetric": 2.5, "general": 2.0, "batch_general": 1.5}
+TARGET_ERROR = 4.3e-4
 
 
 def run_python(code: str, env: dict) -> float:
@@ -119,37 +138,49 @@ def cli_rate(env: dict, out: Path, wind: tuple[float, float, float] | None) -> f
     return 3.0 / (best[4.0] - best[1.0])
 
 
-def kernel_rates(sim_s: float) -> dict:
-    from aerobat import sim
-    from aerobat.design import load_design
-    from aerobat.design.settings import Settings
+def case_settings(closed: bool, wind: bool, t_end_s: float):
+    from aerobat.accuracy import seed_flight
 
-    out = {}
-    for label, wind in (("symmetric", None), ("general", SIDE_WIND)):
-        aero = {} if wind is None else {"wind_m_s": wind}
-        settings = Settings().with_overrides(sim={"t_end_s": sim_s, "pitch_deg": 33.0}, aero=aero)
-        p = sim.pack_model(load_design("mimic"), settings)
-        sim.rollout(p.model, p.y0, p.r0, p.q1_0, p.dt, 10, 10, 0.0, True)
-        best = float("inf")
-        for _ in range(3):
-            t0 = time.perf_counter()
-            _, status, n_done, *_ = sim.rollout(
-                p.model, p.y0, p.r0, p.q1_0, p.dt, p.n_steps, p.save_every, 0.0, True
-            )
-            best = min(best, time.perf_counter() - t0)
-            assert status == 0 and n_done == p.n_steps, sim.STATUS_TEXT[status]
-        out[label] = best / p.n_steps * 1e6
-    return out
+    return seed_flight("mimic", closed_loop=closed, side_wind=wind, t_end_s=t_end_s)
+
+
+def kernel_case(closed: bool, wind: bool, t_end_s: float, reference_dt_s: float) -> dict:
+    """One flight: its kernel rate (best of 3 rollouts, no Python per step) and its error
+    against the reference."""
+    from aerobat import accuracy, sim
+    from aerobat.design import load_design
+    from aerobat.flight import simulate
+
+    settings = case_settings(closed, wind, t_end_s)
+    p = sim.pack_model(load_design("mimic"), settings)
+    sim.rollout(p.model, p.y0, p.r0, p.q1_0, p.dt, 10, 10, 0.0, True)
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        _, status, n_done, *_ = sim.rollout(
+            p.model, p.y0, p.r0, p.q1_0, p.dt, p.n_steps, p.save_every, 0.0, True
+        )
+        best = min(best, time.perf_counter() - t0)
+        assert status == 0 and n_done == p.n_steps, sim.STATUS_TEXT[status]
+    flight = simulate("mimic", settings)
+    reference = simulate("mimic", accuracy.reference_settings(settings, reference_dt_s))
+    error = accuracy.relative_error(flight, reference)
+    return {
+        "sim_s_per_s": p.n_steps * p.dt / best,
+        "us_per_step": best / p.n_steps * 1e6,
+        "steps": p.n_steps,
+        "dt_s": p.dt,
+        "relative_error": error["max"],
+        "error_by_signal": {k: v for k, v in error.items() if k != "max"},
+    }
 
 
 def batch_rates(batch: int, batch_t: float) -> dict:
-    from aerobat.design.settings import Settings
     from aerobat.flight import simulate_batch
 
     out = {}
-    for label, wind in (("symmetric", None), ("general", SIDE_WIND)):
-        aero = {} if wind is None else {"wind_m_s": wind}
-        base = Settings().with_overrides(sim={"t_end_s": batch_t}, aero=aero)
+    for label, wind in (("symmetric", False), ("general", True)):
+        base = case_settings(False, wind, batch_t)
         population = [base.with_overrides(sim={"pitch_deg": 20.0 + i}) for i in range(batch)]
         simulate_batch("mimic", population[:2])
         wall = float("inf")
@@ -162,77 +193,185 @@ def batch_rates(batch: int, batch_t: float) -> dict:
     return out
 
 
-def mujoco_row(sim_s: float) -> str:
-    """MuJoCo on the same five bodies: one side-by-side figure (sim-s per wall s), or why not."""
+def mujoco_rates(sim_s: float, batch: int, batch_t: float, threads: int) -> dict:
+    """MuJoCo's C rollout on the same five bodies, or why it was not measured."""
     try:
-        from benchmarks.mujoco_model import simulated_seconds_per_wall_second
+        from benchmarks.mujoco_model import rollout_rates
     except ImportError as err:  # mujoco not installed
-        return f"not measured ({err})"
+        return {"error": f"not measured ({err})"}
     try:
-        return f"{simulated_seconds_per_wall_second(sim_s):.2f} sim-s/s"
+        return rollout_rates(sim_s=sim_s, batch=batch, batch_s=batch_t, threads=threads)
     except Exception as err:  # a mujoco build that cannot run here
-        return f"not measured ({type(err).__name__}: {err})"
+        return {"error": f"not measured ({type(err).__name__}: {err})"}
 
 
 def measure(args) -> dict:
     env = dict(os.environ)
-    sim_s = 0.2 if args.quick else 2.0
+    t_end = 1.0 if args.quick else 4.0
     batch, batch_t = (8, 0.2) if args.quick else (32, 1.0)
+    threads = os.cpu_count() or 1
+    fig = {"load_average_before": os.getloadavg()[0]}
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run.h5"
-        fig = {"cold": cold_first_run(env, out)}
+        if not args.no_cold:
+            fig["cold"] = cold_first_run(env, out)
         run_python(SNIPPET_STARTUP, env)  # warm the default cache
         fig["startup_s"] = min(run_python(SNIPPET_STARTUP, env) for _ in range(3))
-        fig["cli"] = {
-            "symmetric": cli_rate(env, out, None),
-            "general": cli_rate(env, out, SIDE_WIND),
-        }
-    fig["kernel_us"] = kernel_rates(sim_s)
+        if not args.no_cli:
+            fig["cli"] = {
+                "symmetric": cli_rate(env, out, None),
+                "general": cli_rate(env, out, (-2.0, 0.5, 0.0)),
+            }
+    fig["kernel"] = {
+        name: kernel_case(closed, wind, t_end, args.reference_dt) for name, closed, wind in CASES
+    }
     fig["batch"] = batch_rates(batch, batch_t)
     fig["memory_mb"] = run_python(SNIPPET_MEMORY, env)
-    fig["mujoco"] = mujoco_row(sim_s)
+    fig["mujoco"] = mujoco_rates(min(t_end, 2.0), batch, batch_t, threads)
+    fig["load_average_after"] = os.getloadavg()[0]
+    fig["batch_size"], fig["threads"] = batch, threads
     return fig
+
+
+def summary(runs: list[dict]) -> dict:
+    """The figures of issue 22 (each the median over the runs) as one flat object."""
+    best = statistics.median
+
+    def kernel(case: str) -> float:
+        return best(r["kernel"][case]["sim_s_per_s"] for r in runs)
+
+    out = {
+        "kernel_sim_s_per_s_symmetric": kernel("symmetric"),
+        "kernel_sim_s_per_s_general": kernel("general"),
+        "kernel_sim_s_per_s_closed": kernel("closed"),
+        "batch_rollouts_per_s_symmetric": best(r["batch"]["symmetric"] for r in runs),
+        "batch_rollouts_per_s_general": best(r["batch"]["general"] for r in runs),
+        "dt_s": {case: runs[-1]["kernel"][case]["dt_s"] for case, _, _ in CASES},
+        "relative_error": {
+            case: runs[-1]["kernel"][case]["relative_error"] for case, _, _ in CASES
+        },
+        "batch_size": runs[-1]["batch_size"],
+        "threads": runs[-1]["threads"],
+        "load_average": [[r["load_average_before"], r["load_average_after"]] for r in runs],
+    }
+    mj = [r["mujoco"] for r in runs if "error" not in r["mujoco"]]
+    if mj:
+        out["mujoco_sim_s_per_s"] = best(m["sim_s_per_s"] for m in mj)
+        out["mujoco_batch_rollouts_per_s"] = best(m["batch_rollouts_per_s"] for m in mj)
+        out["mujoco_dt_s"] = mj[-1]["dt_s"]
+        out["ratio_to_mujoco"] = {
+            "symmetric": out["kernel_sim_s_per_s_symmetric"] / out["mujoco_sim_s_per_s"],
+            "general": out["kernel_sim_s_per_s_general"] / out["mujoco_sim_s_per_s"],
+            "closed": out["kernel_sim_s_per_s_closed"] / out["mujoco_sim_s_per_s"],
+            "batch_general": out["batch_rollouts_per_s_general"]
+            / out["mujoco_batch_rollouts_per_s"],
+            "batch_symmetric": out["batch_rollouts_per_s_symmetric"]
+            / out["mujoco_batch_rollouts_per_s"],
+        }
+    else:
+        out["mujoco_sim_s_per_s"] = out["mujoco_batch_rollouts_per_s"] = None
+        out["mujoco_error"] = runs[-1]["mujoco"]["error"]
+    for key in ("cold", "cli"):
+        if key in runs[-1]:
+            out[key] = runs[-1][key]
+    out["startup_s"] = min(r["startup_s"] for r in runs)
+    out["memory_mb"] = max(r["memory_mb"] for r in runs)
+    return out
+
+
+def print_human(runs: list[dict], s: dict) -> None:
+    import numba
+
+    def rng(values, fmt="{:.2f}") -> str:
+        values = list(values)
+        text = fmt.format(statistics.median(values))
+        if len(values) > 1:
+            text += f" ({fmt.format(min(values))}–{fmt.format(max(values))})"
+        return text
+
+    loads = ", ".join(f"{a:.1f}→{b:.1f}" for a, b in s["load_average"])
+    print(f"machine: {os.cpu_count()} cores, numba {numba.__version__}, {len(runs)} run(s)")
+    print(f"load average (1 min) before→after each run: {loads}")
+    print("model: mimic, both wings, aero on, the seed's gait (pitch 33°), 10 Hz")
+    mj = s["mujoco_sim_s_per_s"]
+    mjb = s["mujoco_batch_rollouts_per_s"]
+    head = f"{'figure':<50}{'aerobat':<22}{'MuJoCo':<10}{'ratio':<8}{'target':<8}error"
+    print(head)
+    for case in ("symmetric", "general", "closed"):
+        k = runs[-1]["kernel"][case]
+        value = rng(r["kernel"][case]["sim_s_per_s"] for r in runs)
+        ratio = "" if mj is None else f"{s['ratio_to_mujoco'][case]:.2f}"
+        target = f"≥ {TARGET_RATIO[case]:g}" if case in TARGET_RATIO else ""
+        label = f"kernel sim-s/s, {case} (dt {k['dt_s']:.3g} s)"
+        print(
+            f"{label:<50}{value:<22}"
+            f"{'' if mj is None else f'{mj:.2f}':<10}{ratio:<8}{target:<8}"
+            f"{k['relative_error']:.1e}"
+        )
+    for case in ("symmetric", "general"):
+        value = rng(r["batch"][case] for r in runs)
+        ratio = "" if mjb is None else f"{s['ratio_to_mujoco'][f'batch_{case}']:.2f}"
+        key = f"batch_{case}"
+        target = f"≥ {TARGET_RATIO[key]:g}" if key in TARGET_RATIO else ""
+        label = f"batch {s['batch_size']}, 1-s rollouts/s, {case}, {s['threads']} thr."
+        print(
+            f"{label:<50}{value:<22}{'' if mjb is None else f'{mjb:.2f}':<10}{ratio:<8}"
+            f"{target:<8}{runs[-1]['kernel'][case]['relative_error']:.1e}"
+        )
+    for case in ("symmetric", "general", "closed"):
+        value = rng((r["kernel"][case]["us_per_step"] for r in runs), "{:.1f}")
+        print(f"{f'kernel µs per step, {case}':<50}{value}")
+    print(f"relative error bound (issue 22): ≤ {TARGET_ERROR:g}; by signal, last run:")
+    for case in ("symmetric", "general", "closed"):
+        parts = runs[-1]["kernel"][case]["error_by_signal"]
+        print(f"  {case:<10}" + "  ".join(f"{n} {v:.1e}" for n, v in parts.items()))
+    if mj is None:
+        print(f"MuJoCo: {s['mujoco_error']}")
+    if "cli" in s:
+        print(
+            f"{'CLI sim-s/s (external), symmetric / general':<50}"
+            f"{s['cli']['symmetric']:.2f} / {s['cli']['general']:.2f}"
+        )
+    rows = [
+        ("cached start-up, s", s["startup_s"], "≤ 2"),
+        ("peak memory, 4-s run, cached, MB", s["memory_mb"], "≤ 500"),
+    ]
+    if "cold" in s:
+        rows = [
+            ("first `simulate --t-end 0.2`, empty cache, s", s["cold"]["first_s"], "≤ 60"),
+            ("  its peak memory, MB", s["cold"]["first_peak_mb"], "≤ 1000"),
+            ("second run, s", s["cold"]["second_s"], "≤ 3"),
+            *rows,
+        ]
+    for name, value, target in rows:
+        print(f"{name:<48}{value:<10.1f}target {target}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="shorter runs (smoke check)")
-    parser.add_argument("--runs", type=int, default=1, help="repeat and print ranges")
+    parser.add_argument("--runs", type=int, default=1, help="repeat; report medians")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--no-cold", action="store_true", help="skip the empty-cache first run")
+    parser.add_argument("--no-cli", action="store_true", help="skip the CLI timed from outside")
+    parser.add_argument(
+        "--reference-dt",
+        type=float,
+        default=None,
+        help="the reference's RK4 step, s [aerobat.accuracy.REFERENCE_DT_S]",
+    )
     args = parser.parse_args()
     sys.path.insert(0, str(ROOT))
+    if args.reference_dt is None:
+        from aerobat.accuracy import REFERENCE_DT_S
+
+        args.reference_dt = REFERENCE_DT_S
     runs = [measure(args) for _ in range(args.runs)]
-
-    def cell(get, fmt="{:.2f}") -> str:
-        values = [get(r) for r in runs]
-        first = fmt.format(values[-1])
-        if len(values) == 1:
-            return first
-        return f"{first} ({fmt.format(min(values))}–{fmt.format(max(values))})"
-
-    import numba
-
-    print(f"machine: {os.cpu_count()} cores, numba {numba.__version__}, {len(runs)} run(s)")
-    print("model: mimic, both wings, aero on, dt = 1e-4 s, 10 Hz, wind [−2, 0, 0] m/s")
-    print("figure                                    symmetric         general (side wind)")
-    for name, get, fmt in (
-        ("kernel µs per RK4 step, one core", lambda r, k: r["kernel_us"][k], "{:.1f}"),
-        ("kernel sim-s per wall s, one core", lambda r, k: 1e2 / r["kernel_us"][k], "{:.2f}"),
-        ("CLI sim-s per wall s (external)", lambda r, k: r["cli"][k], "{:.2f}"),
-        ("1-s rollouts per s, batch, 2 cores", lambda r, k: r["batch"][k], "{:.2f}"),
-    ):
-        sym = cell(lambda r, get=get: get(r, "symmetric"), fmt)
-        gen = cell(lambda r, get=get: get(r, "general"), fmt)
-        print(f"{name:<42}{sym:<18}{gen}")
-    rows = (
-        ("first `simulate --t-end 0.2`, empty cache, s", lambda r: r["cold"]["first_s"], "≤ 60"),
-        ("  its peak memory, MB", lambda r: r["cold"]["first_peak_mb"], "≤ 1000"),
-        ("second run, s", lambda r: r["cold"]["second_s"], "≤ 3"),
-        ("cached start-up, s", lambda r: r["startup_s"], "≤ 2"),
-        ("peak memory, 4-s run, cached, MB", lambda r: r["memory_mb"], "≤ 500"),
-    )
-    for name, get, target in rows:
-        print(f"{name:<48}{cell(get, '{:.1f}'):<22}target {target}")
-    print(f"MuJoCo, same bodies:                        {runs[-1]['mujoco']}")
+    s = summary(runs)
+    if args.json:
+        print(json.dumps({**s, "runs": runs}, indent=1))
+    else:
+        print_human(runs, s)
 
 
 if __name__ == "__main__":

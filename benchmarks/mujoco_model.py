@@ -46,15 +46,19 @@ points and the segments (replaced by the joint servos above), the strip-theory a
 whole plate, no chordwise strips, no leading-edge switching), the wind, the pitch stabiliser
 and the saved samples (aerobat's rollout evaluates its outputs every 10 steps).
 
-The timing loop is Python calling ``mj_step`` once per step after writing the four set points
-into ``data.ctrl``, as a MuJoCo user would; that costs about a microsecond per step of Python
-overhead, which aerobat's compiled rollout does not pay.
+Two timings: :func:`simulated_seconds_per_wall_second`, Python calling ``mj_step`` once per
+step after writing the four set points into ``data.ctrl``, as a MuJoCo user would (about a
+microsecond per step of Python overhead, which aerobat's compiled rollout does not pay); and
+:func:`rollout_rates`, MuJoCo's own C rollout (``mujoco.rollout``) over the precomputed set
+points, no Python per step: one rollout on one thread, and a batch on a thread pool, the
+yardstick of issue 22.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from contextlib import closing
 from dataclasses import dataclass
 
 import mujoco
@@ -311,3 +315,100 @@ def simulated_seconds_per_wall_second(
         run(mj, n_steps, data)
         best = min(best, time.perf_counter() - t0)
     return n_steps * mj.dt / best
+
+
+def initial_states(mj: MujocoMimic, pitch_deg: list[float] | None = None) -> np.ndarray:
+    """Full physics states (n, nstate) for ``mujoco.rollout``: the model's initial state, or one
+    per initial pitch (deg, nose-down), the body at rest at the origin, hinges at the assembly.
+    """
+    data = mujoco.MjData(mj.model)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    out = []
+    for pitch in [None] if pitch_deg is None else pitch_deg:
+        mujoco.mj_resetData(mj.model, data)
+        if pitch is not None:
+            half = 0.5 * math.radians(pitch)
+            data.qpos[3:7] = (math.cos(half), 0.0, math.sin(half), 0.0)  # the free joint's quat
+        mujoco.mj_forward(mj.model, data)
+        state = np.empty(mujoco.mj_stateSize(mj.model, spec))
+        mujoco.mj_getState(mj.model, data, state, spec)
+        out.append(state)
+    return np.array(out)
+
+
+def _checked(mj: MujocoMimic, state: np.ndarray) -> None:
+    """Raise when a rollout's final states are not finite (the servos too stiff for the step)."""
+    if not np.all(np.isfinite(state[:, -1])):
+        raise RuntimeError(
+            f"the MuJoCo model diverged in a rollout at steps of {mj.dt:g} s: the servos are too "
+            "stiff for this step"
+        )
+
+
+def rollout_rates(
+    sim_s: float = 2.0,
+    batch: int = 32,
+    batch_s: float = 1.0,
+    threads: int = 2,
+    repeats: int = 3,
+    mj: MujocoMimic | None = None,
+) -> dict:
+    """MuJoCo's C rollout (``mujoco.rollout``) of the five-body model, best of ``repeats``.
+
+    Parameters
+    ----------
+    sim_s : float
+        Simulated time of the single rollout, s.
+    batch : int
+        Rollouts of the batch, each of ``batch_s`` seconds, differing in their initial pitch
+        (20°, 21°, … as aerobat's batch benchmark).
+    threads : int
+        The batch's thread pool (the single rollout runs on the calling thread).
+    mj : MujocoMimic, optional
+        A built model (default: :func:`build_mujoco_mimic` at the default settings).
+
+    Returns
+    -------
+    dict
+        ``sim_s_per_s``: simulated s per wall s of one rollout on one thread;
+        ``batch_rollouts_per_s``: rollouts of ``batch_s`` seconds per wall s of the batch on
+        ``threads`` threads (as aerobat's: batch × batch_s / wall); ``dt_s`` the step;
+        ``threads``, ``batch``.
+    """
+    from mujoco import rollout
+
+    mj = build_mujoco_mimic() if mj is None else mj
+    n_one = max(1, round(sim_s / mj.dt))
+    n_batch = max(1, round(batch_s / mj.dt))
+    ctrl_one = mj.setpoints(n_one)[None]
+    ctrl_batch = mj.setpoints(n_batch)[None]  # the same wingbeat for every rollout: tiled
+    one = initial_states(mj)
+    many = initial_states(mj, [20.0 + i for i in range(batch)])
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    nstate = mujoco.mj_stateSize(mj.model, spec)
+    out_one = np.empty((1, n_one, nstate))
+    out_many = np.empty((batch, n_batch, nstate))
+    best_one = best_many = math.inf
+    with closing(rollout.Rollout(nthread=0)) as serial:
+        data = mujoco.MjData(mj.model)
+        serial.rollout(mj.model, data, one, ctrl_one[:, :10], nstep=10)  # warm up
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            serial.rollout(mj.model, data, one, ctrl_one, state=out_one)
+            best_one = min(best_one, time.perf_counter() - t0)
+        _checked(mj, out_one)
+    with closing(rollout.Rollout(nthread=threads)) as pool:
+        datas = [mujoco.MjData(mj.model) for _ in range(threads)]
+        pool.rollout(mj.model, datas, many, ctrl_batch[:, :10], nstep=10)
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            pool.rollout(mj.model, datas, many, ctrl_batch, state=out_many)
+            best_many = min(best_many, time.perf_counter() - t0)
+        _checked(mj, out_many)
+    return {
+        "sim_s_per_s": n_one * mj.dt / best_one,
+        "batch_rollouts_per_s": batch * n_batch * mj.dt / best_many,
+        "dt_s": mj.dt,
+        "threads": threads,
+        "batch": batch,
+    }
