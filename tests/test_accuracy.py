@@ -85,3 +85,13 @@ def test_a_design_without_a_reference_flies_its_nominal_fdcs():
     s = accuracy.seed_flight(d, closed_loop=True)
     assert s.control.fdc_ref_mm == {n: f.nominal_mm for n, f in d.fdcs.items()}
     assert s.control.kc_mm_per_deg is None  # nothing published: the base's (none)
+
+
+def test_the_error_falls_with_the_step_and_a_step_above_the_rods_limit_is_refused():
+    settings = accuracy.seed_flight("mimic", t_end_s=0.05)
+    errors, reference = accuracy.step_study(
+        "mimic", settings, [1e-3, 1e-4, 5e-5], reference_dt_s=1.25e-5
+    )
+    assert reference.ok
+    assert isinstance(errors[1e-3], str) and errors[1e-3].startswith("refused")
+    assert 0.0 < errors[5e-5]["max"] < errors[1e-4]["max"]

@@ -201,3 +201,46 @@ def flight_error(
     if reference is None:
         reference = simulate(d, reference_settings(settings, reference_dt_s))
     return FlightError(relative_error(flight, reference), flight, reference)
+
+
+def step_study(
+    design: Design | str,
+    settings: Settings,
+    steps_s,
+    reference: Trajectory | None = None,
+    reference_dt_s: float = REFERENCE_DT_S,
+) -> tuple[dict[float, dict[str, float] | str], Trajectory]:
+    """The error of one flight flown at each fixed RK4 step of ``steps_s``.
+
+    Parameters
+    ----------
+    design : Design or str
+    settings : Settings
+        The flight (its own ``sim.dt_s`` is replaced by each step in turn; the samples keep
+        their spacing, which every step must divide).
+    steps_s : sequence of float
+        Steps, s.
+    reference : Trajectory, optional
+        The flight at ``reference_dt_s`` (:func:`reference_settings`), flown here when not given.
+    reference_dt_s : float
+        s.
+
+    Returns
+    -------
+    errors : dict
+        Per step, :func:`relative_error` against the reference, or one line saying why there is
+        none (the step refused by the rods' limit, :mod:`aerobat.steps`, or the flight failed).
+    reference : Trajectory
+    """
+    d = _as_design(design)
+    if reference is None:
+        reference = simulate(d, reference_settings(settings, reference_dt_s))
+    out: dict[float, dict[str, float] | str] = {}
+    for dt in steps_s:
+        try:
+            flight = simulate(d, reference_settings(settings, dt))
+        except ValueError as err:  # DesignError: the step is above a rod's limit
+            out[dt] = f"refused: {err}"
+            continue
+        out[dt] = relative_error(flight, reference) if flight.ok else f"failed: {flight.reason}"
+    return out, reference
