@@ -144,9 +144,11 @@ def case_settings(closed: bool, wind: bool, t_end_s: float):
     return seed_flight("mimic", closed_loop=closed, side_wind=wind, t_end_s=t_end_s)
 
 
-def kernel_case(closed: bool, wind: bool, t_end_s: float, reference_dt_s: float) -> dict:
+def kernel_case(
+    closed: bool, wind: bool, t_end_s: float, reference_dt_s: float, errors: dict
+) -> dict:
     """One flight: its kernel rate (best of 3 rollouts, no Python per step) and its error
-    against the reference."""
+    against the reference (deterministic: measured once per case and kept in ``errors``)."""
     from aerobat import accuracy, sim
     from aerobat.design import load_design
     from aerobat.flight import simulate
@@ -162,9 +164,12 @@ def kernel_case(closed: bool, wind: bool, t_end_s: float, reference_dt_s: float)
         )
         best = min(best, time.perf_counter() - t0)
         assert status == 0 and n_done == p.n_steps, sim.STATUS_TEXT[status]
-    flight = simulate("mimic", settings)
-    reference = simulate("mimic", accuracy.reference_settings(settings, reference_dt_s))
-    error = accuracy.relative_error(flight, reference)
+    key = (closed, wind, t_end_s, reference_dt_s)
+    if key not in errors:
+        flight = simulate("mimic", settings)
+        reference = simulate("mimic", accuracy.reference_settings(settings, reference_dt_s))
+        errors[key] = accuracy.relative_error(flight, reference)
+    error = errors[key]
     return {
         "sim_s_per_s": p.n_steps * p.dt / best,
         "us_per_step": best / p.n_steps * 1e6,
@@ -205,7 +210,7 @@ def mujoco_rates(sim_s: float, batch: int, batch_t: float, threads: int) -> dict
         return {"error": f"not measured ({type(err).__name__}: {err})"}
 
 
-def measure(args) -> dict:
+def measure(args, errors: dict) -> dict:
     env = dict(os.environ)
     t_end = 1.0 if args.quick else 4.0
     batch, batch_t = (8, 0.2) if args.quick else (32, 1.0)
@@ -223,7 +228,8 @@ def measure(args) -> dict:
                 "general": cli_rate(env, out, (-2.0, 0.5, 0.0)),
             }
     fig["kernel"] = {
-        name: kernel_case(closed, wind, t_end, args.reference_dt) for name, closed, wind in CASES
+        name: kernel_case(closed, wind, t_end, args.reference_dt, errors)
+        for name, closed, wind in CASES
     }
     fig["batch"] = batch_rates(batch, batch_t)
     fig["memory_mb"] = run_python(SNIPPET_MEMORY, env)
@@ -366,7 +372,8 @@ def main() -> None:
         from aerobat.accuracy import REFERENCE_DT_S
 
         args.reference_dt = REFERENCE_DT_S
-    runs = [measure(args) for _ in range(args.runs)]
+    errors: dict = {}
+    runs = [measure(args, errors) for _ in range(args.runs)]
     s = summary(runs)
     if args.json:
         print(json.dumps({**s, "runs": runs}, indent=1))

@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from benchmarks.mujoco_model import (
     build_mujoco_mimic,
+    initial_states,
+    rollout_rates,
     run,
     simulated_seconds_per_wall_second,
 )
@@ -70,3 +72,34 @@ def test_wings_follow_the_ks_wingbeat_without_diverging(mj):
 def test_a_short_timing_run_gives_a_positive_finite_rate(mj):
     rate = simulated_seconds_per_wall_second(sim_s=0.01, repeats=1, warmup_s=0.001, mj=mj)
     assert math.isfinite(rate) and rate > 0.0
+
+
+def test_the_c_rollout_flies_the_python_loops_model(mj):
+    from mujoco import rollout
+
+    n = 300
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    states, _ = rollout.rollout(
+        mj.model, mujoco.MjData(mj.model), initial_states(mj), mj.setpoints(n)[None]
+    )
+    data = mujoco.MjData(mj.model)
+    mujoco.mj_setState(mj.model, data, states[0, -1], spec)
+    expected = run(mj, n)
+    np.testing.assert_allclose(data.qpos, expected.qpos, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(data.qvel, expected.qvel, rtol=0, atol=1e-9)
+
+
+def test_the_batch_starts_at_the_requested_pitches(mj):
+    states = initial_states(mj, [20.0, 33.0])
+    data = mujoco.MjData(mj.model)
+    for state, pitch in zip(states, (20.0, 33.0), strict=True):
+        mujoco.mj_setState(mj.model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        w, _, y, _ = data.qpos[3:7]
+        assert math.degrees(2.0 * math.atan2(y, w)) == pytest.approx(pitch, abs=1e-9)
+
+
+def test_the_c_rollout_rates_are_positive_and_finite(mj):
+    rates = rollout_rates(sim_s=0.01, batch=2, batch_s=0.01, threads=2, repeats=1, mj=mj)
+    assert rates["batch"] == 2 and rates["threads"] == 2 and rates["dt_s"] == mj.dt
+    for key in ("sim_s_per_s", "batch_rollouts_per_s"):
+        assert math.isfinite(rates[key]) and rates[key] > 0.0
