@@ -34,13 +34,15 @@ issue 22: ``kernel_sim_s_per_s_symmetric``, ``kernel_sim_s_per_s_general``,
 figure's median (the JSON gives all runs under ``runs``).
 
 Targets (issue 22): kernel general ≥ 2 × MuJoCo's one-thread rate, symmetric ≥ 2.5 ×, the
-general batch ≥ 1.5 × MuJoCo's batch, each at a relative error ≤ 4.3e-4; the first run
+general batch ≥ 1.5 × MuJoCo's batch, each at a relative error no larger than today's
+(``TARGET_ERROR``); the first run
 ≤ 60 s (issue 11: second run ≤ 3 s, compile peak ≤ 1 GB, 4-s run ≤ 500 MB).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -78,7 +80,11 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
 CASES = (("symmetric", False, False), ("general", False, True), ("closed", True, False))
 #: issue 22's targets: kernel / MuJoCo ratios and the error bound
 TARGET_RATIO = {"symmetric": 2.5, "general": 2.0, "batch_general": 1.5}
-TARGET_ERROR = 4.3e-4
+#: each case's error at the shipped settings (RK4, dt = 1e-4 s, 4 s) against the reference at
+#: aerobat.accuracy.REFERENCE_DT_S, measured 2026-12-17 with tools/accuracy_study.py at 41c91ef
+#: (docs/performance.md): issue 22's "no larger than today's" (its 4.3e-4 was measured against
+#: a reference at 2.5e-5 s, itself off by about 3e-4)
+TARGET_ERROR = {"symmetric": 7.52e-4, "general": 3.48e-4, "closed": 2.24e-4}
 
 
 def run_python(code: str, env: dict) -> float:
@@ -256,6 +262,7 @@ def summary(runs: list[dict]) -> dict:
         "relative_error": {
             case: runs[-1]["kernel"][case]["relative_error"] for case, _, _ in CASES
         },
+        "relative_error_bound": dict(TARGET_ERROR),
         "batch_size": runs[-1]["batch_size"],
         "threads": runs[-1]["threads"],
         "load_average": [[r["load_average_before"], r["load_average_after"]] for r in runs],
@@ -327,10 +334,14 @@ def print_human(runs: list[dict], s: dict) -> None:
     for case in ("symmetric", "general", "closed"):
         value = rng((r["kernel"][case]["us_per_step"] for r in runs), "{:.1f}")
         print(f"{f'kernel µs per step, {case}':<50}{value}")
-    print(f"relative error bound (issue 22): ≤ {TARGET_ERROR:g}; by signal, last run:")
+    print("relative error by signal (bound: today's, at the shipped settings):")
     for case in ("symmetric", "general", "closed"):
         parts = runs[-1]["kernel"][case]["error_by_signal"]
-        print(f"  {case:<10}" + "  ".join(f"{n} {v:.1e}" for n, v in parts.items()))
+        print(
+            f"  {case:<10}"
+            + "  ".join(f"{n} {v:.1e}" for n, v in parts.items())
+            + f"   bound {TARGET_ERROR[case]:.2e}"
+        )
     if mj is None:
         print(f"MuJoCo: {s['mujoco_error']}")
     if "cli" in s:
@@ -357,7 +368,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="shorter runs (smoke check)")
     parser.add_argument("--runs", type=int, default=1, help="repeat; report medians")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--json", action="store_true", help="print one JSON object (the table goes to stderr)"
+    )
     parser.add_argument("--no-cold", action="store_true", help="skip the empty-cache first run")
     parser.add_argument("--no-cli", action="store_true", help="skip the CLI timed from outside")
     parser.add_argument(
@@ -375,7 +388,9 @@ def main() -> None:
     errors: dict = {}
     runs = [measure(args, errors) for _ in range(args.runs)]
     s = summary(runs)
-    if args.json:
+    if args.json:  # the JSON on stdout, the table on stderr
+        with contextlib.redirect_stdout(sys.stderr):
+            print_human(runs, s)
         print(json.dumps({**s, "runs": runs}, indent=1))
     else:
         print_human(runs, s)
