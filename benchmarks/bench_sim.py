@@ -84,7 +84,7 @@ TARGET_RATIO = {"symmetric": 2.5, "general": 2.0, "batch_general": 1.5}
 #: aerobat.accuracy.REFERENCE_DT_S, measured 2026-12-17 with tools/accuracy_study.py at 41c91ef
 #: (docs/performance.md): issue 22's "no larger than today's" (its 4.3e-4 was measured against
 #: a reference at 2.5e-5 s, itself off by about 3e-4)
-TARGET_ERROR = {"symmetric": 7.52e-4, "general": 3.48e-4, "closed": 2.24e-4}
+TARGET_ERROR = {"symmetric": 7.5244e-4, "general": 3.4796e-4, "closed": 2.2380e-4}
 
 
 def run_python(code: str, env: dict) -> float:
@@ -151,10 +151,12 @@ def case_settings(closed: bool, wind: bool, t_end_s: float):
 
 
 def kernel_case(
-    closed: bool, wind: bool, t_end_s: float, reference_dt_s: float, errors: dict
+    closed: bool, wind: bool, t_end_s: float, reference_dt_s: float, errors: dict, timer
 ) -> dict:
-    """One flight: its kernel rate (best of 3 rollouts, no Python per step) and its error
-    against the reference (deterministic: measured once per case and kept in ``errors``)."""
+    """One flight: its kernel rate (best of 3 rollouts, no Python per step), MuJoCo's C
+    rollout of the same simulated time timed in alternation with it (``timer``: a
+    ``mujoco_model.RolloutTimer``, or None), and its error against the reference
+    (deterministic: measured once per case and kept in ``errors``)."""
     from aerobat import accuracy, sim
     from aerobat.design import load_design
     from aerobat.flight import simulate
@@ -162,7 +164,7 @@ def kernel_case(
     settings = case_settings(closed, wind, t_end_s)
     p = sim.pack_model(load_design("mimic"), settings)
     sim.rollout(p.model, p.y0, p.r0, p.q1_0, p.dt, 10, 10, 0.0, True)
-    best = float("inf")
+    best = best_mj = float("inf")
     for _ in range(3):
         t0 = time.perf_counter()
         _, status, n_done, *_ = sim.rollout(
@@ -170,13 +172,15 @@ def kernel_case(
         )
         best = min(best, time.perf_counter() - t0)
         assert status == 0 and n_done == p.n_steps, sim.STATUS_TEXT[status]
+        if timer is not None:  # paired: the same load for both
+            best_mj = min(best_mj, timer.one(t_end_s))
     key = (closed, wind, t_end_s, reference_dt_s)
     if key not in errors:
         flight = simulate("mimic", settings)
         reference = simulate("mimic", accuracy.reference_settings(settings, reference_dt_s))
         errors[key] = accuracy.relative_error(flight, reference)
     error = errors[key]
-    return {
+    out = {
         "sim_s_per_s": p.n_steps * p.dt / best,
         "us_per_step": best / p.n_steps * 1e6,
         "steps": p.n_steps,
@@ -184,9 +188,16 @@ def kernel_case(
         "relative_error": error["max"],
         "error_by_signal": {k: v for k, v in error.items() if k != "max"},
     }
+    if timer is not None:
+        out["mujoco_sim_s_per_s"] = t_end_s / best_mj
+        out["ratio_to_mujoco"] = out["sim_s_per_s"] / out["mujoco_sim_s_per_s"]
+    return out
 
 
-def batch_rates(batch: int, batch_t: float) -> dict:
+def batch_rates(batch: int, batch_t: float, timer) -> dict:
+    """Rollouts of ``batch_t`` s per second (× batch_t: one-second rollouts per second) of a
+    batch, best of 3, each timing followed by MuJoCo's batch of the same size on the same
+    threads (``timer``, or None)."""
     from aerobat.flight import simulate_batch
 
     out = {}
@@ -194,26 +205,33 @@ def batch_rates(batch: int, batch_t: float) -> dict:
         base = case_settings(False, wind, batch_t)
         population = [base.with_overrides(sim={"pitch_deg": 20.0 + i}) for i in range(batch)]
         simulate_batch("mimic", population[:2])
-        wall = float("inf")
+        wall = wall_mj = float("inf")
         for _ in range(3):  # best of 3: the machine is shared
             t0 = time.perf_counter()
             trajs = simulate_batch("mimic", population)
             wall = min(wall, time.perf_counter() - t0)
             assert all(t.ok for t in trajs), [t.reason for t in trajs if not t.ok]
+            if timer is not None:
+                wall_mj = min(wall_mj, timer.batch(batch, batch_t))
         out[label] = batch / wall * batch_t
+        if timer is not None:
+            out[f"mujoco_{label}"] = batch / wall_mj * batch_t
     return out
 
 
-def mujoco_rates(sim_s: float, batch: int, batch_t: float, threads: int) -> dict:
-    """MuJoCo's C rollout on the same five bodies, or why it was not measured."""
+def mujoco_timer(threads: int):
+    """A ``mujoco_model.RolloutTimer`` (warmed up), or the reason MuJoCo is not measured."""
     try:
-        from benchmarks.mujoco_model import rollout_rates
+        from benchmarks.mujoco_model import RolloutTimer
     except ImportError as err:  # mujoco not installed
-        return {"error": f"not measured ({err})"}
+        return None, f"not measured ({err})"
     try:
-        return rollout_rates(sim_s=sim_s, batch=batch, batch_s=batch_t, threads=threads)
+        timer = RolloutTimer(threads=threads)
+        timer.one(10 * timer.mj.dt)
+        timer.batch(2, 10 * timer.mj.dt)
     except Exception as err:  # a mujoco build that cannot run here
-        return {"error": f"not measured ({type(err).__name__}: {err})"}
+        return None, f"not measured ({type(err).__name__}: {err})"
+    return timer, None
 
 
 def measure(args, errors: dict) -> dict:
@@ -221,7 +239,7 @@ def measure(args, errors: dict) -> dict:
     t_end = 1.0 if args.quick else 4.0
     batch, batch_t = (8, 0.2) if args.quick else (32, 1.0)
     threads = os.cpu_count() or 1
-    fig = {"load_average_before": os.getloadavg()[0]}
+    fig = {"load_average_before": os.getloadavg()[0], "t_end_s": t_end}
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run.h5"
         if not args.no_cold:
@@ -233,13 +251,21 @@ def measure(args, errors: dict) -> dict:
                 "symmetric": cli_rate(env, out, None),
                 "general": cli_rate(env, out, (-2.0, 0.5, 0.0)),
             }
-    fig["kernel"] = {
-        name: kernel_case(closed, wind, t_end, args.reference_dt, errors)
-        for name, closed, wind in CASES
-    }
-    fig["batch"] = batch_rates(batch, batch_t)
+    timer, why = mujoco_timer(threads)
+    try:
+        fig["kernel"] = {
+            name: kernel_case(closed, wind, t_end, args.reference_dt, errors, timer)
+            for name, closed, wind in CASES
+        }
+        fig["batch"] = batch_rates(batch, batch_t, timer)
+    finally:
+        if timer is not None:
+            timer.close()
+    if why is not None:
+        fig["mujoco_error"] = why
+    else:
+        fig["mujoco_dt_s"] = timer.mj.dt
     fig["memory_mb"] = run_python(SNIPPET_MEMORY, env)
-    fig["mujoco"] = mujoco_rates(min(t_end, 2.0), batch, batch_t, threads)
     fig["load_average_after"] = os.getloadavg()[0]
     fig["batch_size"], fig["threads"] = batch, threads
     return fig
@@ -267,23 +293,30 @@ def summary(runs: list[dict]) -> dict:
         "threads": runs[-1]["threads"],
         "load_average": [[r["load_average_before"], r["load_average_after"]] for r in runs],
     }
-    mj = [r["mujoco"] for r in runs if "error" not in r["mujoco"]]
-    if mj:
-        out["mujoco_sim_s_per_s"] = best(m["sim_s_per_s"] for m in mj)
-        out["mujoco_batch_rollouts_per_s"] = best(m["batch_rollouts_per_s"] for m in mj)
-        out["mujoco_dt_s"] = mj[-1]["dt_s"]
+    if "mujoco_error" not in runs[-1]:
+        # each run's MuJoCo figures were timed in alternation with the kernel's: the ratios
+        # are per run (the same load on both), then the median over the runs
+        def paired(case: str) -> float:
+            return best(r["kernel"][case]["ratio_to_mujoco"] for r in runs)
+
+        def paired_batch(case: str) -> float:
+            return best(r["batch"][case] / r["batch"][f"mujoco_{case}"] for r in runs)
+
+        out["mujoco_sim_s_per_s"] = best(
+            r["kernel"][c]["mujoco_sim_s_per_s"] for r in runs for c, _, _ in CASES
+        )
+        out["mujoco_batch_rollouts_per_s"] = best(
+            r["batch"][f"mujoco_{c}"] for r in runs for c in ("symmetric", "general")
+        )
+        out["mujoco_dt_s"] = runs[-1]["mujoco_dt_s"]
         out["ratio_to_mujoco"] = {
-            "symmetric": out["kernel_sim_s_per_s_symmetric"] / out["mujoco_sim_s_per_s"],
-            "general": out["kernel_sim_s_per_s_general"] / out["mujoco_sim_s_per_s"],
-            "closed": out["kernel_sim_s_per_s_closed"] / out["mujoco_sim_s_per_s"],
-            "batch_general": out["batch_rollouts_per_s_general"]
-            / out["mujoco_batch_rollouts_per_s"],
-            "batch_symmetric": out["batch_rollouts_per_s_symmetric"]
-            / out["mujoco_batch_rollouts_per_s"],
+            **{case: paired(case) for case, _, _ in CASES},
+            "batch_general": paired_batch("general"),
+            "batch_symmetric": paired_batch("symmetric"),
         }
     else:
         out["mujoco_sim_s_per_s"] = out["mujoco_batch_rollouts_per_s"] = None
-        out["mujoco_error"] = runs[-1]["mujoco"]["error"]
+        out["mujoco_error"] = runs[-1]["mujoco_error"]
     for key in ("cold", "cli"):
         if key in runs[-1]:
             out[key] = runs[-1][key]
@@ -308,7 +341,8 @@ def print_human(runs: list[dict], s: dict) -> None:
     print("model: mimic, both wings, aero on, the seed's gait (pitch 33°), 10 Hz")
     mj = s["mujoco_sim_s_per_s"]
     mjb = s["mujoco_batch_rollouts_per_s"]
-    head = f"{'figure':<50}{'aerobat':<22}{'MuJoCo':<10}{'ratio':<8}{'target':<8}error"
+    print("ratio: the median over the runs of each run's paired ratio (timed in alternation)")
+    head = f"{'figure':<50}{'aerobat':<22}{'MuJoCo':<22}{'ratio':<8}{'target':<8}error"
     print(head)
     for case in ("symmetric", "general", "closed"):
         k = runs[-1]["kernel"][case]
@@ -316,25 +350,28 @@ def print_human(runs: list[dict], s: dict) -> None:
         ratio = "" if mj is None else f"{s['ratio_to_mujoco'][case]:.2f}"
         target = f"≥ {TARGET_RATIO[case]:g}" if case in TARGET_RATIO else ""
         label = f"kernel sim-s/s, {case} (dt {k['dt_s']:.3g} s)"
-        print(
-            f"{label:<50}{value:<22}"
-            f"{'' if mj is None else f'{mj:.2f}':<10}{ratio:<8}{target:<8}"
-            f"{k['relative_error']:.1e}"
-        )
+        mj_case = "" if mj is None else rng(r["kernel"][case]["mujoco_sim_s_per_s"] for r in runs)
+        print(f"{label:<50}{value:<22}{mj_case:<22}{ratio:<8}{target:<8}{k['relative_error']:.1e}")
     for case in ("symmetric", "general"):
         value = rng(r["batch"][case] for r in runs)
         ratio = "" if mjb is None else f"{s['ratio_to_mujoco'][f'batch_{case}']:.2f}"
         key = f"batch_{case}"
         target = f"≥ {TARGET_RATIO[key]:g}" if key in TARGET_RATIO else ""
         label = f"batch {s['batch_size']}, 1-s rollouts/s, {case}, {s['threads']} thr."
+        mj_case = "" if mjb is None else rng(r["batch"][f"mujoco_{case}"] for r in runs)
         print(
-            f"{label:<50}{value:<22}{'' if mjb is None else f'{mjb:.2f}':<10}{ratio:<8}"
+            f"{label:<50}{value:<22}{mj_case:<22}{ratio:<8}"
             f"{target:<8}{runs[-1]['kernel'][case]['relative_error']:.1e}"
         )
     for case in ("symmetric", "general", "closed"):
         value = rng((r["kernel"][case]["us_per_step"] for r in runs), "{:.1f}")
         print(f"{f'kernel µs per step, {case}':<50}{value}")
-    print("relative error by signal (bound: today's, at the shipped settings):")
+    quick = (
+        ""
+        if runs[-1]["t_end_s"] == 4.0
+        else f" ({runs[-1]['t_end_s']:g}-s flights: the bounds are 4-s)"
+    )
+    print(f"relative error by signal (bound: today's, at the shipped settings){quick}:")
     for case in ("symmetric", "general", "closed"):
         parts = runs[-1]["kernel"][case]["error_by_signal"]
         print(

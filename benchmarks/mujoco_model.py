@@ -58,7 +58,6 @@ from __future__ import annotations
 
 import math
 import time
-from contextlib import closing
 from dataclasses import dataclass
 
 import mujoco
@@ -345,6 +344,71 @@ def _checked(mj: MujocoMimic, state: np.ndarray) -> None:
         )
 
 
+class RolloutTimer:
+    """Wall times of MuJoCo's C rollout (``mujoco.rollout``) of the five-body model, for
+    timing it beside aerobat's kernel in alternation (benchmarks/bench_sim.py): one rollout on
+    the calling thread, and a batch on a pool of ``threads`` threads. Close it (or use it as a
+    context manager) to stop the pool.
+
+    Parameters
+    ----------
+    mj : MujocoMimic, optional
+        A built model (default: :func:`build_mujoco_mimic` at the default settings).
+    threads : int
+        The batch's thread pool.
+    """
+
+    def __init__(self, mj: MujocoMimic | None = None, threads: int = 2) -> None:
+        from mujoco import rollout
+
+        self.mj = build_mujoco_mimic() if mj is None else mj
+        self.threads = threads
+        self._serial = rollout.Rollout(nthread=0)
+        self._pool = rollout.Rollout(nthread=threads)
+        self._data = mujoco.MjData(self.mj.model)
+        self._datas = [mujoco.MjData(self.mj.model) for _ in range(threads)]
+        self._ctrl: dict[int, np.ndarray] = {}
+        self._nstate = mujoco.mj_stateSize(self.mj.model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+
+    def __enter__(self) -> RolloutTimer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._serial.close()
+        self._pool.close()
+
+    def _setpoints(self, n_steps: int) -> np.ndarray:
+        if n_steps not in self._ctrl:  # the same wingbeat for every rollout (tiled)
+            self._ctrl[n_steps] = self.mj.setpoints(n_steps)[None]
+        return self._ctrl[n_steps]
+
+    def one(self, sim_s: float) -> float:
+        """Wall time (s) of one rollout of ``sim_s`` simulated seconds on the calling thread."""
+        n = max(1, round(sim_s / self.mj.dt))
+        ctrl, out = self._setpoints(n), np.empty((1, n, self._nstate))
+        state0 = initial_states(self.mj)
+        t0 = time.perf_counter()
+        self._serial.rollout(self.mj.model, self._data, state0, ctrl, state=out)
+        wall = time.perf_counter() - t0
+        _checked(self.mj, out)
+        return wall
+
+    def batch(self, batch: int, batch_s: float) -> float:
+        """Wall time (s) of ``batch`` rollouts of ``batch_s`` s on the pool, differing in their
+        initial pitch (20°, 21°, … as aerobat's batch benchmark)."""
+        n = max(1, round(batch_s / self.mj.dt))
+        ctrl, out = self._setpoints(n), np.empty((batch, n, self._nstate))
+        states = initial_states(self.mj, [20.0 + i for i in range(batch)])
+        t0 = time.perf_counter()
+        self._pool.rollout(self.mj.model, self._datas, states, ctrl, state=out)
+        wall = time.perf_counter() - t0
+        _checked(self.mj, out)
+        return wall
+
+
 def rollout_rates(
     sim_s: float = 2.0,
     batch: int = 32,
@@ -375,40 +439,17 @@ def rollout_rates(
         ``threads`` threads (as aerobat's: batch × batch_s / wall); ``dt_s`` the step;
         ``threads``, ``batch``.
     """
-    from mujoco import rollout
-
-    mj = build_mujoco_mimic() if mj is None else mj
-    n_one = max(1, round(sim_s / mj.dt))
-    n_batch = max(1, round(batch_s / mj.dt))
-    ctrl_one = mj.setpoints(n_one)[None]
-    ctrl_batch = mj.setpoints(n_batch)[None]  # the same wingbeat for every rollout: tiled
-    one = initial_states(mj)
-    many = initial_states(mj, [20.0 + i for i in range(batch)])
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    nstate = mujoco.mj_stateSize(mj.model, spec)
-    out_one = np.empty((1, n_one, nstate))
-    out_many = np.empty((batch, n_batch, nstate))
-    best_one = best_many = math.inf
-    with closing(rollout.Rollout(nthread=0)) as serial:
-        data = mujoco.MjData(mj.model)
-        serial.rollout(mj.model, data, one, ctrl_one[:, :10], nstep=10)  # warm up
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            serial.rollout(mj.model, data, one, ctrl_one, state=out_one)
-            best_one = min(best_one, time.perf_counter() - t0)
-        _checked(mj, out_one)
-    with closing(rollout.Rollout(nthread=threads)) as pool:
-        datas = [mujoco.MjData(mj.model) for _ in range(threads)]
-        pool.rollout(mj.model, datas, many, ctrl_batch[:, :10], nstep=10)
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            pool.rollout(mj.model, datas, many, ctrl_batch, state=out_many)
-            best_many = min(best_many, time.perf_counter() - t0)
-        _checked(mj, out_many)
-    return {
-        "sim_s_per_s": n_one * mj.dt / best_one,
-        "batch_rollouts_per_s": batch * n_batch * mj.dt / best_many,
-        "dt_s": mj.dt,
-        "threads": threads,
-        "batch": batch,
-    }
+    with RolloutTimer(mj, threads) as timer:
+        timer.one(10 * timer.mj.dt)  # warm up
+        timer.batch(batch, 10 * timer.mj.dt)
+        best_one = min(timer.one(sim_s) for _ in range(repeats))
+        best_many = min(timer.batch(batch, batch_s) for _ in range(repeats))
+        n_one = max(1, round(sim_s / timer.mj.dt))
+        n_batch = max(1, round(batch_s / timer.mj.dt))
+        return {
+            "sim_s_per_s": n_one * timer.mj.dt / best_one,
+            "batch_rollouts_per_s": batch * n_batch * timer.mj.dt / best_many,
+            "dt_s": timer.mj.dt,
+            "threads": threads,
+            "batch": batch,
+        }
