@@ -273,17 +273,17 @@ def measure(args, errors: dict) -> dict:
 
 def summary(runs: list[dict]) -> dict:
     """The figures of issue 22 (each the median over the runs) as one flat object."""
-    best = statistics.median
+    median = statistics.median
 
     def kernel(case: str) -> float:
-        return best(r["kernel"][case]["sim_s_per_s"] for r in runs)
+        return median(r["kernel"][case]["sim_s_per_s"] for r in runs)
 
     out = {
         "kernel_sim_s_per_s_symmetric": kernel("symmetric"),
         "kernel_sim_s_per_s_general": kernel("general"),
         "kernel_sim_s_per_s_closed": kernel("closed"),
-        "batch_rollouts_per_s_symmetric": best(r["batch"]["symmetric"] for r in runs),
-        "batch_rollouts_per_s_general": best(r["batch"]["general"] for r in runs),
+        "batch_rollouts_per_s_symmetric": median(r["batch"]["symmetric"] for r in runs),
+        "batch_rollouts_per_s_general": median(r["batch"]["general"] for r in runs),
         "dt_s": {case: runs[-1]["kernel"][case]["dt_s"] for case, _, _ in CASES},
         "relative_error": {
             case: runs[-1]["kernel"][case]["relative_error"] for case, _, _ in CASES
@@ -297,15 +297,15 @@ def summary(runs: list[dict]) -> dict:
         # each run's MuJoCo figures were timed in alternation with the kernel's: the ratios
         # are per run (the same load on both), then the median over the runs
         def paired(case: str) -> float:
-            return best(r["kernel"][case]["ratio_to_mujoco"] for r in runs)
+            return median(r["kernel"][case]["ratio_to_mujoco"] for r in runs)
 
         def paired_batch(case: str) -> float:
-            return best(r["batch"][case] / r["batch"][f"mujoco_{case}"] for r in runs)
+            return median(r["batch"][case] / r["batch"][f"mujoco_{case}"] for r in runs)
 
-        out["mujoco_sim_s_per_s"] = best(
+        out["mujoco_sim_s_per_s"] = median(
             r["kernel"][c]["mujoco_sim_s_per_s"] for r in runs for c, _, _ in CASES
         )
-        out["mujoco_batch_rollouts_per_s"] = best(
+        out["mujoco_batch_rollouts_per_s"] = median(
             r["batch"][f"mujoco_{c}"] for r in runs for c in ("symmetric", "general")
         )
         out["mujoco_dt_s"] = runs[-1]["mujoco_dt_s"]

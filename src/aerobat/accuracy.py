@@ -10,13 +10,12 @@ the flight. The reference (:func:`reference_settings`) is the same flight by the
 fixed-step RK4 at :data:`REFERENCE_DT_S`, far below any step a flight takes.
 
 Why that small a step: the seed's strip model switches (a strip's lift changes sign where its
-normal velocity does, its point of action jumps where its in-plane velocity does: about 800
-switches per wing per simulated second, docs/performance.md), and a fixed-step method loses
-its order across each one. RK4 on the seed's gait (4 s, open loop) converges at about second
-order below 2.5e-5 s: halving the step changes the flight by 3.6e-4 (2.5e-5 → 1.25e-5 s),
-1.3e-4 (→ 6.25e-6 s), 2.4e-5 (→ 3.125e-6 s). A reference at 2.5e-5 s is therefore itself off
-by about 3e-4, as much as the errors it is meant to measure; at 3.125e-6 s it is within about
-2e-5 (the closed loop: 4.8e-5 from the last halving).
+normal velocity does, its point of action jumps where its in-plane velocity does, several
+times per strip per wingbeat), and a fixed-step method loses its order across each one. On
+the seed's gait (4 s) the error of RK4 is not even monotone in the step between 2.5e-5 and
+1.25e-4 s (docs/performance.md, "Issue 22"), and a reference at 2.5e-5 s is itself off by up
+to 4e-4, as much as the errors it is meant to measure; at 3.125e-6 s it is within about 5e-5
+(the closed loop: 5.1e-5 from halving it once more, measured 2026-12-17).
 
 The flights :func:`seed_flight` names are the measure's cases: the design's published gait
 (its ``[reference]`` table: FDC references and initial pitch) for 4 s, open loop, and closed
