@@ -46,9 +46,12 @@ points and the segments (replaced by the joint servos above), the strip-theory a
 whole plate, no chordwise strips, no leading-edge switching), the wind, the pitch stabiliser
 and the saved samples (aerobat's rollout evaluates its outputs every 10 steps).
 
-The timing loop is Python calling ``mj_step`` once per step after writing the four set points
-into ``data.ctrl``, as a MuJoCo user would; that costs about a microsecond per step of Python
-overhead, which aerobat's compiled rollout does not pay.
+Two timings: :func:`simulated_seconds_per_wall_second`, Python calling ``mj_step`` once per
+step after writing the four set points into ``data.ctrl``, as a MuJoCo user would (about a
+microsecond per step of Python overhead, which aerobat's compiled rollout does not pay); and
+:func:`rollout_rates`, MuJoCo's own C rollout (``mujoco.rollout``) over the precomputed set
+points, no Python per step: one rollout on one thread, and a batch on a thread pool, the
+yardstick of issue 22.
 """
 
 from __future__ import annotations
@@ -311,3 +314,142 @@ def simulated_seconds_per_wall_second(
         run(mj, n_steps, data)
         best = min(best, time.perf_counter() - t0)
     return n_steps * mj.dt / best
+
+
+def initial_states(mj: MujocoMimic, pitch_deg: list[float] | None = None) -> np.ndarray:
+    """Full physics states (n, nstate) for ``mujoco.rollout``: the model's initial state, or one
+    per initial pitch (deg, nose-down), the body at rest at the origin, hinges at the assembly.
+    """
+    data = mujoco.MjData(mj.model)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    out = []
+    for pitch in [None] if pitch_deg is None else pitch_deg:
+        mujoco.mj_resetData(mj.model, data)
+        if pitch is not None:
+            half = 0.5 * math.radians(pitch)
+            data.qpos[3:7] = (math.cos(half), 0.0, math.sin(half), 0.0)  # the free joint's quat
+        mujoco.mj_forward(mj.model, data)
+        state = np.empty(mujoco.mj_stateSize(mj.model, spec))
+        mujoco.mj_getState(mj.model, data, state, spec)
+        out.append(state)
+    return np.array(out)
+
+
+def _checked(mj: MujocoMimic, state: np.ndarray) -> None:
+    """Raise when a rollout's final states are not finite (the servos too stiff for the step)."""
+    if not np.all(np.isfinite(state[:, -1])):
+        raise RuntimeError(
+            f"the MuJoCo model diverged in a rollout at steps of {mj.dt:g} s: the servos are too "
+            "stiff for this step"
+        )
+
+
+class RolloutTimer:
+    """Wall times of MuJoCo's C rollout (``mujoco.rollout``) of the five-body model, for
+    timing it beside aerobat's kernel in alternation (benchmarks/bench_sim.py): one rollout on
+    the calling thread, and a batch on a pool of ``threads`` threads. Close it (or use it as a
+    context manager) to stop the pool.
+
+    Parameters
+    ----------
+    mj : MujocoMimic, optional
+        A built model (default: :func:`build_mujoco_mimic` at the default settings).
+    threads : int
+        The batch's thread pool.
+    """
+
+    def __init__(self, mj: MujocoMimic | None = None, threads: int = 2) -> None:
+        from mujoco import rollout
+
+        self.mj = build_mujoco_mimic() if mj is None else mj
+        self.threads = threads
+        self._serial = rollout.Rollout(nthread=0)
+        self._pool = rollout.Rollout(nthread=threads)
+        self._data = mujoco.MjData(self.mj.model)
+        self._datas = [mujoco.MjData(self.mj.model) for _ in range(threads)]
+        self._ctrl: dict[int, np.ndarray] = {}
+        self._nstate = mujoco.mj_stateSize(self.mj.model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+
+    def __enter__(self) -> RolloutTimer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._serial.close()
+        self._pool.close()
+
+    def _setpoints(self, n_steps: int) -> np.ndarray:
+        if n_steps not in self._ctrl:  # the same wingbeat for every rollout (tiled)
+            self._ctrl[n_steps] = self.mj.setpoints(n_steps)[None]
+        return self._ctrl[n_steps]
+
+    def one(self, sim_s: float) -> float:
+        """Wall time (s) of one rollout of ``sim_s`` simulated seconds on the calling thread."""
+        n = max(1, round(sim_s / self.mj.dt))
+        ctrl, out = self._setpoints(n), np.empty((1, n, self._nstate))
+        state0 = initial_states(self.mj)
+        t0 = time.perf_counter()
+        self._serial.rollout(self.mj.model, self._data, state0, ctrl, state=out)
+        wall = time.perf_counter() - t0
+        _checked(self.mj, out)
+        return wall
+
+    def batch(self, batch: int, batch_s: float) -> float:
+        """Wall time (s) of ``batch`` rollouts of ``batch_s`` s on the pool, differing in their
+        initial pitch (20°, 21°, … as aerobat's batch benchmark)."""
+        n = max(1, round(batch_s / self.mj.dt))
+        ctrl, out = self._setpoints(n), np.empty((batch, n, self._nstate))
+        states = initial_states(self.mj, [20.0 + i for i in range(batch)])
+        t0 = time.perf_counter()
+        self._pool.rollout(self.mj.model, self._datas, states, ctrl, state=out)
+        wall = time.perf_counter() - t0
+        _checked(self.mj, out)
+        return wall
+
+
+def rollout_rates(
+    sim_s: float = 2.0,
+    batch: int = 32,
+    batch_s: float = 1.0,
+    threads: int = 2,
+    repeats: int = 3,
+    mj: MujocoMimic | None = None,
+) -> dict:
+    """MuJoCo's C rollout (``mujoco.rollout``) of the five-body model, best of ``repeats``.
+
+    Parameters
+    ----------
+    sim_s : float
+        Simulated time of the single rollout, s.
+    batch : int
+        Rollouts of the batch, each of ``batch_s`` seconds, differing in their initial pitch
+        (20°, 21°, … as aerobat's batch benchmark).
+    threads : int
+        The batch's thread pool (the single rollout runs on the calling thread).
+    mj : MujocoMimic, optional
+        A built model (default: :func:`build_mujoco_mimic` at the default settings).
+
+    Returns
+    -------
+    dict
+        ``sim_s_per_s``: simulated s per wall s of one rollout on one thread;
+        ``batch_rollouts_per_s``: rollouts of ``batch_s`` seconds per wall s of the batch on
+        ``threads`` threads (as aerobat's: batch × batch_s / wall); ``dt_s`` the step;
+        ``threads``, ``batch``.
+    """
+    with RolloutTimer(mj, threads) as timer:
+        timer.one(10 * timer.mj.dt)  # warm up
+        timer.batch(batch, 10 * timer.mj.dt)
+        best_one = min(timer.one(sim_s) for _ in range(repeats))
+        best_many = min(timer.batch(batch, batch_s) for _ in range(repeats))
+        n_one = max(1, round(sim_s / timer.mj.dt))
+        n_batch = max(1, round(batch_s / timer.mj.dt))
+        return {
+            "sim_s_per_s": n_one * timer.mj.dt / best_one,
+            "batch_rollouts_per_s": batch * n_batch * timer.mj.dt / best_many,
+            "dt_s": timer.mj.dt,
+            "threads": threads,
+            "batch": batch,
+        }
