@@ -454,7 +454,14 @@ def _strip_coefficients(beta_deg: float) -> tuple[float, float]:
     return (-C_L if beta_deg < -1e-10 else C_L), C_D
 
 
-def strip_force(v_w: np.ndarray, n: np.ndarray, t: np.ndarray, rho: float, dS: float) -> np.ndarray:
+def strip_force(
+    v_w: np.ndarray,
+    n: np.ndarray,
+    t: np.ndarray,
+    rho: float,
+    dS: float,
+    width: float | None = None,
+) -> np.ndarray:
     """df of one strip (docs/model.md, Aerodynamics), W.
 
     Parameters
@@ -463,14 +470,25 @@ def strip_force(v_w: np.ndarray, n: np.ndarray, t: np.ndarray, rho: float, dS: f
         Plate velocity relative to the air, v_a − v_∞ (m/s, W).
     n, t : ndarray, shape (3,)
         Unit plate normal and in-plane axis (W).
+    width : float, optional
+        The smooth model's width w (m/s; docs/stability.md): |x| → √(x² + w²) and
+        sgn x → x / √(x² + w²) in β, the odd extension and e_L's sign. None: the seed's model.
     """
     v_n, v_t = float(v_w @ n), float(v_w @ t)
     v_r = math.hypot(v_n, v_t)
     if v_r == 0.0:
         return np.zeros(3)
+    e_D = -(v_n * n + v_t * t) / v_r
+    if width is not None:
+        a_n, a_t = math.hypot(v_n, width), math.hypot(v_t, width)
+        beta_deg = math.degrees(math.atan2(a_n, a_t))  # in (0°, 90°): the fits as they stand
+        C_L, C_D = _strip_coefficients(beta_deg)
+        # sgn(β) sgn(v_t) of the seed's lift, each regularised; e_L without its sign
+        C_L *= (v_n / a_n) * (v_t / a_t)
+        e_L = v_n / v_r * t - v_t / v_r * n
+        return 0.5 * rho * v_r**2 * dS * (C_L * e_L + C_D * e_D)
     beta_deg = math.degrees(math.atan2(v_n, abs(v_t)))
     C_L, C_D = _strip_coefficients(beta_deg)
-    e_D = -(v_n * n + v_t * t) / v_r
     sgn = 1.0 if v_t >= 0.0 else -1.0
     e_L = sgn * (v_n / v_r * t - v_t / v_r * n)
     return 0.5 * rho * v_r**2 * dS * (C_L * e_L + C_D * e_D)
@@ -573,9 +591,21 @@ def _add_strip_candidates(model: dict, points: _Points) -> list[dict]:
     return strips
 
 
+def _smooth_width(model: dict) -> float | None:
+    """The smooth model's width (m/s), or None for the seed's model."""
+    return float(model["smooth_width_m_s"]) if model.get("aero_model") == "smooth" else None
+
+
 def _strip_loads(model: dict, kin: dict, strips: list[dict], x_B: np.ndarray):
-    """Chosen application point (index, absolute W position) and df of every strip."""
+    """Every strip's application point as weights of its two candidates ((index, weight)
+    pairs), its absolute W position and df.
+
+    The seed's model takes the candidate of the leading edge (weight 1); the smooth model the
+    blend α ahead + (1 − α) behind with α = (1 + S(v_t)) / 2, S(v) = v / √(v² + w²): both
+    candidates are fixed in one rigid segment, so the blend's position, velocity and
+    Jacobian are the same blend of theirs."""
     v_inf = np.asarray(model["v_inf_W"], dtype=float)
+    width = _smooth_width(model)
     loads = []
     for strip in strips:
         R = kin["R"][strip["body"]]
@@ -583,10 +613,15 @@ def _strip_loads(model: dict, kin: dict, strips: list[dict], x_B: np.ndarray):
         # v_t is the same at both candidates: they differ along t, and a rigid body does not
         # stretch (and both are fixed in the segment), so either decides which edge leads.
         v_t = (kin["p_dot"][strip["ahead"]] - v_inf) @ t_W
-        point = strip["ahead"] if v_t >= 0.0 else strip["behind"]
-        v_w = kin["p_dot"][point] - v_inf
-        df = strip_force(v_w, n_W, t_W, model["rho"], strip["dS"])
-        loads.append((point, x_B + kin["p"][point], df))
+        if width is None:
+            weights = [(strip["ahead"] if v_t >= 0.0 else strip["behind"], 1.0)]
+        else:
+            alpha = 0.5 * (1.0 + v_t / math.hypot(v_t, width))
+            weights = [(strip["ahead"], alpha), (strip["behind"], 1.0 - alpha)]
+        v_w = sum(w * kin["p_dot"][i] for i, w in weights) - v_inf
+        df = strip_force(v_w, n_W, t_W, model["rho"], strip["dS"], width)
+        position = x_B + sum(w * kin["p"][i] for i, w in weights)
+        loads.append((weights, position, df))
     return loads
 
 
@@ -627,7 +662,8 @@ def reference_dynamics(model: dict, state: dict) -> dict:
         b_g (N·s/m) for (humerus rod, radius rod); "k_joint", "b_joint", "theta0_joint" (2,)
         for (shoulder, elbow), both sides; "planform" {"humerus", "radius"} each {"f", "le",
         "te"} (span-fraction stations, edge offsets along x, m); "n_span", "n_chord" (int), "aero",
-        "chordwise" (bool), "v_inf_W" (3,) true wind (m/s, W).
+        "chordwise" (bool), "v_inf_W" (3,) true wind (m/s, W); optional "aero_model" ("seed",
+        default, or "smooth") and "smooth_width_m_s" (the smooth model's w, m/s).
     state : dict
         "x_B" (3,) body CoM (m, W); "R_WB" (3, 3); "theta" (4,) [θsL, θeL, θsR, θeR] (rad);
         "v" (10,) [θ̇sL, θ̇eL, θ̇sR, θ̇eR, ẋ_B (W), ω_B (B)]; "p_rod_ks_B" (2, 2, 3) the KS rod
@@ -708,8 +744,8 @@ def reference_dynamics(model: dict, state: dict) -> dict:
     # Strip aerodynamics (seed eqs. 14–19).
     Q_aero = np.zeros(10)
     aero_force_W = np.zeros(3)
-    for point, _p_W, df in _strip_loads(model, kin, strips, x_B):
-        Q_aero += Jv[point].T @ df
+    for weights, _p_W, df in _strip_loads(model, kin, strips, x_B):
+        Q_aero += sum(w * Jv[i] for i, w in weights).T @ df
         aero_force_W += df
 
     vdot = np.linalg.solve(M, Q_joint + Q_rod + Q_aero - h)

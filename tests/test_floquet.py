@@ -96,12 +96,82 @@ def _linear_map_failing_beyond(limit):
     return P
 
 
-def test_newton_keeps_the_best_state_when_a_step_leaves_the_maps_domain():
-    # damped steps of 0.5 from x0 = 0: 0.5, 1.0, then 1.5 where the map fails (beyond 1.2)
-    fp = newton_fixed_point(_linear_map_failing_beyond(1.2), np.array([0.0]), np.array([1.0]))
-    assert not fp.converged and fp.x[0] == pytest.approx(1.0, abs=1e-12)
-    assert fp.residual == pytest.approx(0.5, abs=1e-12)
-    assert fp.monodromy[0, 0] == pytest.approx(0.5, abs=1e-8)
+def test_a_step_out_of_the_maps_domain_is_refused_and_newton_still_converges():
+    """F(x) = P(x) − x = −atan(x − 2): from x0 = 0 Newton's full step lands at 7.5, where the
+    map fails (beyond 4); the step is refused, shortened, and the orbit x* = 2 found."""
+
+    def P(xs):
+        out = xs - np.arctan(xs - 2.0)
+        out[np.abs(xs).max(axis=1) > 4.0] = np.nan
+        return out
+
+    fp = newton_fixed_point(P, np.array([0.0]), np.array([1.0]), radius=10.0)
+    assert fp.converged and fp.status == "converged"
+    assert fp.x[0] == pytest.approx(2.0, abs=1e-8)
+    assert fp.monodromy[0, 0] == pytest.approx(0.0, abs=1e-8)  # P'(2) = 1 − 1/(1 + 0) = 0
+
+
+def test_an_orbit_outside_the_maps_domain_has_no_monodromy():
+    # x* = 2 but the map fails beyond 1.2: the solve approaches the domain's edge, where a
+    # difference step leaves the domain: no monodromy there, and the error says so
+    with pytest.raises(FloquetError, match=r"no monodromy") as err:
+        newton_fixed_point(
+            _linear_map_failing_beyond(1.2), np.array([0.0]), np.array([1.0]), step=1e-6
+        )
+    assert "residual 0.4" in str(err.value)  # P(1.2) − 1.2 = 0.4
+
+
+def test_jacobian_divides_each_column_by_its_own_step():
+    """Unequal steps (the robot's scales span 1e-3 to 60) on a linear map with a full,
+    non-symmetric matrix: every entry exact, not the similar matrix D⁻¹ J D."""
+    a = np.array([[0.5, 2.0, -1.0], [0.1, 0.3, 4.0], [-0.2, 0.05, 0.7]])
+
+    def P(xs):
+        return xs @ a.T + 1.0
+
+    jac = jacobian(P, np.array([0.3, -0.2, 0.1]), np.array([1e-6, 1e-3, 10.0]))
+    assert np.allclose(jac, a, rtol=0, atol=1e-9)
+
+
+def _neutral_map(xs):
+    """A map with a line of fixed points (a neutral direction, multiplier exactly 1):
+    P(u, v, w) = (u + 0.1 (v − v*(u)), v*(u) + 0.5 (v − v*(u)), w* + 0.3 (w − w*(v))),
+    v*(u) = 2 + 0.2 u + 0.1 sin u, w*(v) = 0.1 v²; every u has the orbit (u, v*(u), w*(v*))."""
+    u, v, w = xs[:, 0], xs[:, 1], xs[:, 2]
+    v_star = 2.0 + 0.2 * u + 0.1 * np.sin(u)
+    w_star = 0.1 * v**2
+    return np.stack(
+        [u + 0.1 * (v - v_star), v_star + 0.5 * (v - v_star), w_star + 0.3 * (w - w_star)], axis=1
+    )
+
+
+def test_newton_converges_on_a_map_with_a_unit_multiplier():
+    """P − I is singular on the line of orbits: plain Newton divides by zero along it; the
+    damped SVD step converges onto one of them, and its multipliers are the exact ones."""
+    fp = newton_fixed_point(_neutral_map, np.array([0.7, 5.0, -3.0]), np.ones(3), tol=1e-10)
+    assert fp.converged and fp.residual < 1e-10
+    u, v, w = fp.x
+    assert v == pytest.approx(2.0 + 0.2 * u + 0.1 * math.sin(u), abs=1e-9)
+    assert w == pytest.approx(0.1 * v**2, abs=1e-9)
+    values, _ = multipliers(fp.monodromy)
+    # on the line P' has the multiplier 1 and, with s = v*'(u), 0.5 − 0.1 s (its 2 × 2 block's
+    # determinant), besides 0.3
+    slope = 0.2 + 0.1 * math.cos(u)
+    assert np.allclose(np.sort(values.real), sorted([0.3, 0.5 - 0.1 * slope, 1.0]), atol=1e-6)
+    assert fp.sigma_min < 1e-6  # P' − I is singular there: the neutral direction
+
+
+def test_newton_reports_a_fold_ghost_as_stalled_not_converged():
+    """P(x) = x + x² + 0.01 has no fixed point (a fold has passed): |P(x) − x| is smallest,
+    0.01, at x = 0, where P' = 1. The solve ends there, stalled, with σ_min(P' − I) ≈ 0."""
+
+    def P(xs):
+        return xs + xs**2 + 0.01
+
+    fp = newton_fixed_point(P, np.array([0.5]), np.array([1.0]), max_iter=30)
+    assert not fp.converged and fp.status in ("stalled", "iterations")
+    assert fp.residual == pytest.approx(0.01, abs=1e-4)
+    assert abs(fp.x[0]) < 1e-2 and fp.sigma_min < 2e-2
 
 
 def test_newton_names_a_map_that_fails_at_the_first_guess():

@@ -22,6 +22,25 @@ goes to zero with v_r² smoothly: below ``V_EPS`` it is exactly zero (no directi
 
 The compiled code evaluates the fits as piecewise polynomials in tan(|β|/2) = |v_n|/(v_r + |v_t|),
 equal to the formulas above to 1e-14 (:func:`coefficients_of_half_tan`), not by atan2, sin, cos.
+
+The smooth model (``aero.model = "smooth"``, :func:`strip_force_components_smooth`)
+-------------------------------------------------------------------------------------
+The seed's force jumps where a strip's v_t or v_n changes sign: C_L(0) = 0.027 and
+C_L(90°) = 0.101 under sgn(v_n) and sgn(v_t), and the point of action jumps by half a chord
+from one quarter-chord point to the other (:mod:`aerobat.dynamics`). A map through a jump has
+no derivative, so the wingbeat map's Newton and Floquet analysis need a differentiable variant.
+With a width w (m/s) and the regularised |x| and sgn x
+
+    A(x) = √(x² + w²),   S(x) = x / A(x),
+
+the smooth model takes β_w = atan2(A(v_n), A(v_t)) in the fits, C_L = S(v_n) S(v_t) C_L,fit(β_w)
+(the lift of e_L's sgn(v_t) and the odd extension's sgn(β) together), C_D = C_D,fit(β_w), and
+puts the force at ½ (p_lead + p_trail) + ½ (p_lead − p_trail) S(v_t) along the strip's axis.
+It is C^∞ away from v_r = 0 (C¹ there, as the seed), equal to the seed's wherever |v_n| and
+|v_t| are large against w, and → the seed's as w → 0. Where the seed switches, it does what a
+flat plate does (docs/stability.md): no lift in flow normal to the plate (90°) or along it (0°),
+and the centre of pressure at mid-chord in normal flow, where Dickinson, Lehmann & Sane (1999)
+measured it, moving towards the leading edge's quarter chord as the flow turns.
 """
 
 from __future__ import annotations
@@ -162,6 +181,42 @@ def strip_force_components(vn, vt, k_area):
     if vt < 0.0:
         cl = -cl  # sgn(v_t) of e_L
     k_q = 0.0 if still else k_area * vr
+    return k_q * (cl * vn - cd * vt), -k_q * (cl * vt + cd * vn)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def smooth_sign(x, w):
+    """S(x) = x / √(x² + w²): sgn x regularised over the width w > 0 (module docstring)."""
+    return x / math.sqrt(x * x + w * w)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def strip_force_components_smooth(vn, vt, k_area, w):
+    """The smooth model's strip force as ``a t + b n`` (module docstring), width w > 0 (m/s).
+
+    Parameters
+    ----------
+    vn, vt : float
+        v_w·n and v_w·t, m/s.
+    k_area : float
+        ½ ρ dS, kg/m.
+    w : float
+        The switches' width, m/s (> 0).
+
+    Returns
+    -------
+    a, b : float
+        N, as :func:`strip_force_components`, with tan(β_w/2) = A_n / (√(A_n² + A_t²) + A_t)
+        and C_L = S(v_n) S(v_t) C_L,fit(β_w). No selects: A ≥ w > 0, and a still strip's force
+        is k v_r (…) = 0.
+    """
+    w2 = w * w
+    a_n = math.sqrt(vn * vn + w2)
+    a_t = math.sqrt(vt * vt + w2)
+    u = a_n / (math.sqrt(a_n * a_n + a_t * a_t) + a_t)
+    cl, cd = coefficients_of_half_tan(u)
+    cl = cl * (vn / a_n) * (vt / a_t)
+    k_q = k_area * math.sqrt(vn * vn + vt * vt)
     return k_q * (cl * vn - cd * vt), -k_q * (cl * vt + cd * vn)
 
 

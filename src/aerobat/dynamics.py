@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from aerobat.aero import strip_force_components
+from aerobat.aero import smooth_sign, strip_force_components, strip_force_components_smooth
 from aerobat.linkage import PackedLinkage, point_kinematics
 
 # scalar parameters: indices into Model.s
@@ -42,7 +42,8 @@ S_ROD_L0_H, S_ROD_L0_R, S_ROD_K_H, S_ROD_K_R, S_ROD_B_H, S_ROD_B_R = 7, 8, 9, 10
 S_K_S, S_B_S, S_TH0_S, S_K_E, S_B_E, S_TH0_E = 13, 14, 15, 16, 17, 18
 S_KD1, S_KP2, S_KD2, S_OMEGA_REF, S_PITCH_REF = 19, 20, 21, 22, 23
 S_AERO_SCALE, S_ROD_LIMIT = 24, 25
-N_S = 26
+S_AERO_SMOOTH_W = 26  # m/s: the smooth strip model's width; 0 the seed's model (aerobat.aero)
+N_S = 27
 # vector parameters: rows of Model.vec (left side, segment frames unless noted)
 V_P_SHOULDER = 0  # shoulder in B
 V_L_ELBOW = 1  # elbow in the humerus frame
@@ -496,11 +497,13 @@ def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total, strip_f):
+def aero_forces(vec, ints, strips, smooth_w, v, r_wb, q_out, n_sides, trig, work, total, strip_f):
     """Add Q_aero (seed eqs. 14–19) of the first n_sides sides to q_out and return their total
     aero force (3,) in W, written into total.
 
-    vec, ints and strips are the Model's; trig: :func:`segment_trig` of the joint angles;
+    vec, ints and strips are the Model's, smooth_w its ``s[S_AERO_SMOOTH_W]`` (0: the seed's
+    strip model; > 0: the smooth one of that width, m/s); trig: :func:`segment_trig` of the
+    joint angles;
     work (8, 3) or longer and strip_f (3, strips.shape[2]): scratch (Scratch.work_a, .strip_f).
     Each segment's strips are summed by :func:`_strip_family`.
 
@@ -571,7 +574,7 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total, s
             dvt = _dot(dv, e_c_w)
             # a strip's force is a t + b n: sums of a, b and of their f- and x-moments
             sa, sb, sfa, sfb, sxa, sxb = _strip_family(
-                strips, STRIPS_HUM + seg, n_span, vt0, dvt, vn0, dvn, wn, True, strip_f
+                strips, STRIPS_HUM + seg, n_span, vt0, dvt, vn0, dvn, wn, True, smooth_w, strip_f
             )
             # Σ df, Σ f df, Σ x df
             s_f = _combine(sa, e_c_w, sb, n_w)
@@ -582,7 +585,7 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total, s
                 vs0 = _dot(v0, e_s_w)
                 ws = _dot(w_c, e_s_w)
                 sa, sb, sxa, sxb, sfa, sfb = _strip_family(
-                    strips, STRIPS_CHORD, n_chord, vs0, ws, vn0, dvn, wn, False, strip_f
+                    strips, STRIPS_CHORD, n_chord, vs0, ws, vn0, dvn, wn, False, smooth_w, strip_f
                 )
                 s_f = _add(s_f, _combine(sa, e_s_w, sb, n_w))
                 s_ff = _add(s_ff, _combine(sfa, e_s_w, sfb, n_w))
@@ -595,7 +598,7 @@ def aero_forces(vec, ints, strips, v, r_wb, q_out, n_sides, trig, work, total, s
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _strip_family(strips, fam, n, v_in0, dv_in, vn0, dvn, wn, spanwise, strip_f):
+def _strip_family(strips, fam, n, v_in0, dv_in, vn0, dvn, wn, spanwise, smooth_w, strip_f):
     """One segment's strips of family ``fam``: Σ a, Σ b, Σ o·a, Σ o·b, Σ p·a, Σ p·b over its n
     strips, the force of each being a t + b n (t the family's in-plane axis, n the normal).
 
@@ -608,19 +611,40 @@ def _strip_family(strips, fam, n, v_in0, dv_in, vn0, dvn, wn, spanwise, strip_f)
     Two passes: the forces strip by strip into strip_f (3, ≥ n), with no dependence between
     strips, so LLVM vectorises it (selects, no conditional load, no division check under the
     numpy error model); then the sums in strip order.
+
+    smooth_w > 0 is the smooth model (:func:`aerobat.aero.strip_force_components_smooth`): its
+    force acts at the blend ½ (lead + trail) + ½ (lead − trail) S(v_in) of the two points
+    instead of the select. The model is chosen once per family, outside the strip loops, so
+    the seed's loop is the same code as without the smooth one.
     """
-    for i in range(n):
-        o = strips[fam, ST_AT, i]
-        lead = strips[fam, ST_LEAD, i]
-        trail = strips[fam, ST_TRAIL, i]
-        v_in = v_in0 + o * dv_in
-        p = lead if v_in >= 0.0 else trail
-        f = o if spanwise else p
-        x = p if spanwise else o
-        a, b = strip_force_components(vn0 + f * dvn + x * wn, v_in, strips[fam, ST_K, i])
-        strip_f[0, i] = a
-        strip_f[1, i] = b
-        strip_f[2, i] = p
+    if smooth_w > 0.0:
+        for i in range(n):
+            o = strips[fam, ST_AT, i]
+            lead = strips[fam, ST_LEAD, i]
+            trail = strips[fam, ST_TRAIL, i]
+            v_in = v_in0 + o * dv_in
+            p = 0.5 * (lead + trail) + 0.5 * (lead - trail) * smooth_sign(v_in, smooth_w)
+            f = o if spanwise else p
+            x = p if spanwise else o
+            a, b = strip_force_components_smooth(
+                vn0 + f * dvn + x * wn, v_in, strips[fam, ST_K, i], smooth_w
+            )
+            strip_f[0, i] = a
+            strip_f[1, i] = b
+            strip_f[2, i] = p
+    else:
+        for i in range(n):
+            o = strips[fam, ST_AT, i]
+            lead = strips[fam, ST_LEAD, i]
+            trail = strips[fam, ST_TRAIL, i]
+            v_in = v_in0 + o * dv_in
+            p = lead if v_in >= 0.0 else trail
+            f = o if spanwise else p
+            x = p if spanwise else o
+            a, b = strip_force_components(vn0 + f * dvn + x * wn, v_in, strips[fam, ST_K, i])
+            strip_f[0, i] = a
+            strip_f[1, i] = b
+            strip_f[2, i] = p
     sa = sb = soa = sob = spa = spb = 0.0
     for i in range(n):
         a = strip_f[0, i]

@@ -44,7 +44,8 @@ def jacobian(P: BatchMap, x: np.ndarray, step: np.ndarray, fx: np.ndarray | None
     plus = x + np.diag(step)
     minus = x - np.diag(step)
     out = P(np.vstack([plus, minus]))
-    return ((out[:n] - out[n:]) / (2.0 * step)).T
+    # row j of the difference is column j of ∂P/∂x: divided by its own step h_j
+    return ((out[:n] - out[n:]) / (2.0 * step)[:, None]).T
 
 
 class FloquetError(RuntimeError):
@@ -52,9 +53,21 @@ class FloquetError(RuntimeError):
     or within a difference step of the best state, so no monodromy matrix exists there."""
 
 
+#: how a periodic-orbit solve ended (FixedPoint.status)
+STATUS = {
+    "converged": "the scaled residual reached the tolerance",
+    "stalled": (
+        "|P(x) − x| has a local minimum above the tolerance (no step reduces it): no fixed "
+        "point nearby, or none the map's smoothness lets Newton reach"
+    ),
+    "iterations": "the Jacobian budget ran out before the tolerance",
+    "domain": "a difference rollout failed near the best state: no Jacobian there",
+}
+
+
 @dataclass(frozen=True)
 class FixedPoint:
-    """A fixed point x* of P found by Newton shooting.
+    """A fixed point x* of P found by Newton shooting (:func:`newton_fixed_point`).
 
     Attributes
     ----------
@@ -62,9 +75,20 @@ class FixedPoint:
     residual : float
         max |P(x) − x| / scale (the scaled residual).
     monodromy : (n, n) array
-        ∂P/∂x at x (the last Newton Jacobian, or recomputed at x).
+        ∂P/∂x at x by central differences.
     iterations : int
+        Jacobians by differences used by the solve (the monodromy not counted).
     converged : bool
+    status : str
+        A key of :data:`STATUS`.
+    evaluations : int
+        Map evaluations in all (each is one period of the system).
+    sigma_min : float
+        The smallest singular value of the scaled P' − I at x: near 0, a multiplier near 1
+        (P − I nearly singular: a fold, or a neutral mode).
+    history : tuple of float
+        The scaled residual after each accepted step, the first guess's first.
+    method : str
     """
 
     x: np.ndarray
@@ -72,30 +96,62 @@ class FixedPoint:
     monodromy: np.ndarray
     iterations: int
     converged: bool
+    status: str = "converged"
+    evaluations: int = 0
+    sigma_min: float = float("nan")
+    history: tuple = ()
+    method: str = "levenberg-marquardt"
+
+
+METHOD = "levenberg-marquardt"
+LM_TAU = 1e-8  # the first damping μ = τ σ_max²: almost a Newton step (Nielsen 1999)
+ACCEPT = 1e-4  # a step is taken when it achieves this share of the predicted decrease
+BROYDEN_KEEP = 0.5  # after a step this good, the next one reuses a Broyden update
 
 
 def newton_fixed_point(
     P: BatchMap,
     x0: np.ndarray,
     scale: np.ndarray,
-    step: float = 1e-4,
+    step: float = 1e-5,
     tol: float = 1e-8,
     max_iter: int = 12,
+    radius: float = 0.5,
+    broyden: bool = True,
 ) -> FixedPoint:
-    """Newton shooting on P(x) − x = 0: x ← x − (J − I)⁻¹ (P(x) − x), J by central differences.
+    """Newton shooting on F(x) = P(x) − x = 0, globalised as Levenberg–Marquardt.
+
+    In scaled coordinates (x / scale) with A = P' − I by central differences, each step solves
+    min |F + A δ|² + μ |δ|² by the SVD of A, capped at ``radius``: μ → 0 is the Newton step
+    (−A⁻¹ F), a large μ a short step down the gradient of |F|², so a nearly singular A (a
+    multiplier near 1: a slow mode or a fold) gives a bounded step rather than a jump along
+    its null direction. A step is taken when |F|² decreases by at least ACCEPT of what the
+    linear model predicts; μ follows Nielsen's rule. After a step that the model predicted
+    well, the next reuses A updated by Broyden's rank-one secant (one map evaluation instead
+    of 2n); a Broyden step that fails triggers a fresh difference Jacobian.
 
     Parameters
     ----------
+    P
+        The batch map (B, n) -> (B, n); NaN rows where it fails.
+    x0 : (n,) array
     scale : (n,) array
-        Component scales: the residual and the steps (``step`` × scale) are scaled by them.
+        Component scales: the residual, the steps (``step`` × scale) and ``radius``.
+    step
+        Central-difference step, scaled.
     tol
-        Stop when the scaled residual max |P(x) − x| / scale is below this.
+        Converged when the scaled residual max |P(x) − x| / scale is below this.
+    max_iter
+        The most difference Jacobians the solve may use.
+    radius
+        The largest step (max norm, scaled); halved after a rejected step.
+    broyden
+        Reuse updated Jacobians between difference ones.
 
     Returns
     -------
     FixedPoint
-        ``converged`` False (with the best x found) when Newton did not reach ``tol`` (also
-        when a step or a difference rollout left the map's domain: a non-finite value).
+        At the best state found; ``status`` says how the solve ended (:data:`STATUS`).
 
     Raises
     ------
@@ -104,40 +160,112 @@ def newton_fixed_point(
     """
     x = np.array(x0, dtype=float)
     n = x.shape[0]
-    best = None
-    for it in range(max_iter + 1):
-        fx = P(x[None, :])[0]
-        if not np.all(np.isfinite(fx)):
-            if best is None:
-                raise FloquetError("the map fails at the first guess x0 (its rollout stopped)")
-            break  # Newton stepped out of the map's domain: keep the best state so far
-        res = float(np.max(np.abs(fx - x) / scale))
-        if best is None or res < best[1]:
-            best = (x.copy(), res)
-        if res < tol or it == max_iter:
+    h = step * scale
+    evaluations = 0
+
+    def residual_of(xs):
+        nonlocal evaluations
+        out = P(np.atleast_2d(xs))
+        evaluations += len(out)
+        return (out - np.atleast_2d(xs)) / scale
+
+    def jac(x):
+        nonlocal evaluations
+        out = jacobian(P, x, h)
+        evaluations += 2 * n
+        return out
+
+    r = residual_of(x)[0]
+    if not np.all(np.isfinite(r)):
+        raise FloquetError("the map fails at the first guess x0 (its rollout stopped)")
+    history = [float(np.max(np.abs(r)))]
+    a = None  # the scaled P' − I in use
+    fresh = False  # a is a difference Jacobian at x (not a Broyden update)
+    mu = None
+    nu = 2.0
+    jacobians = 0
+    status = "iterations"
+    while True:
+        if np.max(np.abs(r)) < tol:
+            status = "converged"
             break
-        jac = jacobian(P, x, step * scale)
-        if not np.all(np.isfinite(jac)):
-            break  # a perturbed rollout failed: no Newton step from here
-        # in scaled coordinates: (J_s − I) dx_s = −(P(x) − x)_s
-        j_s = jac * scale[None, :] / scale[:, None]
-        dx_s = np.linalg.lstsq(j_s - np.eye(n), -(fx - x) / scale, rcond=None)[0]
-        # a damped step keeps Newton inside the region where the map is near-linear
-        shrink = min(1.0, 0.5 / max(1e-300, float(np.max(np.abs(dx_s)))))
-        x = x + shrink * dx_s * scale
-    x, res = best
-    monodromy = jacobian(P, x, step * scale)
+        if a is None:
+            if jacobians >= max_iter:
+                status = "iterations"
+                break
+            jac_x = jac(x)
+            jacobians += 1
+            if not np.all(np.isfinite(jac_x)):
+                status = "domain"
+                break
+            a = jac_x * scale[None, :] / scale[:, None] - np.eye(n)
+            fresh = True
+        u, sv, vt = np.linalg.svd(a)
+        if mu is None:
+            mu = LM_TAU * sv[0] ** 2
+        g = u.T @ r
+        # a local minimum of |F|²: its gradient Aᵀ F vanishes against |F| |A|
+        if fresh and np.linalg.norm(sv * g) <= 1e-10 * np.linalg.norm(r) * sv[0]:
+            status = "stalled"
+            break
+        accepted = False
+        for _ in range(40):
+            d = -vt.T @ (sv * g / (sv**2 + mu))
+            big = float(np.max(np.abs(d)))
+            if big > radius:
+                d *= radius / big
+                big = radius
+            r_t = residual_of(x + d * scale)[0]
+            rho = -1.0
+            if np.all(np.isfinite(r_t)):
+                lin = r + a @ d
+                predicted = float(r @ r - lin @ lin)
+                if predicted > 0.0:
+                    rho = float(r @ r - r_t @ r_t) / predicted
+            if rho > ACCEPT:
+                x = x + d * scale
+                mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                nu = 2.0
+                if rho > 0.75:
+                    radius = max(radius, 2.0 * big)
+                if broyden and rho > BROYDEN_KEEP:  # the secant update: A δ = ΔF
+                    a = a + np.outer((r_t - r) - a @ d, d) / float(d @ d)
+                    fresh = False
+                else:
+                    a = None
+                r = r_t
+                history.append(float(np.max(np.abs(r))))
+                accepted = True
+                break
+            if not fresh:
+                a = None  # an updated Jacobian failed: a fresh one before shrinking the step
+                break
+            mu *= nu
+            nu *= 2.0
+            radius = 0.5 * big
+        if not accepted and fresh:
+            status = "stalled"
+            break
+    res = float(np.max(np.abs(r)))
+    monodromy = jacobian(P, x, h)
+    evaluations += 2 * n
     if not np.all(np.isfinite(monodromy)):
         raise FloquetError(
             f"the map fails within a difference step ({step:g} scaled) of the best state "
             f"(residual {res:.3g}): a perturbed rollout stopped, so there is no monodromy matrix"
         )
+    a_end = monodromy * scale[None, :] / scale[:, None] - np.eye(n)
     return FixedPoint(
         x=x,
         residual=res,
         monodromy=monodromy,
-        iterations=it,
+        iterations=jacobians,
         converged=res < tol,
+        status=status if res >= tol else "converged",
+        evaluations=evaluations,
+        sigma_min=float(np.linalg.svd(a_end, compute_uv=False)[-1]),
+        history=tuple(history),
+        method=METHOD,
     )
 
 

@@ -40,6 +40,7 @@ from aerobat.dynamics import (
     FDC_MIN,
     FDC_ZP,
     I_BODY,
+    S_AERO_SMOOTH_W,
     S_KD1,
     S_KD2,
     S_KP2,
@@ -470,7 +471,18 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
     q = joint_forces(m.s, theta, v[0:4], n_sides, sc.q)
     stretch, _ = rod_forces(m.s, m.vec, v, r_wb, ks_pts, q, n_sides, sc.trig, sc.work_r)
     aero_w = aero_forces(
-        m.vec, m.ints, m.strips, v, r_wb, q, n_sides, sc.trig, sc.work_a, sc.total, sc.strip_f
+        m.vec,
+        m.ints,
+        m.strips,
+        m.s[S_AERO_SMOOTH_W],
+        v,
+        r_wb,
+        q,
+        n_sides,
+        sc.trig,
+        sc.work_a,
+        sc.total,
+        sc.strip_f,
     )
     vdot = ws.vdot
     q_scale = 2.0 if mirror else 1.0  # mirrored: q is the left wing's, h already doubled
@@ -571,7 +583,18 @@ def evaluate_terms(m, y, r_wb, q1):
     rod_forces(m.s, m.vec, v, r_wb, ks_pts, q_rod, 2, sc.trig, sc.work_r)
     q_aero = np.zeros(10)
     aero_w = aero_forces(
-        m.vec, m.ints, m.strips, v, r_wb, q_aero, 2, sc.trig, sc.work_a, sc.total, sc.strip_f
+        m.vec,
+        m.ints,
+        m.strips,
+        m.s[S_AERO_SMOOTH_W],
+        v,
+        r_wb,
+        q_aero,
+        2,
+        sc.trig,
+        sc.work_a,
+        sc.total,
+        sc.strip_f,
     )
     return Terms(
         ydot,

@@ -250,7 +250,18 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
     row[C_RES] = max(loop_residual(m.ks, q1_new[0]), loop_residual(m.ks, q1_new[1]))
     scratch[:] = 0.0
     row[C_AERO : C_AERO + 3] = dyn.aero_forces(
-        m.vec, m.ints, m.strips, v, r_wb, scratch, 2, trig, sc.work_a, sc.total, sc.strip_f
+        m.vec,
+        m.ints,
+        m.strips,
+        m.s[dyn.S_AERO_SMOOTH_W],
+        v,
+        r_wb,
+        scratch,
+        2,
+        trig,
+        sc.work_a,
+        sc.total,
+        sc.strip_f,
     )
     # the ω_B rows of Q_aero: Σ r × f about the body origin, in B (aero_forces)
     row[C_AERO_M : C_AERO_M + 3] = scratch[7:10]
@@ -521,6 +532,7 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     s[dyn.S_PITCH_REF] = deg_to_rad(ct.pitch_ref_deg)
     s[dyn.S_AERO_SCALE] = ae.scale
     s[dyn.S_ROD_LIMIT] = sp.rod_stretch_limit_m
+    s[dyn.S_AERO_SMOOTH_W] = ae.smooth_width_m_s if ae.model == "smooth" else 0.0
     strips, plates, coms = pack_planform(settings, l_elbow, l_tip)
     vec = np.zeros((dyn.N_V, 3))
     vec[dyn.V_P_SHOULDER] = p_shoulder
@@ -553,6 +565,7 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     y0[dyn.Y_TH : dyn.Y_TH + 4] = [th_s, th_e, th_s, th_e]
     y0[dyn.Y_CRANK : dyn.Y_CRANK + 2] = q_ks[ks.packed.crank_link[0]]
     y0[dyn.Y_FDC : dyn.Y_FDC + 2 * n_f] = np.concatenate([l_zp, l_zp])
+    y0[dyn.Y_V + 8] = sm.pitch_rate_rad_s  # ω_y (B): 0 at rest, or a kick
     r0 = rot_y(deg_to_rad(sm.pitch_deg))  # R_y(θ_y): positive θ_y is nose-down
     n_steps = round(sm.t_end_s / sm.dt_s)
     return Packed(

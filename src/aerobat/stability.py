@@ -1,13 +1,13 @@
 """Stability of the wingbeat: the robot's wingbeat map, its periodic orbit, Floquet multipliers,
-and the pitch stabiliser K_c designed on the linearised map.
+and the pitch stabiliser K_c designed on the linearised map (docs/stability.md).
 
 The section
 -----------
 The crank speed loop drives the crank to ω_ref = 2π f, so a flapping flight is a periodic
 system of period T = 1/f. The section is a fixed crank angle, and the wingbeat map P takes
 the state there to the state one crank revolution later (the flow until the crank has turned
-by exactly 2π: whole RK4 steps, then one shorter step onto the section,
-:meth:`WingbeatMap.flow_to_section`).
+by exactly 2π: whole RK4 steps, then shorter steps onto the section,
+:meth:`WingbeatMap.flow_to_crank`).
 On the section the crank angle is fixed, so a crank phase shift — neutral, the speed loop
 does not hold a phase — is not a state. One motor drives both wings (the seed's Aerobat), so
 both cranks share one rate. The state at the section, with the cyclic coordinates removed
@@ -21,7 +21,19 @@ both cranks share one rate. The state at the section, with the cyclic coordinate
 
 The position x_B is cyclic (nothing depends on it) and dropped. ``symmetric=True`` keeps only
 the mirror-symmetric motions (both wings alike, no lateral motion): the longitudinal problem of
-the seed, in half the dimension, for a symmetric orbit.
+the seed, in half the dimension. On a mirror-symmetric orbit (no side wind) the full map's
+monodromy splits into a longitudinal block (the symmetric map's) and a lateral block (the
+antisymmetric motions: roll, yaw, side-slip, the wings' differences), which
+:func:`stability` computes apart and labels.
+
+The orbit
+---------
+:func:`find_orbit`: Levenberg–Marquardt shooting (:func:`aerobat.floquet.newton_fixed_point`)
+from the state after ``settle_beats`` wingbeats, and where that has no orbit nearby (a flight
+still drifting, or passing the ghost of a fold), from what the flight does next: the state it
+settles to, the centre of the cycle it locks into, its closest return. The search runs on the
+smooth strip model (:mod:`aerobat.aero`): the seed model's map jumps wherever a strip switches
+inside a step, so an orbit of the seed model is the smooth one continued onto the seed's map.
 
 One map evaluation is one wingbeat of the same compiled rollout as a flight
 (:func:`aerobat.sim.rollout`), a batch of them runs on threads (one per core).
@@ -32,8 +44,10 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -43,9 +57,21 @@ from aerobat import sim as S
 from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
 
-FD_STEP = 1e-4  # central-difference step, in scaled units (docs/stability.md)
+#: central-difference step (scaled) by strip model: the smooth model's map is smooth down to
+#: its rounding (1e-13), the seed's jumps every ~5e-5 (docs/stability.md): a step that spans
+#: several jumps averages them
+FD_STEP = {"smooth": 1e-5, "seed": 1e-4}
 NEWTON_TOL = 1e-8  # scaled residual of the periodic orbit
 SETTLE_BEATS = 20  # the first guess of the orbit: the state after this many wingbeats
+SEARCH_BEATS = 120  # then the flight this much longer, for the orbit it settles to or circles
+MAX_PERIOD = 8  # period-k orbits tried (k ≤ this) where the flight locks into one
+POLISH_BELOW = 1e-3  # a search attempt that ended below this residual is given a second go
+SEED_ITER = 6  # difference Jacobians for continuing an orbit onto the seed model's map
+PIECES = 20  # sub-sections per wingbeat of the lifted linearisation (synthesize_kc)
+LINEAR_SHARE = 0.8  # of an FDC's room to its bound that the law's swing on the orbit may use
+GAIN_PATH = (0.25, 0.5, 0.75, 1.0)  # the gain raised in these steps to follow the orbit
+REFINED_GAIN = 0.01  # refinement stops when the gain moves less than this share of itself
+AeroModel = Literal["seed", "smooth"]
 
 
 def euler_zyx(r: np.ndarray) -> tuple[float, float, float]:
@@ -68,6 +94,19 @@ def rotation_zyx(psi: float, theta: float, phi: float) -> np.ndarray:
     return rz @ ry @ rx
 
 
+def with_aero_model(settings: Settings, model: AeroModel | None) -> Settings:
+    """The settings with ``aero.model`` replaced (None: unchanged)."""
+    if model is None or model == settings.aero.model:
+        return settings
+    return settings.with_overrides(aero={"model": model})
+
+
+def model_label(settings: Settings) -> str:
+    """The strip model a result used: "seed", or "smooth (w = 0.01 m/s)"."""
+    ae = settings.aero
+    return "seed" if ae.model == "seed" else f"smooth (w = {ae.smooth_width_m_s:g} m/s)"
+
+
 @dataclass
 class WingbeatMap:
     """The map from one wingbeat to the next, for a design and settings (module docstring).
@@ -77,7 +116,9 @@ class WingbeatMap:
     packed : aerobat.sim.Packed
     period_s : float
     n_steps : int
-        RK4 steps per wingbeat.
+        RK4 steps per wingbeat (of ``packed.dt``).
+    beats : int
+        Wingbeats per map application: P^beats (a period-k orbit is a fixed point of P^k).
     names : list of str
         The section state's components; ``scale`` (n,) their scales.
     """
@@ -86,6 +127,7 @@ class WingbeatMap:
     settings: Settings
     symmetric: bool = False
     workers: int | None = None
+    beats: int = 1
     packed: S.Packed = field(init=False)
 
     def __post_init__(self):
@@ -94,19 +136,27 @@ class WingbeatMap:
         if f <= 0:
             raise DesignError("the wingbeat map needs a flapping frequency > 0 Hz")
         self.packed = S.pack_model(self.design, s)
+        dt = self.packed.dt
         self.period_s = 1.0 / f
-        steps = self.period_s / s.sim.dt_s
+        steps = self.period_s / dt
         self.n_steps = round(steps)
         if abs(steps - self.n_steps) > 1e-6 * steps:
             raise DesignError(
                 f"a wingbeat of {self.period_s:g} s is not a whole number of steps of "
-                f"dt_s = {s.sim.dt_s:g} s: choose dt so that 1/(f dt) is an integer"
+                f"dt_s = {dt:g} s: choose dt so that 1/(f dt) is an integer"
             )
         wind = s.aero.wind_m_s
         self.heading_cyclic = wind[0] == 0.0 and wind[1] == 0.0
+        self.mirror_symmetric = wind[1] == 0.0  # the design and the law are mirror-symmetric
+        if self.symmetric and not self.mirror_symmetric:
+            raise DesignError(
+                f"the symmetric (longitudinal) map needs a flight without side wind; the wind "
+                f"{list(wind)} m/s blows from the side: use the full map"
+            )
         self.n_f = len(self.packed.fdc_names)
         self.q1_ref = self.packed.q1_0.copy()
         self.crank_ref = 0.0
+        self.flight_state = None  # (y, R, q1) where the last settle/sections left the flight
         self._build_names()
 
     # -- the section coordinates ---------------------------------------------------------
@@ -191,10 +241,14 @@ class WingbeatMap:
         att = [theta, phi] if self.heading_cyclic else [psi, theta, phi]
         return np.concatenate([att, th, rates, v_w, om, crank_rate, lengths, length_rates])
 
-    def from_section(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The kernel state (y, R_WB) of a section state x (position at the origin)."""
+    def from_section(
+        self, x: np.ndarray, crank: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel state (y, R_WB) of a section state x (position at the origin; the crank
+        at ``crank``, default the section's)."""
         y = self.packed.y0.copy()
         y[dyn.Y_X : dyn.Y_X + 3] = 0.0
+        y[dyn.Y_CRANK : dyn.Y_CRANK + 2] = self.crank_ref if crank is None else crank
         nf = self.n_f
         if self.symmetric:
             theta = x[0]
@@ -203,7 +257,6 @@ class WingbeatMap:
             y[dyn.Y_V : dyn.Y_V + 4] = np.tile(x[3:5], 2)
             y[dyn.Y_V + 4 : dyn.Y_V + 7] = [x[5], 0.0, x[6]]
             y[dyn.Y_V + 7 : dyn.Y_V + 10] = [0.0, x[7], 0.0]
-            y[dyn.Y_CRANK : dyn.Y_CRANK + 2] = self.crank_ref
             y[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 2] = x[8]
             y[dyn.Y_FDC : dyn.Y_FDC + 2 * nf] = np.tile(x[9 : 9 + nf], 2)
             y[dyn.Y_FDC + 2 * nf : dyn.Y_FDC + 4 * nf] = np.tile(x[9 + nf : 9 + 2 * nf], 2)
@@ -215,7 +268,6 @@ class WingbeatMap:
         y[dyn.Y_V : dyn.Y_V + 4] = x[k + 4 : k + 8]
         y[dyn.Y_V + 4 : dyn.Y_V + 7] = x[k + 8 : k + 11]
         y[dyn.Y_V + 7 : dyn.Y_V + 10] = x[k + 11 : k + 14]
-        y[dyn.Y_CRANK : dyn.Y_CRANK + 2] = self.crank_ref
         y[dyn.Y_CRANK_RATE : dyn.Y_CRANK_RATE + 2] = x[k + 14]
         y[dyn.Y_FDC : dyn.Y_FDC + 4 * nf] = x[k + 15 : k + 15 + 4 * nf]
         return y, r
@@ -230,16 +282,17 @@ class WingbeatMap:
         )
         return y1, r1, q11, status
 
-    def flow_to_section(self, y, r, q1, model: dyn.Model | None = None):
-        """(y, R, q1, status) when the crank has turned by exactly 2π from y's crank angle:
-        whole steps while more than 1.5 steps remain, then steps of the remaining time by the
-        crank rate until the crank lies on the section (to 1e-13 rad)."""
+    def flow_to_crank(self, y, r, q1, turn: float = 2 * math.pi, model: dyn.Model | None = None):
+        """(y, R, q1, status) when the crank has turned by exactly ``turn`` (rad) from y's crank
+        angle: whole steps while more than 1.5 steps remain, then steps of the remaining time
+        by the crank rate until the crank lies on the section (to 1e-13 rad)."""
         m = model or self.packed.model
         dt = self.packed.dt
-        target = y[dyn.Y_CRANK] + 2 * math.pi
-        n = max(1, self.n_steps - 2)
+        target = y[dyn.Y_CRANK] + turn
+        n_turn = round(self.n_steps * turn / (2 * math.pi))
+        n = max(1, n_turn - 2)
         _, status, _, y, r, q1 = S.rollout(m, y, r, q1, dt, n, n, 0.0, False)
-        for _ in range(self.n_steps):
+        for _ in range(n_turn):
             if status != dyn.STATUS_OK:
                 break
             gap = target - y[dyn.Y_CRANK]
@@ -250,19 +303,29 @@ class WingbeatMap:
             _, status, _, y, r, q1 = S.rollout(m, y, r, q1, h, 1, 1, 0.0, False)
         return y, r, q1, status
 
+    def flow_to_section(self, y, r, q1, model: dyn.Model | None = None):
+        """:meth:`flow_to_crank` over one revolution: one wingbeat onto the section."""
+        return self.flow_to_crank(y, r, q1, 2 * math.pi, model)
+
     def _one(self, x: np.ndarray, model: dyn.Model | None = None) -> np.ndarray:
         y, r = self.from_section(x)
-        y1, r1, _, status = self.flow_to_section(y, r, self.q1_ref, model)
-        if status != dyn.STATUS_OK:
-            return np.full(self.n, np.nan)
-        return self.to_section(y1, r1)
+        q1 = self.q1_ref
+        for _ in range(self.beats):
+            y, r, q1, status = self.flow_to_section(y, r, q1, model)
+            if status != dyn.STATUS_OK:
+                return np.full(self.n, np.nan)
+        return self.to_section(y, r)
+
+    def _pool_map(self, fn, *args):
+        tasks = len(args[0])
+        with ThreadPoolExecutor(max(1, min(self.workers or os.cpu_count() or 1, tasks))) as pool:
+            return list(pool.map(fn, *args))
 
     def __call__(self, xs: np.ndarray, models=None) -> np.ndarray:
-        """P on a batch (B, n) -> (B, n), in parallel; NaN rows for failed wingbeats."""
+        """P^beats on a batch (B, n) -> (B, n), in parallel; NaN rows for failed wingbeats."""
         xs = np.atleast_2d(xs)
         models = models or [None] * len(xs)
-        with ThreadPoolExecutor(min(self.workers or os.cpu_count() or 1, len(xs))) as pool:
-            return np.array(list(pool.map(self._one, xs, models)))
+        return np.array(self._pool_map(self._one, xs, models))
 
     def settle(self, n_beats: int = SETTLE_BEATS) -> np.ndarray:
         """The section state after n_beats wingbeats from the settings' initial state (the
@@ -276,7 +339,261 @@ class WingbeatMap:
             )
         self.q1_ref = q1.copy()
         self.crank_ref = float(y[dyn.Y_CRANK])
+        self.flight_state = (y, r, q1)
         return self.to_section(y, r)
+
+    def sections(self, n_beats: int) -> np.ndarray:
+        """The flight continued from where :meth:`settle` (or the last call) left it: its
+        section states, one per wingbeat (≤ n_beats rows: fewer if it fails)."""
+        if self.flight_state is None:
+            raise RuntimeError("WingbeatMap.sections continues a flight: call settle() first")
+        y, r, q1 = self.flight_state
+        out = []
+        for _ in range(n_beats):
+            y1, r1, q11, status = self.flow_to_section(y, r, q1)
+            if status != dyn.STATUS_OK:
+                break
+            y, r, q1 = y1, r1, q11
+            out.append(self.to_section(y, r))
+        self.flight_state = (y, r, q1)
+        return np.array(out).reshape(-1, self.n)
+
+    def adopt(self, other: WingbeatMap) -> None:
+        """Take another map's section reference (crank angle and KS warm start): the maps of
+        two strip models, or the symmetric and the full map, of one design then share their
+        section."""
+        self.q1_ref = other.q1_ref.copy()
+        self.crank_ref = other.crank_ref
+
+    # -- the mirror symmetry ---------------------------------------------------------------
+
+    def symmetry_bases(self) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """For the full map: E (n, n_s) with x = E x_s the full state of a symmetric map's state
+        x_s (both wings alike), N (n, n − n_s) an orthonormal basis of the antisymmetric
+        motions (scaled coordinates), and the names of N's columns.
+
+        The mirror y → −y negates yaw, roll, the lateral speed and the roll and yaw rates and
+        swaps the wings (their angles, rates and FDCs): E spans what it leaves alone, N what it
+        negates.
+        """
+        if self.symmetric:
+            raise ValueError("symmetry_bases is for the full map")
+        sym_names = WingbeatMap._symmetric_names(self)
+        index = {name: i for i, name in enumerate(self.names)}
+        e = np.zeros((self.n, len(sym_names)))
+        for j, name in enumerate(sym_names):
+            pair = [index.get(f"{name} {side}") for side in ("left", "right")]
+            if pair[0] is not None:
+                e[pair, j] = 1.0
+            else:
+                e[index[name], j] = 1.0
+        anti, anti_names = [], []
+        for name in ("yaw", "roll", "lateral speed", "roll rate", "yaw rate"):
+            if name in index:
+                col = np.zeros(self.n)
+                col[index[name]] = 1.0
+                anti.append(col)
+                anti_names.append(name)
+        for name in sym_names:
+            left, right = index.get(f"{name} left"), index.get(f"{name} right")
+            if left is not None:
+                col = np.zeros(self.n)
+                col[left], col[right] = 1.0 / math.sqrt(2.0), -1.0 / math.sqrt(2.0)
+                anti.append(col)
+                anti_names.append(f"{name} left − right")
+        return e, np.array(anti).T, anti_names
+
+    @staticmethod
+    def _symmetric_names(wmap: WingbeatMap) -> list[str]:
+        names = ["pitch", "shoulder angle", "elbow angle", "shoulder rate", "elbow rate"]
+        names += ["forward speed", "vertical speed", "pitch rate", "crank rate"]
+        names += [f"FDC {n}" for n in wmap.packed.fdc_names]
+        names += [f"FDC {n} rate" for n in wmap.packed.fdc_names]
+        return names
+
+    def longitudinal_share(self, vectors: np.ndarray) -> np.ndarray:
+        """The share (0…1) of each (scaled) eigenvector column in the mirror-symmetric motions:
+        1 for a longitudinal mode, 0 for a lateral one (full map; all 1 on the symmetric)."""
+        if self.symmetric:
+            return np.ones(vectors.shape[1])
+        _, n_anti, _ = self.symmetry_bases()
+        anti = np.sum(np.abs(n_anti.T @ vectors) ** 2, axis=0)
+        return 1.0 - anti / np.sum(np.abs(vectors) ** 2, axis=0)
+
+
+# ---------------------------------------------------------------------------------------------
+# The orbit
+
+
+@dataclass(frozen=True)
+class Orbit:
+    """A periodic orbit of a wingbeat map, and how it was found (:func:`find_orbit`).
+
+    Attributes
+    ----------
+    fixed_point : aerobat.floquet.FixedPoint
+        On the map P^period_beats.
+    period_beats : int
+    first_guess : str
+        Which state the converged (or best) solve started from.
+    flight : dict
+        What the flight from the settings' initial state did: ``beats`` flown, ``settles``
+        (its last wingbeat's scaled change below 1e-6), ``recurrence_beats`` (p ≥ 1 with the
+        smallest scaled distance between its last state and the one p wingbeats before) and
+        that ``recurrence`` distance.
+    attempts : list of dict
+        Every solve: first guess, period, status, residual.
+    evaluations : int
+        Wingbeat-map evaluations, the flight's wingbeats included.
+    """
+
+    fixed_point: floquet.FixedPoint
+    period_beats: int
+    first_guess: str
+    flight: dict
+    attempts: list
+    evaluations: int = 0
+
+
+def _recurrence(xs: np.ndarray, scale: np.ndarray) -> tuple[int, float]:
+    """(p, d): the p ≥ 1 minimising the scaled distance d between the last state and the one
+    p wingbeats before it."""
+    last = xs[-1]
+    d = np.max(np.abs(xs[-2::-1] - last) / scale, axis=1)
+    p = int(np.argmin(d)) + 1
+    return p, float(d[p - 1])
+
+
+def find_orbit(
+    wmap: WingbeatMap,
+    *,
+    settle_beats: int = SETTLE_BEATS,
+    search_beats: int = SEARCH_BEATS,
+    step: float | None = None,
+    tol: float = NEWTON_TOL,
+    max_iter: int = 8,
+    max_period: int = MAX_PERIOD,
+    start: np.ndarray | None = None,
+    start_label: str = "the given state",
+    section: WingbeatMap | None = None,
+    search: bool = True,
+) -> Orbit:
+    """The periodic orbit of the wingbeat map nearest the settings' flight (module docstring).
+
+    1. Shooting (Levenberg–Marquardt) from ``start``, or else from the state after
+       ``settle_beats`` wingbeats of the settings' flight.
+    2. If that does not converge: the flight continued ``search_beats`` wingbeats, and shooting
+       from the state it reaches (a flight settling onto a stable orbit), from the mean of its
+       last recurrence (the centre of a cycle it locks into: an unstable orbit it circles), and
+       from its closest return (the smallest one-wingbeat change).
+    3. If none converges and the flight recurs every p ≤ ``max_period`` wingbeats: shooting on
+       P^p from its last state (a period-p orbit).
+
+    ``section``: a map whose section (crank angle, KS warm start) to take, so that ``start``
+    (a state of that map) need not wait for a settling flight; ``search=False`` stops after
+    ``start`` (a continuation step).
+
+    Returns
+    -------
+    Orbit
+        The first converged solve, else the best (the smallest residual), with every attempt.
+    """
+    step = FD_STEP[wmap.settings.aero.model] if step is None else step
+    attempts: list[dict] = []
+    best: tuple[floquet.FixedPoint, int, str] | None = None
+    wingbeats = 0  # evaluations, in wingbeats
+
+    first_iter = max(1, min(3, max_iter))  # the settled state: a short try before the search
+
+    def solve(x0, label, period=1, max_iter=max_iter):
+        nonlocal best, wingbeats
+        p = wmap
+        if period != 1:
+            p = WingbeatMap(wmap.design, wmap.settings, wmap.symmetric, wmap.workers, period)
+            p.adopt(wmap)
+        try:
+            fp = floquet.newton_fixed_point(
+                p, x0, wmap.scale, step=step, tol=tol, max_iter=max_iter
+            )
+        except floquet.FloquetError as err:
+            attempts.append({"first_guess": label, "period_beats": period, "error": str(err)})
+            return None
+        wingbeats += fp.evaluations * period
+        attempts.append(
+            {
+                "first_guess": label,
+                "period_beats": period,
+                "status": fp.status,
+                "residual": fp.residual,
+                "jacobians": fp.iterations,
+            }
+        )
+        if best is None or fp.residual < best[0].residual:
+            best = (fp, period, label)
+        return fp if fp.converged else None
+
+    flight = {"beats": 0}
+    if section is not None:
+        wmap.adopt(section)
+    if start is not None:
+        if section is None:
+            wmap.settle(settle_beats)  # the section (the crank angle) of the settled flight
+            flight = {"beats": settle_beats}
+        fp = solve(np.asarray(start, float), start_label)
+        if fp is not None:
+            return Orbit(fp, 1, start_label, flight, attempts, wingbeats)
+        if not search:
+            return _best_orbit(best, flight, attempts, wingbeats)
+    x_settled = wmap.settle(settle_beats)
+    wingbeats += settle_beats if flight["beats"] == 0 else 0
+    flight = {"beats": settle_beats}
+    fp = solve(x_settled, f"the flight's state after {settle_beats} wingbeats", max_iter=first_iter)
+    if fp is not None:
+        return Orbit(fp, 1, attempts[-1]["first_guess"], flight, attempts, wingbeats)
+    xs = np.vstack([x_settled, wmap.sections(search_beats)])
+    beats = settle_beats + len(xs) - 1
+    wingbeats += len(xs) - 1
+    steps = np.max(np.abs(np.diff(xs, axis=0)) / wmap.scale, axis=1)
+    p, dist = _recurrence(xs, wmap.scale) if len(xs) > 2 else (1, float("inf"))
+    flight = {
+        "beats": beats,
+        "settles": bool(steps.size and steps[-1] < 1e-6),
+        "recurrence_beats": p,
+        "recurrence": dist,
+        "last_step": float(steps[-1]) if steps.size else float("nan"),
+    }
+    if len(xs) - 1 < search_beats:
+        flight["failed_after_beats"] = beats
+    guesses = [(xs[-1], f"the flight's state after {beats} wingbeats")]
+    if p > 1 and len(xs) > p:
+        guesses.append((xs[-p:].mean(axis=0), f"the centre of the flight's {p}-wingbeat cycle"))
+    k = int(np.argmin(steps)) if steps.size else 0
+    guesses.append((xs[k], f"the flight's closest return (after {settle_beats + k} wingbeats)"))
+    for x0, label in guesses:
+        fp = solve(x0, label)
+        if fp is not None:
+            return Orbit(fp, 1, label, flight, attempts, wingbeats)
+    if best is not None and best[1] == 1 and best[0].residual < POLISH_BELOW:
+        # the best attempt came close: give it a second budget from where it stopped
+        fp = solve(best[0].x, best[2] + ", again")
+        if fp is not None:
+            return Orbit(fp, 1, best[2] + ", again", flight, attempts, wingbeats)
+    if 1 < p <= max_period and dist < 0.05:
+        label = f"the flight's state after {beats} wingbeats, as a period-{p} orbit"
+        fp = solve(xs[-1], label, period=p)
+        if fp is not None:
+            return Orbit(fp, p, label, flight, attempts, wingbeats)
+    return _best_orbit(best, flight, attempts, wingbeats)
+
+
+def _best_orbit(best, flight, attempts, wingbeats) -> Orbit:
+    if best is None:
+        raise floquet.FloquetError(
+            "no first guess of the orbit gives a Jacobian: "
+            + "; ".join(a.get("error", a.get("status", "")) for a in attempts)
+        )
+    fp, period, label = best
+    return Orbit(fp, period, label, flight, attempts, wingbeats)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -299,15 +616,30 @@ def mode_label(vector: np.ndarray, names: list[str]) -> str:
 RESULTS = {
     "design": ("", "design name"),
     "controller": ("", "open or pitch"),
+    "model": ("", "the strip model of every number: seed, or smooth with its width"),
+    "map": ("", "longitudinal (the symmetric map) or full (both wings, lateral motions too)"),
     "period_s": ("s", "the wingbeat period T = 1/f"),
+    "period_beats": ("1", "wingbeats per period of the orbit (1, or k of a period-k orbit)"),
     "orbit_residual": ("1", "max |P(x) − x| / scale at the periodic orbit"),
-    "converged": ("", "whether Newton shooting reached the tolerance"),
+    "converged": ("", "whether the orbit's residual reached the tolerance"),
+    "tolerance": ("1", "the residual tolerance"),
+    "method": ("", "how the orbit was solved (shooting method, difference step, search)"),
+    "status": ("", "how the solve ended: converged, stalled, iterations, domain"),
+    "first_guess": ("", "the state the solve started from"),
+    "sigma_min": ("1", "smallest singular value of P' − I (scaled): near 0, a multiplier near 1"),
     "multipliers": ("1", "Floquet multipliers [re, im], largest |λ| first"),
     "max_abs": ("1", "the largest |λ| (< 1: the orbit attracts)"),
+    "max_abs_longitudinal": ("1", "the largest |λ| of the longitudinal (symmetric) modes"),
+    "max_abs_lateral": ("1", "the largest |λ| of the lateral modes (full map; else null)"),
     "modes": ("", "the dominant states of each multiplier's eigenvector"),
+    "mode_kinds": ("", "longitudinal or lateral, by the eigenvector's mirror symmetry"),
     "orbit": ("", "the orbit at the section: pitch_deg, velocity_W_m_s"),
     "state_names": ("", "the section state's components (symmetric: longitudinal only)"),
     "pitch_mode": ("", "the mode with the largest pitch share: multiplier, |λ|, |eigenvector|"),
+    "flight": ("", "what the settings' flight did (beats flown, recurrence, settles)"),
+    "search": ("", "the smooth model's orbit the seed model's was continued from (seed only)"),
+    "saturation": ("", "closed loop: time share of the orbit with l_ref at an FDC bound"),
+    "evaluations": ("1", "wingbeat-map evaluations (each one wingbeat of the kernel)"),
     "wall_s": ("s", "wall time"),
 }
 
@@ -328,10 +660,30 @@ class Stability:
     monodromy: np.ndarray
     scale: np.ndarray
     wall_s: float
+    model: str = "seed"
+    map: str = "longitudinal"
+    kinds: tuple = ()
+    period_beats: int = 1
+    tolerance: float = NEWTON_TOL
+    method: str = ""
+    status: str = ""
+    first_guess: str = ""
+    sigma_min: float = float("nan")
+    flight: dict = field(default_factory=dict)
+    search: dict | None = None
+    saturation: dict | None = None
+    evaluations: int = 0
+    crank_ref: float = field(default=0.0, repr=False)  # the section's crank angle, rad
+    q1_ref: np.ndarray | None = field(default=None, repr=False)  # its KS warm start
 
     @property
     def max_abs(self) -> float:
         return float(np.max(np.abs(self.values)))
+
+    def max_abs_of(self, kind: str) -> float | None:
+        """The largest |λ| of the ``"longitudinal"`` or ``"lateral"`` modes (None: none)."""
+        picked = [abs(v) for v, k in zip(self.values, self.kinds, strict=True) if k == kind]
+        return float(max(picked)) if picked else None
 
     @property
     def modes(self) -> list[str]:
@@ -345,6 +697,13 @@ class Stability:
         i = self.names.index(name)
         share = np.abs(self.vectors[i, :]) ** 2 / np.sum(np.abs(self.vectors) ** 2, axis=0)
         return int(np.argmax(share))
+
+    def dominant(self, kind: str | None = None) -> int:
+        """Index of the largest |λ| (of the modes of ``kind``, "longitudinal" or "lateral")."""
+        ok = [i for i, k in enumerate(self.kinds) if kind is None or k == kind]
+        if not ok:
+            raise KeyError(f"no {kind} mode on the {self.map} map")
+        return max(ok, key=lambda i: abs(self.values[i]))
 
     def orbit(self) -> dict:
         i_pitch = self.names.index("pitch")
@@ -366,12 +725,23 @@ class Stability:
         return {
             "design": self.design,
             "controller": self.controller,
+            "model": self.model,
+            "map": self.map,
             "period_s": self.period_s,
+            "period_beats": self.period_beats,
             "orbit_residual": self.orbit_residual,
             "converged": self.converged,
+            "tolerance": self.tolerance,
+            "method": self.method,
+            "status": self.status,
+            "first_guess": self.first_guess,
+            "sigma_min": self.sigma_min,
             "multipliers": [[float(v.real), float(v.imag)] for v in self.values],
             "max_abs": self.max_abs,
+            "max_abs_longitudinal": self.max_abs_of("longitudinal"),
+            "max_abs_lateral": self.max_abs_of("lateral"),
             "modes": self.modes,
+            "mode_kinds": list(self.kinds),
             "orbit": self.orbit(),
             "state_names": self.names,
             "pitch_mode": {
@@ -379,8 +749,208 @@ class Stability:
                 "abs": float(abs(self.values[k])),
                 "eigenvector_abs": np.abs(self.vectors[:, k]).tolist(),
             },
+            "flight": self.flight,
+            "search": self.search,
+            "saturation": self.saturation,
+            "evaluations": self.evaluations,
             "wall_s": self.wall_s,
         }
+
+
+def orbit_pitch(wmap: WingbeatMap, x: np.ndarray, beats: int = 1) -> np.ndarray:
+    """The pitch θ_y (rad) at every RK4 step of ``beats`` wingbeats from the section state x
+    (its first sample x's own)."""
+    y, r = wmap.from_section(x)
+    n = wmap.n_steps * beats
+    samples, _, done, *_ = S.rollout(
+        wmap.packed.model, y, r, wmap.q1_ref, wmap.packed.dt, n, 1, 0.0, True
+    )
+    return samples[: done + 1, S.C_PITCH]
+
+
+def saturation(wmap: WingbeatMap, x: np.ndarray, beats: int = 1) -> dict | None:
+    """The closed loop's saturation along ``beats`` wingbeats from the section state x: the
+    share of RK4 steps at which l_ref,zp + K_c (θ_y,ref − θ_y) lies outside [l_min, l_max]
+    for any FDC, and for each (None in open loop).
+
+    The pitch is the kernel's at every step; the law's own clip is what this counts."""
+    m = wmap.packed.model
+    if m.ints[dyn.F_CLOSED_LOOP] == 0:
+        return None
+    pitch = orbit_pitch(wmap, x, beats)
+    fdc = m.fdc
+    l_free = fdc[dyn.FDC_ZP][None, :] + np.outer(m.s[dyn.S_PITCH_REF] - pitch, fdc[dyn.FDC_KC])
+    out = (l_free < fdc[dyn.FDC_MIN][None, :]) | (l_free > fdc[dyn.FDC_MAX][None, :])
+    names = wmap.packed.fdc_names
+    return {
+        "fraction": float(np.mean(np.any(out, axis=1))),
+        "by_fdc": {n: float(v) for n, v in zip(names, out.mean(axis=0), strict=True)},
+        "beats": beats,
+    }
+
+
+def _lateral_block(full: WingbeatMap, x_full: np.ndarray, step: float) -> tuple[np.ndarray, int]:
+    """The full map's monodromy restricted to the antisymmetric motions (scaled, in the basis
+    of :meth:`WingbeatMap.symmetry_bases`) at a mirror-symmetric state, by central differences
+    along the basis: P(x + h n) and P(x − h n) are each other's mirror images there, so their
+    difference is exactly antisymmetric."""
+    _, n_anti, _ = full.symmetry_bases()
+    sc = full.scale
+    d = n_anti * sc[:, None] * step  # (n, m) the steps, full units
+    xs = np.vstack([x_full + d.T, x_full - d.T])
+    out = full(xs)
+    m = n_anti.shape[1]
+    cols = (out[:m] - out[m:]) / (2.0 * step) / sc  # (m, n) scaled responses
+    return n_anti.T @ cols.T, 2 * m
+
+
+def continue_orbit(
+    design: Design,
+    path: list[Settings],
+    x0: np.ndarray,
+    section: WingbeatMap,
+    *,
+    symmetric: bool,
+    step: float | None = None,
+    tol: float = NEWTON_TOL,
+    workers: int | None = None,
+    label: str = "continued",
+    depth: int = 3,
+    before: Settings | None = None,
+) -> _Solved | None:
+    """The orbit of ``path[-1]`` by continuation: each settings' orbit shot from the one
+    before (``x0`` that of the settings before ``path[0]``, a state of ``section``'s map), a
+    step halved up to ``depth`` times where it does not converge (None: it never did).
+
+    For a gain raised in steps (``[K/4, K/2, 3K/4, K]``) the orbit moves a little each time,
+    where the flight from rest may not find it at all. ``before``: the settings of x0 (for
+    halving the first step)."""
+    x, sec, solved = x0, section, None
+    for i, settings in enumerate(path):
+        solved = solve_orbit(
+            design,
+            settings,
+            symmetric=symmetric,
+            step=step,
+            tol=tol,
+            workers=workers,
+            start=x,
+            start_label=label,
+            section=sec,
+            search=False,
+        )
+        if not solved.fp.converged:
+            if depth == 0:
+                return None
+            prev = path[i - 1] if i > 0 else before
+            mid = _midway(prev, settings)
+            if mid is None:
+                return None
+            sub = continue_orbit(
+                design,
+                [mid, settings],
+                x,
+                sec,
+                symmetric=symmetric,
+                step=step,
+                tol=tol,
+                workers=workers,
+                label=label,
+                depth=depth - 1,
+                before=prev,
+            )
+            if sub is None:
+                return None
+            solved = sub
+        x, sec = solved.fp.x, solved.wmap
+    return solved
+
+
+def _midway(a: Settings | None, b: Settings) -> Settings | None:
+    """The settings halfway between two of a gain path (their K_c averaged: open loop's is
+    0), else None."""
+    kb = b.control.kc_mm_per_deg
+    if a is None or kb is None or b.control.controller != "pitch":
+        return None
+    ka = a.control.kc_mm_per_deg if a.control.controller == "pitch" else None
+    ka = (0.0,) * len(kb) if ka is None else ka
+    kc = tuple(0.5 * (u + v) for u, v in zip(ka, kb, strict=True))
+    return b.with_overrides(control={"kc_mm_per_deg": kc})
+
+
+@dataclass
+class _Solved:
+    """An orbit solved on the model the settings name (:func:`solve_orbit`)."""
+
+    wmap: WingbeatMap  # the map of that model (P^period)
+    fp: floquet.FixedPoint
+    orbit: Orbit  # the search (on the smooth model)
+    search: dict | None  # the smooth orbit the seed's was continued from (seed model)
+    method: str
+    evaluations: int
+
+
+def solve_orbit(
+    design: Design,
+    settings: Settings,
+    *,
+    symmetric: bool,
+    settle_beats: int = SETTLE_BEATS,
+    search_beats: int = SEARCH_BEATS,
+    step: float | None = None,
+    tol: float = NEWTON_TOL,
+    workers: int | None = None,
+    start: np.ndarray | None = None,
+    start_label: str = "the given state",
+    section: WingbeatMap | None = None,
+    search: bool = True,
+) -> _Solved:
+    """The orbit of the settings' strip model: :func:`find_orbit` on the smooth model, and for
+    the seed model that orbit continued onto the seed's map (shooting from it with the seed's
+    difference step, :data:`FD_STEP`)."""
+    model = settings.aero.model
+    search_settings = with_aero_model(settings, "smooth")
+    search_map = WingbeatMap(design, search_settings, symmetric=symmetric, workers=workers)
+    h_search = FD_STEP["smooth"] if (step is None or model == "seed") else step
+    orbit = find_orbit(
+        search_map,
+        settle_beats=settle_beats,
+        search_beats=search_beats,
+        step=h_search,
+        tol=tol,
+        start=start,
+        start_label=start_label,
+        section=section,
+        search=search,
+    )
+    fp = orbit.fixed_point
+    method = f"{fp.method} shooting, central differences h = {h_search:g} (scaled)"
+    if model != "seed":
+        wmap = search_map
+        if orbit.period_beats != 1:
+            wmap = WingbeatMap(design, settings, symmetric, workers, orbit.period_beats)
+            wmap.adopt(search_map)
+        return _Solved(wmap, fp, orbit, None, method, orbit.evaluations)
+    seed_map = WingbeatMap(design, settings, symmetric, workers, orbit.period_beats)
+    seed_map.adopt(search_map)
+    h_seed = FD_STEP["seed"] if step is None else step
+    search = {
+        "model": model_label(search_settings),
+        "orbit_residual": fp.residual,
+        "converged": fp.converged,
+        "max_abs": float(np.max(np.abs(floquet.multipliers(fp.monodromy)[0]))),
+        "pitch_deg": math.degrees(fp.x[search_map.names.index("pitch")]),
+    }
+    fp_seed = floquet.newton_fixed_point(
+        seed_map, fp.x, seed_map.scale, step=h_seed, tol=tol, max_iter=SEED_ITER
+    )
+    method = (
+        f"{fp.method} shooting on the smooth model (h = {h_search:g}), continued onto the "
+        f"seed model's map (h = {h_seed:g}, scaled)"
+    )
+    return _Solved(
+        seed_map, fp_seed, orbit, search, method, orbit.evaluations + fp_seed.evaluations
+    )
 
 
 def stability(
@@ -388,34 +958,91 @@ def stability(
     settings: Settings | None = None,
     *,
     symmetric: bool = False,
+    aero_model: AeroModel | None = None,
     settle_beats: int = SETTLE_BEATS,
-    step: float = FD_STEP,
+    search_beats: int = SEARCH_BEATS,
+    step: float | None = None,
     tol: float = NEWTON_TOL,
     workers: int | None = None,
+    start: np.ndarray | None = None,
 ) -> Stability:
-    """The periodic orbit (Newton shooting from the state after ``settle_beats`` wingbeats)
-    and its Floquet multipliers.
+    """The periodic orbit near the settings' flight (:func:`find_orbit`) and its Floquet
+    multipliers.
 
     Parameters
     ----------
     symmetric
-        Only the mirror-symmetric (longitudinal) motions (a symmetric orbit: no side wind).
+        The longitudinal (symmetric) map only. Otherwise the full map: on a mirror-symmetric
+        flight (no side wind) the orbit is the symmetric map's (the flight stays exactly
+        symmetric) and the full monodromy is that map's, the longitudinal block, plus the
+        lateral block by differences along the antisymmetric motions; with a side wind, the
+        full map throughout.
+    aero_model
+        The strip model (None: the settings'). The orbit search runs on the smooth model; for
+        the seed model its orbit is then continued onto the seed's map (:func:`solve_orbit`),
+        and ``search`` reports the smooth orbit.
     step
-        Central-difference step in scaled units.
+        Central-difference step, scaled (None: :data:`FD_STEP` of the model).
+    start
+        A first guess of the orbit (a state of the map: the full map's unless ``symmetric``)
+        tried before the flight's.
 
     Returns
     -------
     Stability
-        ``converged`` is False when Newton did not reach ``tol``: the multipliers are then
-        those at the best state found (a drifting orbit: see ``orbit_residual``).
+        ``converged`` is False when the residual did not reach ``tol``: the multipliers are then
+        those at the best state found (see ``status`` and ``flight``).
     """
-    start = time.perf_counter()
+    begin = time.perf_counter()
     design = design if isinstance(design, Design) else load_design(design)
-    settings = settings or Settings()
-    wmap = WingbeatMap(design, settings, symmetric=symmetric, workers=workers)
-    x0 = wmap.settle(settle_beats)
-    fp = floquet.newton_fixed_point(wmap, x0, wmap.scale, step=step, tol=tol)
+    settings = with_aero_model(settings or Settings(), aero_model)
+    model = settings.aero.model
+    full_symmetric = not symmetric and settings.aero.wind_m_s[1] == 0.0
+    sym_start = start
+    if start is not None and full_symmetric:  # a full-map state: its symmetric part
+        e, _, _ = WingbeatMap(design, settings, workers=workers).symmetry_bases()
+        sym_start = np.linalg.lstsq(e, np.asarray(start, float), rcond=None)[0]
+    solved = solve_orbit(
+        design,
+        settings,
+        symmetric=symmetric or full_symmetric,
+        settle_beats=settle_beats,
+        search_beats=search_beats,
+        step=step,
+        tol=tol,
+        workers=workers,
+        start=sym_start,
+    )
+    wmap, fp = solved.wmap, solved.fp
+    evaluations = solved.evaluations
+    period = solved.orbit.period_beats
+    sat = saturation(wmap, fp.x, beats=period)
     values, vectors = floquet.multipliers(fp.monodromy, wmap.scale)
+    x, names, scale, monodromy = fp.x, wmap.names, wmap.scale, fp.monodromy
+    kinds: tuple = ("longitudinal",) * len(values)
+    crank_ref, q1_ref = wmap.crank_ref, wmap.q1_ref
+    if full_symmetric:
+        full = WingbeatMap(design, settings, workers=workers, beats=period)
+        full.adopt(wmap)
+        e, n_anti, _ = full.symmetry_bases()
+        x = e @ fp.x
+        lat, n_eval = _lateral_block(full, x, FD_STEP[model] if step is None else step)
+        evaluations += n_eval
+        lat_values, lat_vectors = np.linalg.eig(lat)
+        # the full monodromy, scaled: E M_s E⁺ + N M_a Nᵀ
+        m_s = fp.monodromy * wmap.scale[None, :] / wmap.scale[:, None]
+        m_full_s = e @ m_s @ np.linalg.pinv(e) + n_anti @ lat @ n_anti.T
+        scale, names = full.scale, full.names
+        monodromy = m_full_s * scale[None, :] / scale[:, None]
+        values = np.concatenate([values, lat_values])
+        vectors = np.hstack([e @ vectors, n_anti @ lat_vectors])
+        kinds = ("longitudinal",) * len(kinds) + ("lateral",) * len(lat_values)
+        order = np.argsort(-np.abs(values), kind="stable")
+        values, vectors = values[order], vectors[:, order]
+        vectors = vectors / np.linalg.norm(vectors, axis=0, keepdims=True)
+        kinds = tuple(kinds[i] for i in order)
+    elif not symmetric:
+        kinds = (None,) * len(values)  # a side wind: no mirror symmetry to sort the modes by
     return Stability(
         design=design.name,
         controller=settings.control.controller,
@@ -424,16 +1051,42 @@ def stability(
         converged=fp.converged,
         values=values,
         vectors=vectors,
-        names=wmap.names,
-        x=fp.x,
-        monodromy=fp.monodromy,
-        scale=wmap.scale,
-        wall_s=time.perf_counter() - start,
+        names=names,
+        x=x,
+        monodromy=monodromy,
+        scale=scale,
+        wall_s=time.perf_counter() - begin,
+        model=model_label(settings),
+        map="longitudinal" if symmetric else "full",
+        kinds=kinds,
+        period_beats=period,
+        tolerance=tol,
+        method=solved.method,
+        status=fp.status,
+        first_guess=solved.orbit.first_guess,
+        sigma_min=fp.sigma_min,
+        flight=solved.orbit.flight,
+        search=solved.search,
+        saturation=sat,
+        evaluations=evaluations,
+        crank_ref=crank_ref,
+        q1_ref=q1_ref,
     )
 
 
 # ---------------------------------------------------------------------------------------------
-# K_c from the linearised wingbeat map
+# The linearised map with inputs
+
+
+@dataclass(frozen=True)
+class Input:
+    """A constant input of the wingbeat map: ``apply(model, δ)`` is the Model with the input
+    moved by δ (``si_per_unit`` × δ in SI), held over the map's time."""
+
+    name: str
+    unit: str
+    si_per_unit: float
+    apply: Callable[[dyn.Model, float], dyn.Model]
 
 
 def _model_with_fdc_ref(model: dyn.Model, l_zp: np.ndarray) -> dyn.Model:
@@ -442,38 +1095,179 @@ def _model_with_fdc_ref(model: dyn.Model, l_zp: np.ndarray) -> dyn.Model:
     return model._replace(fdc=fdc)
 
 
-def linearise(
-    wmap: WingbeatMap, x: np.ndarray, step: float = FD_STEP
-) -> tuple[np.ndarray, np.ndarray]:
-    """x⁺ = A x + B Δl_ref about a section state x: A = ∂P/∂x, B (n, n_f) = ∂P/∂l_ref,zp
-    (m), both by central differences in one batch.
+def fdc_reference_inputs(wmap: WingbeatMap) -> list[Input]:
+    """The FDC references l_ref,zp, both wings alike (the seed's inputs), one per FDC, in mm.
+    In closed loop the input moves l_ref,zp under the law: Δl_ref = Δl_ref,zp before the clip."""
+    inputs = []
+    for j, name in enumerate(wmap.packed.fdc_names):
 
-    The inputs are the FDC references, held over the wingbeat (both wings alike)."""
-    p = wmap.packed
-    n_f = wmap.n_f
-    h_l = step * 1e-3  # m: the scaled step of an FDC length (scale 1 mm)
-    xs = [x + step * wmap.scale[j] * e for j, e in enumerate(np.eye(wmap.n))]
-    xs += [x - step * wmap.scale[j] * e for j, e in enumerate(np.eye(wmap.n))]
-    models = [None] * len(xs)
-    l0 = p.model.fdc[dyn.FDC_ZP]
+        def apply(model, delta, j=j):
+            l_zp = model.fdc[dyn.FDC_ZP].copy()
+            l_zp[j] += 1e-3 * delta
+            return _model_with_fdc_ref(model, l_zp)
+
+        inputs.append(Input(f"l_ref {name}", "mm", 1e-3, apply))
+    return inputs
+
+
+def linearise(
+    wmap: WingbeatMap, x: np.ndarray, step: float | None = None, inputs: list[Input] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """x⁺ = A x + B u about a section state x: A = ∂P/∂x, B (n, m) = ∂P/∂u (section units per
+    input unit), u the ``inputs`` held over the wingbeat (default the FDC references, mm), by
+    central differences in one batch."""
+    step = FD_STEP[wmap.settings.aero.model] if step is None else step
+    inputs = fdc_reference_inputs(wmap) if inputs is None else inputs
+    n, m = wmap.n, len(inputs)
+    eye = np.eye(n)
+    xs = [x + step * wmap.scale[j] * eye[j] for j in range(n)]
+    xs += [x - step * wmap.scale[j] * eye[j] for j in range(n)]
+    models = [None] * (2 * n)
     for sign in (1.0, -1.0):
-        for j in range(n_f):
+        for inp in inputs:
             xs.append(x)
-            models.append(_model_with_fdc_ref(p.model, l0 + sign * h_l * np.eye(n_f)[j]))
+            models.append(inp.apply(wmap.packed.model, sign * step))
     out = wmap(np.array(xs), models)
-    n = wmap.n
-    a = ((out[:n] - out[n : 2 * n]) / (2 * step * wmap.scale)).T
-    b = ((out[2 * n : 2 * n + n_f] - out[2 * n + n_f :]) / (2 * h_l)).T
+    a = ((out[:n] - out[n : 2 * n]) / (2 * step * wmap.scale)[:, None]).T
+    b = ((out[2 * n : 2 * n + m] - out[2 * n + m :]) / (2 * step)).T
     return a, b
+
+
+@dataclass(frozen=True)
+class Lifted:
+    """The wingbeat in ``pieces`` equal crank turns about an orbit: x_{i+1} = A_i x_i + B_i u_i
+    (scaled states, inputs in their units, u_i held over piece i) — the lifted (multi-rate)
+    linearisation, whose inputs can change within a wingbeat (:func:`lifted_linearisation`).
+
+    Attributes
+    ----------
+    a : (N, n, n) array
+    b : (N, n, m) array
+    x : (N, n) array
+        The orbit at the start of each piece (section units).
+    names, input_names : list of str
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    x: np.ndarray
+    names: list[str]
+    input_names: list[str]
+
+    @property
+    def pieces(self) -> int:
+        return self.a.shape[0]
+
+    def monodromy(self) -> np.ndarray:
+        """The scaled monodromy A_{N−1} ⋯ A_0."""
+        out = np.eye(self.a.shape[1])
+        for a in self.a:
+            out = a @ out
+        return out
+
+    def held(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B) per wingbeat with the input held over it: A = Π A_i, B = Σ_i Π_{j>i} A_j B_i."""
+        n, m = self.b.shape[1:]
+        a_tot, b_tot = np.eye(n), np.zeros((n, m))
+        for a, b in zip(self.a, self.b, strict=True):
+            a_tot, b_tot = a @ a_tot, a @ b_tot + b
+        return a_tot, b_tot
+
+    def closed_loop(self, gain: np.ndarray) -> np.ndarray:
+        """The scaled monodromy with u_i = −gain x_i at the start of every piece:
+        Π (A_i − B_i gain), gain (m, n) in input units per scaled state."""
+        out = np.eye(self.a.shape[1])
+        for a, b in zip(self.a, self.b, strict=True):
+            out = (a - b @ gain) @ out
+        return out
+
+
+def lifted_linearisation(
+    wmap: WingbeatMap,
+    x: np.ndarray,
+    *,
+    pieces: int = PIECES,
+    step: float | None = None,
+    inputs: list[Input] | None = None,
+) -> Lifted:
+    """:class:`Lifted` about the orbit through the section state x: the orbit flown piece by
+    piece (crank turns of 2π/pieces), each piece map's Jacobians by central differences, all
+    pieces in one batch (as many wingbeats in all as one wingbeat Jacobian).
+
+    A law that acts at every step, such as the pitch stabiliser, is the limit of many pieces
+    with its input held over each: docs/stability.md measures the difference."""
+    step = FD_STEP[wmap.settings.aero.model] if step is None else step
+    inputs = fdc_reference_inputs(wmap) if inputs is None else inputs
+    if wmap.n_steps % pieces:
+        raise ValueError(f"{pieces} pieces do not divide a wingbeat of {wmap.n_steps} steps")
+    turn = 2 * math.pi / pieces
+    y, r = wmap.from_section(x)
+    q1 = wmap.q1_ref
+    starts = []  # (section state, crank angle, KS warm start) at the start of each piece
+    for _ in range(pieces):
+        starts.append((wmap.to_section(y, r), float(y[dyn.Y_CRANK]), q1.copy()))
+        y, r, q1, status = wmap.flow_to_crank(y, r, q1, turn)
+        if status != dyn.STATUS_OK:
+            raise floquet.FloquetError("the orbit's rollout failed while linearising it")
+
+    def piece(args):
+        xi, i, model = args
+        _, crank, q1i = starts[i]
+        yi, ri = wmap.from_section(xi, crank=crank)
+        y1, r1, _, st = wmap.flow_to_crank(yi, ri, q1i, turn, model)
+        return wmap.to_section(y1, r1) if st == dyn.STATUS_OK else np.full(wmap.n, np.nan)
+
+    n, m = wmap.n, len(inputs)
+    sc = wmap.scale
+    tasks = []
+    for i, (xi, _, _) in enumerate(starts):
+        for sign in (1.0, -1.0):
+            for j in range(n):
+                d = np.zeros(n)
+                d[j] = sign * step * sc[j]
+                tasks.append((xi + d, i, None))
+            for inp in inputs:
+                tasks.append((xi, i, inp.apply(wmap.packed.model, sign * step)))
+    out = np.array(wmap._pool_map(piece, tasks)).reshape(pieces, 2, n + m, n)
+    if not np.all(np.isfinite(out)):
+        raise floquet.FloquetError("a piece's difference rollout failed near the orbit")
+    diff = (out[:, 0] - out[:, 1]) / (2 * step) / sc[None, None, :]  # scaled responses
+    a = np.transpose(diff[:, :n], (0, 2, 1))  # column j: the response to state j (scaled)
+    b = np.transpose(diff[:, n:], (0, 2, 1))  # per input unit
+    return Lifted(
+        a=a,
+        b=b,
+        x=np.array([s[0] for s in starts]),
+        names=list(wmap.names),
+        input_names=[inp.name for inp in inputs],
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# K_c from the linearised wingbeat map
 
 
 #: JSON keys of a synthesis result -> (units, description)
 SYNTHESIS = {
     "kc_mm_per_deg": ("mm/deg", "K_c of l_ref = l_ref,zp + K_c (θ_y,ref − θ_y), by FDC"),
-    "closed_loop_max_abs": ("1", "largest |λ| of the linear map closed by the pitch-only K_c"),
+    "pitch_ref_deg": ("deg", "θ_y,ref: the open-loop orbit's wingbeat-mean pitch"),
+    "model": ("", "the strip model of every number"),
+    "map": ("", "longitudinal: the synthesis and its predictions are on the symmetric map"),
+    "closed_loop_max_abs": ("1", "predicted largest |λ| with K_c (lifted linear model)"),
+    "closed_loop_multipliers": ("1", "predicted multipliers with K_c [re, im], largest first"),
+    "held_max_abs": ("1", "the prediction of the per-wingbeat model (l_ref held a wingbeat)"),
     "open_loop_max_abs": ("1", "largest |λ| of the open-loop map"),
-    "lqr_max_abs": ("1", "largest |λ| with the full-state LQR gain"),
-    "pitch_ref_deg": ("deg", "θ_y,ref: the open-loop orbit's pitch at the section"),
+    "lqr_max_abs": ("1", "largest |λ| with the full-state LQR gain (per-wingbeat model)"),
+    "open_loop_residual": ("1", "scaled residual of the open-loop orbit linearised about"),
+    "linearised_about": ("", "the orbit of the last linearisation: open loop, or closed loop"),
+    "closed_loop_check": ("", "the kernel's closed loop with K_c: its orbit and multipliers"),
+    "kc_limit_mm_per_deg": (
+        "mm/deg",
+        "the |K_c| bound by FDC: the given one, or less where "
+        "the law's swing on the orbit would reach the FDC's bounds",
+    ),
+    "pitch_swing_deg": ("deg", "max |θ_y − θ_y,ref| within the open-loop orbit's wingbeat"),
+    "pieces": ("1", "sub-sections per wingbeat of the lifted linearisation"),
     "q_pitch": ("1", "LQR weight on pitch (rad²)"),
     "r_fdc": ("1", "LQR weight on each FDC reference (mm²)"),
     "wall_s": ("s", "wall time"),
@@ -493,6 +1287,16 @@ class Synthesis:
     r_fdc: float
     wall_s: float
     full_state_gain: np.ndarray = field(repr=False)
+    model: str = "seed"
+    map: str = "longitudinal"
+    closed_loop_multipliers: list = field(default_factory=list)
+    held_max_abs: float = float("nan")
+    open_loop_residual: float = float("nan")
+    linearised_about: str = "open loop"
+    closed_loop_check: dict | None = None
+    pieces: int = PIECES
+    kc_limit_mm_per_deg: dict = field(default_factory=dict)
+    pitch_swing_deg: float = float("nan")
 
     def to_json(self) -> dict:
         return {k: getattr(self, k) for k in SYNTHESIS}
@@ -500,6 +1304,60 @@ class Synthesis:
 
 def _rho(a: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(a))))
+
+
+def lqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray):
+    """The discrete LQR of x⁺ = A x + B u with the cost Σ xᵀ Q x + uᵀ R u: (K, P), u = −K x,
+    P the discrete Riccati equation's solution (scipy ``solve_discrete_are``)."""
+    from scipy.linalg import solve_discrete_are
+
+    p = solve_discrete_are(a, b, q, r)
+    return np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a), p
+
+
+def project_pitch_gain(
+    lifted: Lifted,
+    q: np.ndarray,
+    r_fdc: float,
+    i_pitch: int,
+    k0: np.ndarray,
+    bound,
+    k_base: np.ndarray | None = None,
+):
+    """The pitch-only gain k (input units per rad) that minimises the closed loop's quadratic
+    cost trace(X), X = Mᵀ X M + Q + r_fdc |k|² e_θ e_θᵀ (the LQR cost of u = −k θ averaged
+    over unit initial states), M the lifted closed loop with u_i = −(k − k_base) θ_i at every
+    piece on top of the k_base the linearisation already closes; Powell from k0 within
+    ±bound (scalar or per input). Returns (k, M)."""
+    from scipy.linalg import solve_discrete_lyapunov
+    from scipy.optimize import minimize
+
+    n = lifted.a.shape[1]
+    e_p = np.zeros(n)
+    e_p[i_pitch] = 1.0
+    k_base = np.zeros_like(k0) if k_base is None else k_base
+
+    def loop(k):
+        return lifted.closed_loop(np.outer(k - k_base, e_p))
+
+    def cost(k):
+        m_cl = loop(k)
+        rho = _rho(m_cl)
+        if rho >= 1.0:
+            return 1e12 * rho
+        q_cl = q + r_fdc * np.outer(e_p, e_p) * float(k @ k)
+        return float(np.trace(solve_discrete_lyapunov(m_cl.T, q_cl)))
+
+    bound = np.broadcast_to(np.asarray(bound, float), np.shape(k0))
+    k0 = np.clip(k0, -bound, bound)
+    res = minimize(
+        cost,
+        k0,
+        method="Powell",
+        bounds=list(zip(-bound, bound, strict=True)),
+        options={"xtol": 1e-6, "ftol": 1e-12},
+    )
+    return res.x, loop(res.x)
 
 
 def synthesize_kc(
@@ -510,66 +1368,279 @@ def synthesize_kc(
     r_fdc: float = 1e-3,
     q_other: float = 1e-4,
     kc_bound_mm_per_deg: float = 2.0,
+    aero_model: AeroModel | None = None,
     settle_beats: int = SETTLE_BEATS,
-    step: float = FD_STEP,
+    search_beats: int = SEARCH_BEATS,
+    step: float | None = None,
+    pieces: int = PIECES,
+    refine: int = 3,
+    check: bool = True,
     workers: int | None = None,
 ) -> Synthesis:
     """K_c for the seed's pitch stabiliser from the linearised wingbeat map (longitudinal).
 
-    1. The open-loop orbit (Newton shooting on the symmetric wingbeat map) and x⁺ = A x + B u
-       about it, u = Δl_ref in mm, the state scaled (module docstring).
-    2. The discrete LQR gain K (scipy ``solve_discrete_are``) for the cost
-       Σ q_pitch δθ² + q_other |x_s|² + r_fdc |u|² per wingbeat: full state feedback u = −K x_s.
-    3. Projected onto the seed's structure u = K_c (θ_y,ref − θ_y): the pitch-only gain k that
-       minimises the same quadratic cost of the closed loop A − B k e_θᵀ (its discrete Lyapunov
-       equation), from K's pitch column, within ±kc_bound_mm_per_deg.
+    1. The open-loop orbit (:func:`solve_orbit` on the symmetric map) and its lifted
+       linearisation (:func:`lifted_linearisation`, ``pieces`` per wingbeat), u = Δl_ref in mm.
+    2. The discrete LQR gain K (scipy ``solve_discrete_are``) of the per-wingbeat model
+       (l_ref held over a wingbeat) for the cost Σ q_pitch δθ² + q_other |x_s|² + r_fdc |u|²:
+       full state feedback.
+    3. Projected onto the seed's structure u = K_c (θ_y,ref − θ_y): the pitch-only gain that
+       minimises the same cost of the lifted closed loop (the law acting on the pitch at every
+       piece, as the kernel's acts on it at every step), from K's pitch column, within
+       ±kc_bound_mm_per_deg. θ_y,ref is the orbit's mean pitch over the pieces (the
+       wingbeat-mean pitch), so the law leaves the wingbeat-mean FDC references where they are.
+    4. Up to ``refine`` times: the kernel's closed loop, its orbit followed from the last one
+       as the gain is raised in steps (:data:`GAIN_PATH`) towards the projected gain, as far
+       as the orbit goes (a fold ends it), the lifted linearisation about it (the law in the
+       loop), and the projection again from there; until the gain moves less than
+       :data:`REFINED_GAIN` of itself. The prediction is then made about the orbit of (nearly)
+       the gain itself: the law moves the orbit (it swings l_ref with the wingbeat's pitch),
+       which a linearisation about the open-loop orbit cannot see.
+    5. ``check``: the kernel's closed loop with the final gain on the full map — its orbit, its
+       longitudinal and lateral multipliers (what ``stability --controller pitch`` computes).
 
-    θ_y,ref is the orbit's section pitch. The law in the kernel acts at every RK stage, not
-    once per wingbeat: check the result with ``stability(..., controller="pitch")``.
+    Every number is of the settings' strip model (``aero_model`` overrides it).
     """
-    from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
-    from scipy.optimize import minimize
-
-    start = time.perf_counter()
+    begin = time.perf_counter()
     design = design if isinstance(design, Design) else load_design(design)
-    settings = (settings or Settings()).with_overrides(control={"controller": "open"})
-    wmap = WingbeatMap(design, settings, symmetric=True, workers=workers)
-    x0 = wmap.settle(settle_beats)
-    fp = floquet.newton_fixed_point(wmap, x0, wmap.scale, step=step)
-    a, b = linearise(wmap, fp.x, step)
-    sc = wmap.scale
-    a_s = a * sc[None, :] / sc[:, None]
-    b_s = b * 1e-3 / sc[:, None]  # u in mm
+    base = with_aero_model(settings or Settings(), aero_model)
+    open_settings = base.with_overrides(control={"controller": "open"})
+    solved = solve_orbit(
+        design,
+        open_settings,
+        symmetric=True,
+        settle_beats=settle_beats,
+        search_beats=search_beats,
+        step=step,
+        workers=workers,
+    )
+    if solved.orbit.period_beats != 1:
+        raise floquet.FloquetError(
+            "the open-loop flight has no period-1 orbit to linearise about (it locks into a "
+            f"period-{solved.orbit.period_beats} one)"
+        )
+    wmap, fp = solved.wmap, solved.fp
+    lifted = lifted_linearisation(wmap, fp.x, pieces=pieces, step=step)
+    a_s, b_s = lifted.held()
     n, m = b_s.shape
     i_pitch = wmap.names.index("pitch")
     q = q_other * np.eye(n)
     q[i_pitch, i_pitch] += q_pitch
     r = r_fdc * np.eye(m)
-    p_are = solve_discrete_are(a_s, b_s, q, r)
-    k_full = np.linalg.solve(r + b_s.T @ p_are @ b_s, b_s.T @ p_are @ a_s)
-    e_p = np.zeros(n)
-    e_p[i_pitch] = 1.0
-    bound = kc_bound_mm_per_deg * 180.0 / math.pi  # mm/rad
-
-    def cost(k):
-        a_cl = a_s - np.outer(b_s @ k, e_p)
-        if _rho(a_cl) >= 1.0:
-            return 1e12 * _rho(a_cl)
-        q_cl = q + r_fdc * np.outer(e_p, e_p) * float(k @ k)
-        return float(np.trace(solve_discrete_lyapunov(a_cl.T, q_cl)))
-
-    k0 = np.clip(k_full[:, i_pitch], -bound, bound)
-    res = minimize(cost, k0, method="Powell", bounds=[(-bound, bound)] * m, options={"xtol": 1e-3})
-    k = res.x
+    k_full, _ = lqr(a_s, b_s, q, r)
+    pitch = orbit_pitch(wmap, fp.x)
+    pitch_ref = float(np.mean(pitch[:-1]))  # the wingbeat mean (every step of one wingbeat)
+    # the law's swing on the orbit, |K_c| max |θ_y − θ_y,ref|, within LINEAR_SHARE of each
+    # FDC's room from l_ref,zp to its nearer bound: the gain the linear model is valid for
+    swing = float(np.max(np.abs(pitch - pitch_ref)))
+    fdc = wmap.packed.model.fdc
+    room_mm = 1e3 * np.minimum(
+        fdc[dyn.FDC_ZP] - fdc[dyn.FDC_MIN], fdc[dyn.FDC_MAX] - fdc[dyn.FDC_ZP]
+    )
+    bound = np.minimum(kc_bound_mm_per_deg * 180.0 / math.pi, LINEAR_SHARE * room_mm / swing)
+    k, m_cl = project_pitch_gain(lifted, q, r_fdc, i_pitch, k_full[:, i_pitch], bound)
+    e_p = np.eye(n)[i_pitch]
+    held = _rho(a_s - np.outer(b_s @ k, e_p))
+    about = "the open-loop orbit"
+    x_closed = fp.x
+    names = wmap.packed.fdc_names
+    section, k_done = wmap, np.zeros_like(k)
+    refined = 0
+    for _ in range(refine):
+        # follow the closed loop's orbit from the gain linearised about towards the new one,
+        # in steps; as far as it goes (a fold ends the branch): linearise there, project again
+        reached = None
+        for frac in GAIN_PATH:
+            k_step = k_done + frac * (k - k_done)
+            c_solved = continue_orbit(
+                design,
+                [_closed_settings(open_settings, names, k_step, pitch_ref)],
+                x_closed,
+                section,
+                symmetric=True,
+                step=step,
+                workers=workers,
+                label="the open-loop orbit, continued along the gain",
+                before=_closed_settings(open_settings, names, k_done, pitch_ref),
+            )
+            if c_solved is None:
+                break
+            x_closed, section, reached = c_solved.fp.x, c_solved.wmap, k_step
+        if reached is None:
+            about += "; the closed loop's orbit was not found along the gain: not refined"
+            break
+        k_done = reached
+        c_lifted = lifted_linearisation(section, x_closed, pieces=pieces, step=step)
+        k, m_cl = project_pitch_gain(c_lifted, q, r_fdc, i_pitch, k_done, bound, k_base=k_done)
+        refined += 1
+        about = (
+            f"the closed-loop orbit of K_c = {_mm_per_deg(k_done)} mm/deg (refinement {refined})"
+        )
+        if np.max(np.abs(k - k_done)) <= REFINED_GAIN * max(1e-12, np.max(np.abs(k))):
+            break
+    values = np.linalg.eigvals(m_cl)
+    values = values[np.argsort(-np.abs(values), kind="stable")]
     kc = k * math.pi / 180.0  # mm/rad -> mm/deg: u = −k δθ = K_c (θ_ref − θ)
+    check_json = None
+    if check:
+        closed = _closed_settings(open_settings, names, k, pitch_ref)
+        near = continue_orbit(
+            design,
+            [closed],
+            x_closed,
+            section,
+            symmetric=True,
+            step=step,
+            workers=workers,
+            label="the orbit of the gain before, continued",
+            before=_closed_settings(open_settings, names, k_done, pitch_ref),
+        )
+        st = stability(
+            design,
+            closed,
+            symmetric=False,
+            settle_beats=settle_beats,
+            search_beats=search_beats,
+            step=step,
+            workers=workers,
+            start=None if near is None else _full_state(design, closed, near.fp.x, workers),
+        )
+        check_json = {
+            "converged": st.converged,
+            "orbit_residual": st.orbit_residual,
+            "max_abs_longitudinal": st.max_abs_of("longitudinal"),
+            "max_abs_lateral": st.max_abs_of("lateral"),
+            "map": st.map,
+            "saturation": st.saturation,
+        }
     return Synthesis(
-        kc_mm_per_deg={nm: float(v) for nm, v in zip(wmap.packed.fdc_names, kc, strict=True)},
-        closed_loop_max_abs=_rho(a_s - np.outer(b_s @ k, e_p)),
+        kc_mm_per_deg={nm: float(v) for nm, v in zip(names, kc, strict=True)},
+        closed_loop_max_abs=float(np.max(np.abs(values))),
         open_loop_max_abs=_rho(a_s),
         lqr_max_abs=_rho(a_s - b_s @ k_full),
-        pitch_ref_deg=math.degrees(fp.x[i_pitch]),
+        pitch_ref_deg=math.degrees(pitch_ref),
         q_pitch=q_pitch,
         r_fdc=r_fdc,
-        wall_s=time.perf_counter() - start,
+        wall_s=time.perf_counter() - begin,
         full_state_gain=k_full,
+        model=model_label(base),
+        map="longitudinal",
+        closed_loop_multipliers=[[float(v.real), float(v.imag)] for v in values],
+        held_max_abs=held,
+        open_loop_residual=fp.residual,
+        linearised_about=about,
+        closed_loop_check=check_json,
+        pieces=pieces,
+        kc_limit_mm_per_deg={
+            nm: float(v * math.pi / 180.0) for nm, v in zip(names, bound, strict=True)
+        },
+        pitch_swing_deg=math.degrees(swing),
     )
+
+
+def _mm_per_deg(k_mm_per_rad: np.ndarray) -> str:
+    return "[" + ", ".join(f"{v * math.pi / 180.0:+.4f}" for v in k_mm_per_rad) + "]"
+
+
+def _full_state(design: Design, settings: Settings, x_sym: np.ndarray, workers) -> np.ndarray:
+    """The full map's state of a symmetric map's state."""
+    e, _, _ = WingbeatMap(design, settings, workers=workers).symmetry_bases()
+    return e @ x_sym
+
+
+def _closed_settings(open_settings: Settings, names, k_mm_per_rad, pitch_ref: float) -> Settings:
+    kc = tuple(float(v) * math.pi / 180.0 for v in k_mm_per_rad)
+    return open_settings.with_overrides(
+        control={
+            "controller": "pitch",
+            "kc_mm_per_deg": kc,
+            "pitch_ref_deg": math.degrees(pitch_ref),
+        }
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# A perturbed flight against the multipliers
+
+
+def perturbation_check(
+    design: Design | str,
+    settings: Settings,
+    result: Stability,
+    *,
+    state: str = "pitch",
+    delta: float = math.radians(2.0),
+    beats: int = 10,
+    workers: int | None = None,
+) -> dict:
+    """Fly from the orbit of ``result`` with ``state`` moved by ``delta`` (its section units:
+    rad for pitch or roll) and compare the deviation's growth over ``beats`` wingbeats with
+    the dominant multiplier of the modes it excites.
+
+    The flight is the map iterated (one wingbeat of the kernel each, the result's section and
+    strip model). Its deviation δ_k = (x_k − x*)/scale is projected on the dominant mode by the
+    left eigenvector w (w·v = 1): a_k = w δ_k, so a_k = λ^k a_0 on the linearisation. Lateral
+    states (roll, yaw, side-slip, a wing's difference) excite the lateral modes, the others the
+    longitudinal ones.
+
+    Returns
+    -------
+    dict
+        ``multiplier`` [re, im] and ``abs`` of the dominant mode, ``predicted_growth``
+        |λ|^beats, ``measured_growth`` |a_beats| / |a_0|, their ``ratio``, the whole deviation's
+        growth against the linear map's (``norm_growth``, ``linear_norm_growth``), the per-beat
+        ``mode_amplitude`` and ``deviation`` (scaled max norm), and the model and map.
+    """
+    design = design if isinstance(design, Design) else load_design(design)
+    symmetric = result.map == "longitudinal"
+    wmap = WingbeatMap(
+        design, settings, symmetric=symmetric, workers=workers, beats=result.period_beats
+    )
+    if list(wmap.names) != list(result.names):
+        raise ValueError("the settings do not make the result's map (its states differ)")
+    wmap.crank_ref = result.crank_ref
+    wmap.q1_ref = result.q1_ref
+    i = wmap.names.index(state)
+    lateral = state in ("yaw", "roll", "lateral speed", "roll rate", "yaw rate") or (
+        state.endswith(" right")
+    )
+    kind = "lateral" if lateral else "longitudinal"
+    if result.kinds and result.kinds[0] is None:
+        kind = None
+    k = result.dominant(kind)
+    lam = result.values[k]
+    left = np.linalg.inv(result.vectors)[k]
+    x = result.x.copy()
+    x[i] += delta
+    sc = result.scale
+    devs = [(x - result.x) / sc]
+    for _ in range(beats):
+        x = wmap(x[None])[0]
+        if not np.all(np.isfinite(x)):
+            raise floquet.FloquetError("the perturbed flight failed")
+        devs.append((x - result.x) / sc)
+    devs = np.array(devs)
+    amp = np.abs(devs @ left)
+    m_s = result.monodromy * sc[None, :] / sc[:, None]
+    lin = devs[0].copy()
+    for _ in range(beats):
+        lin = m_s @ lin
+    predicted = float(abs(lam) ** beats)
+    measured = float(amp[-1] / amp[0])
+    return {
+        "state": state,
+        "delta": delta,
+        "beats": beats,
+        "mode_kind": kind,
+        "multiplier": [float(lam.real), float(lam.imag)],
+        "abs": float(abs(lam)),
+        "predicted_growth": predicted,
+        "measured_growth": measured,
+        "ratio": measured / predicted,
+        "norm_growth": float(np.linalg.norm(devs[-1]) / np.linalg.norm(devs[0])),
+        "linear_norm_growth": float(np.linalg.norm(lin) / np.linalg.norm(devs[0])),
+        "mode_amplitude": amp.tolist(),
+        "deviation": np.max(np.abs(devs), axis=1).tolist(),
+        "model": result.model,
+        "map": result.map,
+    }

@@ -243,9 +243,21 @@ def optimize_pitch_cmd(
     ] = 1.0,
     refine: RefineOpt = None,
     force: ForceOpt = False,
+    robust: Annotated[
+        bool,
+        typer.Option(
+            "--robust",
+            help="Score each gain by the mean of the seed's eq. 23 cost over the seed's start "
+            "and the disturbed starts (pitch ±10°, a 3 rad/s pitch-rate kick: "
+            "aerobat.disturbance), 4 rollouts per gain. Default: the seed's eq. 23 cost of "
+            "its one start.",
+        ),
+    ] = False,
 ) -> None:
     """Seed eq. 23: the pitch-stabiliser gains K_c (mm of FDC per degree of pitch error) that
-    minimise the gait cost plus w3 (θ_y,ref − θ_y)², FDC references saturated to the bounds."""
+    minimise the gait cost plus w3 (θ_y,ref − θ_y)², FDC references saturated to the bounds.
+    The cost (JSON key cost_name) is the seed's eq. 23 from its one start, or with --robust its
+    mean over disturbed starts as well."""
     from aerobat.design.settings import load_settings
     from aerobat.optimize import pitch_problem
 
@@ -256,11 +268,13 @@ def optimize_pitch_cmd(
             control={"fdc_ref_mm": params, "pitch_ref_deg": pitch}, sim={"pitch_deg": pitch}
         )
         check_flaps(load_design(design), params)
-        problem = pitch_problem(str(design), base, kc_bound)
+        problem = pitch_problem(str(design), base, kc_bound, robust=robust)
         more = ["--gait", str(gait), "--kc-bound-mm-per-deg", repr(kc_bound)]
+        more += ["--robust"] if robust else []
         more += _pool_flags(workers, ray)
         again = _again("pitch", design, out, config, more)
         result = _run_optimisation(
             problem, out, budget, seed, workers, ray, resume, force, refine, again
         )
-    print_json({k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")})
+    out_json = {k: result[k] for k in ("parameters", "cost", "evaluations", "wall_time_s")}
+    print_json({**out_json, "cost_name": problem.cost_name})

@@ -3,6 +3,8 @@ the pitch stabiliser designed on the linearised wingbeat map."""
 
 from __future__ import annotations
 
+import math
+import shlex
 from pathlib import Path
 from typing import Annotated
 
@@ -17,6 +19,7 @@ from aerobat.cli.common import (
     bad_input_exits,
     console,
     floats,
+    name_flags,
     note,
     parse_fdc,
     print_json,
@@ -28,6 +31,8 @@ app = typer.Typer(
     no_args_is_help=True,
     rich_markup_mode="markdown",
 )
+
+PITCH_LIMIT_DEG = 89.0  # a pitch reference beyond it is past the ZYX pitch's ±90° range
 
 WindOpt = Annotated[
     str | None,
@@ -41,6 +46,36 @@ PitchOpt = Annotated[
         help="Initial pitch of the settling run (the orbit's first guess), nose-down [0].",
     ),
 ]
+AeroModelOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--aero-model",
+        metavar="seed|smooth",
+        help="Strip model of every number: the seed's, or the smooth one (differentiable; "
+        "docs/stability.md) [the config's aero.model: seed].",
+    ),
+]
+WidthOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--smooth-width-m-s",
+        metavar="W",
+        help="Width of the smooth model's switches, m/s [0.01]; the orbit search uses it.",
+    ),
+]
+SettleOpt = Annotated[
+    int, typer.Option("--settle-beats", min=1, metavar="N", help="Wingbeats before shooting.")
+]
+SearchOpt = Annotated[
+    int,
+    typer.Option(
+        "--search-beats",
+        min=0,
+        metavar="N",
+        help="Wingbeats more of the flight to search it for the orbit, if the settled state "
+        "has none nearby.",
+    ),
+]
 PlotOpt = Annotated[
     Path | None,
     typer.Option(
@@ -52,18 +87,50 @@ PlotOpt = Annotated[
 ]
 
 
-def _settings(config, fdc, wind_ms, pitch_deg, control: dict):
+def finite(value: float | None, flag: str, what: str) -> None:
+    """A float option must be finite: ``--q-pitch inf`` is named, with the way out."""
+    if value is not None and not math.isfinite(value):
+        raise BadInput(f"{flag} {value}: not finite; give {what}")
+
+
+def check_pitch_ref(value: float | None, flag: str = "--pitch-ref-deg") -> None:
+    finite(value, flag, "a pitch in degrees, nose-down")
+    if value is not None and abs(value) > PITCH_LIMIT_DEG:
+        raise BadInput(
+            f"{flag} {value:g}: outside ±{PITCH_LIMIT_DEG:g}° (the pitch θ_y is a ZYX angle "
+            "within ±90°); give a reference between them"
+        )
+
+
+def _settings(config, fdc, wind_ms, pitch_deg, control: dict, aero_model, width):
     from aerobat.design.settings import load_settings
 
+    if aero_model not in (None, "seed", "smooth"):
+        raise BadInput(f"--aero-model {aero_model!r}: use 'seed' or 'smooth'")
+    finite(width, "--smooth-width-m-s", "a width in m/s")
+    if width is not None and not 0.0 < width <= 1.0:
+        raise BadInput(f"--smooth-width-m-s {width:g}: give a width above 0 and at most 1 m/s")
+    finite(pitch_deg, "--pitch-deg", "a pitch in degrees, nose-down")
     settings = load_settings(config)
     fdc_mm = parse_fdc(fdc)
     if fdc_mm:
         control["fdc_ref_mm"] = {**settings.control.fdc_ref_mm, **fdc_mm}
-    return settings.with_overrides(
-        sim={"pitch_deg": pitch_deg},
-        aero={"wind_m_s": floats(wind_ms, 3, "--wind-ms", "m/s")},
-        control=control,
-    )
+    try:
+        return settings.with_overrides(
+            sim={"pitch_deg": pitch_deg},
+            aero={
+                "wind_m_s": floats(wind_ms, 3, "--wind-ms", "m/s"),
+                "model": aero_model,
+                "smooth_width_m_s": width,
+            },
+            control=control,
+        )
+    except ValueError as err:  # DesignError: name the flag, not only the settings key
+        raise BadInput(name_flags(str(err))) from None
+
+
+def _kind(k: str | None) -> str:
+    return {"longitudinal": "long.", "lateral": "lat."}.get(k, "—")
 
 
 def stability_cmd(
@@ -90,18 +157,23 @@ def stability_cmd(
         bool,
         typer.Option("--symmetric", help="Longitudinal (mirror-symmetric) motions only."),
     ] = False,
-    settle_beats: Annotated[
-        int, typer.Option("--settle-beats", min=1, metavar="N", help="Wingbeats before Newton.")
-    ] = 20,
+    aero_model: AeroModelOpt = None,
+    width: WidthOpt = None,
+    settle_beats: SettleOpt = 20,
+    search_beats: SearchOpt = 120,
     plot: PlotOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
 ) -> None:
-    """Floquet multipliers of the wingbeat: the periodic orbit by Newton shooting on the
-    wingbeat map (one crank revolution of the kernel), the monodromy by central differences
-    (one batch of rollouts on all cores), its eigenvalues labelled by their dominant states.
+    """Floquet multipliers of the wingbeat: the periodic orbit by Levenberg–Marquardt shooting
+    on the wingbeat map (one crank revolution of the kernel) from the settled flight, or from
+    what the flight does next; the monodromy by central differences (batches of rollouts on
+    all cores); its eigenvalues labelled by their dominant states and, on the full map, as
+    longitudinal or lateral modes (docs/stability.md).
 
-    JSON keys: design, controller, period_s, orbit_residual, converged, multipliers ([re, im],
-    largest |λ| first), max_abs, modes, orbit, state_names, wall_s.
+    JSON keys (aerobat.stability.RESULTS): design, controller, model, map, converged,
+    orbit_residual, tolerance, method, status, first_guess, period_beats, multipliers ([re, im],
+    largest |λ| first), max_abs, max_abs_longitudinal, max_abs_lateral, modes, mode_kinds,
+    orbit, flight, search, saturation, state_names, pitch_mode, evaluations, wall_s.
     """
     from aerobat.plots.common import FigureFormatError, check_figure_path
     from aerobat.stability import stability
@@ -109,22 +181,30 @@ def stability_cmd(
     with bad_input_exits(RuntimeError, FigureFormatError):
         if controller not in (None, "open", "pitch"):
             raise BadInput(f"--controller {controller!r}: use 'open' or 'pitch'")
+        check_pitch_ref(pitch_ref_deg)
         wl, _ = wing(design, fdc)
         d = wl.design
         if kc is not None and controller != "pitch":
             raise BadInput(
                 "--kc-mm-per-deg sets the pitch stabiliser's gain: add --controller pitch"
             )
-        kc_values = floats(kc, len(d.fdcs), "--kc-mm-per-deg", "mm/deg")
+        kc_values = floats(kc, len(d.fdcs), f"--kc-mm-per-deg ({', '.join(d.fdcs)})", "mm/deg")
         control = {
             "controller": controller,
             "kc_mm_per_deg": kc_values,
             "pitch_ref_deg": pitch_ref_deg,
         }
-        settings = _settings(config, fdc, wind_ms, pitch_deg, control)
+        settings = _settings(config, fdc, wind_ms, pitch_deg, control, aero_model, width)
+        if symmetric and settings.aero.wind_m_s[1] != 0.0:
+            raise BadInput(
+                f"--symmetric needs a wind without a side component; --wind-ms "
+                f"{','.join(f'{v:g}' for v in settings.aero.wind_m_s)} blows from the side"
+            )
         if plot is not None:
             check_figure_path(plot)
-        result = stability(d, settings, symmetric=symmetric, settle_beats=settle_beats)
+        result = stability(
+            d, settings, symmetric=symmetric, settle_beats=settle_beats, search_beats=search_beats
+        )
         if plot is not None:
             from aerobat.plots.common import save_figure
             from aerobat.plots.stability import multipliers_figure
@@ -133,15 +213,31 @@ def stability_cmd(
     if as_json:
         print_json(result.to_json())
     else:
-        table = Table(
-            title=f"{d.name} ({result.controller} loop): max |λ| = {result.max_abs:.4f}, orbit "
-            f"residual {result.orbit_residual:.1e}{'' if result.converged else ' (not converged)'}"
+        lat = result.max_abs_of("lateral")
+        title = (
+            f"{d.name} ({result.controller} loop, {result.map} map, {result.model} model): "
+            f"max |λ| = {result.max_abs:.4f}"
+            + (
+                f" (longitudinal {result.max_abs_of('longitudinal'):.4f}, lateral {lat:.4f})"
+                if lat is not None
+                else ""
+            )
+            + f"; orbit residual {result.orbit_residual:.1e}"
+            + ("" if result.converged else f" (not converged: {result.status})")
+            + (f"; a period-{result.period_beats} orbit" if result.period_beats > 1 else "")
         )
-        for col in ("|λ|", "λ", "mode"):
-            table.add_column(col, justify="right" if col != "mode" else "left")
-        for v, label in zip(result.values, result.modes, strict=True):
-            table.add_row(f"{abs(v):.4f}", f"{v.real:+.4f} {v.imag:+.4f}i", label)
+        table = Table(title=title)
+        for col in ("|λ|", "λ", "kind", "mode"):
+            table.add_column(col, justify="right" if col in ("|λ|", "λ") else "left")
+        for v, kind, label in zip(result.values, result.kinds, result.modes, strict=True):
+            table.add_row(f"{abs(v):.4f}", f"{v.real:+.4f} {v.imag:+.4f}i", _kind(kind), label)
         console().print(table)
+        note(f"orbit: {result.method}; first guess {result.first_guess}")
+        if result.saturation is not None:
+            note(
+                f"saturation: l_ref at an FDC bound {100 * result.saturation['fraction']:.1f} % "
+                "of the orbit's time"
+            )
     if plot is not None:
         note(f"wrote {plot}")
 
@@ -154,45 +250,93 @@ def synthesize_kc_cmd(
     wind_ms: WindOpt = None,
     pitch_deg: PitchOpt = None,
     q_pitch: Annotated[
-        float, typer.Option("--q-pitch", min=0.0, metavar="W", help="LQR weight on pitch (rad²).")
+        float, typer.Option("--q-pitch", metavar="W", help="LQR weight on pitch (rad²), > 0.")
     ] = 1.0,
     r_fdc: Annotated[
         float,
-        typer.Option(
-            "--r-fdc", min=0.0, metavar="W", help="LQR weight on each FDC reference (mm²)."
-        ),
+        typer.Option("--r-fdc", metavar="W", help="LQR weight on each FDC reference (mm²), > 0."),
     ] = 1e-3,
     kc_bound: Annotated[
         float,
-        typer.Option("--kc-bound-mm-per-deg", min=0.0, metavar="B", help="|K_c| bound, mm/deg."),
+        typer.Option("--kc-bound-mm-per-deg", metavar="B", help="|K_c| bound, mm/deg, > 0."),
     ] = 2.0,
+    aero_model: AeroModelOpt = None,
+    width: WidthOpt = None,
+    settle_beats: SettleOpt = 20,
+    search_beats: SearchOpt = 120,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
 ) -> None:
     """K_c for the seed's pitch stabiliser (eq. 22) from the linearised wingbeat map: a discrete
-    LQR on x⁺ = A x + B Δl_ref about the open-loop orbit, projected onto the pitch-only structure
-    l_ref = l_ref,zp + K_c (θ_y,ref − θ_y) (aerobat.stability.synthesize_kc).
+    LQR on the open-loop orbit's linearisation, projected onto the pitch-only structure
+    l_ref = l_ref,zp + K_c (θ_y,ref − θ_y) with the law acting within the wingbeat (a lifted
+    linearisation), refined about the closed loop's own orbit, and checked on the kernel's
+    closed loop: the full map's longitudinal and lateral multipliers (aerobat.stability
+    .synthesize_kc).
 
-    JSON keys: kc_mm_per_deg, closed_loop_max_abs, open_loop_max_abs, lqr_max_abs,
-    pitch_ref_deg, q_pitch, r_fdc, wall_s.
+    JSON keys (aerobat.stability.SYNTHESIS): kc_mm_per_deg, pitch_ref_deg, model, map,
+    closed_loop_max_abs, closed_loop_multipliers, held_max_abs, open_loop_max_abs, lqr_max_abs,
+    open_loop_residual, linearised_about, closed_loop_check, pieces, q_pitch, r_fdc, wall_s.
     """
     from aerobat.stability import synthesize_kc
 
     with bad_input_exits(RuntimeError):
+        for value, flag, what in (
+            (q_pitch, "--q-pitch", "a weight > 0 (rad²): 0 gives the LQR no reason to act"),
+            (r_fdc, "--r-fdc", "a weight > 0 (mm²): the LQR needs a cost on the inputs"),
+            (kc_bound, "--kc-bound-mm-per-deg", "a bound > 0 in mm/deg"),
+        ):
+            finite(value, flag, what)
+            if value <= 0.0:
+                raise BadInput(f"{flag} {value:g}: give {what}")
         wl, _ = wing(design, fdc)
-        settings = _settings(config, fdc, wind_ms, pitch_deg, {})
+        settings = _settings(config, fdc, wind_ms, pitch_deg, {}, aero_model, width)
+        if settings.aero.wind_m_s[1] != 0.0:
+            raise BadInput(
+                "synthesize kc designs on the longitudinal map, which needs a wind without a "
+                f"side component; --wind-ms {','.join(f'{v:g}' for v in settings.aero.wind_m_s)}"
+                " blows from the side"
+            )
         result = synthesize_kc(
-            wl.design, settings, q_pitch=q_pitch, r_fdc=r_fdc, kc_bound_mm_per_deg=kc_bound
+            wl.design,
+            settings,
+            q_pitch=q_pitch,
+            r_fdc=r_fdc,
+            kc_bound_mm_per_deg=kc_bound,
+            settle_beats=settle_beats,
+            search_beats=search_beats,
         )
     if as_json:
         print_json(result.to_json())
         return
-    table = Table(title=f"{wl.design.name}: K_c by LQR on the wingbeat map ({result.wall_s:.0f} s)")
+    table = Table(
+        title=f"{wl.design.name}: K_c by LQR on the wingbeat map ({result.model} model, "
+        f"{result.wall_s:.0f} s)"
+    )
     table.add_column("quantity")
     table.add_column("value", justify="right")
     for name, v in result.kc_mm_per_deg.items():
         table.add_row(f"K_c {name}", f"{v:+.4f} mm/deg")
-    table.add_row("θ_y,ref (orbit pitch)", f"{result.pitch_ref_deg:.2f}°")
-    table.add_row("max |λ| open loop", f"{result.open_loop_max_abs:.4f}")
-    table.add_row("max |λ| LQR (full state)", f"{result.lqr_max_abs:.4f}")
-    table.add_row("max |λ| K_c (pitch only)", f"{result.closed_loop_max_abs:.4f}")
+    table.add_row("θ_y,ref (the orbit's wingbeat-mean pitch)", f"{result.pitch_ref_deg:.3f}°")
+    table.add_row("max |λ| open loop (longitudinal)", f"{result.open_loop_max_abs:.4f}")
+    table.add_row("max |λ| LQR, full state (longitudinal)", f"{result.lqr_max_abs:.4f}")
+    table.add_row("max |λ| K_c predicted (longitudinal)", f"{result.closed_loop_max_abs:.4f}")
+    chk = result.closed_loop_check
+    if chk is not None:
+        table.add_row(
+            "max |λ| K_c, kernel's closed loop (longitudinal)",
+            f"{chk['max_abs_longitudinal']:.4f}",
+        )
+        if chk["max_abs_lateral"] is not None:
+            table.add_row(
+                "max |λ| K_c, kernel's closed loop (lateral, full map)",
+                f"{chk['max_abs_lateral']:.4f}",
+            )
+        table.add_row(
+            "closed-loop orbit residual",
+            f"{chk['orbit_residual']:.1e}" + ("" if chk["converged"] else " (not converged)"),
+        )
     console().print(table)
+    kc = ",".join(f"{v:.6g}" for v in result.kc_mm_per_deg.values())
+    check = ["aerobat", "stability", "--design", str(design), "--controller", "pitch"]
+    check += ["--kc-mm-per-deg", kc, "--pitch-ref-deg", f"{result.pitch_ref_deg:.6g}"]
+    note(f"the kernel's closed loop: {shlex.join(check)} (add the same options as here)")

@@ -190,6 +190,23 @@ class Aero(_Section):
         (-2.0, 0.0, 0.0), description="true wind v_∞ in W (seed)"
     )
     scale: float = Field(1.0, ge=0, description="multiplies C_L and C_D (1: the seed's fits)")
+    model: Literal["seed", "smooth"] = Field(
+        "seed",
+        description=(
+            "the strip model: 'seed' as the seed and the lab's code (switches at v_t = 0 and "
+            "v_n = 0), 'smooth' the same with those switches regularised over smooth_width_m_s "
+            "(differentiable: docs/stability.md, The smooth strip model)"
+        ),
+    )
+    smooth_width_m_s: float = Field(
+        0.01,
+        gt=0,
+        le=1.0,
+        description=(
+            "width w of the smooth model's switches: |v| → √(v² + w²), sgn v → v/√(v² + w²) "
+            "(docs/stability.md study); not used by the seed model"
+        ),
+    )
 
 
 class Control(_Section):
@@ -208,7 +225,9 @@ class Control(_Section):
     kc_mm_per_deg: tuple[float, ...] | None = Field(
         None, description="K_c (mm of FDC per degree of pitch error), one per FDC; default 0"
     )
-    pitch_ref_deg: float = Field(33.0, description="θ_y,ref, positive nose-down (seed: 33°)")
+    pitch_ref_deg: float = Field(
+        33.0, ge=-89, le=89, description="θ_y,ref, positive nose-down (seed: 33°)"
+    )
 
 
 class Sim(_Section):
@@ -222,6 +241,12 @@ class Sim(_Section):
         ge=-89,
         le=89,
         description="initial pitch θ_y, positive nose-down (the lab's convention: research §2.1)",
+    )
+    pitch_rate_rad_s: float = Field(
+        0.0,
+        ge=-50,
+        le=50,
+        description="initial pitch rate ω_y (body y, positive nose-down), rad/s: a kick",
     )
     gravity: bool = True
     clamped: bool = Field(

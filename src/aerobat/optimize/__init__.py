@@ -10,6 +10,8 @@ from aerobat.optimize.evaluators import (
 )
 from aerobat.optimize.problems import (
     FAIL_PENALTY,
+    ROBUST_COST,
+    SEED_COST,
     Evaluation,
     Problem,
     SphereProblem,
@@ -21,6 +23,8 @@ from aerobat.optimize.problems import (
 
 __all__ = [
     "FAIL_PENALTY",
+    "ROBUST_COST",
+    "SEED_COST",
     "Budget",
     "Evaluation",
     "EvaluatorError",

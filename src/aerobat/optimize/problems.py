@@ -5,7 +5,11 @@ l_ref (n_f, within the design's bounds) and the initial pitch θ_y, from rest in
 
 Pitch gains (seed eq. 23): the same cost plus w3 (θ_y,ref − θ_y)² over K_c (n_f, mm of FDC per
 degree of pitch error), with l_ref,zp and θ_y from a gait result and the FDC references
-saturated to the design's bounds (seed eq. 22).
+saturated to the design's bounds (seed eq. 22). That is the default, :data:`SEED_COST`. The
+robust variant (:data:`ROBUST_COST`, ``pitch_problem(..., robust=True)``) averages the same cost
+over the seed's start and the disturbed starts of :mod:`aerobat.disturbance` (±10° of pitch, a
+pitch-rate kick), so that a gain scores by bringing a disturbed pitch back, not only by holding
+the start.
 
 A rollout that blows up costs a finite penalty, larger the earlier it failed, and keeps its
 reason: an optimiser never crashes on it.
@@ -24,6 +28,11 @@ from aerobat.design import load_design
 from aerobat.design.settings import Settings, settings_from_dict
 
 FAIL_PENALTY = 1.0e3  # cost of a rollout that fails at t = 0; it falls linearly to half at t_end
+SEED_COST = "seed eq. 23: one flight from rest at θ_y,ref"
+ROBUST_COST = (
+    "robust: seed eq. 23 averaged over the seed's start and the disturbed starts "
+    "(aerobat.disturbance.DISTURBANCES)"
+)
 
 
 @dataclass(frozen=True)
@@ -94,6 +103,14 @@ class Problem:
     upper: tuple[float, ...]
     names: tuple[str, ...]
     weights: Weights = field(default_factory=Weights)
+    starts: tuple[tuple[float, float], ...] = ()  # pitch: (offset deg, pitch rate rad/s) each
+
+    @property
+    def cost_name(self) -> str:
+        """What the cost is: :data:`SEED_COST` (or eq. 21 for a gait), or :data:`ROBUST_COST`."""
+        if self.kind == "gait":
+            return "seed eq. 21"
+        return ROBUST_COST if self.starts else SEED_COST
 
     def definition(self) -> dict:
         """What defines the problem, as a run folder records it (``run.json``): kind, design
@@ -101,7 +118,7 @@ class Problem:
         parameter names, bounds and weights."""
         design_json = load_design(self.design).model_dump_json()
         settings_json = json.dumps(self.base, sort_keys=True)
-        return {
+        out = {
             "kind": self.kind,
             "design": self.design,
             "design_sha256": hashlib.sha256(design_json.encode()).hexdigest(),
@@ -111,6 +128,10 @@ class Problem:
             "upper": list(self.upper),
             "weights": asdict(self.weights),
         }
+        if self.starts:  # only then: the seed cost's run folders keep their identity
+            out["cost"] = self.cost_name
+            out["starts"] = [list(s) for s in self.starts]
+        return out
 
     def settings(self, x) -> Settings:
         """The rollout settings for a parameter vector x."""
@@ -124,29 +145,50 @@ class Problem:
         raise ValueError(f"unknown problem kind {self.kind!r}: use 'gait' or 'pitch'")
 
     def evaluate(self, x) -> Evaluation:
-        """Simulate and cost one parameter vector; failures get a finite penalty."""
-        from aerobat.flight import simulate
-
+        """Simulate and cost one parameter vector; failures get a finite penalty. With
+        ``starts`` (the robust cost), the mean cost over the seed's start and each of them."""
         start = time.perf_counter()
         settings = self.settings(x)
+        runs = [settings]
+        if self.starts:
+            from aerobat.disturbance import disturbed_settings
+
+            runs += list(
+                disturbed_settings(
+                    settings, {f"start {i}": s for i, s in enumerate(self.starts)}
+                ).values()
+            )
+        costs, statuses, reasons = [], [], []
+        for run in runs:
+            cost, status, reason = self._cost(run)
+            costs.append(cost)
+            statuses.append(status)
+            reasons.append(reason)
+        bad = [i for i, st in enumerate(statuses) if st != "ok"]
+        return Evaluation(
+            tuple(float(v) for v in x),
+            float(np.mean(costs)),
+            statuses[bad[0]] if bad else "ok",
+            reasons[bad[0]] if bad else "",
+            time.perf_counter() - start,
+        )
+
+    def _cost(self, settings: Settings) -> tuple[float, str, str]:
+        """(cost, status, reason) of one rollout."""
+        from aerobat.flight import simulate
+
         pitch_ref = None
         if self.kind == "pitch":
             pitch_ref = np.radians(settings.control.pitch_ref_deg)
         try:
             traj = simulate(self.design, settings)
         except ValueError as err:  # settings the design cannot assemble: a failed rollout
-            return Evaluation(tuple(x), FAIL_PENALTY, "failed", str(err), 0.0)
+            return FAIL_PENALTY, "failed", str(err)
         cost = seed_cost(traj.data, self.weights, pitch_ref)
         if not traj.ok or not np.isfinite(cost):
             done = float(traj["t"][-1]) / settings.sim.t_end_s if traj["t"].size else 0.0
             cost = FAIL_PENALTY * (1.0 - 0.5 * done)
-        return Evaluation(
-            tuple(float(v) for v in x),
-            cost,
-            traj.status,
-            traj.reason,
-            time.perf_counter() - start,
-        )
+        return cost, traj.status, traj.reason
 
 
 def gait_problem(design: str, base: Settings, weights: Weights | None = None) -> Problem:
@@ -160,10 +202,17 @@ def gait_problem(design: str, base: Settings, weights: Weights | None = None) ->
 
 
 def pitch_problem(
-    design: str, base: Settings, kc_bound_mm_per_deg: float = 1.0, weights: Weights | None = None
+    design: str,
+    base: Settings,
+    kc_bound_mm_per_deg: float = 1.0,
+    weights: Weights | None = None,
+    robust: bool = False,
 ) -> Problem:
     """Seed eq. 23: x = K_c (mm/deg) for every FDC within ±kc_bound; ``base`` carries
-    l_ref,zp, θ_y and θ_y,ref."""
+    l_ref,zp, θ_y and θ_y,ref. ``robust``: the cost averaged over the disturbed starts too
+    (:data:`ROBUST_COST`)."""
+    from aerobat.disturbance import DISTURBANCES
+
     d = load_design(design)
     names = tuple(f"kc_{n}" for n in d.fdcs)
     n = len(names)
@@ -175,6 +224,7 @@ def pitch_problem(
         (kc_bound_mm_per_deg,) * n,
         names,
         weights or Weights(),
+        tuple(DISTURBANCES.values()) if robust else (),
     )
 
 
