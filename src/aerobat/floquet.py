@@ -48,6 +48,14 @@ def jacobian(P: BatchMap, x: np.ndarray, step: np.ndarray, fx: np.ndarray | None
     return ((out[:n] - out[n:]) / (2.0 * step)[:, None]).T
 
 
+def forward_jacobian(P: BatchMap, x: np.ndarray, step: np.ndarray, fx: np.ndarray) -> np.ndarray:
+    """∂P/∂x (n, n) at x by forward differences from fx = P(x), n evaluations in one batch:
+    half the cost of :func:`jacobian`, with an O(h) error that a Newton step tolerates."""
+    n = x.shape[0]
+    out = P(x + np.diag(step))
+    return ((out - fx[None, :]) / step[:, None]).T
+
+
 class FloquetError(RuntimeError):
     """The map failed (a non-finite value) where the analysis needs it: at the first guess,
     or within a difference step of the best state, so no monodromy matrix exists there."""
@@ -75,7 +83,7 @@ class FixedPoint:
     residual : float
         max |P(x) − x| / scale (the scaled residual).
     monodromy : (n, n) array
-        ∂P/∂x at x by central differences.
+        ∂P/∂x at x by central differences (or the solve's last Jacobian: ``monodromy=False``).
     iterations : int
         Jacobians by differences used by the solve (the monodromy not counted).
     converged : bool
@@ -118,10 +126,11 @@ def newton_fixed_point(
     max_iter: int = 12,
     radius: float = 0.5,
     broyden: bool = True,
+    monodromy: bool = True,
 ) -> FixedPoint:
     """Newton shooting on F(x) = P(x) − x = 0, globalised as Levenberg–Marquardt.
 
-    In scaled coordinates (x / scale) with A = P' − I by central differences, each step solves
+    In scaled coordinates (x / scale) with A = P' − I by differences, each step solves
     min |F + A δ|² + μ |δ|² by the SVD of A, capped at ``radius``: μ → 0 is the Newton step
     (−A⁻¹ F), a large μ a short step down the gradient of |F|², so a nearly singular A (a
     multiplier near 1: a slow mode or a fold) gives a bounded step rather than a jump along
@@ -147,6 +156,13 @@ def newton_fixed_point(
         The largest step (max norm, scaled); halved after a rejected step.
     broyden
         Reuse updated Jacobians between difference ones.
+    monodromy
+        Compute the monodromy at the solution by central differences (2n evaluations); False:
+        the solve's last Jacobian instead (forward differences, Broyden-updated: good to
+        O(step), for a continuation that only needs the orbit).
+
+    The Jacobians of the iterations are forward differences (n evaluations): Newton's
+    convergence needs a good direction, not an exact matrix.
 
     Returns
     -------
@@ -169,10 +185,10 @@ def newton_fixed_point(
         evaluations += len(out)
         return (out - np.atleast_2d(xs)) / scale
 
-    def jac(x):
+    def jac(x, r):
         nonlocal evaluations
-        out = jacobian(P, x, h)
-        evaluations += 2 * n
+        out = forward_jacobian(P, x, h, x + r * scale)
+        evaluations += n
         return out
 
     r = residual_of(x)[0]
@@ -193,7 +209,7 @@ def newton_fixed_point(
             if jacobians >= max_iter:
                 status = "iterations"
                 break
-            jac_x = jac(x)
+            jac_x = jac(x, r)
             jacobians += 1
             if not np.all(np.isfinite(jac_x)):
                 status = "domain"
@@ -247,18 +263,21 @@ def newton_fixed_point(
             status = "stalled"
             break
     res = float(np.max(np.abs(r)))
-    monodromy = jacobian(P, x, h)
-    evaluations += 2 * n
-    if not np.all(np.isfinite(monodromy)):
+    if monodromy or a is None:
+        mono = jacobian(P, x, h)
+        evaluations += 2 * n
+    else:
+        mono = (a + np.eye(n)) * scale[:, None] / scale[None, :]
+    if not np.all(np.isfinite(mono)):
         raise FloquetError(
             f"the map fails within a difference step ({step:g} scaled) of the best state "
             f"(residual {res:.3g}): a perturbed rollout stopped, so there is no monodromy matrix"
         )
-    a_end = monodromy * scale[None, :] / scale[:, None] - np.eye(n)
+    a_end = mono * scale[None, :] / scale[:, None] - np.eye(n)
     return FixedPoint(
         x=x,
         residual=res,
-        monodromy=monodromy,
+        monodromy=mono,
         iterations=jacobians,
         converged=res < tol,
         status=status if res >= tol else "converged",

@@ -526,6 +526,8 @@ def run_pipeline(
     for label, kc in gains.items():
         tag = "cmaes" if label == "CMA-ES" else "synth"
         loop = pitch_base.with_overrides(control={"controller": "pitch", "kc_mm_per_deg": kc})
+        if tag == "synth":  # the synthesis designed K_c about its own θ_y,ref: fly it there
+            loop = loop.with_overrides(control={"pitch_ref_deg": synth["pitch_ref_deg"]})
         for t_end in (4.0, 10.0):
             log(f"closed-loop flight, {t_end:g} s, K_c by {label}")
             traj, walls[f"closed-loop flight ({t_end:g} s, {label})"] = _flight(
@@ -584,8 +586,15 @@ def run_pipeline(
         "closed_loop": {
             tag: {
                 "k_c_mm_per_deg": list(gains[label]),
-                "flight_4s": flight_metrics(closed[f"{tag}_4"]["traj"], pitch0),
-                "flight_10s": flight_metrics(closed[f"{tag}_10"]["traj"], pitch0),
+                "pitch_ref_deg": closed[f"{tag}_10"]["traj"].settings.control.pitch_ref_deg,
+                "flight_4s": flight_metrics(
+                    closed[f"{tag}_4"]["traj"],
+                    closed[f"{tag}_4"]["traj"].settings.control.pitch_ref_deg,
+                ),
+                "flight_10s": flight_metrics(
+                    closed[f"{tag}_10"]["traj"],
+                    closed[f"{tag}_10"]["traj"].settings.control.pitch_ref_deg,
+                ),
                 "stability": closed[f"{tag}_stability"],
             }
             for label, tag in (("CMA-ES", "cmaes"), ("synthesis", "synth"))
@@ -804,7 +813,7 @@ def render_report(s: dict) -> str:
         cv = closed_loop_verdict(f10)
         lines.append(
             f"- **Closed loop, 10 s, K_c by {label}** ({f10['status']}): settles within "
-            f"±{SETTLE_BAND_DEG:g}° of θ_y,ref = {s['pitch_ref_deg']:.1f}° "
+            f"±{SETTLE_BAND_DEG:g}° of θ_y,ref = {c.get('pitch_ref_deg', s['pitch_ref_deg']):.1f}° "
             + (
                 f"after {f10['settling_s']:.2f} s"
                 if f10.get("settling_s") is not None
@@ -825,16 +834,35 @@ def render_report(s: dict) -> str:
         "",
         "## Stability of the wingbeat (Floquet multipliers)",
         "",
-        "Longitudinal (symmetric) wingbeat map, periodic orbit by Newton shooting "
-        "(docs/stability.md; fig_multipliers.png).",
+        "Longitudinal (symmetric) wingbeat map, periodic orbit by Levenberg–Marquardt "
+        "shooting from the flight (docs/stability.md; fig_multipliers.png).",
         "",
         "| | open loop | K_c by CMA-ES | K_c by synthesis |",
         "|---|---|---|---|",
+        "| strip model | "
+        + " | ".join(_st(x, lambda r: r.get("model", "seed")) for x in stabs)
+        + " |",
         "| orbit residual (scaled) | "
         + " | ".join(_st(x, lambda r: f"{r['orbit_residual']:.1e}") for x in stabs)
         + " |",
-        "| Newton converged (to 1e-8) | "
+        "| orbit converged (to 1e-8) | "
         + " | ".join(_st(x, lambda r: "yes" if r["converged"] else "no") for x in stabs)
+        + " |",
+        "| first guess (method: docs/stability.md) | "
+        + " | ".join(_st(x, lambda r: r.get("first_guess", "—")) for x in stabs)
+        + " |",
+        "| l_ref at an FDC bound (share of the orbit) | "
+        + " | ".join(
+            _st(
+                x,
+                lambda r: (
+                    "—"
+                    if r.get("saturation") is None
+                    else f"{100 * r['saturation']['fraction']:.0f} %"
+                ),
+            )
+            for x in stabs
+        )
         + " |",
         "| max abs(λ) | "
         + " | ".join(_st(x, lambda r: f"{r['max_abs']:.4f}") for x in stabs)

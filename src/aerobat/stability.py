@@ -46,7 +46,7 @@ import os
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -67,11 +67,16 @@ SEARCH_BEATS = 120  # then the flight this much longer, for the orbit it settles
 MAX_PERIOD = 8  # period-k orbits tried (k ≤ this) where the flight locks into one
 POLISH_BELOW = 1e-3  # a search attempt that ended below this residual is given a second go
 SEED_ITER = 6  # difference Jacobians for continuing an orbit onto the seed model's map
+CONTINUATION_ITER = 3  # difference Jacobians per continuation step (then the step is halved)
 PIECES = 20  # sub-sections per wingbeat of the lifted linearisation (synthesize_kc)
-LINEAR_SHARE = 0.8  # of an FDC's room to its bound that the law's swing on the orbit may use
-GAIN_PATH = (0.25, 0.5, 0.75, 1.0)  # the gain raised in these steps to follow the orbit
+LINEAR_SHARE = 0.5  # of an FDC's room to its bound the law's swing on the orbit may use (the
+# other half for the deviations it corrects: a few degrees of pitch)
+GAIN_PATH = (0.1, 0.25, 0.5, 0.75, 1.0)  # the gain raised in these steps to follow the orbit
 REFINED_GAIN = 0.01  # refinement stops when the gain moves less than this share of itself
 AeroModel = Literal["seed", "smooth"]
+#: the strip model of the analysis unless told otherwise: the smooth one, whose map can be
+#: differentiated (docs/stability.md, What limits the orbit); flights keep the settings' (seed)
+ANALYSIS_MODEL: AeroModel = "smooth"
 
 
 def euler_zyx(r: np.ndarray) -> tuple[float, float, float]:
@@ -477,6 +482,7 @@ def find_orbit(
     start_label: str = "the given state",
     section: WingbeatMap | None = None,
     search: bool = True,
+    monodromy: bool = True,
 ) -> Orbit:
     """The periodic orbit of the wingbeat map nearest the settings' flight (module docstring).
 
@@ -489,6 +495,9 @@ def find_orbit(
     3. If none converges and the flight recurs every p ≤ ``max_period`` wingbeats: shooting on
        P^p from its last state (a period-p orbit).
 
+    ``monodromy``: the returned orbit's monodromy by central differences (else the solve's
+    last Jacobian, good to O(step): enough to follow an orbit).
+
     ``section``: a map whose section (crank angle, KS warm start) to take, so that ``start``
     (a state of that map) need not wait for a settling flight; ``search=False`` stops after
     ``start`` (a continuation step).
@@ -498,7 +507,62 @@ def find_orbit(
     Orbit
         The first converged solve, else the best (the smallest residual), with every attempt.
     """
-    step = FD_STEP[wmap.settings.aero.model] if step is None else step
+    orbit = _find_orbit(
+        wmap,
+        settle_beats=settle_beats,
+        search_beats=search_beats,
+        step=FD_STEP[wmap.settings.aero.model] if step is None else step,
+        tol=tol,
+        max_iter=max_iter,
+        max_period=max_period,
+        start=start,
+        start_label=start_label,
+        section=section,
+        search=search,
+    )
+    if not monodromy:
+        return orbit
+    p = wmap
+    if orbit.period_beats != 1:
+        p = WingbeatMap(
+            wmap.design, wmap.settings, wmap.symmetric, wmap.workers, orbit.period_beats
+        )
+        p.adopt(wmap)
+    fp = orbit.fixed_point
+    h = (FD_STEP[wmap.settings.aero.model] if step is None else step) * wmap.scale
+    mono = floquet.jacobian(p, fp.x, h)
+    if not np.all(np.isfinite(mono)):
+        raise floquet.FloquetError(
+            f"the map fails within a difference step of the orbit (residual {fp.residual:.3g}):"
+            " a perturbed rollout stopped, so there is no monodromy matrix"
+        )
+    a_end = mono * wmap.scale[None, :] / wmap.scale[:, None] - np.eye(wmap.n)
+    fp = replace(
+        fp,
+        monodromy=mono,
+        evaluations=fp.evaluations + 2 * wmap.n,
+        sigma_min=float(np.linalg.svd(a_end, compute_uv=False)[-1]),
+    )
+    return replace(
+        orbit, fixed_point=fp, evaluations=orbit.evaluations + 2 * wmap.n * orbit.period_beats
+    )
+
+
+def _find_orbit(
+    wmap: WingbeatMap,
+    *,
+    settle_beats: int,
+    search_beats: int,
+    step: float,
+    tol: float,
+    max_iter: int,
+    max_period: int,
+    start: np.ndarray | None,
+    start_label: str,
+    section: WingbeatMap | None,
+    search: bool,
+) -> Orbit:
+    """:func:`find_orbit` without the final monodromy."""
     attempts: list[dict] = []
     best: tuple[floquet.FixedPoint, int, str] | None = None
     wingbeats = 0  # evaluations, in wingbeats
@@ -513,7 +577,7 @@ def find_orbit(
             p.adopt(wmap)
         try:
             fp = floquet.newton_fixed_point(
-                p, x0, wmap.scale, step=step, tol=tol, max_iter=max_iter
+                p, x0, wmap.scale, step=step, tol=tol, max_iter=max_iter, monodromy=False
             )
         except floquet.FloquetError as err:
             attempts.append({"first_guess": label, "period_beats": period, "error": str(err)})
@@ -547,9 +611,10 @@ def find_orbit(
     x_settled = wmap.settle(settle_beats)
     wingbeats += settle_beats if flight["beats"] == 0 else 0
     flight = {"beats": settle_beats}
-    fp = solve(x_settled, f"the flight's state after {settle_beats} wingbeats", max_iter=first_iter)
+    label = f"the flight's state after {settle_beats} wingbeats"
+    fp = solve(x_settled, label, max_iter=first_iter)
     if fp is not None:
-        return Orbit(fp, 1, attempts[-1]["first_guess"], flight, attempts, wingbeats)
+        return Orbit(fp, 1, label, flight, attempts, wingbeats)
     xs = np.vstack([x_settled, wmap.sections(search_beats)])
     beats = settle_beats + len(xs) - 1
     wingbeats += len(xs) - 1
@@ -575,9 +640,10 @@ def find_orbit(
             return Orbit(fp, 1, label, flight, attempts, wingbeats)
     if best is not None and best[1] == 1 and best[0].residual < POLISH_BELOW:
         # the best attempt came close: give it a second budget from where it stopped
-        fp = solve(best[0].x, best[2] + ", again")
+        label = best[2] + ", again"
+        fp = solve(best[0].x, label)
         if fp is not None:
-            return Orbit(fp, 1, best[2] + ", again", flight, attempts, wingbeats)
+            return Orbit(fp, 1, label, flight, attempts, wingbeats)
     if 1 < p <= max_period and dist < 0.05:
         label = f"the flight's state after {beats} wingbeats, as a period-{p} orbit"
         fp = solve(xs[-1], label, period=p)
@@ -815,7 +881,7 @@ def continue_orbit(
     tol: float = NEWTON_TOL,
     workers: int | None = None,
     label: str = "continued",
-    depth: int = 3,
+    depth: int = 1,
     before: Settings | None = None,
 ) -> _Solved | None:
     """The orbit of ``path[-1]`` by continuation: each settings' orbit shot from the one
@@ -838,6 +904,8 @@ def continue_orbit(
             start_label=label,
             section=sec,
             search=False,
+            max_iter=CONTINUATION_ITER,
+            monodromy=False,
         )
         if not solved.fp.converged:
             if depth == 0:
@@ -904,6 +972,8 @@ def solve_orbit(
     start_label: str = "the given state",
     section: WingbeatMap | None = None,
     search: bool = True,
+    max_iter: int = 8,
+    monodromy: bool = True,
 ) -> _Solved:
     """The orbit of the settings' strip model: :func:`find_orbit` on the smooth model, and for
     the seed model that orbit continued onto the seed's map (shooting from it with the seed's
@@ -922,6 +992,8 @@ def solve_orbit(
         start_label=start_label,
         section=section,
         search=search,
+        max_iter=max_iter,
+        monodromy=monodromy and model != "seed",
     )
     fp = orbit.fixed_point
     method = f"{fp.method} shooting, central differences h = {h_search:g} (scaled)"
@@ -939,10 +1011,17 @@ def solve_orbit(
         "orbit_residual": fp.residual,
         "converged": fp.converged,
         "max_abs": float(np.max(np.abs(floquet.multipliers(fp.monodromy)[0]))),
+        "monodromy": "the search's last Jacobian (forward differences)",
         "pitch_deg": math.degrees(fp.x[search_map.names.index("pitch")]),
     }
     fp_seed = floquet.newton_fixed_point(
-        seed_map, fp.x, seed_map.scale, step=h_seed, tol=tol, max_iter=SEED_ITER
+        seed_map,
+        fp.x,
+        seed_map.scale,
+        step=h_seed,
+        tol=tol,
+        max_iter=SEED_ITER,
+        monodromy=monodromy,
     )
     method = (
         f"{fp.method} shooting on the smooth model (h = {h_search:g}), continued onto the "
@@ -958,7 +1037,7 @@ def stability(
     settings: Settings | None = None,
     *,
     symmetric: bool = False,
-    aero_model: AeroModel | None = None,
+    aero_model: AeroModel | None = ANALYSIS_MODEL,
     settle_beats: int = SETTLE_BEATS,
     search_beats: int = SEARCH_BEATS,
     step: float | None = None,
@@ -978,9 +1057,10 @@ def stability(
         lateral block by differences along the antisymmetric motions; with a side wind, the
         full map throughout.
     aero_model
-        The strip model (None: the settings'). The orbit search runs on the smooth model; for
-        the seed model its orbit is then continued onto the seed's map (:func:`solve_orbit`),
-        and ``search`` reports the smooth orbit.
+        The strip model (default :data:`ANALYSIS_MODEL`, the smooth one; None: the settings').
+        The orbit search runs on the smooth model; for the seed model its orbit is then
+        continued onto the seed's map (:func:`solve_orbit`), and ``search`` reports the smooth
+        orbit.
     step
         Central-difference step, scaled (None: :data:`FD_STEP` of the model).
     start
@@ -1033,7 +1113,7 @@ def stability(
         m_s = fp.monodromy * wmap.scale[None, :] / wmap.scale[:, None]
         m_full_s = e @ m_s @ np.linalg.pinv(e) + n_anti @ lat @ n_anti.T
         scale, names = full.scale, full.names
-        monodromy = m_full_s * scale[None, :] / scale[:, None]
+        monodromy = m_full_s * scale[:, None] / scale[None, :]  # back from scaled units
         values = np.concatenate([values, lat_values])
         vectors = np.hstack([e @ vectors, n_anti @ lat_vectors])
         kinds = ("longitudinal",) * len(kinds) + ("lateral",) * len(lat_values)
@@ -1267,6 +1347,7 @@ SYNTHESIS = {
         "the law's swing on the orbit would reach the FDC's bounds",
     ),
     "pitch_swing_deg": ("deg", "max |θ_y − θ_y,ref| within the open-loop orbit's wingbeat"),
+    "projected": ("", "the last projection's gain and prediction, where K_c is not it"),
     "pieces": ("1", "sub-sections per wingbeat of the lifted linearisation"),
     "q_pitch": ("1", "LQR weight on pitch (rad²)"),
     "r_fdc": ("1", "LQR weight on each FDC reference (mm²)"),
@@ -1297,6 +1378,7 @@ class Synthesis:
     pieces: int = PIECES
     kc_limit_mm_per_deg: dict = field(default_factory=dict)
     pitch_swing_deg: float = float("nan")
+    projected: dict | None = None
 
     def to_json(self) -> dict:
         return {k: getattr(self, k) for k in SYNTHESIS}
@@ -1368,7 +1450,7 @@ def synthesize_kc(
     r_fdc: float = 1e-3,
     q_other: float = 1e-4,
     kc_bound_mm_per_deg: float = 2.0,
-    aero_model: AeroModel | None = None,
+    aero_model: AeroModel | None = ANALYSIS_MODEL,
     settle_beats: int = SETTLE_BEATS,
     search_beats: int = SEARCH_BEATS,
     step: float | None = None,
@@ -1399,8 +1481,12 @@ def synthesize_kc(
     5. ``check``: the kernel's closed loop with the final gain on the full map — its orbit, its
        longitudinal and lateral multipliers (what ``stability --controller pitch`` computes).
 
-    Every number is of the settings' strip model (``aero_model`` overrides it).
+    Every number is of one strip model: ``aero_model`` (default :data:`ANALYSIS_MODEL`, the
+    smooth one: the seed's map is too rough for the pieces' differences; None: the
+    settings').
     """
+    from scipy.linalg import solve_discrete_lyapunov
+
     begin = time.perf_counter()
     design = design if isinstance(design, Design) else load_design(design)
     base = with_aero_model(settings or Settings(), aero_model)
@@ -1445,11 +1531,13 @@ def synthesize_kc(
     x_closed = fp.x
     names = wmap.packed.fdc_names
     section, k_done = wmap, np.zeros_like(k)
-    refined = 0
+    refined, converged = 0, False
+    visited = []  # (gain, solved): the closed-loop orbits the refinement went through
+    k_projected, rho_projected = k, _rho(m_cl)
     for _ in range(refine):
         # follow the closed loop's orbit from the gain linearised about towards the new one,
         # in steps; as far as it goes (a fold ends the branch): linearise there, project again
-        reached = None
+        reached, k_prev = None, k_done
         for frac in GAIN_PATH:
             k_step = k_done + frac * (k - k_done)
             c_solved = continue_orbit(
@@ -1461,23 +1549,55 @@ def synthesize_kc(
                 step=step,
                 workers=workers,
                 label="the open-loop orbit, continued along the gain",
-                before=_closed_settings(open_settings, names, k_done, pitch_ref),
+                before=_closed_settings(open_settings, names, k_prev, pitch_ref),
             )
             if c_solved is None:
                 break
-            x_closed, section, reached = c_solved.fp.x, c_solved.wmap, k_step
+            x_closed, section, reached, k_prev = c_solved.fp.x, c_solved.wmap, k_step, k_step
+            visited.append((k_step, c_solved))
         if reached is None:
-            about += "; the closed loop's orbit was not found along the gain: not refined"
             break
         k_done = reached
         c_lifted = lifted_linearisation(section, x_closed, pieces=pieces, step=step)
         k, m_cl = project_pitch_gain(c_lifted, q, r_fdc, i_pitch, k_done, bound, k_base=k_done)
+        k_projected, rho_projected = k, _rho(m_cl)
         refined += 1
         about = (
             f"the closed-loop orbit of K_c = {_mm_per_deg(k_done)} mm/deg (refinement {refined})"
         )
         if np.max(np.abs(k - k_done)) <= REFINED_GAIN * max(1e-12, np.max(np.abs(k))):
+            converged = True
             break
+    if visited and (not converged or rho_projected >= 1.0):
+        # the projected gain is not one whose own orbit the linearisation was made about (or
+        # it leaves the loop unstable): report the gain the refinement reached of least cost,
+        # stable if one is, with its own orbit's multipliers (exact: the prediction is then
+        # the linearisation about that very orbit)
+        def exact(item):
+            k_v, sv = item
+            m_v = sv.fp.monodromy * sv.wmap.scale[None, :] / sv.wmap.scale[:, None]
+            rho = _rho(m_v)
+            if rho >= 1.0:
+                return (1, rho, m_v)
+            q_v = q + r_fdc * np.outer(e_p, e_p) * float(k_v @ k_v)
+            return (0, float(np.trace(solve_discrete_lyapunov(m_v.T, q_v))), m_v)
+
+        scored = [exact(v) for v in visited]
+        best_i = min(range(len(scored)), key=lambda i: scored[i][:2])
+        k_v, sv = visited[best_i]
+        k, k_done, x_closed, section = k_v, k_v, sv.fp.x, sv.wmap
+        h = (FD_STEP[section.settings.aero.model] if step is None else step) * section.scale
+        mono = floquet.jacobian(section, x_closed, h)  # central, at the orbit itself
+        m_cl = mono * section.scale[None, :] / section.scale[:, None]
+        about = (
+            f"the closed-loop orbit of K_c = {_mm_per_deg(k)} mm/deg itself, the "
+            f"{'stable one of least cost' if scored[best_i][0] == 0 else 'least unstable'} "
+            "of those the refinement reached (the projected gain "
+            f"{_mm_per_deg(k_projected)} mm/deg, predicted |λ| = {rho_projected:.3f}, "
+            + ("left the loop unstable)" if converged else "was not reached along the gain)")
+        )
+    elif not visited:
+        about += "; the closed loop's orbit was not found along the gain: not refined"
     values = np.linalg.eigvals(m_cl)
     values = values[np.argsort(-np.abs(values), kind="stable")]
     kc = k * math.pi / 180.0  # mm/rad -> mm/deg: u = −k δθ = K_c (θ_ref − θ)
@@ -1499,6 +1619,7 @@ def synthesize_kc(
             design,
             closed,
             symmetric=False,
+            aero_model=None,  # closed carries the synthesis's model
             settle_beats=settle_beats,
             search_beats=search_beats,
             step=step,
@@ -1535,6 +1656,14 @@ def synthesize_kc(
             nm: float(v * math.pi / 180.0) for nm, v in zip(names, bound, strict=True)
         },
         pitch_swing_deg=math.degrees(swing),
+        projected=None
+        if np.array_equal(k, k_projected)
+        else {
+            "kc_mm_per_deg": {
+                nm: float(v * math.pi / 180.0) for nm, v in zip(names, k_projected, strict=True)
+            },
+            "max_abs": rho_projected,
+        },
     )
 
 
@@ -1572,10 +1701,15 @@ def perturbation_check(
     delta: float = math.radians(2.0),
     beats: int = 10,
     workers: int | None = None,
+    stay_linear: bool = True,
 ) -> dict:
     """Fly from the orbit of ``result`` with ``state`` moved by ``delta`` (its section units:
     rad for pitch or roll) and compare the deviation's growth over ``beats`` wingbeats with
     the dominant multiplier of the modes it excites.
+
+    ``stay_linear``: where that multiplier grows the deviation (|λ| > 1), δ is divided by
+    |λ|^beats, so that it ends no larger than it began (a lateral mode of |λ| = 1.8 grows
+    a deviation 360-fold in 10 wingbeats: 2° of roll would end a tumble, not a linear mode).
 
     The flight is the map iterated (one wingbeat of the kernel each, the result's section and
     strip model). Its deviation δ_k = (x_k − x*)/scale is projected on the dominant mode by the
@@ -1610,6 +1744,8 @@ def perturbation_check(
     k = result.dominant(kind)
     lam = result.values[k]
     left = np.linalg.inv(result.vectors)[k]
+    if stay_linear and abs(lam) > 1.0:
+        delta = delta / abs(lam) ** beats
     x = result.x.copy()
     x[i] += delta
     sc = result.scale

@@ -47,12 +47,13 @@ PitchOpt = Annotated[
     ),
 ]
 AeroModelOpt = Annotated[
-    str | None,
+    str,
     typer.Option(
         "--aero-model",
-        metavar="seed|smooth",
-        help="Strip model of every number: the seed's, or the smooth one (differentiable; "
-        "docs/stability.md) [the config's aero.model: seed].",
+        metavar="smooth|seed",
+        help="Strip model of every number: the smooth one, whose wingbeat map can be "
+        "differentiated (flights fly the seed's unless a config says otherwise), or the "
+        "seed's (its orbit continued from the smooth one's; docs/stability.md).",
     ),
 ]
 WidthOpt = Annotated[
@@ -157,7 +158,7 @@ def stability_cmd(
         bool,
         typer.Option("--symmetric", help="Longitudinal (mirror-symmetric) motions only."),
     ] = False,
-    aero_model: AeroModelOpt = None,
+    aero_model: AeroModelOpt = "smooth",
     width: WidthOpt = None,
     settle_beats: SettleOpt = 20,
     search_beats: SearchOpt = 120,
@@ -203,7 +204,12 @@ def stability_cmd(
         if plot is not None:
             check_figure_path(plot)
         result = stability(
-            d, settings, symmetric=symmetric, settle_beats=settle_beats, search_beats=search_beats
+            d,
+            settings,
+            symmetric=symmetric,
+            aero_model=None,  # the settings': --aero-model has set it
+            settle_beats=settle_beats,
+            search_beats=search_beats,
         )
         if plot is not None:
             from aerobat.plots.common import save_figure
@@ -260,7 +266,7 @@ def synthesize_kc_cmd(
         float,
         typer.Option("--kc-bound-mm-per-deg", metavar="B", help="|K_c| bound, mm/deg, > 0."),
     ] = 2.0,
-    aero_model: AeroModelOpt = None,
+    aero_model: AeroModelOpt = "smooth",
     width: WidthOpt = None,
     settle_beats: SettleOpt = 20,
     search_beats: SearchOpt = 120,
@@ -302,6 +308,7 @@ def synthesize_kc_cmd(
             q_pitch=q_pitch,
             r_fdc=r_fdc,
             kc_bound_mm_per_deg=kc_bound,
+            aero_model=None,  # the settings': --aero-model has set it
             settle_beats=settle_beats,
             search_beats=search_beats,
         )
