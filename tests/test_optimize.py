@@ -34,6 +34,18 @@ def test_cmaes_finds_the_sphere_minimum(tmp_path):
     assert json.loads((tmp_path / "result.json").read_text())["cost"] == result["cost"]
 
 
+def test_cmaes_searches_one_parameter_and_resumes_it_exactly(tmp_path):
+    # the pitch gain of a design with one FDC
+    line = SphereProblem(centre=(0.3,), lower=(-1.0,), upper=(1.0,))
+    result = run_cmaes(line, SerialEvaluator(), tmp_path / "whole", Budget(evaluations=80), seed=2)
+    assert abs(result["parameters"]["x0"] - 0.3) < 1e-3 and result["evaluations"] == 80
+    run_cmaes(line, SerialEvaluator(), tmp_path / "cut", Budget(evaluations=40), seed=2)
+    resumed = run_cmaes(
+        line, SerialEvaluator(), tmp_path / "cut", Budget(evaluations=80), seed=2, resume=True
+    )
+    assert resumed["parameters"] == result["parameters"]
+
+
 def test_pool_evaluator_gives_the_serial_result(tmp_path):
     serial = run_cmaes(SPHERE, SerialEvaluator(), tmp_path / "s", BUDGET, seed=5)
     pool = PoolEvaluator(2)
@@ -82,8 +94,8 @@ def test_resume_without_a_checkpoint_says_so(tmp_path):
 
 
 def test_failed_rollouts_get_a_penalty_and_their_reason(tmp_path):
-    # rod damping far past what RK4 at 1e-4 s can take: every rollout blows up early
-    base = Settings().with_overrides(sim={"t_end_s": 0.02}, springs={"rod_b_ns_m": 3000.0})
+    # a rod allowed to stretch 1 µm only: every rollout stops early
+    base = Settings().with_overrides(sim={"t_end_s": 0.02}, springs={"rod_stretch_limit_m": 1e-6})
     problem = gait_problem("mimic", base)
     result = run_cmaes(problem, SerialEvaluator(), tmp_path, Budget(evaluations=4, popsize=2))
     rows = [json.loads(x) for x in (tmp_path / "history.jsonl").read_text().splitlines()]

@@ -29,14 +29,14 @@ def test_a_gain_of_the_wrong_length_is_named():
 @pytest.mark.parametrize("flag", ["--q-pitch", "--r-fdc", "--kc-bound-mm-per-deg"])
 def test_a_non_finite_weight_is_not_finite(flag, value):
     msg = bad("synthesize", "kc", "--design", "mimic", flag, value)
-    assert f"{flag} {value}: not finite" in msg
+    assert f"'{flag}'" in msg and f"{value} is not a finite number" in msg
 
 
 @pytest.mark.parametrize("value", ["95", "-90", "nan"])
 def test_a_pitch_reference_beyond_89_degrees_is_named(value):
     msg = bad("stability", "--design", "mimic", "--controller", "pitch", "--pitch-ref-deg", value)
     assert "--pitch-ref-deg" in msg
-    assert ("±89" in msg) if value != "nan" else ("not finite" in msg)
+    assert ("±89" in msg) if value != "nan" else ("nan is not a finite number" in msg)
 
 
 def test_an_initial_pitch_beyond_89_degrees_is_named():
@@ -49,7 +49,7 @@ def test_an_initial_pitch_beyond_89_degrees_is_named():
     [
         (("--aero-model", "wavy"), ("--aero-model", "'wavy'", "seed", "smooth")),
         (("--smooth-width-m-s", "0"), ("--smooth-width-m-s", "0")),
-        (("--smooth-width-m-s", "inf"), ("--smooth-width-m-s", "not finite")),
+        (("--smooth-width-m-s", "inf"), ("--smooth-width-m-s", "inf is not a finite number")),
         (("--symmetric", "--wind-ms", "-2,0.5,0"), ("--symmetric", "side")),
         (("--controller", "yaw"), ("--controller", "'yaw'")),
     ],

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aerobat import __version__
+from aerobat import __version__, limits
 from aerobat import sim as S
 from aerobat.design import Design, load_design
 from aerobat.design.settings import Settings, settings_from_dict
@@ -68,6 +68,10 @@ SHAPES = {
     "aero_moment_B": (3,),
 }
 STATUSES = ("ok", "failed", "interrupted")
+#: the largest magnitude a trajectory's numbers may have, SI units: far beyond any flight (a
+#: million km, km/s, N), below where a plot's axes overflow; a file beyond it was edited or
+#: damaged
+MAX_MAGNITUDE = 1e9
 
 
 @dataclass(frozen=True)
@@ -86,6 +90,9 @@ class Trajectory:
         ``"ok"``, ``"failed"`` or ``"interrupted"``.
     reason : str
         Why and when a failed or interrupted run stopped ("" when ok).
+    dt_s : float
+        The RK4 step the run took, s: ``settings.sim.dt_s`` or, when that is None, the
+        automatic step of :func:`aerobat.sim.resolve_step` (HDF5 attribute ``dt_s``).
     """
 
     data: dict[str, np.ndarray]
@@ -97,6 +104,7 @@ class Trajectory:
     wall_time_s: float = 0.0
     design_json: str = ""  # the whole validated design, so a file is self-contained
     extra: dict = field(default_factory=dict)
+    dt_s: float = math.nan
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[name]
@@ -124,6 +132,7 @@ class Trajectory:
             "reason": self.reason,
             "wall_time_s": self.wall_time_s,
             "design_json": self.design_json,
+            "dt_s": self.dt_s,
         }
         return write_h5(path, signals, attrs, overwrite=overwrite)
 
@@ -135,7 +144,9 @@ class Trajectory:
         ------
         ValueError
             Naming the file and what is wrong: not HDF5, a dataset or attribute missing, a
-            dataset of the wrong shape (:data:`SHAPES`), settings that do not validate.
+            dataset of the wrong shape (:data:`SHAPES`), no samples, a number that is not
+            finite or beyond :data:`MAX_MAGNITUDE`, times that do not increase, settings that
+            do not validate.
         """
         try:
             signals, attrs = read_h5(path)
@@ -161,6 +172,24 @@ class Trajectory:
                     f"{path}: dataset '{name}' has shape {np.shape(signals[name].data)}, expected "
                     f"{expected} ({n} samples, {len(fdc_names)} FDCs)"
                 )
+        if n == 0:
+            raise ValueError(
+                f"{path}: the trajectory has no samples (aerobat simulate writes at least the "
+                "initial state): nothing to plot or animate"
+            )
+        for name in DATASETS:
+            values = np.asarray(signals[name].data, dtype=float)
+            bad = ~np.isfinite(values) | (np.abs(values) > MAX_MAGNITUDE)
+            if bad.any():
+                where = tuple(np.argwhere(bad)[0])
+                k = int(where[0])
+                raise ValueError(
+                    f"{path}: dataset '{name}' holds {values[where]:g} "
+                    f"({DATASETS[name][0]}) at sample {k}: not finite or beyond "
+                    f"±{MAX_MAGNITUDE:g}, which no flight reaches (an edited or damaged file)"
+                )
+        if np.any(np.diff(signals["t"].data) <= 0):
+            raise ValueError(f"{path}: dataset 't' does not increase: not a trajectory in time")
         if attrs["status"] not in STATUSES:
             raise ValueError(
                 f"{path}: attribute 'status' = {attrs['status']!r}, not one of {STATUSES}"
@@ -169,15 +198,19 @@ class Trajectory:
             config = json.loads(attrs["config"])
         except (TypeError, json.JSONDecodeError) as err:
             raise ValueError(f"{path}: attribute 'config' is not settings JSON ({err})") from None
+        settings = settings_from_dict(config, where=f"{path} (attribute 'config')")
+        # files from before the automatic step carry their step in the config only
+        dt_s = attrs.get("dt_s", settings.sim.dt_s)
         return cls(
             data={k: signals[k].data for k in DATASETS},
             design=str(attrs["design"]),
-            settings=settings_from_dict(config, where=f"{path} (attribute 'config')"),
+            settings=settings,
             fdc_names=tuple(fdc_names),
             status=str(attrs["status"]),
             reason=str(attrs.get("reason", "")),
             wall_time_s=float(attrs.get("wall_time_s", 0.0)),
             design_json=str(attrs.get("design_json", "")),
+            dt_s=math.nan if dt_s is None else float(dt_s),
         )
 
     def plot(self, out: str | Path | None = None):
@@ -230,6 +263,20 @@ def _as_design(design: Design | str) -> Design:
 MAX_CHUNK_STEPS = 10_000
 
 
+def check_work(packed: S.Packed, **names: str) -> int:
+    """The RK4 steps of a packed flight, refused above the limits of :mod:`aerobat.limits`
+    (steps, and the memory of its saved samples) before it starts; ``names`` name the values
+    in the message (``t_end="--t-end"``; settings keys by default).
+
+    Raises
+    ------
+    aerobat.limits.LimitError
+    """
+    columns = S.C_FDC + 2 * len(packed.fdc_names)
+    sm = packed.settings.sim
+    return limits.check_flight(sm.t_end_s, packed.dt, packed.save_every, columns, **names)
+
+
 def simulate(
     design: Design | str,
     settings: Settings | None = None,
@@ -252,17 +299,33 @@ def simulate(
         Asked after each piece: a reason (e.g. ``"interrupted by SIGINT"``) stops the run,
         None goes on.
 
+    Raises
+    ------
+    ValueError
+        (DesignError, LinkageError) before the run, for settings the design cannot take: a
+        ``sim.dt_s`` above what its rods allow, a design that does not revolve at its FDC
+        bounds (:func:`aerobat.sim.pack_model`).
+
     Returns
     -------
     Trajectory
-        With status ``"failed"`` and the reason when the run blew up (NaN, a KS loop that
+        Its ``dt_s`` is the step the run took. With status ``"failed"`` and the reason when the
+        run blew up (NaN, a KS loop that
         could not close, a rod past its stretch limit), or ``"interrupted"`` and the reason
         when ``should_stop`` gave one; the samples up to then are kept. The last sample is the
-        final state, also when ``t_end`` is not a multiple of ``dt × save_every``.
+        final state, also when ``t_end`` is not a multiple of ``dt × save_every``; when it is
+        not a whole number of steps the run covers it, to the next whole step
+        (:func:`aerobat.limits.step_count`).
+
+    Raises
+    ------
+    aerobat.limits.LimitError
+        Before any step, for a run above the limits (:func:`check_work`).
     """
     design = _as_design(design)
     settings = Settings() if settings is None else settings
     packed = S.pack_model(design, settings)
+    check_work(packed)
     n_f = len(packed.fdc_names)
     start = time.perf_counter()
     k = packed.save_every
@@ -308,6 +371,7 @@ def simulate(
         reason=reason,
         wall_time_s=time.perf_counter() - start,
         design_json=design.model_dump_json(),
+        dt_s=packed.dt,
     )
 
 

@@ -51,7 +51,6 @@ def jacobian(P: BatchMap, x: np.ndarray, step: np.ndarray, fx: np.ndarray | None
 def forward_jacobian(P: BatchMap, x: np.ndarray, step: np.ndarray, fx: np.ndarray) -> np.ndarray:
     """∂P/∂x (n, n) at x by forward differences from fx = P(x), n evaluations in one batch:
     half the cost of :func:`jacobian`, with an O(h) error that a Newton step tolerates."""
-    n = x.shape[0]
     out = P(x + np.diag(step))
     return ((out - fx[None, :]) / step[:, None]).T
 

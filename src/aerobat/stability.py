@@ -52,7 +52,7 @@ from typing import Literal
 import numpy as np
 
 from aerobat import dynamics as dyn
-from aerobat import floquet
+from aerobat import floquet, limits
 from aerobat import sim as S
 from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
@@ -142,13 +142,14 @@ class WingbeatMap:
             raise DesignError("the wingbeat map needs a flapping frequency > 0 Hz")
         self.packed = S.pack_model(self.design, s)
         dt = self.packed.dt
+        limits.check_wingbeat(f, dt)  # a wingbeat not too long for the step
         self.period_s = 1.0 / f
         steps = self.period_s / dt
         self.n_steps = round(steps)
         if abs(steps - self.n_steps) > 1e-6 * steps:
             raise DesignError(
                 f"a wingbeat of {self.period_s:g} s is not a whole number of steps of "
-                f"dt_s = {dt:g} s: choose dt so that 1/(f dt) is an integer"
+                f"dt = {dt:g} s: choose sim.dt_s so that 1/(f dt) is an integer"
             )
         wind = s.aero.wind_m_s
         self.heading_cyclic = wind[0] == 0.0 and wind[1] == 0.0
@@ -335,6 +336,13 @@ class WingbeatMap:
     def settle(self, n_beats: int = SETTLE_BEATS) -> np.ndarray:
         """The section state after n_beats wingbeats from the settings' initial state (the
         orbit's first guess); it also fixes the KS warm start and the crank reference."""
+        limits.refuse_above(
+            self.n_steps * n_beats,
+            "MAX_RK4_STEPS",
+            unit="RK4 steps",
+            what=f"a settling run of {n_beats} wingbeats of {self.n_steps} steps",
+            way_out="give fewer settle beats (--settle-beats) or a higher control.flap_hz",
+        )
         p = self.packed
         y, r, q1, status = self.flow(p.y0, p.r0, p.q1_0, n_beats)
         if status != dyn.STATUS_OK:
@@ -706,6 +714,7 @@ RESULTS = {
     "search": ("", "the smooth model's orbit the seed model's was continued from (seed only)"),
     "saturation": ("", "closed loop: time share of the orbit with l_ref at an FDC bound"),
     "evaluations": ("1", "wingbeat-map evaluations (each one wingbeat of the kernel)"),
+    "dt_s": ("s", "RK4 step of the wingbeat map: sim.dt_s, or the automatic one"),
     "wall_s": ("s", "wall time"),
 }
 
@@ -741,6 +750,7 @@ class Stability:
     evaluations: int = 0
     crank_ref: float = field(default=0.0, repr=False)  # the section's crank angle, rad
     q1_ref: np.ndarray | None = field(default=None, repr=False)  # its KS warm start
+    dt_s: float = math.nan
 
     @property
     def max_abs(self) -> float:
@@ -819,6 +829,7 @@ class Stability:
             "search": self.search,
             "saturation": self.saturation,
             "evaluations": self.evaluations,
+            "dt_s": self.dt_s,
             "wall_s": self.wall_s,
         }
 
@@ -1151,6 +1162,7 @@ def stability(
         evaluations=evaluations,
         crank_ref=crank_ref,
         q1_ref=q1_ref,
+        dt_s=wmap.packed.dt,
     )
 
 
@@ -1351,6 +1363,7 @@ SYNTHESIS = {
     "pieces": ("1", "sub-sections per wingbeat of the lifted linearisation"),
     "q_pitch": ("1", "LQR weight on pitch (rad²)"),
     "r_fdc": ("1", "LQR weight on each FDC reference (mm²)"),
+    "dt_s": ("s", "RK4 step of the wingbeat map: sim.dt_s, or the automatic one"),
     "wall_s": ("s", "wall time"),
 }
 
@@ -1379,6 +1392,7 @@ class Synthesis:
     kc_limit_mm_per_deg: dict = field(default_factory=dict)
     pitch_swing_deg: float = float("nan")
     projected: dict | None = None
+    dt_s: float = math.nan
 
     def to_json(self) -> dict:
         return {k: getattr(self, k) for k in SYNTHESIS}
@@ -1664,6 +1678,7 @@ def synthesize_kc(
             },
             "max_abs": rho_projected,
         },
+        dt_s=wmap.packed.dt,
     )
 
 

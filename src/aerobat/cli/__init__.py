@@ -1,30 +1,34 @@
 """The ``aerobat`` command line: parsing and printing only, one module per command group.
 
 The work is done by the library (:mod:`aerobat.analysis`, :mod:`aerobat.flight`,
-:mod:`aerobat.loadcell`, :mod:`aerobat.optimize`, :mod:`aerobat.report`, :mod:`aerobat.plots`)
-with the same Python API. Degrees and millimetres live here, at the edge (STYLE.md). Bad input
-prints one paragraph to stderr and exits with code :data:`EXIT_BAD_INPUT`
-(:mod:`aerobat.cli.common`).
+:mod:`aerobat.loadcell`, :mod:`aerobat.optimize`, :mod:`aerobat.pipeline`, :mod:`aerobat.report`,
+:mod:`aerobat.plots`) with the same Python API. Degrees and millimetres live here, at the edge
+(STYLE.md). Bad input prints one paragraph to stderr and exits with code
+:data:`EXIT_BAD_INPUT` (:mod:`aerobat.cli.common`).
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 
 import typer
 
 from aerobat.cli import (
     animate,
+    design,
     linkage,
     loadcell,
     optimize,
+    pipeline,
     plot,
     reproduce,
     simulate,
     stability,
     trim,
 )
-from aerobat.cli.common import EXIT_BAD_INPUT
+from aerobat.cli.common import EXIT_BAD_INPUT, EXIT_MACHINE_FAULT
+from aerobat.signals import STOP_SIGNALS, exit_code
 
 app = typer.Typer(
     name="aerobat",
@@ -35,6 +39,7 @@ app = typer.Typer(
     # markdown: help paragraphs are re-flowed and "[assembly]", "[min, max]" stay literal
     rich_markup_mode="markdown",
 )
+app.add_typer(design.app, name="design")
 app.add_typer(linkage.app, name="linkage")
 app.add_typer(plot.app, name="plot")
 app.command("simulate")(simulate.simulate_cmd)
@@ -44,33 +49,61 @@ app.command("trim")(trim.trim_cmd)
 app.command("stability")(stability.stability_cmd)
 app.add_typer(stability.app, name="synthesize")
 app.add_typer(optimize.app, name="optimize")
+app.command("pipeline")(pipeline.pipeline_cmd)
 app.command("reproduce")(reproduce.reproduce_cmd)
 
-__all__ = ["EXIT_BAD_INPUT", "app", "main"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_MACHINE_FAULT", "app", "main"]
 
 
 def main() -> None:
-    """Entry point of the ``aerobat`` script and ``python -m aerobat``.
+    """Run the command line (the ``aerobat`` script and ``python -m aerobat`` start here through
+    :func:`aerobat.__main__.main`, which handles the signals from the first moment).
 
-    ``simulate``, ``optimize`` and ``reproduce`` turn SIGINT and SIGTERM into a request to stop
-    and save (:func:`aerobat.cli.common.stop_signals`). Elsewhere Ctrl-C interrupts at once; when
-    it lands inside compiled code Python reports it as a ``SystemError`` chained to the
-    ``KeyboardInterrupt``: that is an interruption, said in one line (exit 130), not a crash.
+    ``simulate``, ``optimize``, ``pipeline`` and ``reproduce`` turn SIGINT and SIGTERM into a
+    request to stop and save (:func:`aerobat.signals.stop_signals`). Elsewhere a signal stops at
+    once (:class:`aerobat.signals.Interrupted`, a ``KeyboardInterrupt``); when Ctrl-C lands inside
+    compiled code Python reports it as a ``SystemError`` chained to the ``KeyboardInterrupt``.
+    Either way: one line saying what stopped it and what had been written, exit 128 + the
+    signal (130, 143), never a traceback. Memory exhaustion, which the limits of
+    :mod:`aerobat.limits` are there to prevent, is one line too, exit 1.
     """
     try:
         app(prog_name="aerobat")
+    except KeyboardInterrupt as err:  # before click's own handling: while typer builds the app
+        _stopped(err)
     except SystemError as err:
         interrupt = _keyboard_interrupt(err)
         if interrupt is None:
             raise
-        # a second signal's KeyboardInterrupt says why ("stopped at once by a second signal")
-        print(str(interrupt) or "interrupted (Ctrl-C)", file=sys.stderr)
-        raise SystemExit(130) from None
+        _stopped(interrupt)
     except SystemExit as err:
         interrupt = _keyboard_interrupt(err)
         if err.code == 130 and interrupt is not None:  # typer's silent exit on Ctrl-C
-            print(str(interrupt) or "interrupted (Ctrl-C)", file=sys.stderr)
+            _stopped(interrupt)
         raise
+    except MemoryError:
+        print(
+            "failed: out of memory (a MemoryError); ask for less work (see aerobat.limits and "
+            "docs/reliability.md) or free some memory",
+            file=sys.stderr,
+        )
+        raise SystemExit(EXIT_MACHINE_FAULT) from None
+
+
+def _stopped(interrupt: KeyboardInterrupt) -> None:
+    """One line for a stop at once by a signal, and its exit code (raises SystemExit)."""
+    from aerobat.io import written
+
+    signum = getattr(interrupt, "signum", signal.SIGINT)
+    why = str(interrupt) or f"interrupted by {STOP_SIGNALS[signal.SIGINT]}"
+    files = written()
+    kept = (
+        f"; written before it, complete: {', '.join(map(str, files))}"
+        if files
+        else "; nothing was written"
+    )
+    print(f"interrupted: {why}, stopped at once{kept}", file=sys.stderr)
+    raise SystemExit(exit_code(signum)) from None
 
 
 def _keyboard_interrupt(err: BaseException) -> KeyboardInterrupt | None:

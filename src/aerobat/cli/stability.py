@@ -163,6 +163,9 @@ def stability_cmd(
     settle_beats: SettleOpt = 20,
     search_beats: SearchOpt = 120,
     plot: PlotOpt = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite an existing --plot file.")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
 ) -> None:
     """Floquet multipliers of the wingbeat: the periodic orbit by Levenberg–Marquardt shooting
@@ -174,7 +177,8 @@ def stability_cmd(
     JSON keys (aerobat.stability.RESULTS): design, controller, model, map, converged,
     orbit_residual, tolerance, method, status, first_guess, period_beats, multipliers ([re, im],
     largest |λ| first), max_abs, max_abs_longitudinal, max_abs_lateral, modes, mode_kinds,
-    orbit, flight, search, saturation, state_names, pitch_mode, evaluations, wall_s.
+    orbit, flight, search, saturation, state_names, pitch_mode, evaluations, dt_s (the RK4
+    step, s), wall_s.
     """
     from aerobat.plots.common import FigureFormatError, check_figure_path
     from aerobat.stability import stability
@@ -202,7 +206,7 @@ def stability_cmd(
                 f"{','.join(f'{v:g}' for v in settings.aero.wind_m_s)} blows from the side"
             )
         if plot is not None:
-            check_figure_path(plot)
+            check_figure_path(plot, overwrite=force)
         result = stability(
             d,
             settings,
@@ -215,7 +219,8 @@ def stability_cmd(
             from aerobat.plots.common import save_figure
             from aerobat.plots.stability import multipliers_figure
 
-            save_figure(multipliers_figure({settings.control.controller: result.to_json()}), plot)
+            figure = multipliers_figure({settings.control.controller: result.to_json()})
+            save_figure(figure, plot, overwrite=force)
     if as_json:
         print_json(result.to_json())
     else:
@@ -281,7 +286,8 @@ def synthesize_kc_cmd(
 
     JSON keys (aerobat.stability.SYNTHESIS): kc_mm_per_deg, pitch_ref_deg, model, map,
     closed_loop_max_abs, closed_loop_multipliers, held_max_abs, open_loop_max_abs, lqr_max_abs,
-    open_loop_residual, linearised_about, closed_loop_check, pieces, q_pitch, r_fdc, wall_s.
+    open_loop_residual, linearised_about, closed_loop_check, pieces, q_pitch, r_fdc, dt_s (the
+    RK4 step, s), wall_s.
     """
     from aerobat.stability import synthesize_kc
 

@@ -94,6 +94,12 @@ class Problem:
         The settings (``Settings.model_dump()``) every rollout starts from.
     lower, upper : tuple of float
         Box bounds of x (the units of x).
+    dt_s : float or None
+        The RK4 step every rollout takes (the base settings' ``sim.dt_s`` or the automatic
+        step: it depends on neither l_ref, θ_y nor K_c, so all rollouts share it).
+    starts : tuple of (float, float)
+        Pitch problems only: the disturbed starts (pitch offset in deg, pitch rate in rad/s)
+        the robust cost adds to the seed's single start; empty: the seed's cost.
     """
 
     kind: str
@@ -103,6 +109,7 @@ class Problem:
     upper: tuple[float, ...]
     names: tuple[str, ...]
     weights: Weights = field(default_factory=Weights)
+    dt_s: float | None = None
     starts: tuple[tuple[float, float], ...] = ()  # pitch: (offset deg, pitch rate rad/s) each
 
     @property
@@ -191,14 +198,36 @@ class Problem:
         return cost, traj.status, traj.reason
 
 
+def _flight_step(d, base: Settings) -> float:
+    """The step of every rollout, checked before any runs: a design that does not revolve at
+    its FDC bounds or a ``sim.dt_s`` its rods cannot take is bad input, not a failed rollout.
+
+    Raises
+    ------
+    DesignError
+        (:func:`aerobat.sim.check_revolves`, :func:`aerobat.sim.resolve_step`).
+    """
+    from aerobat import sim as S
+
+    S.check_revolves(d)
+    return S.resolve_step(d, base)[0]
+
+
 def gait_problem(design: str, base: Settings, weights: Weights | None = None) -> Problem:
     """Seed eq. 21: x = [l_ref (mm) for every FDC, θ_y (deg)], bounds: the design's FDC bounds
-    and θ_y in [0°, 60°]."""
+    and θ_y in [0°, 60°].
+
+    Raises
+    ------
+    DesignError
+        Before any rollout, for a design or step no rollout could fly (:func:`_flight_step`).
+    """
     d = load_design(design)
+    dt = _flight_step(d, base)
     names = (*d.fdcs, "pitch_deg")
     lower = (*(f.min_mm for f in d.fdcs.values()), 0.0)
     upper = (*(f.max_mm for f in d.fdcs.values()), 60.0)
-    return Problem("gait", design, base.model_dump(), lower, upper, names, weights or Weights())
+    return Problem("gait", design, base.model_dump(), lower, upper, names, weights or Weights(), dt)
 
 
 def pitch_problem(
@@ -210,10 +239,17 @@ def pitch_problem(
 ) -> Problem:
     """Seed eq. 23: x = K_c (mm/deg) for every FDC within ±kc_bound; ``base`` carries
     l_ref,zp, θ_y and θ_y,ref. ``robust``: the cost averaged over the disturbed starts too
-    (:data:`ROBUST_COST`)."""
+    (:data:`ROBUST_COST`).
+
+    Raises
+    ------
+    DesignError
+        Before any rollout, for a design or step no rollout could fly (:func:`_flight_step`).
+    """
     from aerobat.disturbance import DISTURBANCES
 
     d = load_design(design)
+    dt = _flight_step(d, base)
     names = tuple(f"kc_{n}" for n in d.fdcs)
     n = len(names)
     return Problem(
@@ -224,6 +260,7 @@ def pitch_problem(
         (kc_bound_mm_per_deg,) * n,
         names,
         weights or Weights(),
+        dt,
         tuple(DISTURBANCES.values()) if robust else (),
     )
 
