@@ -11,12 +11,12 @@ import pytest
 from aerobat.design.settings import Settings
 from aerobat.disturbance import (
     DISTURBANCES,
-    _wingbeat_means,
     disturbance_response,
     disturbed_settings,
     return_metrics,
 )
 from aerobat.flight import Trajectory
+from aerobat.metrics import whole_wingbeat_means
 from aerobat.optimize import ROBUST_COST, SEED_COST, pitch_problem, seed_cost
 
 PERIOD = 0.1
@@ -44,8 +44,8 @@ def synthetic_flight(pitch_deg: np.ndarray, t: np.ndarray, settings: Settings) -
 def test_wingbeat_means_of_a_flapping_signal_are_its_offset():
     t = np.arange(0, 1.0, 1e-3)
     x = 3.0 + 5.0 * np.sin(2 * math.pi * t / PERIOD)
-    centres, means = _wingbeat_means(t, x, PERIOD)
-    assert np.allclose(centres, np.arange(len(centres)) * PERIOD + PERIOD / 2)
+    starts, means = whole_wingbeat_means(t, x, PERIOD)
+    assert np.allclose(starts, np.arange(len(starts)) * PERIOD)
     assert np.allclose(means, 3.0, atol=1e-9)
     assert len(means) == 9  # the tenth wingbeat is not whole (t ends at 0.999)
 

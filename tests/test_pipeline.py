@@ -182,8 +182,8 @@ def test_a_key_follows_the_budgets_and_seed_a_stage_uses_and_nothing_else():
     _, more_pitch = stages_of("mimic", replace(Budgets(), pitch=300))
     _, other_seed = stages_of("mimic", Budgets(), seed=2)
     assert {n for n in base if base[n] != more_pitch[n]} == {"pitch"} | downstream(stages, "pitch")
-    seeded = {"gait", "pitch"}
-    affected = seeded | downstream(stages, "gait") | downstream(stages, "pitch")
+    seeded = {"gait", "pitch", "pitch_robust"}
+    affected = seeded | set().union(*(downstream(stages, n) for n in seeded))
     assert {n for n in base if base[n] != other_seed[n]} == affected
     # the quick run flies no search: its gait does not depend on the seed
     _, q1 = stages_of("mimic", QUICK)
@@ -276,6 +276,17 @@ def test_the_quick_run_of_the_example_design_writes_a_report_without_reference_c
     assert not list(out.glob("*reference*"))
     assert summary["gait"]["evaluations"] == QUICK_SEARCH_ROLLOUTS
     assert len(summary["closed_loop"]["cmaes"]["k_c_mm_per_deg"]) == 3
+    # every gain it reports flown from the quick run's disturbed starts, the robust cost's too
+    assert summary["pitch_robust"]["cost_name"] != summary["pitch"]["cost_name"]
+    assert summary["pitch_robust"]["evaluations"] == QUICK.robust_pitch
+    for tag in ("open", "cmaes", "robust", "synth"):
+        flights = summary["disturbance"][tag]["flights"]
+        assert set(flights) == {*QUICK.disturbance_starts, "worst"}
+        for start in QUICK.disturbance_starts:
+            assert flights[start]["t_end_s"] == pytest.approx(QUICK.disturbance_t_end_s)
+            assert 0.0 <= flights[start]["saturation"] <= 1.0
+    assert "## Return from disturbed starts" in report
+    assert "K_c by CMA-ES, the robust cost" in report
     assert {x["status"] for x in summary["stages"]} == {"computed"}
     assert (out / "fig4_open_loop.png").stat().st_size > 0
     # the manifest lists what was made, and only that

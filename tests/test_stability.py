@@ -29,6 +29,17 @@ SEED_GAIT = {"l3b": 7.8, "l3c": 10.5, "l8b": 6.2, "l10b": 7.2}
 CHEAP = {"n_span": 4, "n_chord": 3}
 
 
+def seed_gait_settings() -> Settings:
+    """The seed's gait from θ_y = 33° on the shipped strips, smooth model: its open-loop orbit
+    is the saddle at θ_y ≈ 7° (docs/stability.md). With :data:`CHEAP` strips the same gait dives
+    to an orbit at θ_y ≈ 80–85°, next to the ZYX pitch's ±90° singularity, where the section's
+    pitch passes 90° within the wingbeat: no test of agreement means anything there, and
+    finding it takes a 140-wingbeat search that costs what the shipped strips save."""
+    return Settings().with_overrides(
+        aero={"model": "smooth"}, control={"fdc_ref_mm": SEED_GAIT}, sim={"pitch_deg": 33.0}
+    )
+
+
 def cheap_settings(**over) -> Settings:
     s = Settings().with_overrides(
         aero={**CHEAP, "model": "smooth"},
@@ -165,7 +176,7 @@ def test_lifted_closed_loop_of_one_piece_is_the_per_wingbeat_closed_loop():
 @pytest.fixture(scope="module")
 def seed_gait_orbit():
     """The seed's gait, open loop, full map (longitudinal and lateral), smooth model."""
-    settings = cheap_settings()
+    settings = seed_gait_settings()
     return settings, stability("mimic", settings, workers=2)
 
 
@@ -194,7 +205,7 @@ def test_a_perturbed_flight_grows_or_decays_as_the_dominant_multiplier_says(seed
 
 @pytest.mark.slow
 def test_synthesis_predicts_the_kernels_closed_loop_within_0_02():
-    settings = cheap_settings()
+    settings = seed_gait_settings()
     syn = synthesize_kc("mimic", settings, workers=2)
     chk = syn.closed_loop_check
     assert chk["converged"] and chk["orbit_residual"] <= 1e-8
@@ -203,3 +214,15 @@ def test_synthesis_predicts_the_kernels_closed_loop_within_0_02():
     assert all(abs(v) <= limit[n] + 1e-9 for n, v in syn.kc_mm_per_deg.items())
     assert chk["saturation"]["fraction"] == 0.0
     assert syn.model.startswith("smooth") and syn.map == "longitudinal"
+    # the closed loop's perturbed flight decays as its dominant multiplier says
+    closed = settings.with_overrides(
+        control={
+            "controller": "pitch",
+            "kc_mm_per_deg": tuple(syn.kc_mm_per_deg.values()),
+            "pitch_ref_deg": syn.pitch_ref_deg,
+        }
+    )
+    st = stability("mimic", closed, symmetric=True, workers=2)
+    assert st.converged and abs(st.max_abs - chk["max_abs_longitudinal"]) <= 1e-6
+    flight = perturbation_check("mimic", closed, st, state="pitch", delta=math.radians(2.0))
+    assert flight["abs"] < 1.0 and abs(flight["ratio"] - 1.0) <= 0.1, flight

@@ -14,8 +14,9 @@ a pitch-rate kick) and measures the return on the wingbeat-mean pitch (DESIGN.md
 
 The flights are :func:`aerobat.flight.simulate_batch` rollouts of the settings with
 ``sim.pitch_deg`` and ``sim.pitch_rate_rad_s`` changed (a start is data: a dict of those).
-The wingbeat mean here is the mean over each whole wingbeat from t = 0, a private helper until
-``aerobat.metrics`` (the one home of wingbeat means) is merged.
+The wingbeat mean is the mean over each whole wingbeat from t = 0
+(:func:`aerobat.metrics.whole_wingbeat_means`), the time to within the settling time of those
+means (:func:`aerobat.metrics.settling_time`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 from aerobat.design import Design, load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import Trajectory, simulate_batch
+from aerobat.metrics import settling_time, whole_wingbeat_means, wingbeat_period_s
 
 #: disturbed starts: name -> (pitch offset from θ_y,ref in deg, initial pitch rate in rad/s),
 #: from rest otherwise. A 3 rad/s kick is the pitch rate a 1-N·mm·s impulse gives the body
@@ -56,19 +58,6 @@ def disturbed_settings(
     }
 
 
-def _wingbeat_means(t: np.ndarray, x: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
-    """(centres, means) of x over each whole wingbeat [k T, (k + 1) T) from t = 0 (private: the
-    one home of wingbeat means will be aerobat.metrics)."""
-    k = np.floor((t - t[0]) / period + 1e-9).astype(int)
-    n = int(k.max())  # the last window is whole only if the flight ends on a wingbeat
-    full = k < n if n > 0 else np.ones_like(k, dtype=bool)
-    sums = np.bincount(k[full], weights=x[full])
-    counts = np.bincount(k[full])
-    keep = counts > 0
-    centres = t[0] + (np.arange(len(sums)) + 0.5) * period
-    return centres[keep], sums[keep] / counts[keep]
-
-
 def return_metrics(
     traj: Trajectory, within_deg: float = WITHIN_DEG, from_s: float = FROM_S
 ) -> dict:
@@ -83,20 +72,15 @@ def return_metrics(
         l_ref outside an FDC's bounds; 0 in open loop) and its ``saturation_by_fdc``.
     """
     s = traj.settings
-    period = 1.0 / s.control.flap_hz
+    period = wingbeat_period_s(s.control.flap_hz)
     ref = s.control.pitch_ref_deg
     t = traj["t"]
     pitch = np.degrees(traj["pitch"])
-    centres, means = _wingbeat_means(t, pitch, period)
+    starts, means = whole_wingbeat_means(t, pitch, period)
     err = np.abs(means - ref)
-    outside = np.nonzero(err > within_deg)[0]
-    if outside.size == 0:
-        within = 0.0
-    elif outside[-1] == len(err) - 1:
-        within = None
-    else:
-        within = float(centres[outside[-1] + 1] - 0.5 * period)
-    late = centres - 0.5 * period >= from_s - 1e-9
+    # the start of the first wingbeat after the last one outside the band (None: never back)
+    within = settling_time(starts, err, within_deg)
+    late = starts >= from_s - 1e-9
     sat, by_fdc = 0.0, {n: 0.0 for n in traj.fdc_names}
     if s.control.controller == "pitch" and s.control.kc_mm_per_deg is not None:
         design = flown_design(traj)

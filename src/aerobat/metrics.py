@@ -142,6 +142,29 @@ def centred_wingbeat_mean(
     return (csum[hi] - csum[lo]) / count
 
 
+def whole_wingbeat_means(t: np.ndarray, x: np.ndarray, period_s: float):
+    """The mean of x over each whole wingbeat from the first sample: k T < t − t₀ ≤ (k + 1) T
+    (:func:`centred_wingbeat_mean` at the wingbeats' centres), the last wingbeat only if the
+    flight covers it.
+
+    Parameters
+    ----------
+    t : (N,) array
+        Sample times, s, increasing.
+    x : (N, ...) array
+        The signal.
+
+    Returns
+    -------
+    starts : (K,) array
+        Each wingbeat's start t₀ + k T, s.
+    means : (K, ...) array
+    """
+    beats = int((t[-1] - t[0]) / period_s + 1e-9)
+    starts = t[0] + np.arange(beats) * period_s
+    return starts, centred_wingbeat_mean(t, x, period_s, starts + 0.5 * period_s)
+
+
 def relative_wind_m_s(wind_m_s, mean_velocity_m_s) -> tuple[float, float, float]:
     """The steady relative wind of a flight: the true wind v_∞ minus its mean velocity (m/s, W;
     DESIGN.md §1, the trim criterion)."""

@@ -6,6 +6,8 @@
     gait optimisation (seed eq. 21) → 4-s open-loop flight → its Floquet multipliers and drift
     → pitch-gain optimisation (eq. 23) and K_c synthesis on the linearised wingbeat map
     → 4-s and 10-s closed-loop flights with each K_c and their multipliers
+    → every gain (open loop, eq. 23's K_c, the robust cost's K_c, the synthesis's) flown from
+      disturbed starts (±10° of pitch, a pitch-rate kick: :mod:`aerobat.disturbance`)
     → the trim curves → figures (seed Figs. 2C, 2D, 4, 5; trim; multipliers)
     → ``summary.json`` and ``report.md`` (:mod:`aerobat.report`)
 
@@ -34,6 +36,7 @@ import numpy as np
 
 from aerobat.design import Design, load_design
 from aerobat.design.settings import Settings
+from aerobat.disturbance import DISTURBANCES, T_END_S
 from aerobat.flight import Trajectory, simulate
 from aerobat.io import OutputPathError, atomic_output, check_output_folder
 from aerobat.metrics import (
@@ -98,6 +101,14 @@ class Budgets:
     trim_fdc_bounds: bool = True  # also trim with each FDC at its bounds (2 n_f more trims)
     trim_curves: bool = True  # the moment-against-pitch figure with each FDC at its bounds
     settle_beats: int = 20  # wingbeats before the Floquet analysis's Newton shooting
+    # the robust cost's pitch-gain search (eq. 23 averaged over the seed's start and the
+    # disturbed starts, ``optimize pitch --robust``): its gain evaluations, each 1 + len(
+    # DISTURBANCES) rollouts of pitch_t_end_s; 0: no robust search
+    robust_pitch: int = PITCH_ROLLOUTS
+    # every gain's flights from the disturbed starts (aerobat.disturbance): their length and
+    # which starts (names of DISTURBANCES); the error is read from FROM_S (3 s) on
+    disturbance_t_end_s: float = T_END_S
+    disturbance_starts: tuple[str, ...] = tuple(DISTURBANCES)
     # |K_c| bound of the pitch-gain search: the trimmed robot's FDC authority needs ≈ 2 mm/deg
     # (the seed's own K_c stays below 0.5 and leaves the calibrated robot ≈ 30° off θ_y,ref)
     kc_bound_mm_per_deg: float = 3.0
@@ -116,10 +127,24 @@ class Budgets:
             raise PipelineInputError("budgets: rollout lengths and the K_c bound must be positive")
         if self.settle_beats < 1:
             raise PipelineInputError(f"budgets: settle_beats = {self.settle_beats}: at least 1")
+        if self.robust_pitch < 0 or not self.disturbance_t_end_s > 0:
+            raise PipelineInputError(
+                f"budgets: robust_pitch = {self.robust_pitch} rollouts, disturbance_t_end_s = "
+                f"{self.disturbance_t_end_s} s: the robust search needs 0 (none) or more, the "
+                "disturbed flights a positive length"
+            )
+        unknown = [n for n in self.disturbance_starts if n not in DISTURBANCES]
+        if unknown or not self.disturbance_starts:
+            raise PipelineInputError(
+                f"budgets: disturbance_starts {list(self.disturbance_starts)}: give one or more "
+                f"of {list(DISTURBANCES)}"
+            )
 
 
 #: a smoke run of every stage in about a minute: no gait search (the reference gait and θ_y),
-#: 16 pitch-gain rollouts started at the reference's K_c
+#: 16 pitch-gain rollouts started at the reference's K_c, 4 of the robust cost (16 rollouts);
+#: the disturbed flights from two starts (+10°, the kick), 3.5 s (the error from 3 s: the last
+#: five wingbeats)
 QUICK = Budgets(
     gait=0,
     pitch=16,
@@ -128,6 +153,9 @@ QUICK = Budgets(
     trim_fdc_bounds=False,
     trim_curves=False,
     settle_beats=5,
+    robust_pitch=4,
+    disturbance_t_end_s=3.5,
+    disturbance_starts=("pitch +10°", "pitch-rate kick +3 rad/s"),
     start_at_seed=True,
 )
 #: a design without a reference has no published gait to fly: its quick run searches one
@@ -151,6 +179,14 @@ FIGURES = (
 SUMMARY_FILES = ("summary.json", "report.md")
 #: the two sources of K_c: (label, tag of the stage names, the stage that gives it)
 GAINS = (("CMA-ES", "cmaes", "pitch"), ("synthesis", "synth", "synthesis"))
+#: every gain flown from the disturbed starts: (label, tag, the stage that gives it; None: the
+#: open loop, K_c = 0 — what the gains are measured against)
+DISTURBED = (
+    ("open loop", "open", None),
+    ("K_c by CMA-ES, the seed's cost", "cmaes", "pitch"),
+    ("K_c by CMA-ES, the robust cost", "robust", "pitch_robust"),
+    ("K_c by synthesis", "synth", "synthesis"),
+)
 
 
 def quick_budgets(design: Design) -> Budgets:
@@ -317,7 +353,7 @@ def _not_run(why: str) -> dict:
 
 def _gain(result: dict, source: str) -> tuple[float, ...] | None:
     """K_c (mm/deg, one per FDC) from a pitch-gain search or a synthesis result."""
-    if source == "pitch":
+    if source in ("pitch", "pitch_robust"):
         return tuple(result["parameters"].values()) if result.get("parameters") else None
     return None if "error" in result else tuple(result["kc_mm_per_deg"].values())
 
@@ -341,9 +377,10 @@ def pipeline_stages(run: _Run) -> list[Stage]:
 
     With a reference: ``reference_gait_open_loop_4s``, ``trim_reference_gait`` and (with the
     reference's mean velocity) ``trim_reference_gait_reference_wind`` first; then for every
-    design ``gait``, ``open_loop_4s``, ``stability_open``, ``drift``, ``pitch``, ``synthesis``,
-    ``closed_loop_{cmaes,synth}_{4,10}s``, ``stability_closed_{cmaes,synth}``, ``trim_curves``,
-    ``figures``.
+    design ``gait``, ``open_loop_4s``, ``stability_open``, ``drift``, ``pitch``,
+    ``pitch_robust``, ``synthesis``, ``closed_loop_{cmaes,synth}_{4,10}s``,
+    ``stability_closed_{cmaes,synth}``, ``disturbance_{open,cmaes,robust,synth}``,
+    ``trim_curves``, ``figures``.
     """
     d, b, ref = run.d, run.budgets, run.d.reference
     settings_sha = digest(run.base.model_dump(mode="json"))
@@ -440,20 +477,24 @@ def pipeline_stages(run: _Run) -> list[Stage]:
         (path,) = inp.files("open_loop_4s", ".h5")
         return drift_per_wingbeat(Trajectory.load(path), stab["orbit"]["pitch_deg"])
 
-    def pitch(inp):
+    def pitch_search(inp, robust: bool):
         base = _pitch_base(run, inp.result("gait"))
         refused = _closed_loop_refusal(run, base)
         if refused:
             return _not_run(refused)
+        if robust and b.robust_pitch == 0:
+            return _not_run("no robust search (budget robust_pitch = 0)")
         problem = pitch_problem(
             run.design,
             base.with_overrides(sim={"t_end_s": b.pitch_t_end_s}),
             kc_bound_mm_per_deg=b.kc_bound_mm_per_deg,
+            robust=robust,
         )
         x0 = None
         if b.start_at_seed and ref is not None and ref.kc_mm_per_deg is not None:
             x0 = [ref.kc_mm_per_deg[n] for n in d.fdcs]
-        return _optimise(inp, run, problem, "pitch", b.pitch, x0)
+        folder, budget = ("pitch_robust", b.robust_pitch) if robust else ("pitch", b.pitch)
+        return {**_optimise(inp, run, problem, folder, budget, x0), "cost_name": problem.cost_name}
 
     def synthesis(inp):
         settings = _gait_settings(run, inp.result("gait"))[0]
@@ -495,10 +536,20 @@ def pipeline_stages(run: _Run) -> list[Stage]:
         Stage(
             "pitch",
             ("gait",),
-            pitch,
+            lambda inp: pitch_search(inp, robust=False),
             depends("pitch", "pitch_t_end_s", "kc_bound_mm_per_deg", "start_at_seed", seed=True),
             tuple(f"pitch/{f}" for f in (*RUN_FILES, "stage.json")),
             "pitch-gain optimisation (CMA-ES)",
+        ),
+        Stage(
+            "pitch_robust",
+            ("gait",),
+            lambda inp: pitch_search(inp, robust=True),
+            depends(
+                "robust_pitch", "pitch_t_end_s", "kc_bound_mm_per_deg", "start_at_seed", seed=True
+            ),
+            tuple(f"pitch_robust/{f}" for f in (*RUN_FILES, "stage.json")),
+            "pitch-gain optimisation (CMA-ES, robust cost)",
         ),
         Stage(
             "synthesis",
@@ -510,6 +561,8 @@ def pipeline_stages(run: _Run) -> list[Stage]:
     ]
     for label, tag, source in GAINS:
         stages += _closed_loop_stages(run, label, tag, source, depends)
+    for label, tag, source in DISTURBED:
+        stages.append(_disturbance_stage(run, label, tag, source, depends))
     gait_flight = ref_flight if ref is not None else "open_loop_4s"
 
     def trim_curves(inp):
@@ -621,6 +674,59 @@ def _closed_loop_stages(run: _Run, label: str, tag: str, source: str, depends) -
         )
     )
     return stages
+
+
+def _disturbance_stage(run: _Run, label: str, tag: str, source: str | None, depends) -> Stage:
+    """A gain (``source``'s K_c; None: the open loop) flown from the disturbed starts of the
+    budgets, at the reference it is flown at in closed loop (:func:`_loop_pitch_ref`)."""
+    from aerobat.disturbance import FROM_S, WITHIN_DEG, disturbance_response
+
+    b = run.budgets
+
+    def fly(inp):
+        gait = inp.result("gait")
+        base = _pitch_base(run, gait)
+        _, pitch0 = _gait_settings(run, gait)
+        if source is None:
+            settings = base
+        else:
+            why = _closed_loop_refusal(run, base)
+            kc = None if why else _gain(inp.result(source), source)
+            if kc is None:
+                why = why or f"no K_c: {inp.result(source).get('error', 'no result')}"
+                return {"label": label, "error": why}
+            settings = base.with_overrides(
+                control={
+                    "controller": "pitch",
+                    "kc_mm_per_deg": kc,
+                    "pitch_ref_deg": _loop_pitch_ref(inp.result(source), source, pitch0),
+                }
+            )
+        starts = {n: DISTURBANCES[n] for n in b.disturbance_starts}
+        inp.check_stop()
+        out = disturbance_response(
+            run.d, settings, disturbances=starts, t_end_s=b.disturbance_t_end_s, workers=run.workers
+        )
+        return {
+            "label": label,
+            "controller": settings.control.controller,
+            "k_c_mm_per_deg": None if source is None else list(settings.control.kc_mm_per_deg),
+            "pitch_ref_deg": settings.control.pitch_ref_deg,
+            "cost_name": inp.result(source).get("cost_name") if source else None,
+            "starts": {n: list(v) for n, v in starts.items()},
+            "t_end_s": b.disturbance_t_end_s,
+            "within_deg": WITHIN_DEG,
+            "from_s": FROM_S,
+            "flights": out,
+        }
+
+    return Stage(
+        f"disturbance_{tag}",
+        ("gait",) if source is None else ("gait", source),
+        fly,
+        depends("disturbance_t_end_s", "disturbance_starts"),
+        label=f"disturbed starts ({label})",
+    )
 
 
 def _figures(inp: Inputs, run: _Run, flights, stabilities) -> dict:
@@ -818,7 +924,9 @@ def _summary(run: _Run, done: dict[str, Outcome], design_sha: str) -> dict:
         "stability_open": result("stability_open"),
         "drift": result("drift"),
         "pitch": result("pitch"),
+        "pitch_robust": result("pitch_robust"),
         "synthesis": result("synthesis"),
+        "disturbance": {tag: result(f"disturbance_{tag}") for _, tag, _ in DISTURBED},
         "closed_loop": closed,
         "pitch_ref_deg": pitch0,
         "wall_time_s": {o.stage.title: o.wall_s for o in done.values()},

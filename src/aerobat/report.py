@@ -370,6 +370,52 @@ def _gains(s: dict) -> list[str]:
     ]
 
 
+def _disturbance(s: dict) -> list[str]:
+    """Every gain flown from the disturbed starts: the return of the wingbeat-mean pitch."""
+    dist = s.get("disturbance") or {}
+    rows = [x for x in dist.values() if x is not None]
+    if not rows:
+        return []
+    done = [x for x in rows if "error" not in x]
+    starts = list(done[0]["starts"]) if done else []
+    ref = done[0] if done else {}
+    lines = [
+        "## Return from disturbed starts",
+        "",
+        "Every gain flown "
+        + (f"{ref['t_end_s']:g} s " if done else "")
+        + "from θ_y,ref plus each start's pitch offset and initial pitch rate (at rest "
+        "otherwise; `aerobat.disturbance`): the time after which the wingbeat-mean pitch stays "
+        f"within {ref.get('within_deg', 2.0):g}° of θ_y,ref (— : never), its largest error from "
+        f"{ref.get('from_s', 3.0):g} s, and the share of the flight with l_ref at an FDC bound. "
+        "The seed's eq. 23 scores one start at the reference; the robust cost (`optimize "
+        "pitch --robust`) averages it over that start and these.",
+        "",
+        "| gain | K_c (mm/deg) | θ_y,ref (deg) | "
+        + " | ".join(f"{n}: within (s); error from 3 s (deg); saturation" for n in starts)
+        + " |",
+        "|---|---|---|" + "---|" * len(starts),
+    ]
+
+    def cell(m: dict) -> str:
+        if not m["ok"]:
+            return f"failed ({m['reason']})"
+        err = m["error_from_s_deg"]
+        return f"{_fmt(m['time_to_within_s'], 2)}; {_fmt(err, 2)}; {100 * m['saturation']:.0f} %"
+
+    for x in rows:
+        if "error" in x:
+            blank = " — |" * len(starts)
+            lines.append(f"| {x.get('label', '—')} | not flown: {x['error']} | — |{blank}")
+            continue
+        lines.append(
+            f"| {x['label']} | {_fmt(x['k_c_mm_per_deg'], 3)} | {x['pitch_ref_deg']:.1f} | "
+            + " | ".join(cell(x["flights"][n]) for n in starts)
+            + " |"
+        )
+    return [*lines, ""]
+
+
 def _stages(s: dict) -> list[str]:
     return [
         "## Stages",
@@ -389,7 +435,7 @@ def _stages(s: dict) -> list[str]:
         "Figures: `fig2c_wingbeat.png`, `fig2d_sensitivity.png`, `fig4_open_loop.png`, "
         "`fig5_closed_loop.png` (K_c by CMA-ES), `fig5_closed_loop_synthesis.png`, "
         "`fig_trim.png`, `fig_multipliers.png`; trajectories `*.h5`; optimiser folders "
-        "`gait/`, `pitch/`; every stage's numbers in `<stage>.json` and `summary.json`; the "
+        "`gait/`, `pitch/`, `pitch_robust/`; every stage's numbers in `<stage>.json` and `summary.json`; the "
         "files made in `manifest.json`.",
         "",
     ]
@@ -400,5 +446,6 @@ def render_report(s: dict) -> str:
     lines = [*_header(s), *_main_table(s)]
     if s["reference"]:
         lines += _reference_section(s)
-    lines += [_settings_line(s), "", *_flights(s), *_stability(s), *_gains(s), *_stages(s)]
+    lines += [_settings_line(s), "", *_flights(s), *_stability(s), *_gains(s)]
+    lines += [*_disturbance(s), *_stages(s)]
     return "\n".join(lines)
