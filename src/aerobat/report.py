@@ -435,8 +435,8 @@ def _stages(s: dict) -> list[str]:
         "Figures: `fig2c_wingbeat.png`, `fig2d_sensitivity.png`, `fig4_open_loop.png`, "
         "`fig5_closed_loop.png` (K_c by CMA-ES), `fig5_closed_loop_synthesis.png`, "
         "`fig_trim.png`, `fig_multipliers.png`; trajectories `*.h5`; optimiser folders "
-        "`gait/`, `pitch/`, `pitch_robust/`; every stage's numbers in `<stage>.json` and `summary.json`; the "
-        "files made in `manifest.json`.",
+        "`gait/`, `pitch/`, `pitch_robust/`; every stage's numbers in `<stage>.json` and "
+        "`summary.json`; the files made in `manifest.json`.",
         "",
     ]
 
