@@ -142,9 +142,9 @@ class Budgets:
 
 
 #: a smoke run of every stage in about a minute: no gait search (the reference gait and θ_y),
-#: 16 pitch-gain rollouts started at the reference's K_c, 4 of the robust cost (16 rollouts);
-#: the disturbed flights from two starts (+10°, the kick), 3.5 s (the error from 3 s: the last
-#: five wingbeats)
+#: 16 pitch-gain rollouts started at the reference's K_c, 2 gains of the robust cost (8
+#: rollouts); the disturbed flights from two starts (+10°, the kick), 3.5 s (the error from 3 s:
+#: the last five wingbeats) — 52 simulated seconds more than before item 5, for CI's quick run
 QUICK = Budgets(
     gait=0,
     pitch=16,
@@ -153,7 +153,7 @@ QUICK = Budgets(
     trim_fdc_bounds=False,
     trim_curves=False,
     settle_beats=5,
-    robust_pitch=4,
+    robust_pitch=2,
     disturbance_t_end_s=3.5,
     disturbance_starts=("pitch +10°", "pitch-rate kick +3 rad/s"),
     start_at_seed=True,
