@@ -83,14 +83,14 @@ def _floats_are_finite() -> None:
         build = _adapters._build_number_adapter
         if getattr(build, "finite_only", False):
             return
-        from pydantic import Field, TypeAdapter
+        from pydantic import BeforeValidator, Field, TypeAdapter
 
         def build_finite(number_class, *, min, max, clamp):  # typer's keyword names
             if number_class is not float or clamp:
                 return build(number_class, min=min, max=max, clamp=clamp)
             bounds = {"ge": min, "le": max}
             field = Field(allow_inf_nan=False, **{k: v for k, v in bounds.items() if v is not None})
-            return TypeAdapter(Annotated[float, field])
+            return TypeAdapter(Annotated[float, BeforeValidator(_finite_value), field])
 
         build_finite.finite_only = True
         _adapters._build_number_adapter = build_finite
@@ -111,7 +111,41 @@ def _floats_are_finite() -> None:
     click.types.FloatParamType.convert = convert_finite
 
 
+def _finite_value(value):
+    """A float option's value, or the error that names it (``inf is not a finite number``)."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return value  # pydantic's own "not a valid number"
+    if not math.isfinite(number):
+        raise ValueError(f"{value} is not a finite number")
+    return number
+
+
 _floats_are_finite()
+
+
+def _usage_errors_in_one_line() -> None:
+    """A usage error (an option's value that does not parse, a missing option) is one line on
+    stderr, ``error: Invalid value for '--q-pitch': … (aerobat synthesize kc --help)``, exit 2 —
+    as every other bad input (the house rule), not typer's usage line and a boxed panel."""
+    from typer import rich_utils
+
+    if getattr(rich_utils.rich_format_error, "one_line", False):
+        return
+
+    def one_line(self) -> None:
+        if self.__class__.__name__ == "NoArgsIsHelpError":  # typer's own: help was printed
+            return
+        ctx = getattr(self, "ctx", None)
+        # pydantic's prefix of a validator's own message says nothing to a user
+        text = " ".join(self.format_message().replace("Value error, ", "").split())
+        if ctx is not None:
+            text += f" (see {ctx.command_path} --help)"
+        console(stderr=True).print(f"[bold red]error:[/] {escape(text)}")
+
+    one_line.one_line = True
+    rich_utils.rich_format_error = one_line
 
 
 DesignOpt = Annotated[
@@ -154,6 +188,9 @@ def console(stderr: bool = False) -> Console:
     # soft_wrap: no hard line breaks inside messages, so they stay one paragraph when piped;
     # emoji off: echoed input such as "0:100:50" must not print as "0💯50"
     return Console(stderr=stderr, soft_wrap=True, highlight=False, emoji=False)
+
+
+_usage_errors_in_one_line()
 
 
 def fail(message: str) -> None:

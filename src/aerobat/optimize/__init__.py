@@ -18,6 +18,8 @@ from aerobat.optimize.evaluators import (
 )
 from aerobat.optimize.problems import (
     FAIL_PENALTY,
+    ROBUST_COST,
+    SEED_COST,
     Evaluation,
     Problem,
     SphereProblem,
@@ -32,6 +34,8 @@ __all__ = [
     "FAIL_PENALTY",
     "GAIT_ROLLOUTS",
     "PITCH_ROLLOUTS",
+    "ROBUST_COST",
+    "SEED_COST",
     "Budget",
     "Evaluation",
     "EvaluatorError",
