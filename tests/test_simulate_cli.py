@@ -132,7 +132,7 @@ def test_closed_loop_flags_reach_the_settings(tmp_path):
     [
         (["--wind-ms", "1,2"], "3 comma-separated"),
         (["--kc-mm-per-deg", "1,2,3"], "4 comma-separated"),
-        (["--controller", "pid"], "'open' or 'pitch'"),
+        (["--controller", "pid"], "'open', 'pitch' or 'attitude'"),
         (["--fdc", "l3b=99"], "outside the bounds"),
         (["--dt", "0.5"], "dt_s"),
         (["--design", "nope"], "unknown design"),

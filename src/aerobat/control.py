@@ -1,18 +1,62 @@
-"""Control laws of the seed (§IV): crank-speed and FDC PD loops, and the pitch stabiliser.
+"""Control laws of the seed (§IV): crank-speed and FDC PD loops, the pitch stabiliser, and
+the attitude law (per-wing FDC references from an IMU's attitude; docs/attitude.md).
 
 Pure functions of the state, evaluated inside the compiled loop at every RK stage::
 
     u_g = K_d1 (ω_ref − θ̇1)                                   (seed eq. 21, crank)
     u_p = K_p2 (l_ref − l) − K_d2 l̇                            (seed eq. 21, FDCs)
     l_ref = clip(l_ref,zp + K_c (θ_y,ref − θ_y), l_min, l_max)   (seed eq. 22, closed loop)
+    l_ref,w = clip(l_ref,zp,w + K_w (e_ref − e), l_min, l_max)   (attitude law, wing w = L, R)
 
 u_g and u_p are accelerations (rad/s², m/s²): the inputs u1 of the massless KS (seed eq. 4).
+The attitude law's measurements are what an IMU gives: e = [φ, θ_y, p, q, r], the ZYX roll
+and pitch of R_WB (φ positive right wing down, θ_y positive nose-down) and the body rates
+ω_B = [p, q, r] (B: x forward, y left, z up), with e_ref = [φ_ref, θ_y,ref, 0, 0, r_ref]. K_w
+(n_f × 5) is wing w's block of the (2 n_f × 5) gain K. The seed's pitch law is the special case
+K_L = K_R = [0, K_c, 0, 0, 0] with l_ref,zp alike on both wings: its pitch term is added first,
+so the two give the same numbers bit for bit (tests/test_attitude.py).
 """
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
+
+from aerobat.dynamics import (
+    ATT_PITCH,
+    ATT_PITCH_RATE,
+    ATT_ROLL,
+    ATT_ROLL_RATE,
+    ATT_YAW_RATE,
+    CTRL_ATTITUDE,
+    CTRL_OPEN,
+    FDC_K,
+    FDC_KC,
+    FDC_MAX,
+    FDC_MIN,
+    FDC_ZP,
+    FDC_ZP_R,
+    N_ATT,
+    S_PITCH_REF,
+    S_ROLL_REF,
+    S_YAW_RATE_REF,
+)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def pitch_angle(r_wb):
+    """Pitch θ_y (rad), positive nose-down: the rotation about body y (right-handed, z up) of the
+    ZYX attitude, θ_y = asin(−R_WB[2, 0]) (the lab's convention, docs/model.md)."""
+    return math.asin(min(1.0, max(-1.0, -r_wb[2, 0])))
+
+
+@nb.njit(cache=True, error_model="numpy")
+def roll_angle(r_wb):
+    """Roll φ (rad) of the ZYX attitude R_WB = R_z(ψ) R_y(θ) R_x(φ): φ = atan2(R[2, 1], R[2, 2]),
+    positive when the right wing is down (a rotation about body x, forward)."""
+    return math.atan2(r_wb[2, 1], r_wb[2, 2])
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -33,6 +77,58 @@ def fdc_reference(l_zp, k_c, l_min, l_max, pitch_ref, pitch, closed_loop, out=No
     if closed_loop:
         for j in range(out.shape[0]):
             out[j] = min(max(l_zp[j] + k_c[j] * (pitch_ref - pitch), l_min[j]), l_max[j])
+    return out
+
+
+@nb.njit(cache=True, error_model="numpy")
+def fdc_references(fdc, s, mode, r_wb, omega_b, out):
+    """Each wing's l_ref (m) into out (2, n_f): row 0 the left wing, 1 the right.
+
+    Parameters
+    ----------
+    fdc : (N_FDC_ROWS, n_f) array
+        Model.fdc (:mod:`aerobat.dynamics`: l_ref,zp, K_c, bounds, the right wing's l_ref,zp,
+        the attitude gain K in m per rad or per rad/s).
+    s : (N_S,) array
+        Model.s (the references θ_y,ref, φ_ref, r_ref).
+    mode : int
+        ``CTRL_OPEN`` (l_ref,zp on both wings), ``CTRL_PITCH`` (seed eq. 22, both wings
+        alike) or ``CTRL_ATTITUDE`` (per wing, module docstring).
+    r_wb : (3, 3) array
+    omega_b : (3,) array
+        Body rates, rad/s, B.
+    """
+    n_f = out.shape[1]
+    if mode == CTRL_ATTITUDE:
+        e_roll = s[S_ROLL_REF] - roll_angle(r_wb)
+        e_pitch = s[S_PITCH_REF] - pitch_angle(r_wb)
+        e_p = -omega_b[0]
+        e_q = -omega_b[1]
+        e_r = s[S_YAW_RATE_REF] - omega_b[2]
+        for side in range(2):
+            zp = FDC_ZP if side == 0 else FDC_ZP_R
+            k = FDC_K + side * N_ATT
+            for j in range(n_f):
+                # the pitch term first: with the other gains zero this is seed eq. 22 exactly
+                l = fdc[zp, j] + fdc[k + ATT_PITCH, j] * e_pitch
+                l += fdc[k + ATT_ROLL, j] * e_roll
+                l += fdc[k + ATT_ROLL_RATE, j] * e_p
+                l += fdc[k + ATT_PITCH_RATE, j] * e_q
+                l += fdc[k + ATT_YAW_RATE, j] * e_r
+                out[side, j] = min(max(l, fdc[FDC_MIN, j]), fdc[FDC_MAX, j])
+        return out
+    fdc_reference(
+        fdc[FDC_ZP],
+        fdc[FDC_KC],
+        fdc[FDC_MIN],
+        fdc[FDC_MAX],
+        s[S_PITCH_REF],
+        pitch_angle(r_wb),
+        mode != CTRL_OPEN,
+        out[0],
+    )
+    for j in range(n_f):  # one pitch: both wings alike
+        out[1, j] = out[0, j]
     return out
 
 

@@ -43,7 +43,8 @@ S_K_S, S_B_S, S_TH0_S, S_K_E, S_B_E, S_TH0_E = 13, 14, 15, 16, 17, 18
 S_KD1, S_KP2, S_KD2, S_OMEGA_REF, S_PITCH_REF = 19, 20, 21, 22, 23
 S_AERO_SCALE, S_ROD_LIMIT = 24, 25
 S_AERO_SMOOTH_W = 26  # m/s: the smooth strip model's width; 0 the seed's model (aerobat.aero)
-N_S = 27
+S_ROLL_REF, S_YAW_RATE_REF = 27, 28  # the attitude law's φ_ref (rad) and r_ref (rad/s)
+N_S = 29
 # vector parameters: rows of Model.vec (left side, segment frames unless noted)
 V_P_SHOULDER = 0  # shoulder in B
 V_L_ELBOW = 1  # elbow in the humerus frame
@@ -62,8 +63,18 @@ ROD_PT_H, ROD_PT_R = 6, 7  # packed KS point indices of the rod joints
 F_MIRROR = 8  # allow the mirror-symmetric fast path (integrate.state_derivative)
 F_CLAMP = 9  # the body clamped (a load cell): its six degrees of freedom removed
 N_INT = 10
-# rows of Model.fdc (columns: the FDCs)
-FDC_ZP, FDC_KC, FDC_MIN, FDC_MAX = 0, 1, 2, 3
+# values of ints[F_CLOSED_LOOP]: the FDC-reference law (aerobat.control.fdc_references)
+CTRL_OPEN, CTRL_PITCH, CTRL_ATTITUDE = 0, 1, 2
+# the attitude law's measurements e (an IMU's attitude and body rates), in this order
+ATT_ROLL, ATT_PITCH, ATT_ROLL_RATE, ATT_PITCH_RATE, ATT_YAW_RATE = 0, 1, 2, 3, 4
+N_ATT = 5
+# rows of Model.fdc (columns: the FDCs): l_ref,zp (both wings in open loop and the pitch law;
+# the left wing's in the attitude law), K_c (m/rad), the bounds, the right wing's l_ref,zp (the
+# attitude law), then the attitude gain K: N_ATT rows for the left wing's FDCs (row FDC_K + i:
+# m per unit of measurement i), N_ATT for the right's (FDC_K + N_ATT + i)
+FDC_ZP, FDC_KC, FDC_MIN, FDC_MAX, FDC_ZP_R = 0, 1, 2, 3, 4
+FDC_K = 5
+N_FDC_ROWS = FDC_K + 2 * N_ATT
 # Model.strips[family, field, i] (aerobat.planform): families: the humerus's and the radius's
 # spanwise strips, the radius's chordwise strips; fields of a spanwise strip: its span fraction,
 # its chord offset x (m) when the leading edge leads (v_t ≥ 0) and when the trailing edge leads,
@@ -93,7 +104,7 @@ class Model(NamedTuple):
     s: np.ndarray  # (N_S,) scalars
     vec: np.ndarray  # (N_V, 3)
     inertia: np.ndarray  # (3, 3, 3) body (B), humerus and radius (segment frames)
-    fdc: np.ndarray  # (4, n_f): l_ref,zp, K_c (m/rad), l_min, l_max
+    fdc: np.ndarray  # (N_FDC_ROWS, n_f): l_ref,zp, K_c (m/rad), l_min, l_max, l_ref,zp right, K
     ints: np.ndarray  # (N_INT,)
     strips: np.ndarray  # (3, 4, max(n_span, n_chord)): STRIPS_*, ST_*
 

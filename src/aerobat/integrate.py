@@ -30,15 +30,11 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from aerobat.control import crank_acceleration, fdc_acceleration, fdc_reference
+from aerobat.control import crank_acceleration, fdc_acceleration, fdc_references, pitch_angle
 from aerobat.dynamics import (
-    F_CLAMP,
     F_CLOSED_LOOP,
+    F_CLAMP,
     F_MIRROR,
-    FDC_KC,
-    FDC_MAX,
-    FDC_MIN,
-    FDC_ZP,
     I_BODY,
     S_AERO_SMOOTH_W,
     S_KD1,
@@ -46,7 +42,6 @@ from aerobat.dynamics import (
     S_KP2,
     S_KS_DET_SIGN,
     S_OMEGA_REF,
-    S_PITCH_REF,
     S_ROD_LIMIT,
     STATUS_BRANCH,
     STATUS_KS,
@@ -99,13 +94,6 @@ def _copy2(dst, src):
             dst[i, k] = src[i, k]
 
 
-@nb.njit(cache=True, error_model="numpy")
-def pitch_angle(r_wb):
-    """Pitch θ_y (rad), positive nose-down: the rotation about body y (right-handed, z up) of the
-    ZYX attitude, θ_y = asin(−R_WB[2, 0]) (the lab's convention, docs/model.md)."""
-    return math.asin(min(1.0, max(-1.0, -r_wb[2, 0])))
-
-
 class Workspace(NamedTuple):
     """Every array of one RK4 step and its state evaluations (:func:`new_workspace`): a rollout
     allocates it once, so no stage allocates. State evaluations return views into it."""
@@ -121,7 +109,7 @@ class Workspace(NamedTuple):
     ks_tmp: np.ndarray  # (3, 2)
     ydot: np.ndarray  # (n_y,)
     omega: np.ndarray  # (3,)
-    l_ref: np.ndarray  # (n_f,)
+    l_ref: np.ndarray  # (2, n_f) each wing's FDC references
     sym_a: np.ndarray  # (5, 5)
     sym_r: np.ndarray  # (5,)
     vdot: np.ndarray  # (10,)
@@ -152,7 +140,7 @@ def new_workspace(m, n_y, n_q):
         np.empty((3, 2)),
         np.empty(n_y),
         np.empty(3),
-        np.empty(m.fdc.shape[1]),
+        np.empty((2, m.fdc.shape[1])),
         np.empty((5, 5)),
         np.empty(5),
         np.empty(10),
@@ -504,17 +492,8 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
         ydot[Y_TH + k] = v[k]
     for k in range(10):
         ydot[Y_V + k] = vdot[k]
-    # both sides track the same l_ref (the pitch stabiliser sees one pitch)
-    l_ref = fdc_reference(
-        m.fdc[FDC_ZP],
-        m.fdc[FDC_KC],
-        m.fdc[FDC_MIN],
-        m.fdc[FDC_MAX],
-        m.s[S_PITCH_REF],
-        pitch_angle(r_wb),
-        m.ints[F_CLOSED_LOOP] != 0,
-        ws.l_ref,
-    )
+    # each wing's l_ref (alike in open loop and under the pitch law: one pitch)
+    l_ref = fdc_references(m.fdc, m.s, m.ints[F_CLOSED_LOOP], r_wb, omega, ws.l_ref)
     for side in range(2):
         ydot[Y_CRANK + side] = y[Y_CRANK_RATE + side]
         ydot[Y_CRANK_RATE + side] = crank_acceleration(
@@ -525,7 +504,7 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
         for j in range(n_f):
             ydot[lo + j] = y[lo_rate + j]
             ydot[lo_rate + j] = fdc_acceleration(
-                m.s[S_KP2], m.s[S_KD2], l_ref[j], y[lo + j], y[lo_rate + j]
+                m.s[S_KP2], m.s[S_KD2], l_ref[side, j], y[lo + j], y[lo_rate + j]
             )
     if stretch > m.s[S_ROD_LIMIT]:
         status = STATUS_ROD

@@ -39,7 +39,7 @@ from aerobat.planform import (
     plate_properties,
     spanwise_strips,
 )
-from aerobat.so3 import rot_y
+from aerobat.so3 import rot_x, rot_y
 from aerobat.units import deg_to_rad, mm_to_m
 
 # columns of a saved sample
@@ -420,6 +420,31 @@ class Packed:
     extra: dict = field(default_factory=dict)
 
 
+#: Settings.control.controller -> the kernel's ints[F_CLOSED_LOOP]
+CONTROLLERS = {"open": dyn.CTRL_OPEN, "pitch": dyn.CTRL_PITCH, "attitude": dyn.CTRL_ATTITUDE}
+#: the attitude law's measurements (dynamics.ATT_*), their gain units at the edge and the
+#: factor from those to SI (m per rad, m per rad/s)
+ATTITUDE_STATES = ("roll", "pitch", "roll rate", "pitch rate", "yaw rate")
+ATTITUDE_UNITS = ("mm/deg", "mm/deg", "mm/(deg/s)", "mm/(deg/s)", "mm/(deg/s)")
+MM_PER_DEG_TO_SI = 1e-3 * 180.0 / math.pi
+
+
+def attitude_gain_si(gain_mm, fdc_names) -> np.ndarray:
+    """Settings.control.attitude_gain (2 n_f rows: left FDCs, then right; columns
+    :data:`ATTITUDE_STATES` in :data:`ATTITUDE_UNITS`) as Model.fdc's rows FDC_K… (2 N_ATT,
+    n_f), m per rad and m per rad/s."""
+    n_f = len(fdc_names)
+    k = np.asarray(gain_mm, float)
+    if k.shape != (2 * n_f, dyn.N_ATT):
+        raise DesignError(
+            f"the attitude gain needs {2 * n_f} rows (the FDCs {', '.join(fdc_names)} of the "
+            f"left wing, then the right) of {dyn.N_ATT} columns ({', '.join(ATTITUDE_STATES)}); "
+            f"got shape {k.shape}"
+        )
+    k_si = k * MM_PER_DEG_TO_SI
+    return np.vstack([k_si[:n_f].T, k_si[n_f:].T])
+
+
 def pack_model(design: Design, settings: Settings) -> Packed:
     """Pack a design and settings into the kernel's arrays and the initial state (at rest).
 
@@ -453,7 +478,7 @@ def pack_model(design: Design, settings: Settings) -> Packed:
         for ln, _ in segs
         if ln in design.fdcs
     }
-    if massed_fdcs and ct.controller == "pitch":
+    if massed_fdcs and ct.controller != "open":
         raise DesignError(
             f"design {design.name}: FDCs {sorted(massed_fdcs)} change the shape of the massed "
             f"humerus/radius ({hum}, {rad}); the closed loop would reshape a rigid body, which "
@@ -488,14 +513,16 @@ def pack_model(design: Design, settings: Settings) -> Packed:
             f"got {kc.size}"
         )
     kc_si = kc * 1e-3 * (180.0 / math.pi)  # mm/deg -> m/rad
-    fdc = np.array(
-        [
-            l_zp,
-            kc_si,
-            [mm_to_m(f.min_mm) for f in design.fdcs.values()],
-            [mm_to_m(f.max_mm) for f in design.fdcs.values()],
-        ]
-    )
+    fdc = np.zeros((dyn.N_FDC_ROWS, n_f))
+    fdc[dyn.FDC_ZP] = l_zp
+    fdc[dyn.FDC_KC] = kc_si
+    fdc[dyn.FDC_MIN] = [mm_to_m(f.min_mm) for f in design.fdcs.values()]
+    fdc[dyn.FDC_MAX] = [mm_to_m(f.max_mm) for f in design.fdcs.values()]
+    fdc[dyn.FDC_ZP_R] = l_zp
+    if ct.fdc_ref_right_mm is not None:
+        fdc[dyn.FDC_ZP_R] = rigid.fdc_vector({**ct.fdc_ref_mm, **ct.fdc_ref_right_mm})
+    if ct.attitude_gain is not None:
+        fdc[dyn.FDC_K :] = attitude_gain_si(ct.attitude_gain, fdc_names)
     crank0 = deg_to_rad(design.assembly.crank_deg)
     q_ks = ks.assemble(crank0, l_zp)
     # the branch's sign of det(J_d), which the kernel keeps (integrate.solve_ks)
@@ -530,6 +557,8 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     s[dyn.S_KD1], s[dyn.S_KP2], s[dyn.S_KD2] = ct.kd1_1_s, ct.kp2_1_s2, ct.kd2_1_s
     s[dyn.S_OMEGA_REF] = 2 * math.pi * ct.flap_hz
     s[dyn.S_PITCH_REF] = deg_to_rad(ct.pitch_ref_deg)
+    s[dyn.S_ROLL_REF] = deg_to_rad(ct.roll_ref_deg)
+    s[dyn.S_YAW_RATE_REF] = ct.yaw_rate_ref_rad_s
     s[dyn.S_AERO_SCALE] = ae.scale
     s[dyn.S_ROD_LIMIT] = sp.rod_stretch_limit_m
     s[dyn.S_AERO_SMOOTH_W] = ae.smooth_width_m_s if ae.model == "smooth" else 0.0
@@ -554,7 +583,7 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     ints[dyn.N_CHORD] = ae.n_chord
     ints[dyn.F_AERO] = int(ae.enabled)
     ints[dyn.F_CHORDWISE] = int(ae.chordwise)
-    ints[dyn.F_CLOSED_LOOP] = int(ct.controller == "pitch")
+    ints[dyn.F_CLOSED_LOOP] = CONTROLLERS[ct.controller]
     ints[dyn.F_GRAVITY] = int(sm.gravity)
     ints[dyn.F_MIRROR] = int(sm.mirror_fast_path)
     ints[dyn.F_CLAMP] = int(sm.clamped)
@@ -566,7 +595,10 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     y0[dyn.Y_CRANK : dyn.Y_CRANK + 2] = q_ks[ks.packed.crank_link[0]]
     y0[dyn.Y_FDC : dyn.Y_FDC + 2 * n_f] = np.concatenate([l_zp, l_zp])
     y0[dyn.Y_V + 8] = sm.pitch_rate_rad_s  # ω_y (B): 0 at rest, or a kick
+    y0[dyn.Y_V + 9] = sm.yaw_rate_rad_s  # ω_z (B)
     r0 = rot_y(deg_to_rad(sm.pitch_deg))  # R_y(θ_y): positive θ_y is nose-down
+    if sm.roll_deg != 0.0:  # ZYX: R_y(θ_y) R_x(φ) (no product at φ = 0: the flights stay bitwise)
+        r0 = r0 @ rot_x(deg_to_rad(sm.roll_deg))
     n_steps = round(sm.t_end_s / sm.dt_s)
     return Packed(
         model=model,

@@ -248,6 +248,8 @@ FLAG_OF_KEY = {
     "sim.t_end_s": "--t-end",
     "sim.dt_s": "--dt",
     "sim.pitch_deg": "--pitch-deg",
+    "sim.roll_deg": "--roll-deg",
+    "sim.yaw_rate_rad_s": "--yaw-rate",
     "sim.save_every": "--save-every",
     "aero.wind_m_s": "--wind-ms",
     "control.flap_hz": "--flap-hz",

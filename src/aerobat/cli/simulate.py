@@ -62,6 +62,22 @@ def simulate_cmd(
             help="Initial pitch θ_y, positive nose-down (the lab's convention), deg [0].",
         ),
     ] = None,
+    roll_deg: Annotated[
+        float | None,
+        typer.Option(
+            "--roll-deg",
+            metavar="DEG",
+            help="Initial roll φ (ZYX, after the pitch), positive right wing down, deg [0].",
+        ),
+    ] = None,
+    yaw_rate: Annotated[
+        float | None,
+        typer.Option(
+            "--yaw-rate",
+            metavar="RAD_S",
+            help="Initial yaw rate ω_z (body z, positive nose left), rad/s [0].",
+        ),
+    ] = None,
     fdc: FdcOpt = None,
     wind_ms: Annotated[
         str | None, typer.Option("--wind-ms", metavar="X,Y,Z", help="True wind in W, m/s [-2,0,0].")
@@ -75,8 +91,19 @@ def simulate_cmd(
         str | None,
         typer.Option(
             "--controller",
-            metavar="open|pitch",
-            help="Constant l_ref, or the pitch stabiliser (seed eq. 22) [open].",
+            metavar="open|pitch|attitude",
+            help="Constant l_ref, the pitch stabiliser (seed eq. 22), or the attitude law "
+            "(per-wing l_ref from roll, pitch and body rates; needs --gains) [open].",
+        ),
+    ] = None,
+    gains: Annotated[
+        Path | None,
+        typer.Option(
+            "--gains",
+            metavar="FILE.json",
+            help="Attitude gain file (aerobat synthesize attitude writes one): its gain, "
+            "references and gait; --fdc and --pitch-ref-deg override them.",
+            show_default=False,
         ),
     ] = None,
     kc: Annotated[
@@ -114,10 +141,19 @@ def simulate_cmd(
     with stop_signals() as stop, bad_input_exits():
         try:
             check_output_path(out, overwrite=force)
-            if controller not in (None, "open", "pitch"):
-                raise BadInput(f"--controller {controller!r}: use 'open' or 'pitch'")
+            if controller not in (None, "open", "pitch", "attitude"):
+                raise BadInput(f"--controller {controller!r}: use 'open', 'pitch' or 'attitude'")
             d = load_design(design)
             settings = load_settings(config)
+            if gains is not None:
+                if controller != "attitude":
+                    raise BadInput(
+                        "--gains is the attitude law's gain file: add --controller attitude, "
+                        "or drop --gains"
+                    )
+                from aerobat.gains import load_gains
+
+                settings = load_gains(gains, d).apply(settings)
             wind = floats(wind_ms, 3, "--wind-ms", "m/s")
             kc_values = floats(kc, len(d.fdcs), "--kc-mm-per-deg", "mm/deg")
             fdc_mm = parse_fdc(fdc)
@@ -135,6 +171,8 @@ def simulate_cmd(
                         "t_end_s": t_end,
                         "dt_s": dt,
                         "pitch_deg": pitch_deg,
+                        "roll_deg": roll_deg,
+                        "yaw_rate_rad_s": yaw_rate,
                         "save_every": save_every,
                         "gravity": False if no_gravity else None,
                     },
@@ -143,9 +181,19 @@ def simulate_cmd(
                 )
             except DesignError as err:
                 raise BadInput(name_flags(str(err))) from None
+            if settings.control.controller == "attitude" and settings.control.attitude_gain is None:
+                raise BadInput(
+                    "--controller attitude needs a gain: --gains FILE.json (aerobat synthesize "
+                    "attitude writes one), or [control] attitude_gain in --config"
+                )
+            if kc is not None and settings.control.controller == "attitude":
+                raise BadInput(
+                    "--kc-mm-per-deg is the pitch law's gain; the attitude law's is in --gains "
+                    "(its pitch column): drop --kc-mm-per-deg"
+                )
             flags = {"--kc-mm-per-deg": kc, "--pitch-ref-deg": pitch_ref_deg}
             given = [flag for flag, value in flags.items() if value is not None]
-            if given and settings.control.controller != "pitch":
+            if given and settings.control.controller == "open":
                 one = len(given) == 1
                 raise BadInput(
                     f"{' and '.join(given)} {'sets' if one else 'set'} the pitch stabiliser (seed "

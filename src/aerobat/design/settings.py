@@ -212,7 +212,13 @@ class Aero(_Section):
 class Control(_Section):
     """Crank and FDC PD loops and the pitch stabiliser (seed eqs. 21–22)."""
 
-    controller: Literal["open", "pitch"] = "open"
+    controller: Literal["open", "pitch", "attitude"] = Field(
+        "open",
+        description=(
+            "open: constant l_ref; pitch: the seed's stabiliser (eq. 22); attitude: per-wing "
+            "l_ref from roll, pitch and the body rates (aerobat.control, docs/attitude.md)"
+        ),
+    )
     flap_hz: float = Field(
         10.0, ge=0, description="ω_ref / 2π (seed: 10 Hz); 0 holds the wings still"
     )
@@ -227,6 +233,27 @@ class Control(_Section):
     )
     pitch_ref_deg: float = Field(
         33.0, ge=-89, le=89, description="θ_y,ref, positive nose-down (seed: 33°)"
+    )
+    fdc_ref_right_mm: dict[str, float] | None = Field(
+        None,
+        description=(
+            "the attitude law's l_ref,zp of the right wing by FDC name (None: the left wing's, "
+            "fdc_ref_mm); the other controllers fly both wings at fdc_ref_mm"
+        ),
+    )
+    attitude_gain: tuple[tuple[float, float, float, float, float], ...] | None = Field(
+        None,
+        description=(
+            "the attitude law's K: one row per FDC of the left wing, then of the right (2 n_f "
+            "rows), columns roll, pitch (mm/deg), roll rate, pitch rate, yaw rate (mm per "
+            "deg/s); default 0. Usually read from a gain file (aerobat.gains)"
+        ),
+    )
+    roll_ref_deg: float = Field(
+        0.0, ge=-89, le=89, description="φ_ref of the attitude law, positive right wing down"
+    )
+    yaw_rate_ref_rad_s: float = Field(
+        0.0, ge=-50, le=50, description="r_ref of the attitude law (body z, positive nose left)"
     )
 
 
@@ -247,6 +274,18 @@ class Sim(_Section):
         ge=-50,
         le=50,
         description="initial pitch rate ω_y (body y, positive nose-down), rad/s: a kick",
+    )
+    roll_deg: float = Field(
+        0.0,
+        ge=-89,
+        le=89,
+        description="initial roll φ (ZYX, after the pitch), positive right wing down",
+    )
+    yaw_rate_rad_s: float = Field(
+        0.0,
+        ge=-50,
+        le=50,
+        description="initial yaw rate ω_z (body z, positive nose left), rad/s: a kick",
     )
     gravity: bool = True
     clamped: bool = Field(

@@ -1,0 +1,245 @@
+"""Attitude-law gains as data: the JSON gain file of ``aerobat synthesize attitude`` and
+``simulate --controller attitude --gains F`` (docs/attitude.md).
+
+A gain file names what it belongs to, so that a gain cannot be flown on the wrong robot::
+
+    {
+      "kind": "aerobat attitude gain",
+      "design": "mimic",
+      "design_sha256": "…",                      # of the validated design (its JSON)
+      "states": ["roll", "pitch", "roll rate", "pitch rate", "yaw rate"],
+      "units": ["mm/deg", "mm/deg", "mm/(deg/s)", "mm/(deg/s)", "mm/(deg/s)"],
+      "inputs": ["l3b left", …, "l10b left", "l3b right", …, "l10b right"],
+      "gain": [[…5 numbers…], …2 n_f rows…],      # l_ref,w = l_ref,zp + K (e_ref − e)
+      "reference": {"roll_deg": 0.0, "pitch_deg": 33.1, "yaw_rate_rad_s": 0.0},
+      "fdc_ref_mm": {"l3b": 7.8, …},              # the gait it was designed about (optional)
+      "synthesis": {…}                            # how it was made (optional, not read)
+    }
+
+:func:`load_gains` validates every field against the design and raises
+:class:`~aerobat.design.DesignError` (a ValueError) in one line naming the file, the key and
+the way out.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from aerobat.design import Design, DesignError
+from aerobat.design.settings import Settings
+from aerobat.sim import ATTITUDE_STATES, ATTITUDE_UNITS
+
+KIND = "aerobat attitude gain"
+
+
+def design_sha256(design: Design) -> str:
+    """SHA-256 of the validated design's JSON (as optimisation runs record it)."""
+    return hashlib.sha256(design.model_dump_json().encode()).hexdigest()
+
+
+def gain_inputs(fdc_names) -> list[str]:
+    """The gain's rows: each FDC of the left wing, then of the right ("l3b left", …)."""
+    return [f"{n} {side}" for side in ("left", "right") for n in fdc_names]
+
+
+@dataclass(frozen=True)
+class AttitudeGains:
+    """The attitude law's gain K (2 n_f × 5, :data:`aerobat.sim.ATTITUDE_UNITS`) and its
+    reference.
+
+    Attributes
+    ----------
+    design, design_sha256 : str
+    fdc_names : tuple of str
+    gain_mm : (2 n_f, 5) array
+        Rows :func:`gain_inputs`, columns :data:`aerobat.sim.ATTITUDE_STATES`.
+    roll_ref_deg, pitch_ref_deg, yaw_rate_ref_rad_s : float
+    fdc_ref_mm : dict or None
+        The gait (l_ref,zp, both wings) the gain was designed about.
+    synthesis : dict
+        How it was made (free form; written, not read).
+    """
+
+    design: str
+    design_sha256: str
+    fdc_names: tuple[str, ...]
+    gain_mm: np.ndarray
+    roll_ref_deg: float = 0.0
+    pitch_ref_deg: float = 33.0
+    yaw_rate_ref_rad_s: float = 0.0
+    fdc_ref_mm: dict | None = None
+    synthesis: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_pitch(
+        cls, design: Design, kc_mm_per_deg, pitch_ref_deg: float, fdc_ref_mm: dict | None = None
+    ) -> AttitudeGains:
+        """The seed's pitch law as an attitude gain: both wings, the pitch column K_c."""
+        n_f = len(design.fdcs)
+        k = np.zeros((2 * n_f, len(ATTITUDE_STATES)))
+        kc = np.asarray(kc_mm_per_deg, float)
+        k[:n_f, 1] = kc
+        k[n_f:, 1] = kc
+        return cls(
+            design.name,
+            design_sha256(design),
+            tuple(design.fdcs),
+            k,
+            pitch_ref_deg=float(pitch_ref_deg),
+            fdc_ref_mm=fdc_ref_mm,
+        )
+
+    def to_json(self) -> dict:
+        return {
+            "kind": KIND,
+            "design": self.design,
+            "design_sha256": self.design_sha256,
+            "states": list(ATTITUDE_STATES),
+            "units": list(ATTITUDE_UNITS),
+            "inputs": gain_inputs(self.fdc_names),
+            "gain": np.asarray(self.gain_mm, float).tolist(),
+            "reference": {
+                "roll_deg": self.roll_ref_deg,
+                "pitch_deg": self.pitch_ref_deg,
+                "yaw_rate_rad_s": self.yaw_rate_ref_rad_s,
+            },
+            "fdc_ref_mm": self.fdc_ref_mm,
+            "synthesis": self.synthesis,
+        }
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(self.to_json(), indent=2) + "\n", encoding="utf-8")
+        tmp.replace(path)
+        return path
+
+    def apply(self, settings: Settings) -> Settings:
+        """The settings flying this gain: controller attitude, its gain and references, and its
+        gait where the settings name no other FDC reference."""
+        control = {
+            "controller": "attitude",
+            "attitude_gain": tuple(tuple(float(v) for v in row) for row in self.gain_mm),
+            "roll_ref_deg": self.roll_ref_deg,
+            "pitch_ref_deg": self.pitch_ref_deg,
+            "yaw_rate_ref_rad_s": self.yaw_rate_ref_rad_s,
+        }
+        if self.fdc_ref_mm:
+            control["fdc_ref_mm"] = {**self.fdc_ref_mm, **settings.control.fdc_ref_mm}
+        return settings.with_overrides(control=control)
+
+
+def _finite(where: str, key: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise DesignError(f"{where}: '{key}' = {value!r} is not a finite number")
+    return float(value)
+
+
+def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains:
+    """Validate a gain file's content against ``design`` (module docstring)."""
+    if not isinstance(raw, dict) or raw.get("kind") != KIND:
+        raise DesignError(
+            f"{where}: not an attitude gain file (its 'kind' must be {KIND!r}: write one with "
+            "aerobat synthesize attitude)"
+        )
+    names = tuple(design.fdcs)
+    if raw.get("design") != design.name:
+        raise DesignError(
+            f"{where}: the gain is for design {raw.get('design')!r}, not {design.name!r}: "
+            f"synthesize one for {design.name} (aerobat synthesize attitude --design "
+            f"{design.name})"
+        )
+    digest = design_sha256(design)
+    if raw.get("design_sha256") not in (None, digest):
+        raise DesignError(
+            f"{where}: 'design_sha256' does not match design {design.name} as loaded (the "
+            "design changed since the gain was made): synthesize the gain again"
+        )
+    if list(raw.get("states", [])) != list(ATTITUDE_STATES):
+        raise DesignError(
+            f"{where}: 'states' = {raw.get('states')!r}; the attitude law measures "
+            f"{list(ATTITUDE_STATES)} in this order"
+        )
+    if "units" in raw and list(raw["units"]) != list(ATTITUDE_UNITS):
+        raise DesignError(
+            f"{where}: 'units' = {raw['units']!r}; the gain's columns are in {list(ATTITUDE_UNITS)}"
+        )
+    inputs = gain_inputs(names)
+    if list(raw.get("inputs", [])) != inputs:
+        raise DesignError(
+            f"{where}: 'inputs' = {raw.get('inputs')!r}; design {design.name}'s per-wing FDC "
+            f"references are {inputs}"
+        )
+    gain = raw.get("gain")
+    rows = len(gain) if isinstance(gain, list) else None
+    if rows != len(inputs) or not all(
+        isinstance(r, list) and len(r) == len(ATTITUDE_STATES) for r in gain
+    ):
+        if rows is None:
+            got = f"a {type(gain).__name__}"
+        else:
+            cols = sorted({len(r) if isinstance(r, list) else 0 for r in gain})
+            got = f"{rows} rows of {'/'.join(map(str, cols)) or 0} columns"
+        raise DesignError(
+            f"{where}: 'gain' must be {len(inputs)} rows (inputs) of {len(ATTITUDE_STATES)} "
+            f"columns (states); got {got}"
+        )
+    k = np.array(
+        [
+            [_finite(where, f"gain[{i}][{j}]", v) for j, v in enumerate(row)]
+            for i, row in enumerate(gain)
+        ]
+    )
+    ref = raw.get("reference", {})
+    if not isinstance(ref, dict):
+        raise DesignError(f"{where}: 'reference' must be a table of roll_deg, pitch_deg, …")
+    unknown = sorted(set(ref) - {"roll_deg", "pitch_deg", "yaw_rate_rad_s"})
+    if unknown:
+        raise DesignError(
+            f"{where}: 'reference' has unknown keys {unknown}; known: roll_deg, pitch_deg, "
+            "yaw_rate_rad_s"
+        )
+    vals = {k_: _finite(where, f"reference.{k_}", v) for k_, v in ref.items()}
+    for key in ("roll_deg", "pitch_deg"):
+        if abs(vals.get(key, 0.0)) > 89.0:
+            raise DesignError(f"{where}: 'reference.{key}' = {vals[key]:g} is outside ±89°")
+    fdc_ref = raw.get("fdc_ref_mm")
+    if fdc_ref is not None:
+        if not isinstance(fdc_ref, dict) or set(fdc_ref) - set(names):
+            raise DesignError(
+                f"{where}: 'fdc_ref_mm' = {fdc_ref!r} must name FDCs of {design.name} "
+                f"({', '.join(names)})"
+            )
+        fdc_ref = {n: _finite(where, f"fdc_ref_mm.{n}", v) for n, v in fdc_ref.items()}
+    return AttitudeGains(
+        design.name,
+        digest,
+        names,
+        k,
+        roll_ref_deg=vals.get("roll_deg", 0.0),
+        pitch_ref_deg=vals.get("pitch_deg", 33.0),
+        yaw_rate_ref_rad_s=vals.get("yaw_rate_rad_s", 0.0),
+        fdc_ref_mm=fdc_ref,
+        synthesis=raw.get("synthesis") or {},
+    )
+
+
+def load_gains(path: str | Path, design: Design) -> AttitudeGains:
+    """Read and validate a gain file (raises DesignError naming the problem)."""
+    path = Path(path)
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DesignError(f"{path}: no such gain file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise DesignError(f"{path}: cannot read the gain file: {err}") from None
+    except json.JSONDecodeError as err:
+        raise DesignError(f"{path}: not valid JSON: {err}") from None
+    return gains_from_json(raw, design, where=str(path))
