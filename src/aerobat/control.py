@@ -110,12 +110,12 @@ def fdc_references(fdc, s, mode, r_wb, omega_b, out):
             k = FDC_K + side * N_ATT
             for j in range(n_f):
                 # the pitch term first: with the other gains zero this is seed eq. 22 exactly
-                l = fdc[zp, j] + fdc[k + ATT_PITCH, j] * e_pitch
-                l += fdc[k + ATT_ROLL, j] * e_roll
-                l += fdc[k + ATT_ROLL_RATE, j] * e_p
-                l += fdc[k + ATT_PITCH_RATE, j] * e_q
-                l += fdc[k + ATT_YAW_RATE, j] * e_r
-                out[side, j] = min(max(l, fdc[FDC_MIN, j]), fdc[FDC_MAX, j])
+                l_w = fdc[zp, j] + fdc[k + ATT_PITCH, j] * e_pitch
+                l_w += fdc[k + ATT_ROLL, j] * e_roll
+                l_w += fdc[k + ATT_ROLL_RATE, j] * e_p
+                l_w += fdc[k + ATT_PITCH_RATE, j] * e_q
+                l_w += fdc[k + ATT_YAW_RATE, j] * e_r
+                out[side, j] = min(max(l_w, fdc[FDC_MIN, j]), fdc[FDC_MAX, j])
         return out
     fdc_reference(
         fdc[FDC_ZP],

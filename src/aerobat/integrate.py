@@ -30,10 +30,15 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from aerobat.control import crank_acceleration, fdc_acceleration, fdc_references, pitch_angle
+from aerobat.control import (
+    crank_acceleration,
+    fdc_acceleration,
+    fdc_references,
+    pitch_angle,  # noqa: F401  (its old home: sim and others import it here)
+)
 from aerobat.dynamics import (
-    F_CLOSED_LOOP,
     F_CLAMP,
+    F_CLOSED_LOOP,
     F_MIRROR,
     I_BODY,
     S_AERO_SMOOTH_W,
