@@ -347,3 +347,136 @@ def synthesize_kc_cmd(
     check = ["aerobat", "stability", "--design", str(design), "--controller", "pitch"]
     check += ["--kc-mm-per-deg", kc, "--pitch-ref-deg", f"{result.pitch_ref_deg:.6g}"]
     note(f"the kernel's closed loop: {shlex.join(check)} (add the same options as here)")
+
+
+@app.command("attitude")
+def synthesize_attitude_cmd(
+    design: DesignOpt,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            "-o",
+            metavar="FILE.json",
+            help="Write the gain file here (simulate --controller attitude --gains FILE).",
+            show_default=False,
+        ),
+    ] = None,
+    config: ConfigOpt = None,
+    fdc: FdcOpt = None,
+    wind_ms: WindOpt = None,
+    pitch_deg: PitchOpt = None,
+    kc: Annotated[
+        str | None,
+        typer.Option(
+            "--kc-mm-per-deg",
+            metavar="a,b,c,d",
+            help="The pitch column K_c (both wings), mm/deg; default: synthesize kc designs it.",
+        ),
+    ] = None,
+    pitch_ref_deg: Annotated[
+        float | None,
+        typer.Option(
+            "--pitch-ref-deg",
+            metavar="DEG",
+            help="θ_y,ref with --kc-mm-per-deg (default 33; else the synthesis's).",
+        ),
+    ] = None,
+    q_roll: Annotated[
+        float, typer.Option("--q-roll", metavar="W", help="LQR weight on roll (rad²), > 0.")
+    ] = 1.0,
+    q_yaw_rate: Annotated[
+        float,
+        typer.Option("--q-yaw-rate", metavar="W", help="LQR weight on the scaled yaw rate, > 0."),
+    ] = 1.0,
+    r_fdc: Annotated[
+        float,
+        typer.Option(
+            "--r-fdc", metavar="W", help="LQR weight on each differential reference (mm²), > 0."
+        ),
+    ] = 1e-3,
+    aero_model: AeroModelOpt = "smooth",
+    width: WidthOpt = None,
+    no_check: Annotated[
+        bool, typer.Option("--no-check", help="Skip the kernel's closed-loop multipliers.")
+    ] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --out.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+) -> None:
+    """The attitude law's gain (per-wing FDC references from roll, pitch and the body rates)
+    from the linearised wingbeat map: the pitch column by synthesize kc, the roll, roll-rate and
+    yaw-rate columns (opposite on the two wings) by LQR on the lifted lateral block, projected
+    onto those measurements; its predicted multipliers, the controllability of every mode from
+    the differential FDC references (PBH σ), and the kernel's closed loop (aerobat.attitude
+    .synthesize_attitude; docs/attitude.md).
+
+    JSON keys (aerobat.attitude.ATTITUDE_SYNTHESIS): gain_file (what --out writes), gain_mm,
+    states, inputs, pitch_ref_deg, open_loop_lateral, open_loop_longitudinal, controllability,
+    predicted_lateral, predicted_longitudinal, predicted_max_abs, uncontrollable,
+    closed_loop_check, agreement, …
+    """
+    from aerobat.attitude import synthesize_attitude
+    from aerobat.io import check_output_path
+
+    with bad_input_exits(RuntimeError):
+        for value, flag, what in (
+            (q_roll, "--q-roll", "a weight > 0 (rad²)"),
+            (q_yaw_rate, "--q-yaw-rate", "a weight > 0"),
+            (r_fdc, "--r-fdc", "a weight > 0 (mm²): the LQR needs a cost on the inputs"),
+        ):
+            finite(value, flag, what)
+            if value <= 0.0:
+                raise BadInput(f"{flag} {value:g}: give {what}")
+        check_pitch_ref(pitch_ref_deg)
+        if out is not None:
+            check_output_path(out, overwrite=force)
+        wl, _ = wing(design, fdc)
+        kc_values = floats(kc, len(wl.design.fdcs), "--kc-mm-per-deg", "mm/deg")
+        settings = _settings(config, fdc, wind_ms, pitch_deg, {}, aero_model, width)
+        result = synthesize_attitude(
+            wl.design,
+            settings,
+            kc_mm_per_deg=kc_values,
+            pitch_ref_deg=pitch_ref_deg,
+            q_roll=q_roll,
+            q_yaw_rate=q_yaw_rate,
+            r_fdc=r_fdc,
+            aero_model=None,
+            check=not no_check,
+        )
+        if out is not None:
+            result.gains.save(out)
+    d = result.data
+    if as_json:
+        print_json(result.to_json())
+    else:
+        table = Table(
+            title=f"{wl.design.name}: attitude law by LQR on the wingbeat map ({d['model']} "
+            f"model, {d['wall_s']:.0f} s)"
+        )
+        table.add_column("quantity")
+        table.add_column("value", justify="right")
+        lat = d["open_loop_lateral"][0]
+        table.add_row(f"max |λ| open loop, lateral ({lat['mode']})", f"{lat['abs']:.4f}")
+        table.add_row("max |λ| pitch law alone, lateral", f"{d['pitch_law_lateral_max_abs']:.4f}")
+        ctl = d["controllability"]["lateral_min_pbh_sigma_unstable"]
+        table.add_row("min PBH σ of the unstable lateral modes (scaled/mm)", f"{ctl:.3g}")
+        table.add_row("max |λ| LQR, full state (lateral)", f"{d['lqr_lateral_max_abs']:.4f}")
+        pred = max(abs(complex(*v)) for v in d["predicted_lateral"])
+        table.add_row("max |λ| predicted, lateral", f"{pred:.4f}")
+        if d["predicted_longitudinal"]:
+            pl = max(abs(complex(*v)) for v in d["predicted_longitudinal"])
+            table.add_row("max |λ| predicted, longitudinal", f"{pl:.4f}")
+        chk = d.get("closed_loop_check")
+        if chk:
+            table.add_row("max |λ| kernel's closed loop, lateral", f"{chk['max_abs_lateral']:.4f}")
+            table.add_row(
+                "max |λ| kernel's closed loop, longitudinal", f"{chk['max_abs_longitudinal']:.4f}"
+            )
+            table.add_row("closed-loop orbit residual", f"{chk['orbit_residual']:.1e}")
+        for name, row in zip(d["inputs"], d["gain_mm"], strict=True):
+            table.add_row(f"K {name}", " ".join(f"{v:+.4f}" for v in row))
+        console().print(table)
+        note("columns of K: roll, pitch (mm/deg), roll rate, pitch rate, yaw rate (mm/(deg/s))")
+    if out is not None:
+        note(f"wrote {out}: aerobat simulate --design {design} --controller attitude --gains {out}")

@@ -3,7 +3,9 @@
 ``aerobat/PitchHold-v0`` (:class:`~aerobat.envs.pitch_hold.PitchHoldEnv`): hold the body's pitch
 with the FDC length references. ``gymnasium.make("aerobat/PitchHold-v0", **kwargs)`` makes one;
 ``gymnasium.make_vec("aerobat/PitchHold-v0", num_envs=N)`` makes N stepped on threads
-(:class:`~aerobat.envs.pitch_hold.PitchHoldVectorEnv`). Needs the optional ``gymnasium``
+(:class:`~aerobat.envs.pitch_hold.PitchHoldVectorEnv`). ``aerobat/AttitudeHold-v0``
+(:class:`~aerobat.envs.attitude_hold.AttitudeHoldEnv`): hold roll, pitch and yaw rate with
+per-wing FDC references. Needs the optional ``gymnasium``
 package: ``pip install 'aerobat[gym]'``.
 """
 
@@ -16,9 +18,14 @@ except ImportError as err:  # pragma: no cover - exercised only without the extr
         "aerobat.envs needs the optional gymnasium package: pip install 'aerobat[gym]'"
     ) from err
 
+from aerobat.envs.attitude_hold import AttitudeHoldEnv
 from aerobat.envs.pitch_hold import OBSERVATION, PitchHoldEnv, PitchHoldVectorEnv
 
 PITCH_HOLD_ID = "aerobat/PitchHold-v0"
+ATTITUDE_HOLD_ID = "aerobat/AttitudeHold-v0"
+
+if ATTITUDE_HOLD_ID not in gym.envs.registry:
+    gym.register(id=ATTITUDE_HOLD_ID, entry_point="aerobat.envs.attitude_hold:AttitudeHoldEnv")
 
 if PITCH_HOLD_ID not in gym.envs.registry:
     gym.register(
@@ -27,4 +34,11 @@ if PITCH_HOLD_ID not in gym.envs.registry:
         vector_entry_point="aerobat.envs.pitch_hold:PitchHoldVectorEnv",
     )
 
-__all__ = ["OBSERVATION", "PITCH_HOLD_ID", "PitchHoldEnv", "PitchHoldVectorEnv"]
+__all__ = [
+    "ATTITUDE_HOLD_ID",
+    "OBSERVATION",
+    "PITCH_HOLD_ID",
+    "AttitudeHoldEnv",
+    "PitchHoldEnv",
+    "PitchHoldVectorEnv",
+]

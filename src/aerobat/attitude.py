@@ -1,0 +1,890 @@
+"""Full attitude from the FDCs alone: the lateral wingbeat map, its controllability from the
+per-wing FDC references, the attitude law designed on it, and the flights that test it
+(docs/attitude.md).
+
+The frame of the analysis
+-------------------------
+Nothing in the model depends on the position, and a steady wind enters only through the
+relative wind v − v_∞ (seed eq. 14); gravity is along z. So a flight in a steady wind v_∞ is a
+flight in still air seen from a frame moving with v_∞, and every heading is alike in still air.
+The periodic orbit of the wingbeat map is therefore the same in every steady wind — the
+crosswind [−2, 0.5, 0] m/s included — once the velocities are taken relative to the air and in
+the heading frame: the map the analysis uses (:func:`air_maps`: the wind set to zero, the
+heading dropped as cyclic). In the wind's own coordinates (inertial velocities, yaw kept) the
+same orbit has one more multiplier, exactly 1: the heading, neutral by that symmetry, which the
+law (it measures the yaw rate, not the heading) leaves alone. What a steady crosswind changes
+is the start: a robot at rest over the ground meets a relative wind from its side.
+
+On the mirror-symmetric orbit the full map splits into the longitudinal block (the seed's
+problem, issue 19's synthesis) and the lateral block: roll, lateral air speed, roll and yaw rate
+and the wings' differences (:meth:`aerobat.stability.WingbeatMap.symmetry_bases`). A law whose
+pitch column is alike on both wings and whose roll, roll-rate and yaw-rate columns are opposite
+on the two wings keeps that split; its lateral part acts through the *differential* FDC
+references δ_j (left l_ref,zp + δ_j, right − δ_j), n_f inputs.
+
+The synthesis (:func:`synthesize_attitude`)
+------------------------------------------
+1. Longitudinal: K_c and θ_y,ref from :func:`aerobat.stability.synthesize_kc`, and the
+   orbit of that closed loop (continued along the gain from the open-loop orbit).
+2. Lateral: the lifted linearisation of the lateral block about that orbit
+   (:func:`lateral_lifted`, ``pieces`` per wingbeat, δ held over each piece), the discrete LQR
+   of the per-wingbeat model, projected onto the measured structure δ = −G [φ, p, r]
+   (:func:`project_gain`: the gain that minimises the lifted closed loop's LQR cost), then once
+   more about the loop with that gain in the kernel (the prediction is then made with the law
+   acting at every RK stage inside the pieces' rollouts).
+3. Controllability (:func:`controllability`): for every lateral and longitudinal multiplier
+   λ, σ_min([λI − A, B]) of the per-wingbeat model in scaled units (the PBH test: 0 means no
+   input moves that mode), and the singular values of the one-wingbeat reachability matrix of
+   the lifted model.
+4. The check (``check``): the kernel's closed loop with the whole law — its orbit and
+   multipliers by :func:`aerobat.stability.stability`, the issue-19 computation.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aerobat import dynamics as dyn
+from aerobat import floquet
+from aerobat import sim as S
+from aerobat import stability as st
+from aerobat.design import Design, DesignError, load_design
+from aerobat.design.settings import Settings
+from aerobat.flight import Trajectory, _split
+from aerobat.gains import AttitudeGains, design_sha256
+from aerobat.sim import ATTITUDE_STATES
+
+#: the lateral measurements of the law (its antisymmetric columns) and the longitudinal one
+LATERAL_MEASURED = ("roll", "roll rate", "yaw rate")
+PITCH_COLUMN = ATTITUDE_STATES.index("pitch")
+#: the done-when of issue 21: roll and pitch wingbeat means within this of their references
+#: from HOLD_FROM_S, the yaw rate's within YAW_RATE_TOL_RAD_S from YAW_FROM_S
+ANGLE_TOL_DEG = 3.0
+HOLD_FROM_S = 2.0
+YAW_RATE_TOL_RAD_S = 0.1
+YAW_FROM_S = 3.0
+#: the flights of docs/attitude.md
+CROSSWIND_M_S = (-2.0, 0.5, 0.0)
+START_ROLL_DEG = 10.0
+START_YAW_RATE_RAD_S = 1.0
+GUST = (4.0, 0.3, (0.0, 1.0, 0.0))  # start (s), duration (s), added wind (W, m/s)
+
+
+# ---------------------------------------------------------------------------------------------
+# Settings of the law
+
+
+def law_settings(
+    settings: Settings, gain_mm: np.ndarray, pitch_ref_deg: float, wind=None
+) -> Settings:
+    """The settings with the attitude law of gain (2 n_f, 5) (mm/deg, mm/(deg/s)) and the
+    reference pitch; ``wind`` replaces the true wind when given."""
+    over = {
+        "controller": "attitude",
+        "attitude_gain": tuple(tuple(float(v) for v in row) for row in gain_mm),
+        "pitch_ref_deg": float(pitch_ref_deg),
+    }
+    aero = {} if wind is None else {"wind_m_s": tuple(float(w) for w in wind)}
+    return settings.with_overrides(control=over, aero=aero)
+
+
+def pitch_gain_mm(kc_mm_per_deg, n_f: int) -> np.ndarray:
+    """The seed's pitch law as an attitude gain (2 n_f, 5): the pitch column on both wings."""
+    k = np.zeros((2 * n_f, len(ATTITUDE_STATES)))
+    k[:n_f, PITCH_COLUMN] = kc_mm_per_deg
+    k[n_f:, PITCH_COLUMN] = kc_mm_per_deg
+    return k
+
+
+def with_lateral(gain_mm: np.ndarray, g_lat_mm: np.ndarray) -> np.ndarray:
+    """gain_mm with the lateral columns set from g_lat (n_f, 3) (the left wing's, mm/deg and
+    mm/(deg/s) on :data:`LATERAL_MEASURED`); the right wing's the opposite (mirror)."""
+    out = np.array(gain_mm, float)
+    n_f = out.shape[0] // 2
+    for c, name in enumerate(LATERAL_MEASURED):
+        col = ATTITUDE_STATES.index(name)
+        out[:n_f, col] = g_lat_mm[:, c]
+        out[n_f:, col] = -g_lat_mm[:, c]
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The maps in still air
+
+
+def air_maps(
+    design: Design, settings: Settings, section: st.WingbeatMap, workers=None
+) -> tuple[st.WingbeatMap, st.WingbeatMap]:
+    """(symmetric, full) wingbeat maps of the settings in still air (the wind set to 0: the
+    heading cyclic, velocities air-relative in the heading frame), sharing ``section``'s crank
+    angle and KS warm start (module docstring)."""
+    still = settings.with_overrides(aero={"wind_m_s": (0.0, 0.0, 0.0)})
+    sym = st.WingbeatMap(design, still, symmetric=True, workers=workers)
+    full = st.WingbeatMap(design, still, symmetric=False, workers=workers)
+    sym.adopt(section)
+    full.adopt(section)
+    return sym, full
+
+
+def to_air(wmap: st.WingbeatMap, x: np.ndarray) -> np.ndarray:
+    """A symmetric map's state in its wind as the still-air map's: the speeds minus the wind
+    (the orbit heads along x: no yaw on the symmetric map)."""
+    wind = wmap.settings.aero.wind_m_s
+    if wind[1] != 0.0:
+        raise DesignError("to_air takes a symmetric map's state (no side wind)")
+    out = np.array(x, float)
+    out[wmap.names.index("forward speed")] -= wind[0]
+    out[wmap.names.index("vertical speed")] -= wind[2]
+    return out
+
+
+def scaled_residual(wmap: st.WingbeatMap, x: np.ndarray) -> float:
+    """max |P(x) − x| / scale."""
+    return float(np.max(np.abs(wmap(x[None])[0] - x) / wmap.scale))
+
+
+# ---------------------------------------------------------------------------------------------
+# The lateral block, lifted
+
+
+@dataclass(frozen=True)
+class LateralLifted:
+    """The lateral block of the wingbeat in ``pieces`` crank turns about a symmetric orbit:
+    z_{i+1} = A_i z_i + B_i δ_i, z the antisymmetric motions (scaled, the basis N of
+    :meth:`~aerobat.stability.WingbeatMap.symmetry_bases`), δ the differential FDC
+    references (mm: left + δ, right − δ), held over piece i."""
+
+    a: np.ndarray  # (N, m, m)
+    b: np.ndarray  # (N, m, n_f)
+    names: list[str]  # the antisymmetric motions
+    input_names: list[str]
+    scale: np.ndarray  # (m,) the section scale of each motion (its unit state's)
+
+    @property
+    def pieces(self) -> int:
+        return self.a.shape[0]
+
+    def held(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B) per wingbeat with δ held over it."""
+        m, k = self.b.shape[1:]
+        a_t, b_t = np.eye(m), np.zeros((m, k))
+        for a, b in zip(self.a, self.b, strict=True):
+            a_t, b_t = a @ a_t, a @ b_t + b
+        return a_t, b_t
+
+    def closed_loop(self, gain: np.ndarray) -> np.ndarray:
+        """Π (A_i − B_i gain), gain (n_f, m) in mm per scaled state."""
+        out = np.eye(self.a.shape[1])
+        for a, b in zip(self.a, self.b, strict=True):
+            out = (a - b @ gain) @ out
+        return out
+
+    def reachability(self) -> np.ndarray:
+        """[Φ_{N−1..1} B_0, …, B_{N−1}] (m, N n_f): where one wingbeat of piecewise δ moves z."""
+        cols, phi = [], np.eye(self.a.shape[1])
+        for a, b in zip(self.a[::-1], self.b[::-1], strict=True):
+            cols.append(phi @ b)
+            phi = phi @ a
+        return np.hstack(cols[::-1])
+
+    def measured(self) -> np.ndarray:
+        """C (3, m): the rows of z that the law measures (:data:`LATERAL_MEASURED`)."""
+        c = np.zeros((len(LATERAL_MEASURED), len(self.names)))
+        for i, name in enumerate(LATERAL_MEASURED):
+            c[i, self.names.index(name)] = 1.0
+        return c
+
+
+def _differential_input(model: dyn.Model, j: int, delta_mm: float) -> dyn.Model:
+    fdc = model.fdc.copy()
+    fdc[dyn.FDC_ZP, j] += 1e-3 * delta_mm
+    fdc[dyn.FDC_ZP_R, j] -= 1e-3 * delta_mm
+    return model._replace(fdc=fdc)
+
+
+def lateral_lifted(
+    full: st.WingbeatMap, x: np.ndarray, *, pieces: int = st.PIECES, step: float | None = None
+) -> LateralLifted:
+    """:class:`LateralLifted` about the mirror-symmetric orbit through the full map's state x
+    (the map's settings name the attitude controller, so that the differential references
+    act). Central differences along the antisymmetric basis: P(x + h n) and P(x − h n) are
+    mirror images, so their difference is exactly antisymmetric (as
+    :func:`aerobat.stability._lateral_block`), all pieces in one batch."""
+    if full.packed.model.ints[dyn.F_CLOSED_LOOP] != dyn.CTRL_ATTITUDE:
+        raise ValueError("lateral_lifted needs the attitude controller (per-wing references)")
+    step = st.FD_STEP[full.settings.aero.model] if step is None else step
+    if full.n_steps % pieces:
+        raise ValueError(f"{pieces} pieces do not divide a wingbeat of {full.n_steps} steps")
+    _, n_anti, anti_names = full.symmetry_bases()
+    turn = 2 * math.pi / pieces
+    y, r = full.from_section(x)
+    q1 = full.q1_ref
+    starts = []
+    for _ in range(pieces):
+        starts.append((full.to_section(y, r), float(y[dyn.Y_CRANK]), q1.copy()))
+        y, r, q1, status = full.flow_to_crank(y, r, q1, turn)
+        if status != dyn.STATUS_OK:
+            raise floquet.FloquetError("the orbit's rollout failed while linearising it")
+
+    def piece(args):
+        xi, i, model = args
+        _, crank, q1i = starts[i]
+        yi, ri = full.from_section(xi, crank=crank)
+        y1, r1, _, status = full.flow_to_crank(yi, ri, q1i, turn, model)
+        return full.to_section(y1, r1) if status == dyn.STATUS_OK else np.full(full.n, np.nan)
+
+    sc = full.scale
+    m, n_f = n_anti.shape[1], full.n_f
+    tasks = []
+    for i, (xi, _, _) in enumerate(starts):
+        for sign in (1.0, -1.0):
+            for j in range(m):
+                tasks.append((xi + sign * step * sc * n_anti[:, j], i, None))
+            for j in range(n_f):
+                tasks.append((xi, i, _differential_input(full.packed.model, j, sign * step)))
+    out = np.array(full._pool_map(piece, tasks)).reshape(pieces, 2, m + n_f, full.n)
+    if not np.all(np.isfinite(out)):
+        raise floquet.FloquetError("a piece's difference rollout failed near the orbit")
+    diff = (out[:, 0] - out[:, 1]) / (2 * step) / sc[None, None, :]  # scaled responses
+    proj = diff @ n_anti  # (pieces, m + n_f, m): onto the antisymmetric basis
+    a = np.transpose(proj[:, :m], (0, 2, 1))
+    b = np.transpose(proj[:, m:], (0, 2, 1))
+    return LateralLifted(
+        a=a,
+        b=b,
+        names=list(anti_names),
+        input_names=[f"δ {n} (left +, right −)" for n in full.packed.fdc_names],
+        scale=np.abs(n_anti.T) @ sc,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Controllability, projection
+
+
+def pbh(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(λ, σ): for every eigenvalue λ of A (largest |λ| first), σ_min([λI − A, B]) — the PBH
+    test's distance: 0 when no input moves the mode (uncontrollable)."""
+    values = np.linalg.eigvals(a)
+    values = values[np.argsort(-np.abs(values), kind="stable")]
+    n = a.shape[0]
+    sig = np.array(
+        [np.linalg.svd(np.hstack([lam * np.eye(n) - a, b]), compute_uv=False)[-1] for lam in values]
+    )
+    return values, sig
+
+
+def modal_inputs(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(λ, v, |w B|): eigenvalues, right eigenvectors (unit) and, per mode, the norm of its
+    left eigenvector w (w v = 1) times B: how far a unit input held a wingbeat moves the mode's
+    amplitude."""
+    values, vectors = np.linalg.eig(a)
+    order = np.argsort(-np.abs(values), kind="stable")
+    values, vectors = values[order], vectors[:, order]
+    vectors = vectors / np.linalg.norm(vectors, axis=0, keepdims=True)
+    left = np.linalg.inv(vectors)
+    return values, vectors, np.linalg.norm(left @ b, axis=1)
+
+
+def _rho(m: np.ndarray) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(m))))
+
+
+def project_gain(
+    lifted: LateralLifted,
+    q: np.ndarray,
+    r_fdc: float,
+    g0: np.ndarray,
+    bound: np.ndarray,
+    g_base: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The measured-structure gain G (n_f, 3) (mm per scaled measurement) minimising the lifted
+    closed loop's LQR cost trace(X), X = Mᵀ X M + Q + r_fdc Cᵀ Gᵀ G C, M = Π (A_i − B_i (G −
+    G_base) C) (G_base: the gain already in the kernel's loop of the linearisation); Powell
+    from g0 within ±bound (per column). Returns (G, M)."""
+    from scipy.linalg import solve_discrete_lyapunov
+    from scipy.optimize import minimize
+
+    c = lifted.measured()
+    g_base = np.zeros_like(g0) if g_base is None else g_base
+    shape = g0.shape
+
+    def loop(flat):
+        return lifted.closed_loop((flat.reshape(shape) - g_base) @ c)
+
+    def cost(flat):
+        m_cl = loop(flat)
+        rho = _rho(m_cl)
+        if rho >= 1.0:
+            return 1e12 * rho
+        g = flat.reshape(shape) @ c
+        try:
+            x = solve_discrete_lyapunov(m_cl.T, q + r_fdc * g.T @ g)
+        except (ValueError, np.linalg.LinAlgError):
+            return 1e12
+        return float(np.trace(x))
+
+    lim = np.broadcast_to(bound, shape).ravel()
+    start = np.clip(g0.ravel(), -lim, lim)
+    res = minimize(
+        cost,
+        start,
+        method="Powell",
+        bounds=list(zip(-lim, lim, strict=True)),
+        options={"xtol": 1e-6, "ftol": 1e-10, "maxfev": 6000},
+    )
+    return res.x.reshape(shape), loop(res.x)
+
+
+def _labelled(values, vectors, names) -> list[dict]:
+    return [
+        {
+            "multiplier": [float(v.real), float(v.imag)],
+            "abs": float(abs(v)),
+            "mode": st.mode_label(vectors[:, k], names),
+        }
+        for k, v in enumerate(values)
+    ]
+
+
+# ---------------------------------------------------------------------------------------------
+# The synthesis
+
+
+#: JSON keys of an attitude synthesis -> (units, description)
+ATTITUDE_SYNTHESIS = {
+    "design": ("", "design name"),
+    "model": ("", "the strip model of every number"),
+    "frame": ("", "the maps' frame: still air, heading cyclic (module docstring)"),
+    "gain_mm": ("mm/deg, mm/(deg/s)", "K (2 n_f × 5): rows inputs, columns states"),
+    "states": ("", "the law's measurements (the gain's columns)"),
+    "inputs": ("", "the per-wing FDC references (the gain's rows)"),
+    "pitch_ref_deg": ("deg", "θ_y,ref"),
+    "kc_mm_per_deg": ("mm/deg", "the pitch column (both wings): issue 19's K_c synthesis"),
+    "orbit_residual": ("1", "scaled residual of the orbit linearised about (still air)"),
+    "open_loop_lateral": ("1", "the open-loop orbit's lateral multipliers, labelled"),
+    "open_loop_longitudinal": ("1", "the open-loop orbit's longitudinal multipliers, labelled"),
+    "pitch_law_lateral_max_abs": ("1", "largest lateral |λ| with the pitch law alone"),
+    "controllability": ("", "PBH σ_min([λI − A, B]) per mode, reachability singular values"),
+    "lqr_lateral_max_abs": ("1", "lateral |λ| with the full-state LQR gain (held model)"),
+    "predicted_lateral": ("1", "the lateral multipliers predicted with the gain (lifted)"),
+    "predicted_longitudinal": ("1", "the longitudinal ones (issue 19's synthesis, lifted)"),
+    "predicted_max_abs": ("1", "the largest predicted |λ|"),
+    "uncontrollable": ("", "modes with |λ| ≥ 1 that no input moves (PBH σ below 1e-6)"),
+    "closed_loop_check": ("", "the kernel's closed loop with the gain (stability, issue 19)"),
+    "agreement": ("1", "|max |λ| predicted − computed|, lateral and longitudinal"),
+    "weights": ("", "the LQR weights (scaled states², mm²)"),
+    "pieces": ("1", "sub-sections per wingbeat of the lifted linearisation"),
+    "wall_s": ("s", "wall time"),
+}
+
+
+@dataclass
+class AttitudeSynthesis:
+    """The attitude law designed on the linearised wingbeat map (:data:`ATTITUDE_SYNTHESIS`)."""
+
+    gains: AttitudeGains
+    data: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return {"gain_file": self.gains.to_json(), **self.data}
+
+
+def _converged_orbit(design, settings, *, workers, step, label):
+    solved = st.solve_orbit(design, settings, symmetric=True, step=step, workers=workers)
+    if not solved.fp.converged:
+        raise floquet.FloquetError(
+            f"{label}: the orbit did not converge (scaled residual {solved.fp.residual:.1e})"
+        )
+    return solved
+
+
+def synthesize_attitude(
+    design: Design | str,
+    settings: Settings | None = None,
+    *,
+    kc_mm_per_deg=None,
+    pitch_ref_deg: float | None = None,
+    q_roll: float = 1.0,
+    q_yaw_rate: float = 1.0,
+    q_other: float = 1e-4,
+    r_fdc: float = 1e-3,
+    bound_mm_per_deg: float = 2.0,
+    aero_model: st.AeroModel | None = st.ANALYSIS_MODEL,
+    pieces: int = st.PIECES,
+    step: float | None = None,
+    check: bool = True,
+    workers: int | None = None,
+    progress=None,
+) -> AttitudeSynthesis:
+    """The attitude law's gain from the linearised wingbeat map (module docstring).
+
+    Parameters
+    ----------
+    settings
+        The gait (``control.fdc_ref_mm``) and conditions; the wind's side component is
+        irrelevant to the orbit (module docstring) and is dropped for the orbit search.
+    kc_mm_per_deg, pitch_ref_deg
+        The pitch column; None: :func:`aerobat.stability.synthesize_kc` designs it.
+    q_roll, q_yaw_rate, q_other, r_fdc
+        LQR weights on the scaled roll (rad²) and yaw rate ((rad/s / 0.1 ω)²), every other
+        lateral state, and each differential reference (mm²).
+    bound_mm_per_deg
+        |G| bound of the roll column, mm/deg (the rate columns: the same per deg/s × 0.1 ω/1).
+    """
+    begin = time.perf_counter()
+    say = progress or (lambda msg: None)
+    design = design if isinstance(design, Design) else load_design(design)
+    base = st.with_aero_model(settings or Settings(), aero_model)
+    wind = base.aero.wind_m_s
+    # the orbit search in the wind's speed along x (the side component only turns the frame)
+    search = base.with_overrides(
+        aero={"wind_m_s": (-math.hypot(wind[0], wind[1]), 0.0, wind[2])},
+        control={"controller": "open"},
+    )
+    n_f = len(design.fdcs)
+    names = tuple(design.fdcs)
+    kc_json = None
+    if kc_mm_per_deg is None:
+        say("longitudinal: synthesize_kc (issue 19)")
+        syn = st.synthesize_kc(
+            design, search, aero_model=None, step=step, check=False, workers=workers, pieces=pieces
+        )
+        kc = np.array([syn.kc_mm_per_deg[n] for n in names])
+        pitch_ref = syn.pitch_ref_deg
+        kc_json = syn.to_json()
+    else:
+        kc = np.asarray(kc_mm_per_deg, float)
+        if kc.shape != (n_f,):
+            raise DesignError(f"K_c needs {n_f} values (one per FDC of {design.name})")
+        pitch_ref = 33.0 if pitch_ref_deg is None else float(pitch_ref_deg)
+    if pitch_ref_deg is not None:
+        pitch_ref = float(pitch_ref_deg)
+    say("the open-loop orbit")
+    open_solved = _converged_orbit(design, search, workers=workers, step=step, label="open loop")
+    pitch_only = pitch_gain_mm(kc, n_f)
+    closed = law_settings(search, pitch_only, pitch_ref)
+    say("the pitch law's orbit (continued along the gain)")
+    # the seed's pitch law: the attitude law with this gain, bit for bit (tests)
+    k_rad = kc * 180.0 / math.pi  # mm/rad
+    path = [
+        st._closed_settings(search, names, f * k_rad, math.radians(pitch_ref)) for f in st.GAIN_PATH
+    ]
+    solved = st.continue_orbit(
+        design,
+        path,
+        open_solved.fp.x,
+        open_solved.wmap,
+        symmetric=True,
+        step=step,
+        workers=workers,
+        label="the open-loop orbit, continued along the gain",
+        before=search,
+    )
+    if solved is None:
+        raise floquet.FloquetError("the pitch law's orbit was not found along the gain")
+    sec = solved.wmap
+    # still air: the same orbit, heading cyclic
+    _sym_open, full_open = air_maps(
+        design, law_settings(search, 0 * pitch_only, pitch_ref), open_solved.wmap, workers
+    )
+    x_open = to_air(open_solved.wmap, open_solved.fp.x)
+    sym_law, full_law = air_maps(design, closed, sec, workers)
+    x_sym = to_air(sec, solved.fp.x)
+    e, _, _ = full_law.symmetry_bases()
+    x_full = e @ x_sym
+    residual = scaled_residual(sym_law, x_sym)
+    h = st.FD_STEP[base.aero.model] if step is None else step
+    # the open loop's multipliers, labelled (still air: no heading multiplier)
+    say("open-loop multipliers")
+    lat_open, _ = st._lateral_block(full_open, e @ x_open, h)
+    v_lat, w_lat = floquet.multipliers(lat_open)
+    _, _, anti_names = full_open.symmetry_bases()
+    m_long = open_solved.fp.monodromy
+    v_long, w_long = floquet.multipliers(m_long, open_solved.wmap.scale)
+    a_long, b_long = st.linearise(open_solved.wmap, open_solved.fp.x, step=step)
+    a_long_s = a_long * open_solved.wmap.scale[None, :] / open_solved.wmap.scale[:, None]
+    b_long_s = b_long / open_solved.wmap.scale[:, None]
+    # the lateral block, lifted, about the pitch law's orbit
+    say("the lateral block, lifted")
+    lifted = lateral_lifted(full_law, x_full, pieces=pieces, step=step)
+    a_h, b_h = lifted.held()
+    m = len(lifted.names)
+    q = q_other * np.eye(m)
+    q[lifted.names.index("roll"), lifted.names.index("roll")] += q_roll
+    q[lifted.names.index("yaw rate"), lifted.names.index("yaw rate")] += q_yaw_rate
+    k_full, _ = st.lqr(a_h, b_h, q, r_fdc * np.eye(n_f))
+    c = lifted.measured()
+    g0 = k_full @ c.T  # (n_f, 3): the full-state gain's measured columns
+    omega = 2 * math.pi * base.control.flap_hz
+    # mm per scaled unit: roll rad (scale 1), rates rad/s (scale 0.1 ω)
+    per_deg = np.array([1.0, 0.1 * omega, 0.1 * omega]) * 180.0 / math.pi
+    bound = bound_mm_per_deg * per_deg
+    say("projection onto roll, roll rate and yaw rate")
+    g, m_cl = project_gain(lifted, q, r_fdc, g0, bound)
+    # once more about the loop with that gain in the kernel
+    gain_mm = with_lateral(pitch_only, g / per_deg)
+    full_g = st.WingbeatMap(
+        design,
+        full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
+        symmetric=False,
+        workers=workers,
+    )
+    full_g.adopt(full_law)
+    say("the lateral block, lifted, with the gain in the loop")
+    lifted_g = lateral_lifted(full_g, x_full, pieces=pieces, step=step)
+    g2, m_cl2 = project_gain(lifted_g, q, r_fdc, g, bound, g_base=g)
+    if _rho(m_cl2) < 1.0:
+        g, m_cl = g2, m_cl2
+    gain_mm = with_lateral(pitch_only, g / per_deg)
+    pred_lat = np.linalg.eigvals(m_cl)
+    pred_lat = pred_lat[np.argsort(-np.abs(pred_lat), kind="stable")]
+    pred_long = None
+    if kc_json is not None:
+        pred_long = [complex(*v) for v in kc_json["closed_loop_multipliers"]]
+    # controllability of the lateral block (per wingbeat, held δ) and of the longitudinal
+    lam, sig = pbh(a_h, b_h)
+    lam_l, sig_l = pbh(a_long_s, b_long_s)
+    _, vecs, wb = modal_inputs(a_h, b_h)
+    reach = np.linalg.svd(lifted.reachability(), compute_uv=False)
+    uncontrollable = [
+        {"multiplier": [float(v.real), float(v.imag)], "pbh_sigma": float(s_)}
+        for v, s_ in zip(lam, sig, strict=True)
+        if abs(v) >= 1.0 and s_ < 1e-6
+    ]
+    controllability = {
+        "lateral_pbh": [
+            {
+                "multiplier": [float(v.real), float(v.imag)],
+                "abs": float(abs(v)),
+                "pbh_sigma": float(s_),
+                "mode": st.mode_label(vecs[:, k], lifted.names),
+                "input_gain_per_mm": float(wb[k]),
+            }
+            for k, (v, s_) in enumerate(zip(lam, sig, strict=True))
+        ],
+        "longitudinal_pbh": [
+            {
+                "multiplier": [float(v.real), float(v.imag)],
+                "abs": float(abs(v)),
+                "pbh_sigma": float(s_),
+            }
+            for v, s_ in zip(lam_l, sig_l, strict=True)
+        ],
+        "lateral_min_pbh_sigma_unstable": float(
+            min([s_ for v, s_ in zip(lam, sig, strict=True) if abs(v) >= 1.0] or [float("nan")])
+        ),
+        "lateral_reachability_singular_values": reach.tolist(),
+        "units": "scaled states (DESIGN scale) per mm of differential FDC reference",
+    }
+    data = {
+        "design": design.name,
+        "model": st.model_label(base),
+        "frame": "still air, heading cyclic (the orbit of every steady wind)",
+        "gain_mm": gain_mm.tolist(),
+        "states": list(ATTITUDE_STATES),
+        "inputs": [f"{n} {s_}" for s_ in ("left", "right") for n in names],
+        "pitch_ref_deg": pitch_ref,
+        "kc_mm_per_deg": dict(zip(names, kc.tolist(), strict=True)),
+        "orbit_residual": residual,
+        "open_loop_lateral": _labelled(v_lat, w_lat, anti_names),
+        "open_loop_longitudinal": _labelled(v_long, w_long, open_solved.wmap.names),
+        "pitch_law_lateral_max_abs": _rho(lifted.closed_loop(np.zeros((n_f, m)))),
+        "controllability": controllability,
+        "lqr_lateral_max_abs": _rho(a_h - b_h @ k_full),
+        "predicted_lateral": [[float(v.real), float(v.imag)] for v in pred_lat],
+        "predicted_longitudinal": None
+        if pred_long is None
+        else [[float(v.real), float(v.imag)] for v in pred_long],
+        "predicted_max_abs": float(
+            max([abs(v) for v in pred_lat] + [abs(v) for v in (pred_long or [])])
+        ),
+        "uncontrollable": uncontrollable,
+        "weights": {
+            "q_roll": q_roll,
+            "q_yaw_rate": q_yaw_rate,
+            "q_other": q_other,
+            "r_fdc_mm2": r_fdc,
+        },
+        "pieces": pieces,
+        "kc_synthesis": None
+        if kc_json is None
+        else {
+            k: kc_json[k] for k in ("closed_loop_max_abs", "linearised_about", "open_loop_max_abs")
+        },
+    }
+    if check:
+        say("the kernel's closed loop (the orbit and multipliers as aerobat.stability)")
+        check_json = closed_loop_check(
+            design,
+            law_settings(sym_law.settings, gain_mm, pitch_ref),
+            x_sym,
+            sym_law,
+            step=step,
+            workers=workers,
+        )
+        comp_lat = check_json["max_abs_lateral"]
+        comp_long = check_json["max_abs_longitudinal"]
+        data["closed_loop_check"] = check_json
+        data["agreement"] = {
+            "lateral": abs(float(np.max(np.abs(pred_lat))) - comp_lat),
+            "longitudinal": None
+            if pred_long is None
+            else abs(float(max(abs(v) for v in pred_long)) - comp_long),
+        }
+    data["wall_s"] = time.perf_counter() - begin
+    gains = AttitudeGains(
+        design.name,
+        design_sha256(design),
+        names,
+        gain_mm,
+        pitch_ref_deg=pitch_ref,
+        fdc_ref_mm={
+            n: 1e3 * v
+            for n, v in zip(names, open_solved.wmap.packed.model.fdc[dyn.FDC_ZP], strict=True)
+        },
+        synthesis={k: data[k] for k in ("model", "predicted_max_abs", "weights", "pieces")},
+    )
+    return AttitudeSynthesis(gains, data)
+
+
+def closed_loop_check(
+    design: Design,
+    still: Settings,
+    x_sym: np.ndarray,
+    section: st.WingbeatMap,
+    *,
+    step: float | None = None,
+    workers: int | None = None,
+) -> dict:
+    """The kernel's closed loop of the still-air settings ``still`` (a mirror-symmetric
+    attitude law): its orbit shot from x_sym (a state of ``section``'s symmetric map) and its
+    multipliers — the longitudinal block by central differences at the orbit, the lateral
+    block by differences along the antisymmetric motions — the computation of
+    :func:`aerobat.stability.stability` on the full map, from a given orbit instead of a
+    settling flight (which in still air would start the robot in calm air)."""
+    solved = st.solve_orbit(
+        design,
+        still,
+        symmetric=True,
+        step=step,
+        workers=workers,
+        start=x_sym,
+        start_label="the pitch law's orbit",
+        section=section,
+        search=False,
+    )
+    fp, wmap = solved.fp, solved.wmap
+    values, vectors = floquet.multipliers(fp.monodromy, wmap.scale)
+    full = st.WingbeatMap(design, still, symmetric=False, workers=workers)
+    full.adopt(wmap)
+    e, _, anti_names = full.symmetry_bases()
+    h = st.FD_STEP[still.aero.model] if step is None else step
+    lat, _ = st._lateral_block(full, e @ fp.x, h)
+    lat_values, lat_vectors = floquet.multipliers(lat)
+    return {
+        "converged": bool(fp.converged),
+        "orbit_residual": float(fp.residual),
+        "method": solved.method,
+        "max_abs_longitudinal": float(np.max(np.abs(values))),
+        "max_abs_lateral": float(np.max(np.abs(lat_values))),
+        "longitudinal": _labelled(values, vectors, wmap.names),
+        "lateral": _labelled(lat_values, lat_vectors, anti_names),
+        "map": "full (longitudinal and lateral blocks, still air)",
+        "model": st.model_label(still),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Flights in a wind with a gust
+
+
+def fly_with_wind_steps(
+    design: Design | str, settings: Settings, steps: list[tuple[float, tuple]] = ()
+) -> Trajectory:
+    """:func:`aerobat.flight.simulate` of the settings with the true wind changed at given
+    times: ``steps`` [(t_s, wind_W_m_s), …] in time order, each from its t on (a gust is two:
+    on, off). The same compiled rollout, continued from where the last piece left it with the
+    Model's wind replaced (``Model.vec[V_V_INF]``)."""
+    design = design if isinstance(design, Design) else load_design(design)
+    packed = S.pack_model(design, settings)
+    dt, k = packed.dt, packed.save_every
+    m = packed.model
+    bounds = [0]
+    winds = [np.asarray(settings.aero.wind_m_s, float)]
+    for t, w in steps:
+        n = round(t / dt)
+        if n % k or not bounds[-1] < n < packed.n_steps:
+            raise ValueError(
+                f"a wind step at t = {t:g} s must fall inside the flight on a saved sample "
+                f"(every {k * dt:g} s)"
+            )
+        bounds.append(n)
+        winds.append(np.asarray(w, float))
+    bounds.append(packed.n_steps)
+    y, r, q1 = packed.y0, packed.r0, packed.q1_0
+    pieces, status, done = [], dyn.STATUS_OK, 0
+    begin = time.perf_counter()
+    for i, wind in enumerate(winds):
+        vec = m.vec.copy()
+        vec[dyn.V_V_INF] = wind
+        mi = m._replace(vec=vec)
+        n = bounds[i + 1] - bounds[i]
+        samples, status, n_done, y, r, q1 = S.rollout(mi, y, r, q1, dt, n, k, done * dt, i == 0)
+        pieces.append(samples)
+        done += n_done
+        if status != dyn.STATUS_OK:
+            break
+    samples = np.concatenate(pieces, axis=0)
+    reason, outcome = "", "ok"
+    if status != dyn.STATUS_OK:
+        outcome = "failed"
+        reason = f"stopped at t = {done * dt:.4f} s: {S.failure_reason(packed, status, y, q1)}"
+    return Trajectory(
+        data=_split(samples, len(packed.fdc_names)),
+        design=design.name,
+        settings=settings,
+        fdc_names=packed.fdc_names,
+        status=outcome,
+        reason=reason,
+        wall_time_s=time.perf_counter() - begin,
+        design_json=design.model_dump_json(),
+        extra={"wind_steps": [(float(t), list(map(float, w))) for t, w in steps]},
+    )
+
+
+def wingbeat_means(t: np.ndarray, x: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """(window starts, means) of x over each whole wingbeat [k T, (k + 1) T) from t = 0."""
+    from aerobat.disturbance import _wingbeat_means
+
+    centres, means = _wingbeat_means(t, x, period)
+    return centres - 0.5 * period, means
+
+
+def roll_of(r_wb: np.ndarray) -> np.ndarray:
+    """Roll φ (rad) of (N, 3, 3) R_WB (ZYX, positive right wing down)."""
+    return np.arctan2(r_wb[..., 2, 1], r_wb[..., 2, 2])
+
+
+def attitude_metrics(traj: Trajectory) -> dict:
+    """The done-when's measures on a flight's wingbeat means: the largest |roll − φ_ref| and
+    |pitch − θ_y,ref| (deg) from :data:`HOLD_FROM_S` and |yaw rate − r_ref| (rad/s) from
+    :data:`YAW_FROM_S`, whether each is within its tolerance, and the heading and lateral
+    drift at the end."""
+    s = traj.settings
+    ct = s.control
+    period = 1.0 / ct.flap_hz
+    t = traj["t"]
+    out = {"ok": traj.ok, "reason": traj.reason, "t_end_s": float(t[-1]) if t.size else 0.0}
+    signals = {
+        "roll_deg": (
+            np.degrees(roll_of(traj["R_WB"])),
+            ct.roll_ref_deg,
+            HOLD_FROM_S,
+            ANGLE_TOL_DEG,
+        ),
+        "pitch_deg": (np.degrees(traj["pitch"]), ct.pitch_ref_deg, HOLD_FROM_S, ANGLE_TOL_DEG),
+        "yaw_rate_rad_s": (
+            traj["omega_B"][:, 2],
+            ct.yaw_rate_ref_rad_s,
+            YAW_FROM_S,
+            YAW_RATE_TOL_RAD_S,
+        ),
+    }
+    held = True
+    for name, (x, ref, t0, tol) in signals.items():
+        starts, means = wingbeat_means(t, x, period)
+        late = starts >= t0 - 1e-9
+        err = float(np.max(np.abs(means[late] - ref))) if late.any() else None
+        ok = err is not None and err <= tol and out["t_end_s"] >= t0
+        held = held and ok and traj.ok
+        out[name] = {
+            "max_error_from": err,
+            "from_s": t0,
+            "tolerance": tol,
+            "within": ok,
+            "final_mean": float(means[-1]) if means.size else None,
+        }
+    r = traj["R_WB"]
+    out["heading_change_deg"] = float(np.degrees(np.unwrap(np.arctan2(r[:, 1, 0], r[:, 0, 0]))[-1]))
+    out["lateral_drift_m"] = float(traj["x_W"][-1, 1] - traj["x_W"][0, 1])
+    out["held"] = bool(held)
+    return out
+
+
+def attitude_flights(
+    design: Design | str,
+    gains: AttitudeGains,
+    settings: Settings | None = None,
+    *,
+    t_end_s: float = 10.0,
+    wind_m_s=CROSSWIND_M_S,
+    roll_deg: float = START_ROLL_DEG,
+    yaw_rate_rad_s: float = START_YAW_RATE_RAD_S,
+    pitch_deg: float | None = None,
+    gust=GUST,
+    workers: int | None = None,
+) -> dict:
+    """The flights of docs/attitude.md: open loop and the attitude law, each in the crosswind
+    from the rolled, yawing start, and each again with the gust; the same gait (the gain
+    file's), the start pitch the law's reference unless given.
+
+    Returns
+    -------
+    dict
+        name -> {"trajectory": Trajectory, "metrics": :func:`attitude_metrics`}.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    design = design if isinstance(design, Design) else load_design(design)
+    closed = gains.apply(settings or Settings())
+    start = {
+        "t_end_s": t_end_s,
+        "roll_deg": roll_deg,
+        "yaw_rate_rad_s": yaw_rate_rad_s,
+        "pitch_deg": gains.pitch_ref_deg if pitch_deg is None else pitch_deg,
+    }
+    closed = closed.with_overrides(sim=start, aero={"wind_m_s": tuple(wind_m_s)})
+    opened = closed.with_overrides(control={"controller": "open"})
+    t0, dur, extra = gust
+    gust_on = tuple(w + d for w, d in zip(wind_m_s, extra, strict=True))
+    gust_steps = [(t0, gust_on), (t0 + dur, tuple(wind_m_s))] if t0 + dur < t_end_s else []
+    runs = {
+        "open loop": (opened, []),
+        "attitude law": (closed, []),
+        "open loop, gust": (opened, gust_steps),
+        "attitude law, gust": (closed, gust_steps),
+    }
+    with ThreadPoolExecutor(workers or 2) as pool:
+        trajs = list(pool.map(lambda a: fly_with_wind_steps(design, *a), runs.values()))
+    return {
+        name: {"trajectory": tr, "metrics": attitude_metrics(tr)}
+        for name, tr in zip(runs, trajs, strict=True)
+    }
+
+
+def flights_table(results: dict) -> str:
+    """The report's table of :func:`attitude_flights` (markdown)."""
+    rows = [
+        "| flight | status | max roll error from 2 s (deg) | max pitch error from 2 s (deg) "
+        "| max yaw-rate error from 3 s (rad/s) | held | heading change (deg) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+
+    def f(v, fmt):
+        return "—" if v is None else format(v, fmt)
+
+    for name, res in results.items():
+        mt = res["metrics"]
+        status = "ok" if mt["ok"] else f"failed at {mt['t_end_s']:.2f} s"
+        rows.append(
+            f"| {name} | {status} | {f(mt['roll_deg']['max_error_from'], '.2f')} "
+            f"| {f(mt['pitch_deg']['max_error_from'], '.2f')} "
+            f"| {f(mt['yaw_rate_rad_s']['max_error_from'], '.3f')} "
+            f"| {'yes' if mt['held'] else 'no'} | {mt['heading_change_deg']:.0f} |"
+        )
+    return "\n".join(rows)
