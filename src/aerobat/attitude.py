@@ -72,6 +72,7 @@ CROSSWIND_M_S = (-2.0, 0.5, 0.0)
 START_ROLL_DEG = 10.0
 START_YAW_RATE_RAD_S = 1.0
 GUST = (4.0, 0.3, (0.0, 1.0, 0.0))  # start (s), duration (s), added wind (W, m/s)
+REFINE_STEP = 0.5  # of the way to the projection about the last gain's loop (damped)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -378,6 +379,7 @@ ATTITUDE_SYNTHESIS = {
     "closed_loop_check": ("", "the kernel's closed loop with the gain (stability, issue 19)"),
     "agreement": ("1", "|max |λ| predicted − computed|, lateral and longitudinal"),
     "weights": ("", "the LQR weights (scaled states², mm²)"),
+    "refinement": ("", "each projection's gain, prediction and its loop's own lifted |λ|"),
     "pieces": ("1", "sub-sections per wingbeat of the lifted linearisation"),
     "wall_s": ("s", "wall time"),
 }
@@ -389,6 +391,9 @@ class AttitudeSynthesis:
 
     gains: AttitudeGains
     data: dict = field(default_factory=dict)
+    #: the orbit (the still-air full map's state) and that map with the synthesised law
+    x_full: np.ndarray | None = field(default=None, repr=False)
+    full_map: st.WingbeatMap | None = field(default=None, repr=False)
 
     def to_json(self) -> dict:
         return {"gain_file": self.gains.to_json(), **self.data}
@@ -414,6 +419,7 @@ def synthesize_attitude(
     q_other: float = 1e-4,
     r_fdc: float = 1e-3,
     bound_mm_per_deg: float = 2.0,
+    refine: int = 4,
     aero_model: st.AeroModel | None = st.ANALYSIS_MODEL,
     pieces: int = st.PIECES,
     step: float | None = None,
@@ -526,20 +532,57 @@ def synthesize_attitude(
     bound = bound_mm_per_deg * per_deg
     say("projection onto roll, roll rate and yaw rate")
     g, m_cl = project_gain(lifted, q, r_fdc, g0, bound)
-    # once more about the loop with that gain in the kernel
-    gain_mm = with_lateral(pitch_only, g / per_deg)
-    full_g = st.WingbeatMap(
-        design,
-        full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
-        symmetric=False,
-        workers=workers,
-    )
-    full_g.adopt(full_law)
-    say("the lateral block, lifted, with the gain in the loop")
-    lifted_g = lateral_lifted(full_g, x_full, pieces=pieces, step=step)
-    g2, m_cl2 = project_gain(lifted_g, q, r_fdc, g, bound, g_base=g)
-    if _rho(m_cl2) < 1.0:
-        g, m_cl = g2, m_cl2
+    # refined about the loop with the gain in the kernel (its law acting at every RK stage
+    # inside the pieces' rollouts): the lifted model with δ held over a piece mispredicts the
+    # law on the rates (docs/attitude.md), so each gain visited is linearised with itself in
+    # the loop (exact to the differences), the projection from there moves it half way
+    # (REFINE_STEP), and the gain reported is the visited one of least exact LQR cost
+    from scipy.linalg import solve_discrete_lyapunov
+
+    c_meas = lifted.measured()
+
+    def exact_cost(g_v, m_v):
+        if _rho(m_v) >= 1.0:
+            return float("inf")
+        gc = g_v @ c_meas
+        return float(np.trace(solve_discrete_lyapunov(m_v.T, q + r_fdc * gc.T @ gc)))
+
+    history, visited = [], []
+    about = "the pitch law's loop (no lateral gain)"
+    converged = False
+    for it in range(max(1, refine)):
+        gain_mm = with_lateral(pitch_only, g / per_deg)
+        full_g = st.WingbeatMap(
+            design,
+            full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
+            symmetric=False,
+            workers=workers,
+        )
+        full_g.adopt(full_law)
+        say(f"the lateral block, lifted, with the gain in the loop (refinement {it + 1})")
+        lifted_g = lateral_lifted(full_g, x_full, pieces=pieces, step=step)
+        m_own = lifted_g.closed_loop(np.zeros((n_f, m)))
+        visited.append((g, m_own, exact_cost(g, m_own)))
+        history.append(
+            {
+                "gain_mm": (g / per_deg).tolist(),
+                "predicted_max_abs": _rho(m_cl),
+                "predicted_from": about,
+                "exact_max_abs": _rho(m_own),
+                "exact_cost": visited[-1][2],
+            }
+        )
+        g_new, m_cl = project_gain(lifted_g, q, r_fdc, g, bound, g_base=g)
+        moved = float(np.max(np.abs(g_new - g)) / max(1e-12, np.max(np.abs(g))))
+        history[-1]["projection_moves"] = moved
+        if moved <= st.REFINED_GAIN:
+            converged = True
+            break
+        g = g + REFINE_STEP * (g_new - g)
+        m_cl = lifted_g.closed_loop((g - visited[-1][0]) @ c_meas)
+        about = f"the loop of the gain before (refinement {it + 1})"
+    best = min(range(len(visited)), key=lambda i: visited[i][2])
+    g, m_cl = visited[best][0], visited[best][1]
     gain_mm = with_lateral(pitch_only, g / per_deg)
     pred_lat = np.linalg.eigvals(m_cl)
     pred_lat = pred_lat[np.argsort(-np.abs(pred_lat), kind="stable")]
@@ -604,6 +647,7 @@ def synthesize_attitude(
             max([abs(v) for v in pred_lat] + [abs(v) for v in (pred_long or [])])
         ),
         "uncontrollable": uncontrollable,
+        "refinement": {"converged": converged, "history": history, "chosen": best},
         "weights": {
             "q_roll": q_roll,
             "q_yaw_rate": q_yaw_rate,
@@ -649,7 +693,14 @@ def synthesize_attitude(
         },
         synthesis={k: data[k] for k in ("model", "predicted_max_abs", "weights", "pieces")},
     )
-    return AttitudeSynthesis(gains, data)
+    flown_map = st.WingbeatMap(
+        design,
+        full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
+        symmetric=False,
+        workers=workers,
+    )
+    flown_map.adopt(full_law)
+    return AttitudeSynthesis(gains, data, x_full, flown_map)
 
 
 def closed_loop_check(
@@ -770,11 +821,13 @@ def roll_of(r_wb: np.ndarray) -> np.ndarray:
     return np.arctan2(r_wb[..., 2, 1], r_wb[..., 2, 2])
 
 
-def attitude_metrics(traj: Trajectory) -> dict:
+def attitude_metrics(traj: Trajectory, gust_s: float | None = None) -> dict:
     """The done-when's measures on a flight's wingbeat means: the largest |roll − φ_ref| and
     |pitch − θ_y,ref| (deg) from :data:`HOLD_FROM_S` and |yaw rate − r_ref| (rad/s) from
     :data:`YAW_FROM_S`, whether each is within its tolerance, and the heading and lateral
-    drift at the end."""
+    drift at the end. With a gust at ``gust_s``: each signal's largest error after it and
+    ``recovered_after_s``, the time from the gust's onset until the wingbeat means stay within
+    the tolerance (None: never)."""
     s = traj.settings
     ct = s.control
     period = 1.0 / ct.flap_hz
@@ -809,6 +862,18 @@ def attitude_metrics(traj: Trajectory) -> dict:
             "within": ok,
             "final_mean": float(means[-1]) if means.size else None,
         }
+        if gust_s is not None:
+            after = starts >= gust_s - 1e-9
+            bad = np.nonzero(after & (np.abs(means - ref) > tol))[0]
+            out[name]["max_error_after_gust"] = (
+                float(np.max(np.abs(means[after] - ref))) if after.any() else None
+            )
+            if not bad.size:
+                out[name]["recovered_after_s"] = 0.0
+            elif bad[-1] == len(means) - 1:
+                out[name]["recovered_after_s"] = None
+            else:
+                out[name]["recovered_after_s"] = float(starts[bad[-1] + 1] - gust_s)
     r = traj["R_WB"]
     out["heading_change_deg"] = float(np.degrees(np.unwrap(np.arctan2(r[:, 1, 0], r[:, 0, 0]))[-1]))
     out["lateral_drift_m"] = float(traj["x_W"][-1, 1] - traj["x_W"][0, 1])
@@ -862,9 +927,38 @@ def attitude_flights(
     with ThreadPoolExecutor(workers or 2) as pool:
         trajs = list(pool.map(lambda a: fly_with_wind_steps(design, *a), runs.values()))
     return {
-        name: {"trajectory": tr, "metrics": attitude_metrics(tr)}
-        for name, tr in zip(runs, trajs, strict=True)
+        name: {
+            "trajectory": tr,
+            "metrics": attitude_metrics(tr, t0 if steps else None),
+            "wind_steps": steps,
+        }
+        for (name, (_, steps)), tr in zip(runs.items(), trajs, strict=True)
     }
+
+
+def gust_table(results: dict) -> str:
+    """The gust's recovery (markdown): per flight with a gust, each signal's largest
+    wingbeat-mean error after the gust and the time to be back within tolerance for good."""
+    rows = [
+        "| flight | roll: max error (deg), back within 3° after (s) "
+        "| pitch: max error (deg), back after (s) | yaw rate: max error (rad/s), back within "
+        "0.1 after (s) |",
+        "|---|---|---|---|",
+    ]
+    for name, res in results.items():
+        mt = res["metrics"]
+        if "max_error_after_gust" not in mt["roll_deg"]:
+            continue
+        cells = []
+        for key, fmt in (("roll_deg", ".1f"), ("pitch_deg", ".1f"), ("yaw_rate_rad_s", ".2f")):
+            m_ = mt[key]
+            back = m_["recovered_after_s"]
+            cells.append(
+                f"{format(m_['max_error_after_gust'], fmt)}, "
+                + ("never" if back is None else f"{back:.1f}")
+            )
+        rows.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
 
 
 def flights_table(results: dict) -> str:
