@@ -809,11 +809,13 @@ def fly_with_wind_steps(
 
 
 def wingbeat_means(t: np.ndarray, x: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
-    """(window starts, means) of x over each whole wingbeat [k T, (k + 1) T) from t = 0."""
-    from aerobat.disturbance import _wingbeat_means
+    """(window starts, means) of x over each whole wingbeat from t = 0: the wingbeat mean of
+    :mod:`aerobat.metrics` centred on (k + ½) T."""
+    from aerobat.metrics import centred_wingbeat_mean
 
-    centres, means = _wingbeat_means(t, x, period)
-    return centres - 0.5 * period, means
+    n = int(np.floor((t[-1] - t[0]) / period + 1e-9))
+    starts = t[0] + period * np.arange(max(n, 0))
+    return starts, centred_wingbeat_mean(t, x, period, starts + 0.5 * period)
 
 
 def roll_of(r_wb: np.ndarray) -> np.ndarray:

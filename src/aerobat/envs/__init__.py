@@ -19,9 +19,9 @@ except ImportError as err:  # pragma: no cover - exercised only without the extr
     ) from err
 
 from aerobat.envs.attitude_hold import AttitudeHoldEnv
-from aerobat.envs.pitch_hold import OBSERVATION, PitchHoldEnv, PitchHoldVectorEnv
+from aerobat.envs.pitch_hold import ENV_ID, OBSERVATION, PitchHoldEnv, PitchHoldVectorEnv
 
-PITCH_HOLD_ID = "aerobat/PitchHold-v0"
+PITCH_HOLD_ID = ENV_ID
 ATTITUDE_HOLD_ID = "aerobat/AttitudeHold-v0"
 
 if ATTITUDE_HOLD_ID not in gym.envs.registry:
