@@ -189,3 +189,25 @@ def test_simulate_cli_flies_a_gain_file_and_refuses_a_bad_one(tmp_path):
         assert res.exit_code == 2, (extra, res.output)
         assert not out2.exists()
         assert len(res.output.strip().splitlines()) <= 2, res.output
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--q-roll", "inf"], "--q-roll"),
+        (["--r-fdc", "0"], "--r-fdc"),
+        (["--kc-mm-per-deg", "1,2"], "--kc-mm-per-deg"),
+        (["--pitch-ref-deg", "95"], "±89"),
+    ],
+)
+def test_synthesize_attitude_refuses_bad_input_in_one_line(tmp_path, extra, words):
+    from typer.testing import CliRunner
+
+    from aerobat.cli import app
+
+    out = tmp_path / "g.json"
+    res = CliRunner().invoke(
+        app, ["synthesize", "attitude", "--design", "mimic", "--out", str(out), *extra]
+    )
+    assert res.exit_code == 2, res.output
+    assert words in res.output and not out.exists()
