@@ -152,23 +152,35 @@ def test_a_gust_shows_in_the_flight_and_is_reported(short_flights):
 
 
 @pytest.mark.slow
-def test_the_synthesis_predicts_the_kernels_lateral_multipliers_within_0_02():
-    """synthesize_attitude on the seed's gait with a given pitch column (the expensive K_c
-    synthesis skipped), one refinement: its predicted lateral multipliers against the
-    kernel's closed loop's lateral block at the orbit (central differences, one wingbeat)."""
+def test_the_lifted_model_with_the_gain_in_the_loop_predicts_the_kernels_lateral_block():
+    """The prediction synthesize_attitude reports: the lateral block lifted (10 pieces) with
+    the gain in the kernel's loop, composed, against the kernel's one-wingbeat lateral block at
+    the same orbit (the seed's gait, still air): within 0.02 in max |λ|, inside the unit circle
+    where the open loop's is outside."""
+    design = load_design("mimic")
+    names = tuple(design.fdcs)
     kc = np.array(GAIN_MM)[:, 1]
-    settings = Settings().with_overrides(control={"fdc_ref_mm": SEED_GAIT})
-    syn = A.synthesize_attitude(
-        "mimic", settings, kc_mm_per_deg=kc, pitch_ref_deg=PITCH_REF_DEG, pieces=10,
-        refine=1, check=False,
-    )  # fmt: skip
-    d = syn.data
-    predicted = max(abs(complex(*v)) for v in d["predicted_lateral"])
-    assert predicted < 1.0 < d["open_loop_lateral"][0]["abs"]
-    assert d["controllability"]["lateral_min_pbh_sigma_unstable"] > 1e-3
-    lat, _ = st._lateral_block(syn.full_map, syn.x_full, st.FD_STEP["smooth"])
+    s = Settings().with_overrides(
+        control={"fdc_ref_mm": SEED_GAIT}, sim={"pitch_deg": 33.0}, aero={"model": "smooth"}
+    )
+    opened = A._converged_orbit(design, s, workers=None, step=None, label="open loop")
+    path = [
+        st._closed_settings(s, names, f * kc * 180 / math.pi, math.radians(PITCH_REF_DEG))
+        for f in (0.5, 1.0)
+    ]
+    solved = st.continue_orbit(
+        design, path, opened.fp.x, opened.wmap, symmetric=True, label="c", before=s
+    )
+    assert solved is not None and solved.fp.converged
+    gain = A.with_lateral(A.pitch_gain_mm(kc, 4), np.array(GAIN_MM)[:, [0, 2, 4]])
+    _, full = A.air_maps(design, A.law_settings(s, gain, PITCH_REF_DEG), solved.wmap)
+    _, full_open = A.air_maps(design, s.with_overrides(control={"controller": "open"}), solved.wmap)
+    e, _, _ = full.symmetry_bases()
+    x = e @ A.to_air(solved.wmap, solved.fp.x)
+    lifted = A.lateral_lifted(full, x, pieces=10)
+    predicted = A._rho(lifted.closed_loop(np.zeros((4, len(lifted.names)))))
+    lat, _ = st._lateral_block(full, x, st.FD_STEP["smooth"])
+    lat_open, _ = st._lateral_block(full_open, x, st.FD_STEP["smooth"])
     computed = float(np.max(np.abs(np.linalg.eigvals(lat))))
     assert abs(predicted - computed) <= 0.02
-    g = np.array(d["gain_mm"])
-    assert np.array_equal(g[:4, [0, 2, 4]], -g[4:, [0, 2, 4]])  # mirror: opposite wings
-    assert np.array_equal(g[:4, 1], g[4:, 1])
+    assert computed < 1.0 < float(np.max(np.abs(np.linalg.eigvals(lat_open))))

@@ -305,7 +305,8 @@ def test_python_m_aerobat_prints_json():
 
 #: unit words a float option's help may carry, or tokens of its name (``--pitch-deg``)
 HELP_UNITS = re.compile(
-    r"(?<![\w/])(s|seconds?|per second|Hz|deg|degrees|°|mm|m|m/s|rad|rad²|mm²|mm/deg|N|N m|kg|J|%)"
+    r"(?<![\w/])(s|seconds?|per second|Hz|deg|degrees|°|mm|m|m/s|rad|rad/s|rad²|mm²|mm/deg|N|N m|kg"
+    r"|J|%)"
     r"(?![\w/])"
 )
 NAME_UNITS = {"deg", "mm", "hz", "s", "ms", "fps", "px", "rad", "m"}

@@ -385,7 +385,7 @@ def synthesize_attitude_cmd(
         typer.Option(
             "--pitch-ref-deg",
             metavar="DEG",
-            help="θ_y,ref with --kc-mm-per-deg (default 33; else the synthesis's).",
+            help="θ_y,ref, nose-down, deg [33 with --kc-mm-per-deg, else the synthesis's].",
         ),
     ] = None,
     q_roll: Annotated[
@@ -393,7 +393,11 @@ def synthesize_attitude_cmd(
     ] = 1.0,
     q_yaw_rate: Annotated[
         float,
-        typer.Option("--q-yaw-rate", metavar="W", help="LQR weight on the scaled yaw rate, > 0."),
+        typer.Option(
+            "--q-yaw-rate",
+            metavar="W",
+            help="LQR weight on the yaw rate in units of 0.1 ω, per (rad/s)² of it, > 0.",
+        ),
     ] = 1.0,
     r_fdc: Annotated[
         float,
