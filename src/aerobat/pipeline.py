@@ -45,6 +45,7 @@ from aerobat.metrics import (
 from aerobat.optimize import Budget, gait_problem, make_evaluator, pitch_problem, run_cmaes
 from aerobat.optimize.cmaes import GAIT_ROLLOUTS, PITCH_ROLLOUTS, RUN_FILES, Interrupted
 from aerobat.optimize.problems import Weights
+from aerobat.sim import free_fdcs
 from aerobat.stages import (
     MANIFEST,
     Inputs,
@@ -296,7 +297,8 @@ def _synthesis_json(run: _Run, settings: Settings) -> dict:
 def _closed_loop_refusal(run: _Run, settings: Settings) -> str | None:
     """Why the design cannot fly the pitch stabiliser, or None: the kernel's own rule
     (:func:`aerobat.sim.pack_model`), asked once before a search whose every rollout it would
-    refuse (e.g. ks7, whose FDCs reshape its massed humerus)."""
+    refuse (a design with no free FDC: every FDC shapes the massed humerus or radius,
+    :func:`aerobat.sim.pitch_inputs`; ks7's L3b and L3c are held, L5a and L5b act)."""
     from aerobat.design import DesignError
     from aerobat.sim import pack_model
 
@@ -315,10 +317,12 @@ def _not_run(why: str) -> dict:
     return {"status": "not run", "error": why, "parameters": None, "evaluations": 0}
 
 
-def _gain(result: dict, source: str) -> tuple[float, ...] | None:
-    """K_c (mm/deg, one per FDC) from a pitch-gain search or a synthesis result."""
+def _gain(d: Design, result: dict, source: str) -> tuple[float, ...] | None:
+    """K_c (mm/deg, one per FDC of ``d``, in order) from a pitch-gain search or a synthesis
+    result; a held FDC (:func:`aerobat.sim.held_fdcs`), which the search does not move, has 0."""
     if source == "pitch":
-        return tuple(result["parameters"].values()) if result.get("parameters") else None
+        params = result.get("parameters")
+        return tuple(params.get(f"kc_{n}", 0.0) for n in d.fdcs) if params else None
     return None if "error" in result else tuple(result["kc_mm_per_deg"].values())
 
 
@@ -442,7 +446,7 @@ def pipeline_stages(run: _Run) -> list[Stage]:
         )
         x0 = None
         if b.start_at_seed and ref is not None and ref.kc_mm_per_deg is not None:
-            x0 = [ref.kc_mm_per_deg[n] for n in d.fdcs]
+            x0 = [ref.kc_mm_per_deg[n] for n in free_fdcs(d)]
         return _optimise(inp, run, problem, "pitch", b.pitch, x0)
 
     def synthesis(inp):
@@ -553,7 +557,7 @@ def _closed_loop_stages(run: _Run, label: str, tag: str, source: str, depends) -
 
     def loop_settings(inp) -> tuple[Settings | None, float, str]:
         gait = inp.result("gait")
-        kc = _gain(inp.result(source), source)
+        kc = _gain(run.d, inp.result(source), source)
         _, pitch0 = _gait_settings(run, gait)
         base = _pitch_base(run, gait)
         why = _closed_loop_refusal(run, base)
@@ -761,7 +765,7 @@ def _summary(run: _Run, done: dict[str, Outcome], design_sha: str) -> dict:
     _, pitch0 = _gait_settings(run, gait)
     closed = {}
     for _, tag, source in GAINS:
-        kc = _gain(result(source), source)
+        kc = _gain(d, result(source), source)
         closed[tag] = {
             "k_c_mm_per_deg": None if kc is None else list(kc),
             "flight_4s": result(f"closed_loop_{tag}_4s"),

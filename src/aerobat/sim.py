@@ -523,6 +523,78 @@ def _massed_fdcs(design: Design) -> set[str]:
     }
 
 
+def held_fdcs(design: Design) -> tuple[str, ...]:
+    """The FDCs the pitch stabiliser must hold at l_ref,zp, in the design's order: those that
+    shape the massed humerus or radius (ks7's L3b, L3c).
+
+    The massed humerus and radius are rigid bodies whose shape (elbow, tip, rod points,
+    planform, inertia) is packed once, at the FDC references (:func:`pack_model`). An FDC
+    inside one of them would change that shape in flight, which the model does not do (a
+    changing rigid body has no fixed inertia or planform): such an FDC keeps its reference,
+    its K_c entry is 0, and the pitch law acts through the others (:func:`free_fdcs`).
+    """
+    massed = _massed_fdcs(design)
+    return tuple(n for n in design.fdcs if n in massed)
+
+
+def free_fdcs(design: Design) -> tuple[str, ...]:
+    """The FDCs the pitch stabiliser may move (every FDC not in :func:`held_fdcs`), in the
+    design's order."""
+    held = set(held_fdcs(design))
+    return tuple(n for n in design.fdcs if n not in held)
+
+
+def _massed_links_of(design: Design, fdc: str) -> str:
+    """'the massed humerus L3' (and/or radius) that the FDC ``fdc`` shapes."""
+    on = [
+        f"the massed {what} {link}"
+        for what, link in (("humerus", design.wing.humerus), ("radius", design.wing.radius))
+        if any(ln == fdc for segs in design.links[link].points.values() for ln, _ in segs)
+    ]
+    return " and ".join(on)
+
+
+def pitch_inputs(design: Design) -> np.ndarray:
+    """Indices (into the design's FDCs) of the FDCs the pitch stabiliser acts through
+    (:func:`free_fdcs`).
+
+    Raises
+    ------
+    DesignError
+        When there is none: every FDC shapes the massed humerus or radius, so the closed loop
+        has nothing to act through.
+    """
+    free = set(free_fdcs(design))
+    if not free:
+        raise DesignError(
+            f"design {design.name}: no free FDC for the pitch stabiliser: every FDC "
+            f"({', '.join(design.fdcs)}) shapes the massed humerus or radius, which the model "
+            "holds rigid at its reference; fly open loop, or put an FDC on a KS link"
+        )
+    return np.array([i for i, n in enumerate(design.fdcs) if n in free], dtype=np.int64)
+
+
+def check_gains(design: Design, kc_mm_per_deg) -> None:
+    """Refuse a K_c (mm/deg, one per FDC) that moves a held FDC (:func:`held_fdcs`), or any
+    closed loop on a design with no free FDC (:func:`pitch_inputs`).
+
+    Raises
+    ------
+    DesignError
+        In one line naming the first held FDC with a non-zero gain and why it is held.
+    """
+    pitch_inputs(design)
+    names = tuple(design.fdcs)
+    for n, k in zip(names, kc_mm_per_deg, strict=True):
+        if n in held_fdcs(design) and k != 0.0:
+            free = ", ".join(free_fdcs(design))
+            raise DesignError(
+                f"design {design.name}: K_c of {n} = {k:g} mm/deg: {n} shapes "
+                f"{_massed_links_of(design, n)}, which the model holds rigid at its l_ref, so "
+                f"its K_c must be 0 (the pitch law acts through {free})"
+            )
+
+
 def pack_model(design: Design, settings: Settings) -> Packed:
     """Pack a design and settings into the kernel's arrays and the initial state (at rest).
 
@@ -541,18 +613,10 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     ks = build(design, "ks")
     rigid = build(design, "rigid")
     wing_joints(design)
-    hum, rad = design.wing.humerus, design.wing.radius
     fdc_names = tuple(design.fdcs)
     l_zp = rigid.fdc_vector(ct.fdc_ref_mm)  # bounds-checked
     # the massed humerus and radius are rigid: their shape is taken at the FDC references
     fdc_mm = {n: 1000.0 * v for n, v in zip(fdc_names, l_zp, strict=True)}
-    massed_fdcs = _massed_fdcs(design)
-    if massed_fdcs and ct.controller == "pitch":
-        raise DesignError(
-            f"design {design.name}: FDCs {sorted(massed_fdcs)} change the shape of the massed "
-            f"humerus/radius ({hum}, {rad}); the closed loop would reshape a rigid body, which "
-            "the model does not support yet. Use the open loop for this design"
-        )
     s, vec, inertia, strips, (rod_h, rod_r) = _massed_arrays(design, settings, fdc_mm)
     n_f = len(fdc_names)
     kc = np.zeros(n_f) if ct.kc_mm_per_deg is None else np.asarray(ct.kc_mm_per_deg, float)
@@ -561,6 +625,10 @@ def pack_model(design: Design, settings: Settings) -> Packed:
             f"K_c (kc_mm_per_deg) needs {n_f} values, one per FDC ({', '.join(fdc_names)}); "
             f"got {kc.size}"
         )
+    if ct.controller == "pitch":
+        # FDCs inside the massed humerus/radius stay at l_ref,zp: the rigid wing's shape is
+        # packed once (held_fdcs)
+        check_gains(design, kc)
     check_revolves(design)
     limit = step_limit(design, settings)
     dt, save_every = steps.resolve_step(limit, sm.dt_s, sm.save_every, design.name)

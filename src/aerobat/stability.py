@@ -540,17 +540,29 @@ def synthesize_kc(
 
     θ_y,ref is the orbit's section pitch. The law in the kernel acts at every RK stage, not
     once per wingbeat: check the result with ``stability(..., controller="pitch")``.
+
+    The inputs u are the free FDCs' references (:func:`aerobat.sim.free_fdcs`): an FDC that
+    shapes the massed humerus or radius is held (its column of B dropped, its K_c 0).
+
+    Raises
+    ------
+    DesignError
+        Before any flight, for a design with no free FDC (:func:`aerobat.sim.pitch_inputs`).
     """
     from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
     from scipy.optimize import minimize
 
     start = time.perf_counter()
     design = design if isinstance(design, Design) else load_design(design)
+    inputs = S.pitch_inputs(design)  # the free FDCs' indices; refuses a design with none
     settings = (settings or Settings()).with_overrides(control={"controller": "open"})
     wmap = WingbeatMap(design, settings, symmetric=True, workers=workers)
     x0 = wmap.settle(settle_beats)
     fp = floquet.newton_fixed_point(wmap, x0, wmap.scale, step=step)
     a, b = linearise(wmap, fp.x, step)
+    # the inputs: the free FDCs only; those that shape the massed humerus/radius are held at
+    # l_ref,zp (K_c = 0, aerobat.sim.held_fdcs)
+    b = b[:, inputs]
     sc = wmap.scale
     a_s = a * sc[None, :] / sc[:, None]
     b_s = b * 1e-3 / sc[:, None]  # u in mm
@@ -575,7 +587,8 @@ def synthesize_kc(
     k0 = np.clip(k_full[:, i_pitch], -bound, bound)
     res = minimize(cost, k0, method="Powell", bounds=[(-bound, bound)] * m, options={"xtol": 1e-3})
     k = res.x
-    kc = k * math.pi / 180.0  # mm/rad -> mm/deg: u = −k δθ = K_c (θ_ref − θ)
+    kc = np.zeros(wmap.n_f)
+    kc[inputs] = k * math.pi / 180.0  # mm/rad -> mm/deg: u = −k δθ = K_c (θ_ref − θ)
     return Synthesis(
         kc_mm_per_deg={nm: float(v) for nm, v in zip(wmap.packed.fdc_names, kc, strict=True)},
         closed_loop_max_abs=_rho(a_s - np.outer(b_s @ k, e_p)),

@@ -6,12 +6,14 @@ model per environment, packed once; an action sets the FDC rows of the model in 
 period from the last state. The argument types never change between calls, so nothing is
 recompiled after the first rollout of the process.
 
-Spaces (``n_f`` FDCs, four for ``mimic``)::
+Spaces (``n_f`` FDCs, four for ``mimic``; ``n_a`` of them free, :func:`aerobat.sim.free_fdcs`:
+all four for ``mimic``, L5a and L5b for ``ks7``, whose L3b and L3c shape the massed humerus and
+stay at their reference at reset)::
 
-    action       action_mode "references" (default): (n_f,) float32 in [−1, 1], each FDC
+    action       action_mode "references" (default): (n_a,) float32 in [−1, 1], each free FDC's
                  reference mapped affinely onto its bounds, −1 → l_min, +1 → l_max
                  (:meth:`PitchHoldEnv.lengths_from_action`), held over the control period;
-                 action_mode "gains": (2 n_f,): l_ref,zp so mapped, then K_c in units of
+                 action_mode "gains": (2 n_a,): l_ref,zp so mapped, then K_c in units of
                  ``kc_bound_mm_per_deg`` — the seed's stabiliser (eq. 22), which the kernel
                  evaluates at every RK stage of the control period: a policy that schedules
                  the seed's controller, wingbeat by wingbeat
@@ -189,8 +191,9 @@ class PitchHoldEnv(gym.Env):
     Raises
     ------
     DesignError
-        For a design whose FDCs shape the massed humerus or radius (the model cannot reshape
-        a rigid body in flight), or a control period that is not a whole number of steps.
+        For a design whose every FDC shapes the massed humerus or radius (the model cannot
+        reshape a rigid body in flight, :func:`aerobat.sim.held_fdcs`: no free FDC to act
+        through), or a control period that is not a whole number of steps.
     ValueError
         For any other argument outside the bounds above (NaN and infinity included): one
         line naming the argument, its value and the bound.
@@ -257,8 +260,9 @@ class PitchHoldEnv(gym.Env):
                 )
         self.design = _design(design)
         base = Settings() if settings is None else settings
-        # packed as the pitch stabiliser, which makes pack_model refuse designs whose FDCs
-        # reshape the rigid wing; the references mode then switches to the open loop
+        # packed as the pitch stabiliser, which makes pack_model refuse designs without a
+        # free FDC (every FDC reshapes the rigid wing); the references mode then switches to
+        # the open loop. The actions move only the free FDCs (sim.free_fdcs)
         self.settings = base.with_overrides(control={"controller": "pitch", "kc_mm_per_deg": None})
         try:
             self.packed = S.pack_model(self.design, self.settings)
@@ -271,6 +275,9 @@ class PitchHoldEnv(gym.Env):
         m.fdc[dyn.FDC_KC, :] = 0.0
         self.fdc_names = self.packed.fdc_names
         self.n_f = len(self.fdc_names)
+        self.free = S.pitch_inputs(self.design)  # indices of the FDCs the actions move
+        self.free_names = tuple(self.fdc_names[i] for i in self.free)
+        self.n_a = len(self.free)
         self.dt = float(self.packed.dt)
         ctrl = self.settings.control
         period = control_period_s
@@ -310,7 +317,7 @@ class PitchHoldEnv(gym.Env):
         self.l_max = m.fdc[dyn.FDC_MAX].copy()
         self.l_zp = m.fdc[dyn.FDC_ZP].copy()  # the references at reset
         self.wind0 = np.asarray(self.settings.aero.wind_m_s, float)
-        n_act = self.n_f * (2 if action_mode == "gains" else 1)
+        n_act = self.n_a * (2 if action_mode == "gains" else 1)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         n_obs = len(OBSERVATION) + self.n_f
         # finite where the quantity is bounded (pitch, sin, cos, the mapped FDC lengths), the
@@ -336,18 +343,35 @@ class PitchHoldEnv(gym.Env):
     # -- the action mapping -------------------------------------------------------------------
 
     def lengths_from_action(self, action) -> np.ndarray:
-        """FDC references (n_f,) m of an action in [−1, 1] (clipped): −1 → l_min, +1 → l_max."""
-        a = np.clip(np.asarray(action, dtype=float).reshape(self.n_f), -1.0, 1.0)
-        return self.l_min + 0.5 * (a + 1.0) * (self.l_max - self.l_min)
+        """FDC references (n_f,) m of an action (n_a,) in [−1, 1] (clipped): −1 → l_min,
+        +1 → l_max for each free FDC; a held FDC keeps its reference at reset."""
+        a = np.clip(np.asarray(action, dtype=float).reshape(self.n_a), -1.0, 1.0)
+        out = self.l_zp.copy()
+        lo, hi = self.l_min[self.free], self.l_max[self.free]
+        out[self.free] = lo + 0.5 * (a + 1.0) * (hi - lo)
+        return out
 
-    def action_from_lengths(self, lengths_m) -> np.ndarray:
-        """The action (n_f,) float64 that sets FDC references lengths_m (n_f,), m."""
+    def _normalised(self, lengths_m) -> np.ndarray:
+        """FDC lengths (n_f,) m mapped as the actions: l_min → −1, l_max → +1."""
         lengths = np.asarray(lengths_m, dtype=float).reshape(self.n_f)
         return 2.0 * (lengths - self.l_min) / (self.l_max - self.l_min) - 1.0
 
+    def action_from_lengths(self, lengths_m) -> np.ndarray:
+        """The action (n_a,) float64 that sets the free FDCs' references to those of
+        lengths_m (n_f,), m (a held FDC's entry is not an action)."""
+        return self._normalised(lengths_m)[self.free]
+
     def action_from_gains(self, l_zp_m, kc_mm_per_deg) -> np.ndarray:
-        """The ``gains`` action (2 n_f,) of l_ref,zp (n_f,) m and K_c (n_f,) mm/deg."""
-        kc = np.asarray(kc_mm_per_deg, float).reshape(self.n_f) * 1e-3 * (180.0 / math.pi)
+        """The ``gains`` action (2 n_a,) of l_ref,zp (n_f,) m and K_c (n_f,) mm/deg.
+
+        Raises
+        ------
+        DesignError
+            For a non-zero K_c of a held FDC (:func:`aerobat.sim.check_gains`).
+        """
+        kc_mm = np.asarray(kc_mm_per_deg, float).reshape(self.n_f)
+        S.check_gains(self.design, kc_mm)
+        kc = kc_mm[self.free] * 1e-3 * (180.0 / math.pi)
         return np.concatenate([self.action_from_lengths(l_zp_m), kc / self.kc_bound])
 
     def _initial_action(self) -> np.ndarray:
@@ -359,9 +383,9 @@ class PitchHoldEnv(gym.Env):
     def _apply(self, a: np.ndarray) -> None:
         """Write an action (clipped to [−1, 1]) into the model's FDC rows."""
         m = self.packed.model
-        m.fdc[dyn.FDC_ZP, :] = self.lengths_from_action(a[: self.n_f])
+        m.fdc[dyn.FDC_ZP, :] = self.lengths_from_action(a[: self.n_a])
         if self.action_mode == "gains":
-            m.fdc[dyn.FDC_KC, :] = a[self.n_f :] * self.kc_bound
+            m.fdc[dyn.FDC_KC, self.free] = a[self.n_a :] * self.kc_bound  # held: stay 0
 
     # -- state --------------------------------------------------------------------------------
 
@@ -384,7 +408,7 @@ class PitchHoldEnv(gym.Env):
         pitch_rate = omega_b[1] * math.cos(roll) - omega_b[2] * math.sin(roll)
         v_b = r.T @ v[4:7]
         crank = y[dyn.Y_CRANK]
-        fdc = self.action_from_lengths(y[dyn.Y_FDC : dyn.Y_FDC + self.n_f])
+        fdc = self._normalised(y[dyn.Y_FDC : dyn.Y_FDC + self.n_f])
         obs = np.empty(len(OBSERVATION) + self.n_f, dtype=np.float32)
         obs[0] = self.pitch
         obs[1] = pitch_rate
@@ -580,7 +604,7 @@ class PitchHoldEnv(gym.Env):
         Parameters
         ----------
         kc_mm_per_deg : (n_f,) array
-            K_c, mm of FDC length per degree of pitch error.
+            K_c, mm of FDC length per degree of pitch error (0 for a held FDC).
         l_zp_m : (n_f,) array, optional
             l_ref,zp, m (default: the settings' FDC references).
         lead_s
@@ -589,6 +613,7 @@ class PitchHoldEnv(gym.Env):
         kc_mm = np.asarray(kc_mm_per_deg, float)
         if kc_mm.shape != (self.n_f,):
             raise ValueError(f"K_c needs {self.n_f} values, one per FDC; got {kc_mm.size}")
+        S.check_gains(self.design, kc_mm)  # a held FDC's K_c is 0
         kc = kc_mm * 1e-3 * (180.0 / math.pi)  # m/rad
         l_zp = self.l_zp if l_zp_m is None else np.asarray(l_zp_m, float)
         if self.action_mode == "gains":

@@ -88,6 +88,11 @@ class Problem:
     dt_s : float or None
         The RK4 step every rollout takes (the base settings' ``sim.dt_s`` or the automatic
         step: it depends on neither l_ref, θ_y nor K_c, so all rollouts share it).
+    fdcs : tuple of str
+        A pitch problem: every FDC of the design, in order. x holds K_c of the FDCs named in
+        ``names`` (``kc_<FDC>``, the free ones, :func:`aerobat.sim.free_fdcs`); the others
+        (held: they shape the massed humerus or radius) keep K_c = 0. Empty: x is K_c of
+        every FDC.
     """
 
     kind: str
@@ -98,6 +103,7 @@ class Problem:
     names: tuple[str, ...]
     weights: Weights = field(default_factory=Weights)
     dt_s: float | None = None
+    fdcs: tuple[str, ...] = ()
 
     def definition(self) -> dict:
         """What defines the problem, as a run folder records it (``run.json``): kind, design
@@ -124,7 +130,11 @@ class Problem:
             fdc = {n: v for n, v in zip(self.names[:-1], x[:-1], strict=True)}
             return base.with_overrides(control={"fdc_ref_mm": fdc}, sim={"pitch_deg": x[-1]})
         if self.kind == "pitch":
-            return base.with_overrides(control={"controller": "pitch", "kc_mm_per_deg": tuple(x)})
+            kc = tuple(x)
+            if self.fdcs:
+                by_name = dict(zip(self.names, x, strict=True))
+                kc = tuple(by_name.get(f"kc_{n}", 0.0) for n in self.fdcs)
+            return base.with_overrides(control={"controller": "pitch", "kc_mm_per_deg": kc})
         raise ValueError(f"unknown problem kind {self.kind!r}: use 'gait' or 'pitch'")
 
     def evaluate(self, x) -> Evaluation:
@@ -188,17 +198,22 @@ def gait_problem(design: str, base: Settings, weights: Weights | None = None) ->
 def pitch_problem(
     design: str, base: Settings, kc_bound_mm_per_deg: float = 1.0, weights: Weights | None = None
 ) -> Problem:
-    """Seed eq. 23: x = K_c (mm/deg) for every FDC within ±kc_bound; ``base`` carries
-    l_ref,zp, θ_y and θ_y,ref.
+    """Seed eq. 23: x = K_c (mm/deg) for every free FDC within ±kc_bound (the FDCs that
+    shape the massed humerus or radius are held, K_c = 0: :func:`aerobat.sim.held_fdcs`);
+    ``base`` carries l_ref,zp, θ_y and θ_y,ref.
 
     Raises
     ------
     DesignError
-        Before any rollout, for a design or step no rollout could fly (:func:`_flight_step`).
+        Before any rollout, for a design or step no rollout could fly (:func:`_flight_step`),
+        or a design with no free FDC (:func:`aerobat.sim.pitch_inputs`).
     """
+    from aerobat import sim as S
+
     d = load_design(design)
+    S.pitch_inputs(d)
     dt = _flight_step(d, base)
-    names = tuple(f"kc_{n}" for n in d.fdcs)
+    names = tuple(f"kc_{n}" for n in S.free_fdcs(d))
     n = len(names)
     return Problem(
         "pitch",
@@ -209,6 +224,7 @@ def pitch_problem(
         names,
         weights or Weights(),
         dt,
+        tuple(d.fdcs),
     )
 
 
