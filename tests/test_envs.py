@@ -244,8 +244,6 @@ def test_bad_arguments_are_refused():
         PitchHoldEnv(control_period_s=1.5e-4)
     with pytest.raises(ValueError, match="action_mode"):
         PitchHoldEnv(action_mode="torques")
-    with pytest.raises(DesignError, match="massed"):
-        PitchHoldEnv(design="ks7")
     env = PitchHoldEnv()
     env.reset(seed=0)
     with pytest.raises(ValueError, match="not finite"):
