@@ -45,7 +45,7 @@ from aerobat.metrics import (
 from aerobat.optimize import Budget, gait_problem, make_evaluator, pitch_problem, run_cmaes
 from aerobat.optimize.cmaes import GAIT_ROLLOUTS, PITCH_ROLLOUTS, RUN_FILES, Interrupted
 from aerobat.optimize.problems import Weights
-from aerobat.sim import free_fdcs
+from aerobat.sim import free_fdcs, held_fdcs
 from aerobat.stages import (
     MANIFEST,
     Inputs,
@@ -778,6 +778,7 @@ def _summary(run: _Run, done: dict[str, Outcome], design_sha: str) -> dict:
         "design_given": run.design,
         "design_sha256": design_sha,
         "fdcs": list(d.fdcs),
+        "held_fdcs": list(held_fdcs(d)),
         "reference": None if ref is None else ref.model_dump(mode="json"),
         "seed": run.seed,
         "budgets": asdict(run.budgets),

@@ -346,9 +346,22 @@ def _gains(s: dict) -> list[str]:
         f"| wall time (s) | {s['pitch'].get('wall_time_s', 0.0):.1f} | "
         + (f"{synth['wall_s']:.1f}" if "wall_s" in synth else "—")
         + " |",
+        *(_held_note(s.get("held_fdcs") or [])),
         *(["", f"Synthesis: not computed ({synth['error']})."] if "error" in synth else []),
         *(["", f"CMA-ES: not run ({s['pitch']['error']})."] if s["pitch"].get("error") else []),
         "",
+    ]
+
+
+def _held_note(held: list[str]) -> list[str]:
+    """The FDCs the closed loop holds at l_ref (they shape the massed humerus or radius)."""
+    if not held:
+        return []
+    return [
+        "",
+        f"Held at l_ref, K_c = 0: {', '.join(held)} (they shape the massed humerus or radius, "
+        'a rigid body in the model; docs/model.md, "Held FDCs"); both gains act through the '
+        "other FDCs.",
     ]
 
 
