@@ -171,3 +171,11 @@ def test_a_design_without_a_free_fdc_is_refused_by_every_closed_loop(tmp_path):
         assert "no free FDC" in result.stderr.strip().splitlines()[-1]
         assert "Traceback" not in result.output
     assert not out.exists()
+
+
+def test_the_report_names_the_held_fdcs_and_nothing_when_there_are_none():
+    from aerobat.report import _held_note
+
+    assert _held_note([]) == []  # mimic's report is as before
+    (line,) = [x for x in _held_note(["L3b", "L3c"]) if x]
+    assert line.startswith("Held at l_ref, K_c = 0: L3b, L3c")
