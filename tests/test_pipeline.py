@@ -18,7 +18,7 @@ import pytest
 from typer.testing import CliRunner
 
 from aerobat.cli import EXIT_BAD_INPUT, app
-from aerobat.design import design_from_dict, load_design
+from aerobat.design import DesignError, design_from_dict, load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import Trajectory
 from aerobat.pipeline import (
@@ -241,6 +241,17 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, args, message):
 def test_budgets_that_cannot_run_are_refused_before_the_folder_is_touched(tmp_path):
     with pytest.raises(PipelineInputError, match="pitch = 0"):
         run_pipeline(tmp_path / "o", "ks7", replace(QUICK, pitch=0), log=lambda m: None)
+    assert not (tmp_path / "o").exists()
+
+
+def test_fdc_bounds_that_do_not_revolve_are_refused_before_the_folder_is_touched(tmp_path):
+    """Refused by the gait stage once, after the folder and its manifest were made."""
+    text = (Path(__file__).parent / "data" / "designs" / "new_user_two_fourbars.toml").read_text()
+    bad = text.replace("min_mm = 31.5\nmax_mm = 38.5", "min_mm = 31.5\nmax_mm = 45.0")
+    assert bad != text
+    (tmp_path / "bad.toml").write_text(bad)
+    with pytest.raises(DesignError, match=r"fdcs\.l2 reach a setting that does not revolve"):
+        run_pipeline(tmp_path / "o", str(tmp_path / "bad.toml"), QUICK, log=lambda m: None)
     assert not (tmp_path / "o").exists()
 
 

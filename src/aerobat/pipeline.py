@@ -45,7 +45,7 @@ from aerobat.metrics import (
 from aerobat.optimize import Budget, gait_problem, make_evaluator, pitch_problem, run_cmaes
 from aerobat.optimize.cmaes import GAIT_ROLLOUTS, PITCH_ROLLOUTS, RUN_FILES, Interrupted
 from aerobat.optimize.problems import Weights
-from aerobat.sim import free_fdcs, held_fdcs
+from aerobat.sim import check_revolves, free_fdcs, held_fdcs, resolve_step
 from aerobat.stages import (
     MANIFEST,
     Inputs,
@@ -714,7 +714,8 @@ def run_pipeline(
     Raises
     ------
     DesignError
-        A design that cannot be loaded (before anything is written or removed).
+        A design that cannot be loaded, whose FDC corners do not revolve, or whose rods
+        cannot take the step ``base`` asks (before anything is written or removed).
     PipelineInputError
         Budgets that cannot run, or a folder that holds results without ``resume``/``force``.
     OutputPathError, ManifestError
@@ -729,6 +730,10 @@ def run_pipeline(
     budgets = budgets or Budgets()
     budgets.check()
     base = base or Settings()
+    # every stage flies: FDC corners that do not revolve, or a step the rods cannot take, are
+    # bad input, refused before the folder is touched (not in the gait stage, after it)
+    check_revolves(d)
+    resolve_step(d, base)
     run = _Run(str(design), d, base, budgets, seed, workers, ray)
     stages = pipeline_stages(run)
     manifest = prepare_folder(out_dir, planned_files(stages), resume, force)
