@@ -48,6 +48,7 @@ from aerobat.metrics import (
 from aerobat.optimize import Budget, gait_problem, make_evaluator, pitch_problem, run_cmaes
 from aerobat.optimize.cmaes import GAIT_ROLLOUTS, PITCH_ROLLOUTS, RUN_FILES, Interrupted
 from aerobat.optimize.problems import Weights
+from aerobat.sim import check_revolves, free_fdcs, held_fdcs, resolve_step
 from aerobat.stages import (
     MANIFEST,
     Inputs,
@@ -332,7 +333,8 @@ def _synthesis_json(run: _Run, settings: Settings) -> dict:
 def _closed_loop_refusal(run: _Run, settings: Settings) -> str | None:
     """Why the design cannot fly the pitch stabiliser, or None: the kernel's own rule
     (:func:`aerobat.sim.pack_model`), asked once before a search whose every rollout it would
-    refuse (e.g. ks7, whose FDCs reshape its massed humerus)."""
+    refuse (a design with no free FDC: every FDC shapes the massed humerus or radius,
+    :func:`aerobat.sim.pitch_inputs`; ks7's L3b and L3c are held, L5a and L5b act)."""
     from aerobat.design import DesignError
     from aerobat.sim import pack_model
 
@@ -351,10 +353,12 @@ def _not_run(why: str) -> dict:
     return {"status": "not run", "error": why, "parameters": None, "evaluations": 0}
 
 
-def _gain(result: dict, source: str) -> tuple[float, ...] | None:
-    """K_c (mm/deg, one per FDC) from a pitch-gain search or a synthesis result."""
+def _gain(d: Design, result: dict, source: str) -> tuple[float, ...] | None:
+    """K_c (mm/deg, one per FDC of ``d``, in order) from a pitch-gain search or a synthesis
+    result; a held FDC (:func:`aerobat.sim.held_fdcs`), which the search does not move, has 0."""
     if source in ("pitch", "pitch_robust"):
-        return tuple(result["parameters"].values()) if result.get("parameters") else None
+        params = result.get("parameters")
+        return tuple(params.get(f"kc_{n}", 0.0) for n in d.fdcs) if params else None
     return None if "error" in result else tuple(result["kc_mm_per_deg"].values())
 
 
@@ -492,7 +496,7 @@ def pipeline_stages(run: _Run) -> list[Stage]:
         )
         x0 = None
         if b.start_at_seed and ref is not None and ref.kc_mm_per_deg is not None:
-            x0 = [ref.kc_mm_per_deg[n] for n in d.fdcs]
+            x0 = [ref.kc_mm_per_deg[n] for n in free_fdcs(d)]
         folder, budget = ("pitch_robust", b.robust_pitch) if robust else ("pitch", b.pitch)
         return {**_optimise(inp, run, problem, folder, budget, x0), "cost_name": problem.cost_name}
 
@@ -616,7 +620,7 @@ def _closed_loop_stages(run: _Run, label: str, tag: str, source: str, depends) -
 
     def loop_settings(inp) -> tuple[Settings | None, float, str]:
         gait = inp.result("gait")
-        kc = _gain(inp.result(source), source)
+        kc = _gain(run.d, inp.result(source), source)
         _, pitch0 = _gait_settings(run, gait)
         base = _pitch_base(run, gait)
         why = _closed_loop_refusal(run, base)
@@ -691,7 +695,7 @@ def _disturbance_stage(run: _Run, label: str, tag: str, source: str | None, depe
             settings = base
         else:
             why = _closed_loop_refusal(run, base)
-            kc = None if why else _gain(inp.result(source), source)
+            kc = None if why else _gain(run.d, inp.result(source), source)
             if kc is None:
                 why = why or f"no K_c: {inp.result(source).get('error', 'no result')}"
                 return {"label": label, "error": why}
@@ -838,7 +842,8 @@ def run_pipeline(
     Raises
     ------
     DesignError
-        A design that cannot be loaded (before anything is written or removed).
+        A design that cannot be loaded, whose FDC corners do not revolve, or whose rods
+        cannot take the step ``base`` asks (before anything is written or removed).
     PipelineInputError
         Budgets that cannot run, or a folder that holds results without ``resume``/``force``.
     OutputPathError, ManifestError
@@ -853,6 +858,10 @@ def run_pipeline(
     budgets = budgets or Budgets()
     budgets.check()
     base = base or Settings()
+    # every stage flies: FDC corners that do not revolve, or a step the rods cannot take, are
+    # bad input, refused before the folder is touched (not in the gait stage, after it)
+    check_revolves(d)
+    resolve_step(d, base)
     run = _Run(str(design), d, base, budgets, seed, workers, ray)
     stages = pipeline_stages(run)
     manifest = prepare_folder(out_dir, planned_files(stages), resume, force)
@@ -889,7 +898,7 @@ def _summary(run: _Run, done: dict[str, Outcome], design_sha: str) -> dict:
     _, pitch0 = _gait_settings(run, gait)
     closed = {}
     for _, tag, source in GAINS:
-        kc = _gain(result(source), source)
+        kc = _gain(d, result(source), source)
         closed[tag] = {
             "k_c_mm_per_deg": None if kc is None else list(kc),
             "pitch_ref_deg": _loop_pitch_ref(result(source) or {}, source, pitch0),
@@ -903,6 +912,7 @@ def _summary(run: _Run, done: dict[str, Outcome], design_sha: str) -> dict:
         "design_given": run.design,
         "design_sha256": design_sha,
         "fdcs": list(d.fdcs),
+        "held_fdcs": list(held_fdcs(d)),
         "reference": None if ref is None else ref.model_dump(mode="json"),
         "seed": run.seed,
         "budgets": asdict(run.budgets),

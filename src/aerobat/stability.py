@@ -1498,11 +1498,20 @@ def synthesize_kc(
     Every number is of one strip model: ``aero_model`` (default :data:`ANALYSIS_MODEL`, the
     smooth one: the seed's map is too rough for the pieces' differences; None: the
     settings').
+
+    The inputs u are the free FDCs' references (:func:`aerobat.sim.free_fdcs`): an FDC that
+    shapes the massed humerus or radius is held (its column of B zeroed, its K_c bound 0).
+
+    Raises
+    ------
+    DesignError
+        Before any flight, for a design with no free FDC (:func:`aerobat.sim.pitch_inputs`).
     """
     from scipy.linalg import solve_discrete_lyapunov
 
     begin = time.perf_counter()
     design = design if isinstance(design, Design) else load_design(design)
+    inputs = S.pitch_inputs(design)  # the free FDCs' indices; refuses a design with none
     base = with_aero_model(settings or Settings(), aero_model)
     open_settings = base.with_overrides(control={"controller": "open"})
     solved = solve_orbit(
@@ -1522,6 +1531,11 @@ def synthesize_kc(
     wmap, fp = solved.wmap, solved.fp
     lifted = lifted_linearisation(wmap, fp.x, pieces=pieces, step=step)
     a_s, b_s = lifted.held()
+    # the inputs: the free FDCs only; those that shape the massed humerus/radius are held at
+    # l_ref,zp (K_c = 0, aerobat.sim.held_fdcs)
+    held_in = np.ones(b_s.shape[1], dtype=bool)
+    held_in[inputs] = False
+    b_s = np.where(held_in[None, :], 0.0, b_s)
     n, m = b_s.shape
     i_pitch = wmap.names.index("pitch")
     q = q_other * np.eye(n)
@@ -1538,6 +1552,7 @@ def synthesize_kc(
         fdc[dyn.FDC_ZP] - fdc[dyn.FDC_MIN], fdc[dyn.FDC_MAX] - fdc[dyn.FDC_ZP]
     )
     bound = np.minimum(kc_bound_mm_per_deg * 180.0 / math.pi, LINEAR_SHARE * room_mm / swing)
+    bound = np.where(held_in, 0.0, bound)
     k, m_cl = project_pitch_gain(lifted, q, r_fdc, i_pitch, k_full[:, i_pitch], bound)
     e_p = np.eye(n)[i_pitch]
     held = _rho(a_s - np.outer(b_s @ k, e_p))

@@ -100,6 +100,11 @@ class Problem:
     starts : tuple of (float, float)
         Pitch problems only: the disturbed starts (pitch offset in deg, pitch rate in rad/s)
         the robust cost adds to the seed's single start; empty: the seed's cost.
+    fdcs : tuple of str
+        A pitch problem: every FDC of the design, in order. x holds K_c of the FDCs named in
+        ``names`` (``kc_<FDC>``, the free ones, :func:`aerobat.sim.free_fdcs`); the others
+        (held: they shape the massed humerus or radius) keep K_c = 0. Empty: x is K_c of
+        every FDC.
     """
 
     kind: str
@@ -111,6 +116,7 @@ class Problem:
     weights: Weights = field(default_factory=Weights)
     dt_s: float | None = None
     starts: tuple[tuple[float, float], ...] = ()  # pitch: (offset deg, pitch rate rad/s) each
+    fdcs: tuple[str, ...] = ()
 
     @property
     def cost_name(self) -> str:
@@ -148,7 +154,11 @@ class Problem:
             fdc = {n: v for n, v in zip(self.names[:-1], x[:-1], strict=True)}
             return base.with_overrides(control={"fdc_ref_mm": fdc}, sim={"pitch_deg": x[-1]})
         if self.kind == "pitch":
-            return base.with_overrides(control={"controller": "pitch", "kc_mm_per_deg": tuple(x)})
+            kc = tuple(x)
+            if self.fdcs:
+                by_name = dict(zip(self.names, x, strict=True))
+                kc = tuple(by_name.get(f"kc_{n}", 0.0) for n in self.fdcs)
+            return base.with_overrides(control={"controller": "pitch", "kc_mm_per_deg": kc})
         raise ValueError(f"unknown problem kind {self.kind!r}: use 'gait' or 'pitch'")
 
     def evaluate(self, x) -> Evaluation:
@@ -237,20 +247,24 @@ def pitch_problem(
     weights: Weights | None = None,
     robust: bool = False,
 ) -> Problem:
-    """Seed eq. 23: x = K_c (mm/deg) for every FDC within ±kc_bound; ``base`` carries
-    l_ref,zp, θ_y and θ_y,ref. ``robust``: the cost averaged over the disturbed starts too
-    (:data:`ROBUST_COST`).
+    """Seed eq. 23: x = K_c (mm/deg) for every free FDC within ±kc_bound (the FDCs that
+    shape the massed humerus or radius are held, K_c = 0: :func:`aerobat.sim.held_fdcs`);
+    ``base`` carries l_ref,zp, θ_y and θ_y,ref. ``robust``: the cost averaged over the
+    disturbed starts too (:data:`ROBUST_COST`).
 
     Raises
     ------
     DesignError
-        Before any rollout, for a design or step no rollout could fly (:func:`_flight_step`).
+        Before any rollout, for a design or step no rollout could fly (:func:`_flight_step`),
+        or a design with no free FDC (:func:`aerobat.sim.pitch_inputs`).
     """
+    from aerobat import sim as S
     from aerobat.disturbance import DISTURBANCES
 
     d = load_design(design)
+    S.pitch_inputs(d)
     dt = _flight_step(d, base)
-    names = tuple(f"kc_{n}" for n in d.fdcs)
+    names = tuple(f"kc_{n}" for n in S.free_fdcs(d))
     n = len(names)
     return Problem(
         "pitch",
@@ -262,6 +276,7 @@ def pitch_problem(
         weights or Weights(),
         dt,
         tuple(DISTURBANCES.values()) if robust else (),
+        tuple(d.fdcs),
     )
 
 
