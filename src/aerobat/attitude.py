@@ -218,39 +218,17 @@ def lateral_lifted(
     if full.packed.model.ints[dyn.F_CLOSED_LOOP] != dyn.CTRL_ATTITUDE:
         raise ValueError("lateral_lifted needs the attitude controller (per-wing references)")
     step = st.FD_STEP[full.settings.aero.model] if step is None else step
-    if full.n_steps % pieces:
-        raise ValueError(f"{pieces} pieces do not divide a wingbeat of {full.n_steps} steps")
     _, n_anti, anti_names = full.symmetry_bases()
-    turn = 2 * math.pi / pieces
-    y, r = full.from_section(x)
-    q1 = full.q1_ref
-    starts = []
-    for _ in range(pieces):
-        starts.append((full.to_section(y, r), float(y[dyn.Y_CRANK]), q1.copy()))
-        y, r, q1, status = full.flow_to_crank(y, r, q1, turn)
-        if status != dyn.STATUS_OK:
-            raise floquet.FloquetError("the orbit's rollout failed while linearising it")
-
-    def piece(args):
-        xi, i, model = args
-        _, crank, q1i = starts[i]
-        yi, ri = full.from_section(xi, crank=crank)
-        y1, r1, _, status = full.flow_to_crank(yi, ri, q1i, turn, model)
-        return full.to_section(y1, r1) if status == dyn.STATUS_OK else np.full(full.n, np.nan)
-
     sc = full.scale
     m, n_f = n_anti.shape[1], full.n_f
-    tasks = []
-    for i, (xi, _, _) in enumerate(starts):
-        for sign in (1.0, -1.0):
-            for j in range(m):
-                tasks.append((xi + sign * step * sc * n_anti[:, j], i, None))
-            for j in range(n_f):
-                tasks.append((xi, i, _differential_input(full.packed.model, j, sign * step)))
-    out = np.array(full._pool_map(piece, tasks)).reshape(pieces, 2, m + n_f, full.n)
-    if not np.all(np.isfinite(out)):
-        raise floquet.FloquetError("a piece's difference rollout failed near the orbit")
-    diff = (out[:, 0] - out[:, 1]) / (2 * step) / sc[None, None, :]  # scaled responses
+    _, diff = st.piece_responses(
+        full,
+        x,
+        pieces=pieces,
+        step=step,
+        state_dirs=sc[:, None] * n_anti,
+        models_at=lambda h: [_differential_input(full.packed.model, j, h) for j in range(n_f)],
+    )
     proj = diff @ n_anti  # (pieces, m + n_f, m): onto the antisymmetric basis
     a = np.transpose(proj[:, :m], (0, 2, 1))
     b = np.transpose(proj[:, m:], (0, 2, 1))
@@ -804,6 +782,7 @@ def fly_with_wind_steps(
         reason=reason,
         wall_time_s=time.perf_counter() - begin,
         design_json=design.model_dump_json(),
+        dt_s=packed.dt,
         extra={"wind_steps": [(float(t), list(map(float, w))) for t, w in steps]},
     )
 

@@ -1274,22 +1274,33 @@ class Lifted:
         return out
 
 
-def lifted_linearisation(
+def piece_responses(
     wmap: WingbeatMap,
     x: np.ndarray,
     *,
-    pieces: int = PIECES,
-    step: float | None = None,
-    inputs: list[Input] | None = None,
-) -> Lifted:
-    """:class:`Lifted` about the orbit through the section state x: the orbit flown piece by
-    piece (crank turns of 2π/pieces), each piece map's Jacobians by central differences, all
-    pieces in one batch (as many wingbeats in all as one wingbeat Jacobian).
+    pieces: int,
+    step: float,
+    state_dirs: np.ndarray,
+    models_at: Callable[[float], list],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences of each piece map (a crank turn of 2π/pieces) about the orbit
+    through the section state x, all pieces in one batch.
 
-    A law that acts at every step, such as the pitch stabiliser, is the limit of many pieces
-    with its input held over each: docs/stability.md measures the difference."""
-    step = FD_STEP[wmap.settings.aero.model] if step is None else step
-    inputs = fdc_reference_inputs(wmap) if inputs is None else inputs
+    Parameters
+    ----------
+    state_dirs : (n, k) array
+        The state directions to perturb, in section units per unit of each direction.
+    models_at : callable
+        ``models_at(h)``: the Models with each input moved by h (its units).
+
+    Returns
+    -------
+    x_starts : (pieces, n) array
+        The orbit at the start of each piece (section units).
+    diff : (pieces, k + n_inputs, n) array
+        The scaled response (section state / scale) per unit of each direction, then of each
+        input.
+    """
     if wmap.n_steps % pieces:
         raise ValueError(f"{pieces} pieces do not divide a wingbeat of {wmap.n_steps} steps")
     turn = 2 * math.pi / pieces
@@ -1309,27 +1320,49 @@ def lifted_linearisation(
         y1, r1, _, st = wmap.flow_to_crank(yi, ri, q1i, turn, model)
         return wmap.to_section(y1, r1) if st == dyn.STATUS_OK else np.full(wmap.n, np.nan)
 
-    n, m = wmap.n, len(inputs)
-    sc = wmap.scale
     tasks = []
     for i, (xi, _, _) in enumerate(starts):
         for sign in (1.0, -1.0):
-            for j in range(n):
-                d = np.zeros(n)
-                d[j] = sign * step * sc[j]
-                tasks.append((xi + d, i, None))
-            for inp in inputs:
-                tasks.append((xi, i, inp.apply(wmap.packed.model, sign * step)))
-    out = np.array(wmap._pool_map(piece, tasks)).reshape(pieces, 2, n + m, n)
+            tasks.extend((xi + sign * step * d, i, None) for d in state_dirs.T)
+            tasks.extend((xi, i, model) for model in models_at(sign * step))
+    out = np.array(wmap._pool_map(piece, tasks)).reshape(pieces, 2, -1, wmap.n)
     if not np.all(np.isfinite(out)):
         raise floquet.FloquetError("a piece's difference rollout failed near the orbit")
-    diff = (out[:, 0] - out[:, 1]) / (2 * step) / sc[None, None, :]  # scaled responses
+    diff = (out[:, 0] - out[:, 1]) / (2 * step) / wmap.scale[None, None, :]
+    return np.array([s[0] for s in starts]), diff
+
+
+def lifted_linearisation(
+    wmap: WingbeatMap,
+    x: np.ndarray,
+    *,
+    pieces: int = PIECES,
+    step: float | None = None,
+    inputs: list[Input] | None = None,
+) -> Lifted:
+    """:class:`Lifted` about the orbit through the section state x: the orbit flown piece by
+    piece (crank turns of 2π/pieces), each piece map's Jacobians by central differences, all
+    pieces in one batch (as many wingbeats in all as one wingbeat Jacobian).
+
+    A law that acts at every step, such as the pitch stabiliser, is the limit of many pieces
+    with its input held over each: docs/stability.md measures the difference."""
+    step = FD_STEP[wmap.settings.aero.model] if step is None else step
+    inputs = fdc_reference_inputs(wmap) if inputs is None else inputs
+    n = wmap.n
+    x_starts, diff = piece_responses(
+        wmap,
+        x,
+        pieces=pieces,
+        step=step,
+        state_dirs=np.diag(wmap.scale),
+        models_at=lambda h: [inp.apply(wmap.packed.model, h) for inp in inputs],
+    )
     a = np.transpose(diff[:, :n], (0, 2, 1))  # column j: the response to state j (scaled)
     b = np.transpose(diff[:, n:], (0, 2, 1))  # per input unit
     return Lifted(
         a=a,
         b=b,
-        x=np.array([s[0] for s in starts]),
+        x=x_starts,
         names=list(wmap.names),
         input_names=[inp.name for inp in inputs],
     )
