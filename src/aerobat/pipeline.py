@@ -8,6 +8,8 @@
     → 4-s and 10-s closed-loop flights with each K_c and their multipliers
     → every gain (open loop, eq. 23's K_c, the robust cost's K_c, the synthesis's) flown from
       disturbed starts (±10° of pitch, a pitch-rate kick: :mod:`aerobat.disturbance`)
+    → the attitude law (issue 21: per-wing FDC references from roll, pitch and the body rates)
+      synthesised and flown in a crosswind and a gust, open loop against it (full run only)
     → the trim curves → figures (seed Figs. 2C, 2D, 4, 5; trim; multipliers)
     → ``summary.json`` and ``report.md`` (:mod:`aerobat.report`)
 
@@ -113,6 +115,11 @@ class Budgets:
     # |K_c| bound of the pitch-gain search: the trimmed robot's FDC authority needs ≈ 2 mm/deg
     # (the seed's own K_c stays below 0.5 and leaves the calibrated robot ≈ 30° off θ_y,ref)
     kc_bound_mm_per_deg: float = 3.0
+    # the attitude law (docs/attitude.md, issue 21): its synthesis on the full wingbeat map
+    # (≈ 2 min) and the crosswind flights open loop against it, each with and without the
+    # gust, of this length; False: the stage is skipped with that reason (the quick run)
+    attitude: bool = True
+    attitude_t_end_s: float = 10.0
     # start both searches from the design's reference (l_ref, θ_y; K_c where it has one)
     # instead of the middle of their boxes: what a short run needs to end anywhere useful
     start_at_seed: bool = False
@@ -133,6 +140,11 @@ class Budgets:
                 f"budgets: robust_pitch = {self.robust_pitch} rollouts, disturbance_t_end_s = "
                 f"{self.disturbance_t_end_s} s: the robust search needs 0 (none) or more, the "
                 "disturbed flights a positive length"
+            )
+        if not self.attitude_t_end_s > 0:
+            raise PipelineInputError(
+                f"budgets: attitude_t_end_s = {self.attitude_t_end_s} s: the attitude flights "
+                "need a positive length"
             )
         unknown = [n for n in self.disturbance_starts if n not in DISTURBANCES]
         if unknown or not self.disturbance_starts:
@@ -158,6 +170,7 @@ QUICK = Budgets(
     disturbance_t_end_s=3.5,
     disturbance_starts=("pitch +10°", "pitch-rate kick +3 rad/s"),
     start_at_seed=True,
+    attitude=False,
 )
 #: a design without a reference has no published gait to fly: its quick run searches one
 #: short generation (this many rollouts of QUICK.gait_t_end_s) from the middle of the box, so
@@ -176,6 +189,16 @@ FIGURES = (
     "fig_trim.png",
     "fig_multipliers.png",
 )
+#: the attitude stage's files: the gain, its figure, each flight of
+#: :func:`aerobat.attitude.attitude_flights` (name -> file)
+ATTITUDE_GAIN = "attitude_gain.json"
+ATTITUDE_FIGURE = "fig_attitude.png"
+ATTITUDE_FLIGHTS = {
+    "open loop": "attitude_open_loop.h5",
+    "attitude law": "attitude_law.h5",
+    "open loop, gust": "attitude_open_loop_gust.h5",
+    "attitude law, gust": "attitude_law_gust.h5",
+}
 #: the files written after the stages, from their results
 SUMMARY_FILES = ("summary.json", "report.md")
 #: the two sources of K_c: (label, tag of the stage names, the stage that gives it)
@@ -384,7 +407,7 @@ def pipeline_stages(run: _Run) -> list[Stage]:
     design ``gait``, ``open_loop_4s``, ``stability_open``, ``drift``, ``pitch``,
     ``pitch_robust``, ``synthesis``, ``closed_loop_{cmaes,synth}_{4,10}s``,
     ``stability_closed_{cmaes,synth}``, ``disturbance_{open,cmaes,robust,synth}``,
-    ``trim_curves``, ``figures``.
+    ``attitude``, ``trim_curves``, ``figures``.
     """
     d, b, ref = run.d, run.budgets, run.d.reference
     settings_sha = digest(run.base.model_dump(mode="json"))
@@ -567,6 +590,7 @@ def pipeline_stages(run: _Run) -> list[Stage]:
         stages += _closed_loop_stages(run, label, tag, source, depends)
     for label, tag, source in DISTURBED:
         stages.append(_disturbance_stage(run, label, tag, source, depends))
+    stages.append(_attitude_stage(run, depends))
     gait_flight = ref_flight if ref is not None else "open_loop_4s"
 
     def trim_curves(inp):
@@ -731,6 +755,119 @@ def _disturbance_stage(run: _Run, label: str, tag: str, source: str | None, depe
         depends("disturbance_t_end_s", "disturbance_starts"),
         label=f"disturbed starts ({label})",
     )
+
+
+def _attitude_stage(run: _Run, depends) -> Stage:
+    """The attitude law (issue 21, docs/attitude.md): :func:`aerobat.attitude.
+    synthesize_attitude` about the gait docs/attitude.md validated — the design's reference
+    gait where it has one (the seed's on mimic, started at its θ_y), the pipeline's gait
+    otherwise — its gain file, and :func:`~aerobat.attitude.attitude_flights`: open loop
+    against the law in the crosswind from the rolled, yawing start, each again with the gust.
+
+    Skipped, its reason the result's ``error``, when the budgets leave it out (``--quick``),
+    when the design has no free FDC (:func:`aerobat.sim.pitch_inputs`) and when the synthesis
+    fails (no orbit, no LQR solution): a reason in the report, never a crash. It reads the gait
+    stage only where it flies the pipeline's gait, so its key follows the design digest, the
+    settings, its budgets and, through the gait's key, the gait's budgets and seed (it draws no
+    random number itself)."""
+    d, b, ref = run.d, run.budgets, run.d.reference
+
+    def compute(inp):
+        from aerobat.design import DesignError
+        from aerobat.sim import pitch_inputs
+
+        if not b.attitude:
+            return {
+                "status": "not run",
+                "error": "left out of the quick run (budgets: attitude = false); the full run "
+                "synthesises the law (about 2 min) and flies it",
+            }
+        try:
+            pitch_inputs(d)
+        except DesignError as err:
+            return {"status": "not run", "error": str(err)}
+        if ref is not None:
+            fdc = {n: ref.fdc_ref_mm[n] for n in d.fdcs}
+            settings = run.base.with_overrides(
+                control={"controller": "open", "fdc_ref_mm": fdc}, sim={"pitch_deg": ref.pitch_deg}
+            )
+            which = (
+                f"the design's reference gait ({ref.source_of('fdc_ref_mm')}), the orbit "
+                f"searched from its θ_y = {ref.pitch_deg:g}°, as docs/attitude.md validated it"
+            )
+        else:
+            gait = inp.result("gait")
+            settings, _ = _gait_settings(run, gait)
+            fdc = dict(settings.control.fdc_ref_mm)
+            which = f"the pipeline's gait ({gait.get('source') or 'gait optimisation'})"
+        return _attitude_json(inp, run, settings, fdc, which)
+
+    return Stage(
+        "attitude",
+        () if ref is not None else ("gait",),
+        compute,
+        depends("attitude", "attitude_t_end_s"),
+        (ATTITUDE_GAIN, ATTITUDE_FIGURE, *ATTITUDE_FLIGHTS.values()),
+        "attitude law (synthesis, crosswind and gust flights)",
+    )
+
+
+def _attitude_json(inp: Inputs, run: _Run, settings: Settings, fdc: dict, which: str) -> dict:
+    """The attitude stage's work once it runs: synthesis, gain file, flights, figure."""
+    from aerobat.attitude import (
+        ANGLE_TOL_DEG,
+        CROSSWIND_M_S,
+        GUST,
+        HOLD_FROM_S,
+        START_ROLL_DEG,
+        START_YAW_RATE_RAD_S,
+        YAW_FROM_S,
+        YAW_RATE_TOL_RAD_S,
+        attitude_flights,
+        synthesize_attitude,
+    )
+    from aerobat.floquet import FloquetError
+    from aerobat.plots.attitude import save_attitude_figure
+
+    inp.check_stop()
+    try:
+        syn = synthesize_attitude(run.d, settings, workers=run.workers, progress=inp.log)
+    except (FloquetError, np.linalg.LinAlgError, ValueError) as err:
+        return {"status": "not run", "error": f"the synthesis failed: {type(err).__name__}: {err}"}
+    syn.gains.save(inp.path(ATTITUDE_GAIN))
+    inp.check_stop()
+    t_end = run.budgets.attitude_t_end_s
+    flights = attitude_flights(run.d, syn.gains, settings, t_end_s=t_end, workers=run.workers)
+    for name, res in flights.items():
+        res["trajectory"].save(inp.path(ATTITUDE_FLIGHTS[name]), overwrite=True)
+    save_attitude_figure(flights, inp.path(ATTITUDE_FIGURE))
+    t0, dur, extra = GUST
+    return {
+        "status": "ok",
+        "gait": which,
+        "fdc_ref_mm": fdc,
+        "synthesis": syn.data,
+        "gain_file": ATTITUDE_GAIN,
+        "figure": ATTITUDE_FIGURE,
+        "wind_m_s": list(CROSSWIND_M_S),
+        "start": {
+            "roll_deg": START_ROLL_DEG,
+            "yaw_rate_rad_s": START_YAW_RATE_RAD_S,
+            "pitch_deg": syn.gains.pitch_ref_deg,
+        },
+        "gust": {"t_s": t0, "duration_s": dur, "added_wind_m_s": list(extra)},
+        "t_end_s": t_end,
+        "criteria": {
+            "angle_tol_deg": ANGLE_TOL_DEG,
+            "hold_from_s": HOLD_FROM_S,
+            "yaw_rate_tol_rad_s": YAW_RATE_TOL_RAD_S,
+            "yaw_from_s": YAW_FROM_S,
+        },
+        "flights": {
+            name: {"metrics": res["metrics"], "file": ATTITUDE_FLIGHTS[name]}
+            for name, res in flights.items()
+        },
+    }
 
 
 def _figures(inp: Inputs, run: _Run, flights, stabilities) -> dict:
@@ -937,6 +1074,7 @@ def _summary(run: _Run, done: dict[str, Outcome], design_sha: str) -> dict:
         "pitch_robust": result("pitch_robust"),
         "synthesis": result("synthesis"),
         "disturbance": {tag: result(f"disturbance_{tag}") for _, tag, _ in DISTURBED},
+        "attitude": result("attitude"),
         "closed_loop": closed,
         "pitch_ref_deg": pitch0,
         "wall_time_s": {o.stage.title: o.wall_s for o in done.values()},

@@ -417,6 +417,110 @@ def _disturbance(s: dict) -> list[str]:
     return [*lines, ""]
 
 
+ATTITUDE_TITLE = "## Full attitude from the FDCs (beyond the seed)"
+
+
+def _max_abs(pairs) -> float | None:
+    return None if not pairs else max(abs(complex(*v)) for v in pairs)
+
+
+def _attitude(s: dict) -> list[str]:
+    """The attitude law (issue 21, docs/attitude.md): its synthesis's predicted against the
+    kernel's computed multipliers, the controllability number, the gain, the crosswind and gust
+    flights and their figure; or why it was not computed."""
+    at = s.get("attitude")
+    if at is None:
+        return []
+    lines = [
+        ATTITUDE_TITLE,
+        "",
+        "The seed holds pitch only, the same FDC references on both wings. The attitude law "
+        "gives each wing its own references, l_ref,w = l_ref,zp + K_w (e_ref − e) with e = "
+        "[roll, pitch, roll rate, pitch rate, yaw rate] (what an IMU gives), designed by LQR "
+        "on the full wingbeat map in still air and projected onto that structure "
+        "(`aerobat synthesize attitude`; the law, the synthesis and what the FDCs cannot do: "
+        "docs/attitude.md).",
+        "",
+    ]
+    if "error" in at:
+        return [*lines, f"Not computed: {at['error']}.", ""]
+    from aerobat.attitude import flights_table, gust_table
+
+    syn = at["synthesis"]
+    chk = syn.get("closed_loop_check") or {}
+    agree = syn.get("agreement") or {}
+    lat_open = syn["open_loop_lateral"][0] if syn["open_loop_lateral"] else None
+    long_open = syn["open_loop_longitudinal"][0]["abs"] if syn["open_loop_longitudinal"] else None
+    ctl = syn["controllability"]
+    unctl = syn.get("uncontrollable") or []
+    st = at["start"]
+    gust = at["gust"]
+    crit = at["criteria"]
+    lines += [
+        f"Designed about {at['gait']}: l_ref {_fmt(list(at['fdc_ref_mm'].values()), 2)} mm "
+        f"({', '.join(at['fdc_ref_mm'])}); θ_y,ref = {syn['pitch_ref_deg']:.2f}° (the orbit's); "
+        f"{syn['model']} strip model for the analysis, the seed's for the flights. Gain file: "
+        f"`{at['gain_file']}` (`aerobat simulate --controller attitude --gains "
+        f"{at['gain_file']}`).",
+        "",
+        "| wingbeat map, max abs(λ) | lateral | longitudinal |",
+        "|---|---|---|",
+        f"| open loop | {_fmt(lat_open and lat_open['abs'], 4)} "
+        f"({lat_open['mode'] if lat_open else '—'}) | {_fmt(long_open, 4)} |",
+        f"| pitch law alone (K_c of synthesize kc) | {_fmt(syn['pitch_law_lateral_max_abs'], 4)} "
+        "| — |",
+        "| predicted with the gain (linearised map) | "
+        f"{_fmt(_max_abs(syn['predicted_lateral']), 4)} "
+        f"| {_fmt(_max_abs(syn['predicted_longitudinal']), 4)} |",
+        f"| computed: the kernel's closed loop | {_fmt(chk.get('max_abs_lateral'), 4)} "
+        f"| {_fmt(chk.get('max_abs_longitudinal'), 4)} |",
+        "| abs(predicted − computed) | "
+        + " | ".join(
+            "—" if agree.get(k) is None else f"{agree[k]:.1e}" for k in ("lateral", "longitudinal")
+        )
+        + " |",
+        "",
+        "Controllability from the per-wing references (PBH test of the per-wingbeat lateral "
+        "model, σ_min([λI − A, B]) in scaled states per mm; 0: no input moves the mode): the "
+        "smallest σ over the unstable lateral modes is "
+        f"**{_fmt(ctl['lateral_min_pbh_sigma_unstable'], 4)}**; uncontrollable modes with "
+        "abs(λ) ≥ 1: "
+        + (
+            ", ".join(f"{u['multiplier'][0]:+.3f} {u['multiplier'][1]:+.3f}i" for u in unctl)
+            if unctl
+            else "none"
+        )
+        + ". The heading is not held (the law measures the yaw rate).",
+        "",
+        "| input | " + " | ".join(syn["states"]) + " |",
+        "|---|" + "---|" * len(syn["states"]),
+        *[
+            f"| {name} | " + " | ".join(f"{v:+.4f}" for v in row) + " |"
+            for name, row in zip(syn["inputs"], syn["gain_mm"], strict=True)
+        ],
+        "",
+        "(mm/deg for roll and pitch, mm/(deg/s) for the rates.)",
+        "",
+        f"Flights, {at['t_end_s']:g} s each, in the true wind {_fmt(at['wind_m_s'], 1)} m/s from "
+        f"{st['roll_deg']:g}° of roll, {st['yaw_rate_rad_s']:g} rad/s of yaw rate and θ_y = "
+        f"{st['pitch_deg']:.2f}°, at rest over the ground; the gust: "
+        f"{_fmt(gust['added_wind_m_s'], 1)} m/s more wind for {gust['duration_s']:g} s at "
+        f"t = {gust['t_s']:g} s. Held: roll and pitch (wingbeat means) within "
+        f"{crit['angle_tol_deg']:g}° of their references from {crit['hold_from_s']:g} s, yaw rate "
+        f"within {crit['yaw_rate_tol_rad_s']:g} rad/s from {crit['yaw_from_s']:g} s "
+        f"({at['figure']}; trajectories "
+        + ", ".join(f"`{f['file']}`" for f in at["flights"].values())
+        + ").",
+        "",
+        flights_table(at["flights"]),
+        "",
+    ]
+    gusts = gust_table(at["flights"])
+    if len(gusts.splitlines()) > 2:
+        lines += ["The gust's recovery (from its onset):", "", gusts, ""]
+    return [*lines, f"![attitude flights]({at['figure']})", ""]
+
+
 def _held_note(held: list[str]) -> list[str]:
     """The FDCs the closed loop holds at l_ref (they shape the massed humerus or radius)."""
     if not held:
@@ -447,9 +551,10 @@ def _stages(s: dict) -> list[str]:
         "",
         "Figures: `fig2c_wingbeat.png`, `fig2d_sensitivity.png`, `fig4_open_loop.png`, "
         "`fig5_closed_loop.png` (K_c by CMA-ES), `fig5_closed_loop_synthesis.png`, "
-        "`fig_trim.png`, `fig_multipliers.png`; trajectories `*.h5`; optimiser folders "
-        "`gait/`, `pitch/`, `pitch_robust/`; every stage's numbers in `<stage>.json` and "
-        "`summary.json`; the files made in `manifest.json`.",
+        "`fig_trim.png`, `fig_multipliers.png`, `fig_attitude.png` (full run only); trajectories "
+        "`*.h5`; the attitude law's gain `attitude_gain.json`; optimiser folders `gait/`, "
+        "`pitch/`, `pitch_robust/`; every stage's numbers in `<stage>.json` and `summary.json`; "
+        "the files made in `manifest.json`.",
         "",
     ]
 
@@ -460,5 +565,5 @@ def render_report(s: dict) -> str:
     if s["reference"]:
         lines += _reference_section(s)
     lines += [_settings_line(s), "", *_flights(s), *_stability(s), *_gains(s)]
-    lines += [*_disturbance(s), *_stages(s)]
+    lines += [*_disturbance(s), *_attitude(s), *_stages(s)]
     return "\n".join(lines)
