@@ -29,7 +29,14 @@ wingbeat: $(STAMP)
 SEED_GAIT := --fdc l3b=7.8 --fdc l3c=10.5 --fdc l8b=6.2 --fdc l10b=7.2
 KC_SYNTH := -0.0952,-0.0029,0.0989,-0.1486
 GIF := --view 3d --follow --forces --speed 0.5 --fps 20 --size 400x304 --force
-figures: $(STAMP)
+# The attitude law's gain about the seed's gait (docs/attitude.md; about 2 min): synthesised
+# once and reused while the file is there (remove it to synthesise again); the crosswind
+# flight starts at its θ_y,ref, read from the file
+ATT_GAIN := results/attitude_gain.json
+ATT_PITCH = $$($(BIN)/python -c "import json; print(json.load(open('$(ATT_GAIN)'))['reference']['pitch_deg'])")
+$(ATT_GAIN): | $(STAMP)
+	$(BIN)/aerobat synthesize attitude --design mimic $(SEED_GAIT) --pitch-deg 33 --out $@ --force
+figures: $(STAMP) $(ATT_GAIN)
 	$(BIN)/aerobat plot wingbeat --design mimic --out docs/figures/wingbeat_mimic.png --force
 	$(BIN)/aerobat plot wingbeat --design ks7 --out docs/figures/wingbeat_ks7.png --force
 	$(BIN)/aerobat plot wingbeat --design examples/designs/oneloop.toml --out docs/figures/wingbeat_oneloop.png --force
@@ -41,6 +48,10 @@ figures: $(STAMP)
 	$(BIN)/aerobat simulate --design mimic --t-end 4 --pitch-deg 33 $(SEED_GAIT) --controller pitch \
 	    --pitch-ref-deg 33 --kc-mm-per-deg $(KC_SYNTH) --out results/flight_mimic_kc.h5 --force
 	$(BIN)/aerobat animate results/flight_mimic_kc.h5 --out docs/figures/flight_pitch_kc.gif $(GIF)
+	$(BIN)/aerobat simulate --design mimic --controller attitude --gains $(ATT_GAIN) --roll-deg 10 \
+	    --yaw-rate 1 --wind-ms -2,0.5,0 --pitch-deg $(ATT_PITCH) --t-end 10 \
+	    --out results/flight_attitude_crosswind.h5 --force
+	$(BIN)/aerobat animate results/flight_attitude_crosswind.h5 --out docs/figures/attitude_crosswind.gif $(GIF)
 
 # The design and settings schema reference, generated from the pydantic models (a test checks
 # that the committed file is what the code generates).

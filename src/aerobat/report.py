@@ -480,6 +480,12 @@ def _attitude(s: dict) -> list[str]:
         )
         + " |",
         "",
+        "The prediction is the lifted linearisation of the map with the chosen gain in the "
+        "kernel's loop, the computation the stability of the closed-loop orbit shot again "
+        "checks; the model with the references held over each piece mispredicts a law on the "
+        "body rates, which is why the synthesis refines (docs/attitude.md, \"The hold model's "
+        'error").',
+        "",
         "Controllability from the per-wing references (PBH test of the per-wingbeat lateral "
         "model, σ_min([λI − A, B]) in scaled states per mm; 0: no input moves the mode): the "
         "smallest σ over the unstable lateral modes is "
