@@ -295,3 +295,16 @@ def test_check_animation_path_names_the_formats():
     assert A.check_animation_path("b.gif") == "gif"
     with pytest.raises(A.AnimationError, match=r"\.mp4 or \.gif"):
         A.check_animation_path("b.png")
+
+
+def test_the_footer_names_the_controller_the_flight_flew():
+    from types import SimpleNamespace
+
+    def title(controller):
+        settings = Settings().with_overrides(control={"controller": controller})
+        traj = SimpleNamespace(settings=settings, design="mimic", ok=True, reason="")
+        return A.flight_title(traj)
+
+    assert "open loop" in title("open")
+    assert "pitch stabiliser" in title("pitch")
+    assert "attitude law" in title("attitude") and "pitch stabiliser" not in title("attitude")

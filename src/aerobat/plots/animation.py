@@ -878,7 +878,11 @@ def _design_of(traj):
 def flight_title(traj) -> str:
     """The footer line of a flight animation: design, controller, frequency, wind, status."""
     c = traj.settings.control
-    loop = "open loop" if c.controller == "open" else "pitch stabiliser (seed eq. 22)"
+    loop = {
+        "open": "open loop",
+        "pitch": "pitch stabiliser (seed eq. 22)",
+        "attitude": "attitude law (per-wing FDCs)",
+    }.get(c.controller, c.controller)
     wind = ", ".join(f"{w:g}" for w in traj.settings.aero.wind_m_s)
     status = "" if traj.ok else f" — FAILED {traj.reason}"
     return f"{traj.design}: {loop}, {c.flap_hz:g} Hz, wind [{wind}] m/s{status}"
