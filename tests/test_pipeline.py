@@ -297,6 +297,11 @@ def test_the_quick_run_of_the_example_design_writes_a_report_without_reference_c
             assert flights[start]["t_end_s"] == pytest.approx(QUICK.disturbance_t_end_s)
             assert 0.0 <= flights[start]["saturation"] <= 1.0
     assert "## Return from disturbed starts" in report
+    # the attitude stage is left out of the quick run, its reason in the report
+    assert summary["attitude"]["status"] == "not run" and "quick" in summary["attitude"]["error"]
+    assert "## Full attitude from the FDCs (beyond the seed)" in report
+    assert f"Not computed: {summary['attitude']['error']}." in report
+    assert not (out / "attitude_gain.json").exists()
     assert "K_c by CMA-ES, the robust cost" in report
     assert {x["status"] for x in summary["stages"]} == {"computed"}
     assert (out / "fig4_open_loop.png").stat().st_size > 0
