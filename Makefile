@@ -24,8 +24,9 @@ wingbeat: $(STAMP)
 	$(BIN)/aerobat plot wingbeat --design mimic --out results/wingbeat_mimic.png --force
 
 # The figures committed under docs/ (regenerate on purpose: --force replaces them). The
-# flights fly the seed's gait; the closed loop uses the K_c that `aerobat reproduce --quick`
-# synthesises for it.
+# flights fly the seed's gait; the closed loop uses KC_SYNTH, the K_c that `aerobat reproduce
+# --quick` synthesised for it before the refined synthesis (docs/stability.md), kept so the
+# committed animation stays the flight the README describes.
 SEED_GAIT := --fdc l3b=7.8 --fdc l3c=10.5 --fdc l8b=6.2 --fdc l10b=7.2
 KC_SYNTH := -0.0952,-0.0029,0.0989,-0.1486
 GIF := --view 3d --follow --forces --speed 0.5 --fps 20 --size 400x304 --force
