@@ -89,8 +89,10 @@ def test_a_steady_wind_is_still_air_seen_from_a_moving_frame():
     y0 = still.y0.copy()
     y0[dyn.Y_V + 4 : dyn.Y_V + 7] = -wind
     n = 300
-    _, s1, _, y1, r1, _ = S.rollout(windy.model, windy.y0, windy.r0, windy.q1_0, 1e-4, n, n)
-    _, s2, _, y2, r2, _ = S.rollout(still.model, y0, still.r0, still.q1_0, 1e-4, n, n)
+    _, s1, _, y1, r1, _ = S.rollout(
+        windy.model, windy.y0, windy.r0, windy.q1_0, 1e-4, n, n, 0.0, False
+    )
+    _, s2, _, y2, r2, _ = S.rollout(still.model, y0, still.r0, still.q1_0, 1e-4, n, n, 0.0, False)
     assert s1 == s2 == dyn.STATUS_OK
     np.testing.assert_allclose(r1, r2, atol=1e-12)
     np.testing.assert_allclose(y1[dyn.Y_V + 7 : dyn.Y_V + 10], y2[dyn.Y_V + 7 :][:3], atol=1e-9)

@@ -66,13 +66,12 @@ def crank_acceleration(kd1, omega_ref, crank_rate):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def fdc_reference(l_zp, k_c, l_min, l_max, pitch_ref, pitch, closed_loop, out=None):
-    """l_ref (n_f,) m: constant (open loop) or the saturated pitch stabiliser (seed eq. 22).
+def fdc_reference(l_zp, k_c, l_min, l_max, pitch_ref, pitch, closed_loop, out):
+    """l_ref (n_f,) m: constant (open loop) or the saturated pitch stabiliser (seed eq. 22),
+    written into out (n_f,) and returned.
 
-    k_c is in m of FDC length per rad of pitch error. Written into out when given.
+    k_c is in m of FDC length per rad of pitch error.
     """
-    if out is None:
-        out = np.empty_like(l_zp)
     out[:] = l_zp
     if closed_loop:
         for j in range(out.shape[0]):
@@ -148,4 +147,5 @@ def fdc_reference_np(l_zp, k_c, l_min, l_max, pitch_ref, pitch, closed_loop) -> 
         float(pitch_ref),
         float(pitch),
         bool(closed_loop),
+        np.empty(len(l_zp)),
     )

@@ -141,6 +141,13 @@ def new_scratch(n_strips):
     )
 
 
+# the wing sides and the count of both as numpy scalars, for passing to compiled functions: a
+# plain constant (0, 1, 2) is typed Literal[int] and numba compiles a second copy of the callee
+# (and of everything it calls) beside the int64 one the kernel's variables use
+LEFT = np.int64(0)
+RIGHT = np.int64(1)
+BOTH = np.int64(2)
+
 STATUS_OK = 0
 STATUS_NAN = 1
 STATUS_KS = 2

@@ -37,10 +37,13 @@ from aerobat.control import (
     pitch_angle,  # noqa: F401  (its old home: sim and others import it here)
 )
 from aerobat.dynamics import (
+    BOTH,
     F_CLAMP,
     F_CLOSED_LOOP,
     F_MIRROR,
     I_BODY,
+    LEFT,
+    RIGHT,
     S_AERO_SMOOTH_W,
     S_KD1,
     S_KD2,
@@ -391,7 +394,7 @@ def _solve_clamped(mass, rhs, mirror):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
+def state_derivative(m, y, r_wb, q1, ws, ks_closed):
     """ẏ and ω_B of the whole system (seed eqs. 5, 10, 21, 22).
 
     ks_closed says that ``ws`` already holds the KS closed at y's cranks and FDCs and their
@@ -409,11 +412,9 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
     aero_w : (3,) array
         Total aerodynamic force, N, W.
 
-    With a :class:`Workspace` the returned arrays are views into it, overwritten by the next
-    evaluation; without one they are new.
+    The returned arrays are views into the :class:`Workspace` ws, overwritten by the next
+    evaluation. Every argument is required (an omitted one would compile a second copy).
     """
-    if ws is None:
-        ws = new_workspace(m, y.shape[0], q1.shape[1])
     sc = ws.sc
     n_f = m.fdc.shape[1]
     ydot = ws.ydot
@@ -432,7 +433,7 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
             ydot[:] = 0.0
             sc.total[:] = 0.0
             return ydot, omega, q1, qd1, status, sc.total
-        ks_rod_points(m.ks, m.s, m.ints, q1_new[0], qd1[0], 0, ws.ks_zero, ws.ks_tmp, ks_pts[0])
+        ks_rod_points(m.ks, m.s, m.ints, q1_new[0], qd1[0], LEFT, ws.ks_zero, ws.ks_tmp, ks_pts[0])
         if _same_assembly(q1_new, qd1):
             # the right KS is the left one's copy (solve_ks): its rod joints are the mirror image
             for rod in range(2):
@@ -441,7 +442,9 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
                     ks_pts[1, rod, pv, 1] = -ks_pts[0, rod, pv, 1]
                     ks_pts[1, rod, pv, 2] = ks_pts[0, rod, pv, 2]
         else:
-            ks_rod_points(m.ks, m.s, m.ints, q1_new[1], qd1[1], 1, ws.ks_zero, ws.ks_tmp, ks_pts[1])
+            ks_rod_points(
+                m.ks, m.s, m.ints, q1_new[1], qd1[1], RIGHT, ws.ks_zero, ws.ks_tmp, ks_pts[1]
+            )
     mirror = _mirror_symmetric(m.ints, m.vec, m.inertia, y, r_wb, q1_new, qd1)
     n_sides = 1 if mirror else 2
     segment_trig(theta, sc.trig)
@@ -534,6 +537,11 @@ class Terms(NamedTuple):
     status: int
 
 
+# state_derivative's ks_closed = False as a numpy bool: a literal False would compile a second
+# copy of state_derivative (see dynamics.BOTH)
+KS_TO_SOLVE = np.bool_(False)
+
+
 @nb.njit(cache=True, error_model="numpy")
 def evaluate_terms(m, y, r_wb, q1):
     """The terms of seed eq. 10 at one state (M2, h2, Q_joint, Q_rod, Q_aero, the aero force)
@@ -545,7 +553,7 @@ def evaluate_terms(m, y, r_wb, q1):
     else the status is STATUS_BRANCH (:func:`solve_ks`).
     """
     ws = new_workspace(m, y.shape[0], q1.shape[1])
-    ydot, _, _, _, status, _ = state_derivative(m, y, r_wb, q1, ws)
+    ydot, _, _, _, status, _ = state_derivative(m, y, r_wb, q1, ws, KS_TO_SOLVE)
     ydot = ydot.copy()
     sc = ws.sc
     theta = y[Y_TH : Y_TH + 4]
@@ -560,11 +568,11 @@ def evaluate_terms(m, y, r_wb, q1):
         )
     segment_trig(theta, sc.trig)
     mass, bias = mass_matrix_and_bias(
-        m.s, m.vec, m.inertia, m.ints, v, r_wb, 2, 1.0, sc.trig, sc.work_m, sc.mass, sc.bias
+        m.s, m.vec, m.inertia, m.ints, v, r_wb, BOTH, 1.0, sc.trig, sc.work_m, sc.mass, sc.bias
     )
-    q_joint = joint_forces(m.s, theta, v[0:4], 2, sc.q).copy()
+    q_joint = joint_forces(m.s, theta, v[0:4], BOTH, sc.q).copy()
     q_rod = np.zeros(10)
-    rod_forces(m.s, m.vec, v, r_wb, ks_pts, q_rod, 2, sc.trig, sc.work_r)
+    rod_forces(m.s, m.vec, v, r_wb, ks_pts, q_rod, BOTH, sc.trig, sc.work_r)
     q_aero = np.zeros(10)
     aero_w = aero_forces(
         m.vec,
@@ -574,7 +582,7 @@ def evaluate_terms(m, y, r_wb, q1):
         v,
         r_wb,
         q_aero,
-        2,
+        BOTH,
         sc.trig,
         sc.work_a,
         sc.total,

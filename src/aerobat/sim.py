@@ -136,17 +136,15 @@ def _rotate_into(r_wb, a, out):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def observe(m, t, y, r_wb, q1, row, ws=None):
-    """Fill one saved sample (see the C_* columns) from the state (ws: scratch, e.g. the
-    rollout's :class:`aerobat.integrate.Workspace`, whose contents it overwrites; a sample
-    allocates nothing else).
+def observe(m, t, y, r_wb, q1, row, ws):
+    """Fill one saved sample (see the C_* columns) from the state (ws: scratch, the rollout's
+    :class:`aerobat.integrate.Workspace`, whose contents it overwrites; a sample allocates
+    nothing else).
 
     The angular momentum about the CoM is seed eq. 20 with the standard sign,
     Π = Σ_i (R_WB I_i ω_i + m_i (x_i − x_com) × ẋ_i): the seed prints a minus before the orbital
     term, a typo (with it Π would not be conserved by a free robot; DESIGN.md §1).
     """
-    if ws is None:
-        ws = new_workspace(m, y.shape[0], q1.shape[1])
     n_f = m.fdc.shape[1]
     theta = y[dyn.Y_TH : dyn.Y_TH + 4]
     v = y[dyn.Y_V : dyn.Y_V + 10]
@@ -233,7 +231,7 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
     row[C_P : C_P + 3] = mom
     row[C_PI : C_PI + 3] = ang
     mass, _ = dyn.mass_matrix_and_bias(
-        m.s, m.vec, m.inertia, m.ints, v, r_wb, 2, 1.0, trig, sc.work_m, sc.mass, sc.bias
+        m.s, m.vec, m.inertia, m.ints, v, r_wb, dyn.BOTH, 1.0, trig, sc.work_m, sc.mass, sc.bias
     )
     kinetic = 0.0
     for i in range(10):
@@ -253,7 +251,7 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
         )
     scratch = sc.q
     scratch[:] = 0.0
-    _, rod_energy = dyn.rod_forces(m.s, m.vec, v, r_wb, ks_pts, scratch, 2, trig, sc.work_r)
+    _, rod_energy = dyn.rod_forces(m.s, m.vec, v, r_wb, ks_pts, scratch, dyn.BOTH, trig, sc.work_r)
     row[C_E] = kinetic + potential + springs + rod_energy
     row[C_RES] = max(loop_residual(m.ks, q1_new[0]), loop_residual(m.ks, q1_new[1]))
     scratch[:] = 0.0
@@ -265,7 +263,7 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
         v,
         r_wb,
         scratch,
-        2,
+        dyn.BOTH,
         trig,
         sc.work_a,
         sc.total,
@@ -276,7 +274,7 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0=0.0, observe_first=True):
+def rollout(m, y0, r0, q1_0, dt, n_steps, save_every, t0, observe_first):
     """Integrate n_steps RK4 steps from time t0, saving every save_every-th step (and the
     first state when observe_first).
 
