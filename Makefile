@@ -10,7 +10,12 @@ STAMP := $(VENV)/.installed
 # figures, report) -> results/reproduce/report.md
 all: reproduce
 
+# the kernels compile once, in two processes at a time, before the runs that need them
+# (aerobat/warmup.py; about 2 s when numba's cache is warm)
+WARMUP := $(BIN)/python -m aerobat.warmup
+
 reproduce: $(STAMP)
+	$(WARMUP)
 	$(BIN)/aerobat reproduce --design mimic --out results/reproduce
 
 $(STAMP): pyproject.toml
@@ -65,6 +70,7 @@ bench: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check src tests tools benchmarks examples
 	$(BIN)/ruff format --check src tests tools benchmarks examples
+	$(WARMUP)
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 lint: $(STAMP)
