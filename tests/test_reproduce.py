@@ -9,12 +9,13 @@ import pytest
 from typer.testing import CliRunner
 
 from aerobat.cli import app
+from aerobat.pipeline import QUICK
 
 
 @pytest.mark.slow
 def test_reproduce_quick_writes_a_complete_report(tmp_path):
     out = tmp_path / "repro"
-    result = CliRunner().invoke(app, ["reproduce", "--quick", "--workers", "2", "--out", str(out)])
+    result = CliRunner().invoke(app, ["reproduce", "--quick", "--workers", "1", "--out", str(out)])
     assert result.exit_code == 0, result.output
     report = (out / "report.md").read_text()
     rows = dict(re.findall(r"^\| ([^|]+?) \| [^|]+ \| ([^|]+?) \|$", report, flags=re.M))
@@ -31,7 +32,7 @@ def test_reproduce_quick_writes_a_complete_report(tmp_path):
     assert len(l_ref) == 4
     summary = json.loads((out / "summary.json").read_text())
     # --quick flies the seed's published gait (mimic's reference) and searches K_c from the seed's
-    assert summary["gait"]["evaluations"] == 0 and summary["pitch"]["evaluations"] >= 16
+    assert summary["gait"]["evaluations"] == 0 and summary["pitch"]["evaluations"] >= QUICK.pitch
     assert l_ref == [7.8, 10.5, 6.2, 7.2]
     assert summary["reference"]["fdc_ref_mm"] == {"l3b": 7.8, "l3c": 10.5, "l8b": 6.2, "l10b": 7.2}
     # the header says which design and which reference; the table has the reference column

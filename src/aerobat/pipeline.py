@@ -104,6 +104,9 @@ class Budgets:
     trim_fdc_bounds: bool = True  # also trim with each FDC at its bounds (2 n_f more trims)
     trim_curves: bool = True  # the moment-against-pitch figure with each FDC at its bounds
     settle_beats: int = 20  # wingbeats before the Floquet analysis's Newton shooting
+    # the K_c synthesis's re-linearisations with the gain in the loop (synthesize_kc's refine;
+    # its default, 3): each one more closed-loop orbit and lifted linearisation
+    synthesis_refine: int = 3
     # the robust cost's pitch-gain search (eq. 23 averaged over the seed's start and the
     # disturbed starts, ``optimize pitch --robust``): its gain evaluations, each 1 + len(
     # DISTURBANCES) rollouts of pitch_t_end_s; 0: no robust search
@@ -135,6 +138,10 @@ class Budgets:
             raise PipelineInputError("budgets: rollout lengths and the K_c bound must be positive")
         if self.settle_beats < 1:
             raise PipelineInputError(f"budgets: settle_beats = {self.settle_beats}: at least 1")
+        if self.synthesis_refine < 0:
+            raise PipelineInputError(
+                f"budgets: synthesis_refine = {self.synthesis_refine}: 0 (none) or more"
+            )
         if self.robust_pitch < 0 or not self.disturbance_t_end_s > 0:
             raise PipelineInputError(
                 f"budgets: robust_pitch = {self.robust_pitch} rollouts, disturbance_t_end_s = "
@@ -155,17 +162,19 @@ class Budgets:
 
 
 #: a smoke run of every stage in about a minute: no gait search (the reference gait and θ_y),
-#: 16 pitch-gain rollouts started at the reference's K_c, 2 gains of the robust cost (8
-#: rollouts); the disturbed flights from two starts (+10°, the kick), 3.5 s (the error from 3 s:
-#: the last five wingbeats) — 52 simulated seconds more than before item 5, for CI's quick run
+#: 8 pitch-gain rollouts (one CMA-ES generation for 4 FDCs) started at the reference's K_c, 2
+#: gains of the robust cost (8 rollouts), the synthesis re-linearised once with its gain in the
+#: loop; the disturbed flights from two starts (+10°, the kick), 3.5 s (the error from 3 s: the
+#: last five wingbeats)
 QUICK = Budgets(
     gait=0,
-    pitch=16,
+    pitch=8,
     gait_t_end_s=0.5,
     pitch_t_end_s=3.0,
     trim_fdc_bounds=False,
     trim_curves=False,
     settle_beats=5,
+    synthesis_refine=1,
     robust_pitch=2,
     disturbance_t_end_s=3.5,
     disturbance_starts=("pitch +10°", "pitch-rate kick +3 rad/s"),
@@ -348,7 +357,10 @@ def _synthesis_json(run: _Run, settings: Settings) -> dict:
     from aerobat.stability import synthesize_kc
 
     try:
-        return synthesize_kc(run.d, settings, settle_beats=run.budgets.settle_beats).to_json()
+        b = run.budgets
+        return synthesize_kc(
+            run.d, settings, settle_beats=b.settle_beats, refine=b.synthesis_refine
+        ).to_json()
     except (FloquetError, np.linalg.LinAlgError, ValueError) as err:
         return {"error": f"{type(err).__name__}: {err}"}
 
@@ -582,7 +594,7 @@ def pipeline_stages(run: _Run) -> list[Stage]:
             "synthesis",
             ("gait",),
             synthesis,
-            depends("settle_beats"),
+            depends("settle_beats", "synthesis_refine"),
             label="K_c synthesis (LQR)",
         ),
     ]

@@ -36,7 +36,7 @@ QuickOpt = Annotated[
     typer.Option(
         "--quick",
         help="A smoke run of every stage: a design with a [reference] flies its reference "
-        "gait (no gait search) and starts the 16 pitch-gain rollouts at its K_c; a design "
+        "gait (no gait search) and starts the 8 pitch-gain rollouts at its K_c; a design "
         "without one searches its gait with 8 rollouts of 0.5 s from the middle of its box.",
     ),
 ]
