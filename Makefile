@@ -18,10 +18,18 @@ reproduce: $(STAMP)
 	$(WARMUP)
 	$(BIN)/aerobat reproduce --design mimic --out results/reproduce
 
+# In two steps: the package's own dependencies (pyproject's [project] dependencies) first,
+# then the kernels compile from src/ (the warm-up, its log in .venv/warmup.log) while the
+# package and its extras install
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,ray,anim,gym]'
+	$(BIN)/python -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies'], sep='\n')" > $(VENV)/core-requirements.txt
+	$(BIN)/python -m pip install --quiet -r $(VENV)/core-requirements.txt
+	PYTHONPATH=src $(WARMUP) > $(VENV)/warmup.log 2>&1 & warm=$$!; \
+	$(BIN)/python -m pip install --quiet -e '.[dev,ray,anim,gym]'; installed=$$?; \
+	wait $$warm; warmed=$$?; cat $(VENV)/warmup.log; \
+	test $$installed -eq 0 && test $$warmed -eq 0
 	touch $(STAMP)
 
 # The wingbeat cycle of the mimic design (seed Fig. 2C).
