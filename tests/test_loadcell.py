@@ -233,12 +233,14 @@ def test_mimic_carries_its_weight_on_the_bench():
 
 @pytest.mark.slow
 def test_massed_wing_follows_the_ks_at_every_fdc_corner():
-    """All 81 low/nominal/high corners, clamped 1-s flaps: the massed humerus and radius stay
-    near the KS pose (measured worst 5.5° shoulder, 9.6° radius); a rod snapping to its other
-    closure would put the radius tens of degrees off."""
+    """All 81 low/nominal/high corners, clamped 0.5-s flaps (0.3 s of spin-up, then two
+    wingbeats): the massed humerus and radius stay near the KS pose (measured worst 5.5°
+    shoulder, 9.6° radius); a rod snapping to its other closure would put the radius tens of
+    degrees off. After the spin-up the wing repeats itself: 1-s flaps give every corner's worst
+    angles to the same 0.01° (measured 2026-12-17) at twice the cost."""
     from aerobat.loadcell import following_at_corners
 
-    results = following_at_corners("mimic", workers=2)
+    results = following_at_corners("mimic", workers=2, t_end_s=0.5)
     assert len(results) == 81
     assert all(r.status == "ok" for r in results), [r.reason for r in results if r.status != "ok"]
     assert max(r.shoulder_deg for r in results) <= 8.0
