@@ -83,11 +83,14 @@ def test_the_restoring_root_is_chosen_among_several(toy, monkeypatch):
 
 @pytest.mark.slow
 def test_trim_of_the_robot_is_a_zero_of_the_load_cell_pitch_moment():
-    r = trim_mod.trim("mimic", wind_m_s=(-2.0, 0.0, 0.0), fdc_bounds=False, beats=2)
+    # three wingbeats of spin-up, not five: the clamped wing repeats itself after 0.3 s (the
+    # trim moves by 1e-6°, measured 2026-12-17), at 5 wingbeats a load cell instead of 7
+    short = {"beats": 2, "spinup_beats": 3}
+    r = trim_mod.trim("mimic", wind_m_s=(-2.0, 0.0, 0.0), fdc_bounds=False, **short)
     # the real robot trims in the seed's wind (docs: measured); no trim is a failure here
     assert r.trimmed, r.summary()
     assert -89.0 <= r.trim_pitch_deg <= 89.0
-    m = loadcell("mimic", pitch_deg=r.trim_pitch_deg, wind_m_s=(-2.0, 0.0, 0.0), beats=2)
+    m = loadcell("mimic", pitch_deg=r.trim_pitch_deg, wind_m_s=(-2.0, 0.0, 0.0), **short)
     scale = np.abs(r.grid_moment_Nm).max()
     assert abs(m.moment_B[1]) < 1e-2 * scale
 
