@@ -181,18 +181,21 @@ def advance(state: dict, vdot: np.ndarray, dt: float) -> dict:
     }
 
 
-def rate_along(model: dict, state: dict, vdot: np.ndarray, key: str, dt: float = 1e-6):
-    """d/dt of reference_dynamics(...)[key] along `advance`, error O(dt⁴).
+def rate_along(model: dict, state: dict, vdot: np.ndarray, key, dt: float = 1e-6):
+    """d/dt of reference_dynamics(...)[key] along `advance`, error O(dt⁴); for a tuple of
+    keys, the tuple of their rates from the same four evaluations.
 
     Richardson-extrapolated central differences: the stiff rods make third derivatives large.
     """
+    keys = key if isinstance(key, tuple) else (key,)
 
-    def central(step: float) -> np.ndarray:
-        ahead = reference_dynamics(model, advance(state, vdot, step))[key]
-        behind = reference_dynamics(model, advance(state, vdot, -step))[key]
-        return (np.asarray(ahead) - np.asarray(behind)) / (2 * step)
+    def central(step: float) -> list[np.ndarray]:
+        ahead = reference_dynamics(model, advance(state, vdot, step))
+        behind = reference_dynamics(model, advance(state, vdot, -step))
+        return [(np.asarray(ahead[k]) - np.asarray(behind[k])) / (2 * step) for k in keys]
 
-    return (4 * central(dt / 2) - central(dt)) / 3
+    rates = [(4 * half - full) / 3 for half, full in zip(central(dt / 2), central(dt), strict=True)]
+    return tuple(rates) if isinstance(key, tuple) else rates[0]
 
 
 def assert_close(actual, expected, tol: float, scale: float | None = None) -> None:
@@ -358,8 +361,7 @@ def test_rods_and_springs_are_internal(model, seed, rest):
     assert_close(rates["angular_momentum_rate_W"], np.zeros(3), ROUTE_TOL, scale_L)
 
     # and a tiny explicit step of v (and q) leaves them unchanged to first order
-    dP = rate_along(internal, state, vdot, "momentum_W")
-    dL = rate_along(internal, state, vdot, "angular_momentum_W")
+    dP, dL = rate_along(internal, state, vdot, ("momentum_W", "angular_momentum_W"))
     assert_close(dP, np.zeros(3), FD_TOL, scale_P)
     assert_close(dL, np.zeros(3), FD_TOL, scale_L)
 
