@@ -157,14 +157,14 @@ def test_trajectory_animate_takes_a_window_and_follows(run_file, tmp_path):
 def test_wingbeat_animation_has_one_frame_per_crank_step_and_cycle(tmp_path):
     out = tmp_path / "wingbeat.gif"
     result = invoke(
-        "animate", "--design", "mimic", "--crank-deg-step", "30", "--cycles", "2",
+        "animate", "--design", "mimic", "--crank-deg-step", "60", "--cycles", "2",
         "--out", str(out), "--size", "320x320",
     )  # fmt: skip
     assert result.exit_code == 0, result.output
     frames = gif_frames(out)
-    assert len(frames) == 2 * 12
+    assert len(frames) == 2 * 6
     assert not np.array_equal(frames[0], frames[1])
-    assert np.array_equal(frames[0], frames[12])  # the second revolution repeats the first
+    assert np.array_equal(frames[0], frames[6])  # the second revolution repeats the first
 
 
 # ---------------------------------------------------------------------------------------------

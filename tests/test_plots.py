@@ -64,10 +64,12 @@ def test_plot_wingbeat_takes_fdcs_and_frames(tmp_path):
 def test_plot_replaces_an_existing_figure_only_with_force(tmp_path):
     out = tmp_path / "w.png"
     out.write_bytes(b"old")
-    result = runner.invoke(app, ["plot", "wingbeat", "-d", DESIGN, "-o", str(out)])
+    # the fewest frames: the figure is not what this checks
+    args = ["plot", "wingbeat", "-d", DESIGN, "-o", str(out), "--frames", "2"]
+    result = runner.invoke(app, args)
     assert result.exit_code == 2 and "pass --force" in result.output
     assert out.read_bytes() == b"old"
-    result = runner.invoke(app, ["plot", "wingbeat", "-d", DESIGN, "-o", str(out), "--force"])
+    result = runner.invoke(app, [*args, "--force"])
     assert result.exit_code == 0, result.output
     assert out.read_bytes()[:8] == PNG_SIGNATURE
 
