@@ -158,7 +158,6 @@ def test_local_refinement_improves_on_cmaes_and_is_recorded(tmp_path):
 def test_ctrl_c_keeps_the_checkpoint_and_resume_finishes(tmp_path):
     """SIGINT to `aerobat optimize gait` after a generation: exit 130, the checkpoint stays
     and --resume (with the run's own budget) completes the run."""
-    import os
     import signal
     import subprocess
     import sys
@@ -187,16 +186,19 @@ def test_ctrl_c_keeps_the_checkpoint_and_resume_finishes(tmp_path):
     )
     deadline = time.time() + 240
     while not (out / "checkpoint.json").exists() and time.time() < deadline:
-        time.sleep(0.05)
+        time.sleep(0.01)
     assert (out / "checkpoint.json").exists(), proc.stderr.read() if proc.poll() else "timeout"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "--resume" in err
-    done = subprocess.run(
-        [*cmd, "--resume"], capture_output=True, text=True, timeout=300, env={**os.environ}
-    )
-    assert done.returncode == 0, done.stderr
+    # the resume in this process (the same command line, without a second start-up)
+    from typer.testing import CliRunner
+
+    from aerobat.cli import app
+
+    done = CliRunner().invoke(app, [*cmd[3:], "--resume"])
+    assert done.exit_code == 0, done.output
     assert json.loads((out / "result.json").read_text())["evaluations"] == 80
 
 
