@@ -172,13 +172,14 @@ def file_size_limit(n_bytes: int):
 
 
 def test_a_real_file_size_limit_is_one_line_exit_1_not_a_crash(tmp_path):
-    """The child may write 64 kB per file; the sweep's file needs more: write() fails with
-    EFBIG (Python ignores SIGXFSZ). HDF5 writing to the disk itself crashed here with a
-    segfault (exit 139) after pages of h5py traceback; now the file is built in memory."""
-    analysis.sweep_wing(analysis.wing_linkages(load_design("mimic")), points=3600)  # cache
+    """The child may write 64 kB per file; the sweep's file needs more (about 360 kB at 720
+    points): write() fails with EFBIG (Python ignores SIGXFSZ). HDF5 writing to the disk itself
+    crashed here with a segfault (exit 139) after pages of h5py traceback; now the file is
+    built in memory."""
+    analysis.sweep_wing(analysis.wing_linkages(load_design("mimic")), points=720)  # cache
     out = tmp_path / "sweep.h5"
     out.write_bytes(b"the earlier sweep")
-    args = ["linkage", "sweep", "-d", "mimic", "--points", "3600", "--out", str(out), "--force"]
+    args = ["linkage", "sweep", "-d", "mimic", "--points", "720", "--out", str(out), "--force"]
     proc = subprocess.run(
         [sys.executable, "-m", "aerobat", *args],
         capture_output=True,
