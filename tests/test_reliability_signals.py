@@ -14,7 +14,9 @@ import time
 from dataclasses import dataclass
 
 import pytest
+from typer.testing import CliRunner
 
+from aerobat.cli import app
 from aerobat.cli.common import StopRequest, stop_signals
 from aerobat.design.settings import Settings
 from aerobat.flight import Trajectory, simulate
@@ -32,7 +34,6 @@ from aerobat.optimize.cmaes import Interrupted
 
 SPHERE = SphereProblem(centre=(0.3, -0.2, 0.7), lower=(-1.0, -1.0, -1.0), upper=(1.0, 1.0, 1.0))
 EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
-START_S = 4.0  # after this the command computes (a cached start-up takes about 1 s)
 
 
 def leftovers(folder) -> list[str]:
@@ -64,6 +65,51 @@ def running(pid: int) -> bool:
 
 def aerobat(*args: str) -> list[str]:
     return [sys.executable, "-m", "aerobat", *args]
+
+
+#: aerobat's own entry point, run once one library function is wrapped to create a marker file
+#: when the work is under way: "flight", when simulate has computed its first piece; "trim",
+#: when a clamped run on trim's thread pool has returned (the others run on). The tests signal
+#: then, not after a fixed sleep that a loaded machine's start-up can outlast
+WATCHED = """
+import pathlib, sys
+marker, what = pathlib.Path(sys.argv.pop(1)), sys.argv.pop(1)
+if what == "flight":
+    import aerobat.flight as module
+    real = module.simulate
+    def simulate(*args, progress=None, **kwargs):
+        def told(fraction):
+            if fraction > 0:
+                marker.touch()
+            if progress is not None:
+                progress(fraction)
+        return real(*args, progress=told, **kwargs)
+    module.simulate = simulate
+else:
+    import aerobat.trim as module
+    real = module.loadcell
+    def loadcell(*args, **kwargs):
+        cell = real(*args, **kwargs)
+        marker.touch()
+        return cell
+    module.loadcell = loadcell
+sys.argv[0] = "aerobat"
+from aerobat.__main__ import main
+main()
+"""
+
+
+def watched(marker, what: str, *args: str) -> list[str]:
+    """``aerobat *args`` that creates ``marker`` once its work (``what``) is under way."""
+    return [sys.executable, "-c", WATCHED, str(marker), what, *args]
+
+
+def wait_for(marker, proc: subprocess.Popen, timeout_s: float = 240.0) -> None:
+    """Until ``marker`` exists (the child is at work); the child's stderr if it ended first."""
+    deadline = time.time() + timeout_s
+    while not marker.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.01)
+    assert marker.exists(), proc.stderr.read() if proc.poll() is not None else "timeout"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -174,13 +220,14 @@ def test_cancelling_a_busy_pool_kills_its_workers_at_once():
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_during_simulate_writes_the_flight_so_far_marked_interrupted(tmp_path, signum):
     out = tmp_path / "flight.h5"
+    flying = tmp_path / "flying"
     proc = subprocess.Popen(
-        aerobat("simulate", "-d", "mimic", "--t-end", "60", "--out", str(out)),
+        watched(flying, "flight", "simulate", "-d", "mimic", "--t-end", "60", "--out", str(out)),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(START_S)
+    wait_for(flying, proc)  # the first of the flight's 50 pieces is done: 59 s to go
     assert proc.poll() is None, proc.stderr.read()
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=60)  # stopped at the next piece: t < t_end below
@@ -207,7 +254,7 @@ def test_sigterm_on_optimize_shuts_the_pool_down_saves_and_resumes_exactly(tmp_p
     )
     deadline = time.time() + 240
     while not (out / "checkpoint.json").exists() and time.time() < deadline:
-        time.sleep(0.05)
+        time.sleep(0.01)
     kids = children(proc.pid)
     assert len(kids) >= 2, kids  # two workers (and the resource tracker)
     proc.send_signal(signal.SIGTERM)
@@ -221,8 +268,9 @@ def test_sigterm_on_optimize_shuts_the_pool_down_saves_and_resumes_exactly(tmp_p
     assert result["status"] == "interrupted" and "SIGTERM" in result["reason"]
     again = err.split("continue with: ")[1].split()
     assert again[:3] == ["aerobat", "optimize", "gait"] and again[-1] == "--resume"
-    done = subprocess.run(aerobat(*again[1:]), capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
+    # the command it printed, word for word, run in this process (no second start-up)
+    done = CliRunner().invoke(app, again[1:], prog_name="aerobat")
+    assert done.exit_code == 0, done.output
     resumed = json.loads((out / "result.json").read_text())
     problem = gait_problem("mimic", Settings().with_overrides(sim={"t_end_s": 0.02}))
     whole = run_cmaes(problem, SerialEvaluator(), tmp_path / "whole", Budget(evaluations=48))
@@ -233,7 +281,9 @@ def test_sigterm_on_optimize_shuts_the_pool_down_saves_and_resumes_exactly(tmp_p
 @pytest.mark.slow
 def test_a_second_ctrl_c_stops_optimize_at_once_and_the_last_generation_stays(tmp_path):
     cfg = tmp_path / "slow.toml"
-    cfg.write_text("[sim]\nt_end_s = 2.0\n")  # a generation of 8 rollouts takes seconds
+    # a generation of 8 rollouts of 1 s (about 0.35 s of CPU each) keeps both workers busy for
+    # about 1.4 s, long after the two signals below (0.15 s and 0.25 s into it)
+    cfg.write_text("[sim]\nt_end_s = 1.0\n")
     out = tmp_path / "gait"
     args = ["optimize", "gait", "-d", "mimic", "--config", str(cfg), "--budget", "400"]
     proc = subprocess.Popen(
@@ -244,9 +294,9 @@ def test_a_second_ctrl_c_stops_optimize_at_once_and_the_last_generation_stays(tm
     )
     deadline = time.time() + 240
     while not (out / "checkpoint.json").exists() and time.time() < deadline:
-        time.sleep(0.05)
+        time.sleep(0.01)
     kids = children(proc.pid)
-    time.sleep(0.3)  # inside generation 2
+    time.sleep(0.15)  # inside generation 2 (it starts within a millisecond of the checkpoint)
     proc.send_signal(signal.SIGINT)
     time.sleep(0.1)
     sent = time.perf_counter()
@@ -262,12 +312,13 @@ def test_a_second_ctrl_c_stops_optimize_at_once_and_the_last_generation_stays(tm
 
 
 @pytest.mark.slow
-def test_ctrl_c_inside_compiled_code_is_an_interruption_not_a_traceback():
+def test_ctrl_c_inside_compiled_code_is_an_interruption_not_a_traceback(tmp_path):
     """A command without a stop handler (trim) interrupted while the kernel runs on threads:
     Python reports that as a SystemError chained to the KeyboardInterrupt; the CLI says it was
     interrupted, in one line, with exit code 130."""
+    trimming = tmp_path / "trimming"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "aerobat", "trim", "--design", "mimic"],
+        watched(trimming, "trim", "trim", "--design", "mimic"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -275,7 +326,8 @@ def test_ctrl_c_inside_compiled_code_is_an_interruption_not_a_traceback():
         # keeps an ignored SIGINT ignored: give the child Python's default handler
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    time.sleep(START_S + 2.0)
+    wait_for(trimming, proc)  # the first clamped run is back; the grid's others run
+    assert proc.poll() is None, proc.stderr.read()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
