@@ -227,7 +227,7 @@ def test_a_signal_during_simulate_writes_the_flight_so_far_marked_interrupted(tm
         stderr=subprocess.PIPE,
         text=True,
     )
-    wait_for(flying, proc)  # the first of the flight's 50 pieces is done: 59 s to go
+    wait_for(flying, proc)  # the first of the flight's 50 pieces (1.2 s) is done: 58.8 s to go
     assert proc.poll() is None, proc.stderr.read()
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=60)  # stopped at the next piece: t < t_end below
