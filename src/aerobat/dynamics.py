@@ -75,21 +75,13 @@ N_ATT = 5
 FDC_ZP, FDC_KC, FDC_MIN, FDC_MAX, FDC_ZP_R = 0, 1, 2, 3, 4
 FDC_K = 5
 N_FDC_ROWS = FDC_K + 2 * N_ATT
-# Model.strips[field, i] (aerobat.planform): every strip of both wings, one row per field
-# (structure of arrays: aero_forces runs one loop over all of an evaluation's strips and reads
-# each field contiguously). A wing's strips in family order: the humerus's n_span spanwise
-# strips, the radius's n_span, the radius's n_chord chordwise strips (strip_index); the right
-# wing's after the left's, the same numbers (its mirror image). Fields of a spanwise strip: its
-# span fraction, its chord offset x (m) when the leading edge leads (v_t ≥ 0) and when the
-# trailing edge leads, ½ ρ dS (kg/m, times the aero scale), 1.0; of a chordwise strip: its chord
-# offset x (m), its span fraction when the tip leads (v_s ≥ 0) and when the pivot end leads,
-# ½ ρ dS, 0.0
+# Model.strips[family, field, i] (aerobat.planform): families: the humerus's and the radius's
+# spanwise strips, the radius's chordwise strips; fields of a spanwise strip: its span fraction,
+# its chord offset x (m) when the leading edge leads (v_t ≥ 0) and when the trailing edge leads,
+# ½ ρ dS (kg/m, times the aero scale); of a chordwise strip: its chord offset x (m), its span
+# fraction when the tip leads (v_s ≥ 0) and when the pivot end leads, ½ ρ dS
 STRIPS_HUM, STRIPS_RAD, STRIPS_CHORD = 0, 1, 2
-ST_AT, ST_LEAD, ST_TRAIL, ST_K, ST_SPANWISE = 0, 1, 2, 3, 4
-N_ST = 5
-# rows of Scratch.strip_in: each strip's share of its segment's velocities (aero_forces)
-SI_VIN0, SI_DVIN, SI_VN0, SI_DVN, SI_WN = 0, 1, 2, 3, 4
-N_SI = 5
+ST_AT, ST_LEAD, ST_TRAIL, ST_K = 0, 1, 2, 3
 
 # state vector y (R_WB is carried beside it): n_f FDCs per side
 Y_X = 0  # x_B (3)
@@ -98,13 +90,6 @@ Y_V = 7  # v (10): θ̇ (4), ẋ_B (3), ω_B (3)
 Y_CRANK = 17  # crank angle, left and right
 Y_CRANK_RATE = 19
 Y_FDC = 21  # l (2 × n_f), then l̇ (2 × n_f)
-
-
-@nb.njit(cache=True, error_model="numpy")
-def strip_index(n_span, n_chord, side, family):
-    """The first strip of a family (``STRIPS_*``) of one wing (0 left, 1 right) in
-    Model.strips, for n_span spanwise strips per segment and n_chord chordwise ones."""
-    return side * (2 * n_span + n_chord) + family * n_span
 
 
 def n_state(n_f: int) -> int:
@@ -121,7 +106,7 @@ class Model(NamedTuple):
     inertia: np.ndarray  # (3, 3, 3) body (B), humerus and radius (segment frames)
     fdc: np.ndarray  # (N_FDC_ROWS, n_f): l_ref,zp, K_c (m/rad), l_min, l_max, l_ref,zp right, K
     ints: np.ndarray  # (N_INT,)
-    strips: np.ndarray  # (N_ST, 2 (2 n_span + n_chord)): ST_*, both wings (strip_index)
+    strips: np.ndarray  # (3, 4, max(n_span, n_chord)): STRIPS_*, ST_*
 
 
 class Scratch(NamedTuple):
@@ -135,15 +120,14 @@ class Scratch(NamedTuple):
     q: np.ndarray  # (10,) generalised forces
     work_m: np.ndarray  # (7, 3) mass matrix
     work_r: np.ndarray  # (4, 3) rods
-    work_a: np.ndarray  # (40, 3) strips (40 rows: 4 segments), sim.observe (20)
+    work_a: np.ndarray  # (22, 3) strips (8 rows), sim.observe (20)
     total: np.ndarray  # (3,) aero force, W
-    strip_f: np.ndarray  # (3, n_strips): every strip's force a, b and offset p (aero_forces)
-    strip_in: np.ndarray  # (N_SI, n_strips): every strip's segment velocities (aero_forces)
+    strip_f: np.ndarray  # (3, n_strips): one segment's strip forces a, b and offsets (aero_forces)
 
 
 @nb.njit(cache=True, error_model="numpy")
 def new_scratch(n_strips):
-    """The work arrays for a Model whose ``strips`` hold n_strips strips (both wings)."""
+    """The work arrays for a Model whose ``strips`` hold up to n_strips strips per family."""
     return Scratch(
         np.empty((2, 2, 2)),
         np.empty((10, 10)),
@@ -151,10 +135,9 @@ def new_scratch(n_strips):
         np.empty(10),
         np.empty((7, 3)),
         np.empty((4, 3)),
-        np.empty((40, 3)),
+        np.empty((22, 3)),
         np.empty(3),
         np.empty((3, n_strips)),
-        np.empty((N_SI, n_strips)),
     )
 
 
@@ -525,34 +508,28 @@ def rod_forces(s, vec, v, r_wb, ks_pts, q_out, n_sides, trig, work):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def aero_forces(
-    vec, ints, strips, smooth_w, v, r_wb, q_out, n_sides, trig, work, total, strip_f, strip_in
-):
+def aero_forces(vec, ints, strips, smooth_w, v, r_wb, q_out, n_sides, trig, work, total, strip_f):
     """Add Q_aero (seed eqs. 14–19) of the first n_sides sides to q_out and return their total
     aero force (3,) in W, written into total.
 
     vec, ints and strips are the Model's, smooth_w its ``s[S_AERO_SMOOTH_W]`` (0: the seed's
     strip model; > 0: the smooth one of that width, m/s); trig: :func:`segment_trig` of the
-    joint angles; work (40, 3) or longer, strip_f (3, n) and strip_in (N_SI, n), n the Model's
-    strips: scratch (Scratch.work_a, .strip_f, .strip_in).
+    joint angles;
+    work (8, 3) or longer and strip_f (3, strips.shape[2]): scratch (Scratch.work_a, .strip_f).
+    Each segment's strips are summed by :func:`_strip_family`.
 
     A segment is rigid and every strip point is ``pivot + f·span + x·e_x`` (f the span
     fraction, x the chord offset), so strip velocities, point Jacobians and moments are affine
     in (f, x): they are evaluated once per segment at the pivot and the end, and each strip's
     force is summed as Σ df, Σ f·df and Σ x·df before one projection per segment. Exact, not an
     approximation: it is the strip-by-strip J_pᵀ df regrouped.
-
-    Three passes: (1) each segment's velocities and axes, and each of its strips' share of them
-    (strip_in); (2) one loop over every strip of the evaluation, both wings' and all three
-    families' (:func:`_strip_forces`), which LLVM vectorises; (3) per segment, the sums of its
-    families in strip order (:func:`_strip_sums`) and the projection. The same operations on
-    the same numbers, in the same order for every sum, as one loop per segment and family: the
-    forces are bitwise the same.
     """
     total[:] = 0.0
     if ints[F_AERO] == 0:
         return total
     thetad = v[0:4]
+    kin0 = work[0:4]
+    kin1 = work[4:8]
     # 3-vectors as tuples, not rows of work: a row view costs an incref and a decref
     v_inf = (vec[V_V_INF, 0], vec[V_V_INF, 1], vec[V_V_INF, 2])
     e_c_w = (r_wb[0, 0], r_wb[1, 0], r_wb[2, 0])
@@ -564,14 +541,9 @@ def aero_forces(
     )
     n_span = ints[N_SPAN]
     n_chord = ints[N_CHORD]
-    # pass 1: segment g = 2 side + seg keeps its end points' kinematics in work[8 g : 8 g + 8]
-    # and its normal and span axis (W) in rows 32 + 2 g, 33 + 2 g
     for side in range(n_sides):
         sigma = 1.0 if side == 0 else -1.0
         for seg in range(2):
-            g = 2 * side + seg
-            kin0 = work[8 * g : 8 * g + 4]
-            kin1 = work[8 * g + 4 : 8 * g + 8]
             # the segment's end in its frame (the elbow or the tip)
             end = V_L_ELBOW + seg
             e0, e1, e2 = vec[end, 0], vec[end, 1], vec[end, 2]
@@ -603,9 +575,6 @@ def aero_forces(
                 r_wb[1, 1] * nb1 + r_wb[1, 2] * nb2,
                 r_wb[2, 1] * nb1 + r_wb[2, 2] * nb2,
             )
-            for k in range(3):
-                work[32 + 2 * g, k] = n_w[k]
-                work[33 + 2 * g, k] = e_s_w[k]
             # a strip point's air-relative velocity is v0 + f dv + x w_c (f the span fraction,
             # x the chord offset), so its components along n, e_c and e_s are affine in (f, x);
             # w_c ⊥ e_c, so v_t of a spanwise strip is the same all along the chord
@@ -614,34 +583,21 @@ def aero_forces(
             wn = _dot(w_c, n_w)
             vt0 = _dot(v0, e_c_w)
             dvt = _dot(dv, e_c_w)
-            lo = strip_index(n_span, n_chord, side, STRIPS_HUM + seg)
-            _strip_inputs(strip_in, lo, n_span, vt0, dvt, vn0, dvn, wn)
-            if seg == 1:
-                # v_s: a rigid segment does not stretch, so dv·e_s = 0 and v_s varies with x
-                # only (computed whether or not the chordwise strips are on: pass 3 decides)
-                vs0 = _dot(v0, e_s_w)
-                ws = _dot(w_c, e_s_w)
-                lo = strip_index(n_span, n_chord, side, STRIPS_CHORD)
-                _strip_inputs(strip_in, lo, n_chord, vs0, ws, vn0, dvn, wn)
-    # pass 2: every strip's force a t + b n
-    _strip_forces(strips, strip_in, n_sides * (2 * n_span + n_chord), smooth_w, strip_f)
-    # pass 3: sums of a, b and of their f- and x-moments per segment, then the projection
-    for side in range(n_sides):
-        for seg in range(2):
-            g = 2 * side + seg
-            kin0 = work[8 * g : 8 * g + 4]
-            kin1 = work[8 * g + 4 : 8 * g + 8]
-            n_w = (work[32 + 2 * g, 0], work[32 + 2 * g, 1], work[32 + 2 * g, 2])
-            lo = strip_index(n_span, n_chord, side, STRIPS_HUM + seg)
-            sa, sb, sfa, sfb, sxa, sxb = _strip_sums(strips, strip_f, lo, n_span)
+            # a strip's force is a t + b n: sums of a, b and of their f- and x-moments
+            sa, sb, sfa, sfb, sxa, sxb = _strip_family(
+                strips, STRIPS_HUM + seg, n_span, vt0, dvt, vn0, dvn, wn, True, smooth_w, strip_f
+            )
             # Σ df, Σ f df, Σ x df
             s_f = _combine(sa, e_c_w, sb, n_w)
             s_ff = _combine(sfa, e_c_w, sfb, n_w)
             s_fx = _combine(sxa, e_c_w, sxb, n_w)
             if seg == 1 and ints[F_CHORDWISE] != 0:
-                e_s_w = (work[33 + 2 * g, 0], work[33 + 2 * g, 1], work[33 + 2 * g, 2])
-                lo = strip_index(n_span, n_chord, side, STRIPS_CHORD)
-                sa, sb, sxa, sxb, sfa, sfb = _strip_sums(strips, strip_f, lo, n_chord)
+                # v_s: a rigid segment does not stretch, so dv·e_s = 0 and v_s varies with x only
+                vs0 = _dot(v0, e_s_w)
+                ws = _dot(w_c, e_s_w)
+                sa, sb, sxa, sxb, sfa, sfb = _strip_family(
+                    strips, STRIPS_CHORD, n_chord, vs0, ws, vn0, dvn, wn, False, smooth_w, strip_f
+                )
                 s_f = _add(s_f, _combine(sa, e_s_w, sb, n_w))
                 s_ff = _add(s_ff, _combine(sfa, e_s_w, sfb, n_w))
                 s_fx = _add(s_fx, _combine(sxa, e_s_w, sxb, n_w))
@@ -653,21 +609,9 @@ def aero_forces(
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _strip_inputs(strip_in, lo, n, v_in0, dv_in, vn0, dvn, wn):
-    """Give strips lo … lo + n − 1 their segment's velocities (strip_in's SI_* rows): along
-    the family's in-plane axis v_in0 + o dv_in, normal vn0 + f dvn + x wn (m/s)."""
-    for i in range(lo, lo + n):
-        strip_in[SI_VIN0, i] = v_in0
-        strip_in[SI_DVIN, i] = dv_in
-        strip_in[SI_VN0, i] = vn0
-        strip_in[SI_DVN, i] = dvn
-        strip_in[SI_WN, i] = wn
-
-
-@nb.njit(cache=True, error_model="numpy")
-def _strip_forces(strips, strip_in, n, smooth_w, strip_f):
-    """The first n strips' forces a t + b n (t the family's in-plane axis, n the normal) and
-    points of action p into strip_f (3, ≥ n), from their segments' velocities (strip_in).
+def _strip_family(strips, fam, n, v_in0, dv_in, vn0, dvn, wn, spanwise, smooth_w, strip_f):
+    """One segment's strips of family ``fam``: Σ a, Σ b, Σ o·a, Σ o·b, Σ p·a, Σ p·b over its n
+    strips, the force of each being a t + b n (t the family's in-plane axis, n the normal).
 
     o is the strip's place along the family's axis (``ST_AT``: the span fraction f of a spanwise
     strip, the chord offset x of a chordwise one), v_in0 + o dv_in its velocity along t
@@ -675,55 +619,48 @@ def _strip_forces(strips, strip_in, n, smooth_w, strip_f):
     velocity (the quarter chord, or the quarter of the local span, behind the leading edge:
     aerobat.planform); its normal velocity is vn0 + f dvn + x wn.
 
-    No dependence between strips, and the family a select (``ST_SPANWISE``): LLVM vectorises
-    the loop (selects, no conditional load, no division check under the numpy error model).
+    Two passes: the forces strip by strip into strip_f (3, ≥ n), with no dependence between
+    strips, so LLVM vectorises it (selects, no conditional load, no division check under the
+    numpy error model); then the sums in strip order.
 
     smooth_w > 0 is the smooth model (:func:`aerobat.aero.strip_force_components_smooth`): its
     force acts at the blend ½ (lead + trail) + ½ (lead − trail) S(v_in) of the two points
-    instead of the select. The model is chosen once, outside the strip loops, so the seed's
-    loop is the same code as without the smooth one.
+    instead of the select. The model is chosen once per family, outside the strip loops, so
+    the seed's loop is the same code as without the smooth one.
     """
     if smooth_w > 0.0:
         for i in range(n):
-            o = strips[ST_AT, i]
-            lead = strips[ST_LEAD, i]
-            trail = strips[ST_TRAIL, i]
-            v_in = strip_in[SI_VIN0, i] + o * strip_in[SI_DVIN, i]
+            o = strips[fam, ST_AT, i]
+            lead = strips[fam, ST_LEAD, i]
+            trail = strips[fam, ST_TRAIL, i]
+            v_in = v_in0 + o * dv_in
             p = 0.5 * (lead + trail) + 0.5 * (lead - trail) * smooth_sign(v_in, smooth_w)
-            spanwise = strips[ST_SPANWISE, i] != 0.0
             f = o if spanwise else p
             x = p if spanwise else o
-            vn = strip_in[SI_VN0, i] + f * strip_in[SI_DVN, i] + x * strip_in[SI_WN, i]
-            a, b = strip_force_components_smooth(vn, v_in, strips[ST_K, i], smooth_w)
+            a, b = strip_force_components_smooth(
+                vn0 + f * dvn + x * wn, v_in, strips[fam, ST_K, i], smooth_w
+            )
             strip_f[0, i] = a
             strip_f[1, i] = b
             strip_f[2, i] = p
     else:
         for i in range(n):
-            o = strips[ST_AT, i]
-            lead = strips[ST_LEAD, i]
-            trail = strips[ST_TRAIL, i]
-            v_in = strip_in[SI_VIN0, i] + o * strip_in[SI_DVIN, i]
+            o = strips[fam, ST_AT, i]
+            lead = strips[fam, ST_LEAD, i]
+            trail = strips[fam, ST_TRAIL, i]
+            v_in = v_in0 + o * dv_in
             p = lead if v_in >= 0.0 else trail
-            spanwise = strips[ST_SPANWISE, i] != 0.0
             f = o if spanwise else p
             x = p if spanwise else o
-            vn = strip_in[SI_VN0, i] + f * strip_in[SI_DVN, i] + x * strip_in[SI_WN, i]
-            a, b = strip_force_components(vn, v_in, strips[ST_K, i])
+            a, b = strip_force_components(vn0 + f * dvn + x * wn, v_in, strips[fam, ST_K, i])
             strip_f[0, i] = a
             strip_f[1, i] = b
             strip_f[2, i] = p
-
-
-@nb.njit(cache=True, error_model="numpy")
-def _strip_sums(strips, strip_f, lo, n):
-    """Σ a, Σ b, Σ o·a, Σ o·b, Σ p·a, Σ p·b over strips lo … lo + n − 1 (one segment's family),
-    in strip order, from :func:`_strip_forces`."""
     sa = sb = soa = sob = spa = spb = 0.0
-    for i in range(lo, lo + n):
+    for i in range(n):
         a = strip_f[0, i]
         b = strip_f[1, i]
-        o = strips[ST_AT, i]
+        o = strips[fam, ST_AT, i]
         p = strip_f[2, i]
         sa += a
         sb += b

@@ -134,7 +134,7 @@ class Workspace(NamedTuple):
 def new_workspace(m, n_y, n_q):
     n_r = m.ks.dep_col.shape[0]
     return Workspace(
-        new_scratch(m.strips.shape[1]),
+        new_scratch(m.strips.shape[2]),
         np.empty((2, n_q)),
         np.empty((2, n_q)),
         np.empty(n_r),
@@ -476,7 +476,6 @@ def state_derivative(m, y, r_wb, q1, ws=None, ks_closed=False):
         sc.work_a,
         sc.total,
         sc.strip_f,
-        sc.strip_in,
     )
     vdot = ws.vdot
     q_scale = 2.0 if mirror else 1.0  # mirrored: q is the left wing's, h already doubled
@@ -580,7 +579,6 @@ def evaluate_terms(m, y, r_wb, q1):
         sc.work_a,
         sc.total,
         sc.strip_f,
-        sc.strip_in,
     )
     return Terms(
         ydot,

@@ -270,7 +270,6 @@ def observe(m, t, y, r_wb, q1, row, ws=None):
         sc.work_a,
         sc.total,
         sc.strip_f,
-        sc.strip_in,
     )
     # the ω_B rows of Q_aero: Σ r × f about the body origin, in B (aero_forces)
     row[C_AERO_M : C_AERO_M + 3] = scratch[7:10]
@@ -375,9 +374,8 @@ def pack_planform(
 
     Returns
     -------
-    strips : (N_ST, 2 (2 n_span + n_chord)) array
-        ``dynamics.ST_*`` of both wings' strips (``dynamics.strip_index``; see
-        :mod:`aerobat.planform`).
+    strips : (3, 4, max(n_span, n_chord)) array
+        ``dynamics.STRIPS_*`` × ``dynamics.ST_*`` (see :mod:`aerobat.planform`).
     plates : list of PlateProperties
         Humerus, radius (segment frames).
     coms : (2, 3) array
@@ -388,30 +386,28 @@ def pack_planform(
     outlines = [_outline(seg) for seg in pf.outlines_mm(1000.0 * ph.chord_m)]
     ends = (l_elbow, l_tip)
     k = 0.5 * ph.rho_kg_m3 * ae.scale
-    strips = np.zeros((dyn.N_ST, 2 * (2 * ae.n_span + ae.n_chord)))
+    n = max(ae.n_span, ae.n_chord)
+    strips = np.zeros((3, 4, n))
     plates, coms = [], np.zeros((2, 3))
-
-    def put(family: int, at, lead, trail, area, spanwise: bool) -> None:
-        for side in range(2):  # the right wing's strips: the same numbers (its mirror image)
-            lo = dyn.strip_index(ae.n_span, ae.n_chord, side, family)
-            cols = slice(lo, lo + len(at))
-            strips[dyn.ST_AT, cols] = at
-            strips[dyn.ST_LEAD, cols] = lead
-            strips[dyn.ST_TRAIL, cols] = trail
-            strips[dyn.ST_K, cols] = k * area
-            strips[dyn.ST_SPANWISE, cols] = 1.0 if spanwise else 0.0
-
     for seg, (outline, end) in enumerate(zip(outlines, ends, strict=True)):
         span = float(np.hypot(end[1], end[2]))
         sp = spanwise_strips(outline, span, ae.n_span)
-        put(dyn.STRIPS_HUM + seg, sp.f, sp.x_le_leads, sp.x_te_leads, sp.area, True)
+        row = strips[dyn.STRIPS_HUM + seg]
+        row[dyn.ST_AT, : ae.n_span] = sp.f
+        row[dyn.ST_LEAD, : ae.n_span] = sp.x_le_leads
+        row[dyn.ST_TRAIL, : ae.n_span] = sp.x_te_leads
+        row[dyn.ST_K, : ae.n_span] = k * sp.area
         plate = plate_properties(outline, end)
         plates.append(plate)
         coms[seg] = plate.centroid
         if pf.mass_placement == "bone":
             coms[seg, 0] = 0.0
     ch = chordwise_strips(outlines[1], float(np.hypot(l_tip[1], l_tip[2])), ae.n_chord)
-    put(dyn.STRIPS_CHORD, ch.x, ch.f_tip_leads, ch.f_pivot_leads, ch.area, False)
+    row = strips[dyn.STRIPS_CHORD]
+    row[dyn.ST_AT, : ae.n_chord] = ch.x
+    row[dyn.ST_LEAD, : ae.n_chord] = ch.f_tip_leads
+    row[dyn.ST_TRAIL, : ae.n_chord] = ch.f_pivot_leads
+    row[dyn.ST_K, : ae.n_chord] = k * ch.area
     return strips, plates, coms
 
 
