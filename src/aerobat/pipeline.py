@@ -162,15 +162,17 @@ class Budgets:
 
 
 #: a smoke run of every stage in about a minute: no gait search (the reference gait and θ_y),
-#: 8 pitch-gain rollouts (one CMA-ES generation for 4 FDCs) started at the reference's K_c, 2
-#: gains of the robust cost (8 rollouts), the synthesis re-linearised once with its gain in the
-#: loop; the disturbed flights from two starts (+10°, the kick), 3.5 s (the error from 3 s: the
-#: last five wingbeats)
+#: 8 pitch-gain rollouts of 2 s (one CMA-ES generation for 4 FDCs; the seed's transient
+#: settles in about 2 s) started at the reference's K_c, 2 gains of the robust cost (8
+#: rollouts), the synthesis re-linearised once with its gain in the loop; the disturbed flights
+#: from two starts (+10°, the kick), 3.5 s (the error from 3 s: the last five wingbeats). The
+#: reference gait's flight and trims are the full run's (a quick folder resumed as a full run
+#: reuses them)
 QUICK = Budgets(
     gait=0,
     pitch=8,
     gait_t_end_s=0.5,
-    pitch_t_end_s=3.0,
+    pitch_t_end_s=2.0,
     trim_fdc_bounds=False,
     trim_curves=False,
     settle_beats=5,
