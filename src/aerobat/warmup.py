@@ -77,6 +77,26 @@ def _compile_rollout() -> None:
     )
 
 
+def _linkage_batches(rigid) -> None:
+    """The linkage's kernels over many configurations (the wingbeat and sensitivity plots,
+    ``design fit``), and its accelerations, on two configurations of ``rigid``."""
+    from aerobat.linkage import assemble_many, point_positions, sensitivities, vector_pairs
+
+    _, q = rigid.sweep(np.asarray(rigid.fdc_nominal_m), points=2)
+    pk = rigid.packed
+    fdcs = np.tile(np.asarray(rigid.fdc_nominal_m, float), (len(q), 1))
+    assemble_many(pk, q, q[:, pk.crank_link[0]], fdcs)
+    point_positions(pk, q)
+    pairs = np.array([[0, 1, 0, 1]], dtype=np.int64)
+    vector_pairs(pk, q, pairs)
+    d_packed = {
+        name: np.zeros((1, *getattr(pk, name).shape))
+        for name in ("lengths0", "term_phi", "point_ground", "crank_phase")
+    }
+    sensitivities(pk, q, d_packed, np.zeros((len(q), 1, len(pk.fdc_len))), pairs)
+    rigid.accelerations(q[0], np.zeros_like(q[0]), 0.0)
+
+
 def warm_up(log: Callable[[str], None] = lambda m: None) -> dict[str, float]:
     """Compile (or load from the cache) every kernel a flight, a linkage sweep and the
     analysis's term-by-term evaluation use.
@@ -113,6 +133,7 @@ def warm_up(log: Callable[[str], None] = lambda m: None) -> dict[str, float]:
     step("linkage (pack a design)", lambda: packed.append(S.pack_model(design, Settings())))
     rigid = build(design, "rigid")
     step("linkage sweep", lambda: rigid.sweep(np.asarray(rigid.fdc_nominal_m), points=8))
+    step("linkage batches (plots, design fit)", lambda: _linkage_batches(rigid))
     rollout.join()
     walls["rollout"] = time.perf_counter() - t_start
     log(f"rollout (its own process, from the start): {walls['rollout']:.1f} s")
