@@ -20,14 +20,13 @@ reproduce: $(STAMP)
 
 # In two steps: the package's own dependencies (pyproject's [project] dependencies) first,
 # then the kernels compile from src/ (the warm-up, its log in .venv/warmup.log) while the
-# package and its extras install
+# package and its extras install (niced: the rollout's compile is the longest step)
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies'], sep='\n')" > $(VENV)/core-requirements.txt
 	$(BIN)/python -m pip install --quiet -r $(VENV)/core-requirements.txt
 	PYTHONPATH=src $(WARMUP) > $(VENV)/warmup.log 2>&1 & warm=$$!; \
-	$(BIN)/python -m pip install --quiet -e '.[dev,ray,anim,gym]'; installed=$$?; \
+	nice -n 10 $(BIN)/python -m pip install --quiet -e '.[dev,ray,anim,gym]'; installed=$$?; \
 	wait $$warm; warmed=$$?; cat $(VENV)/warmup.log; \
 	test $$installed -eq 0 && test $$warmed -eq 0
 	touch $(STAMP)

@@ -13,6 +13,7 @@ it returns in about 2 s.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -97,7 +98,9 @@ def _linkage_batches(rigid) -> None:
     rigid.accelerations(q[0], np.zeros_like(q[0]), 0.0)
 
 
-def warm_up(log: Callable[[str], None] = lambda m: None) -> dict[str, float]:
+def warm_up(
+    log: Callable[[str], None] = lambda m: None, yield_to_rollout: int = 0
+) -> dict[str, float]:
     """Compile (or load from the cache) every kernel a flight, a linkage sweep and the
     analysis's term-by-term evaluation use.
 
@@ -105,6 +108,14 @@ def warm_up(log: Callable[[str], None] = lambda m: None) -> dict[str, float]:
     ``mimic`` (the linkage's kernels), so an empty cache takes about the longer of the two.
     Every kernel is compiled for the argument types every caller passes (one compiled copy
     each: see ``aerobat.dynamics.BOTH``), so this covers every design.
+
+    Parameters
+    ----------
+    yield_to_rollout
+        Once the rollout's process has started, lower this process's priority by this much
+        (``os.nice``): the rollout's compile is the longest, so on a busy machine it gets the
+        core first. 0 (the default) leaves the priority alone; ``python -m aerobat.warmup``
+        passes 10.
 
     Returns
     -------
@@ -128,6 +139,8 @@ def warm_up(log: Callable[[str], None] = lambda m: None) -> dict[str, float]:
     rollout = multiprocessing.get_context("spawn").Process(target=_compile_rollout)
     t_start = time.perf_counter()
     rollout.start()
+    if yield_to_rollout:
+        os.nice(yield_to_rollout)
     design = load_design("mimic")
     packed: list = []
     step("linkage (pack a design)", lambda: packed.append(S.pack_model(design, Settings())))
@@ -148,7 +161,7 @@ def warm_up(log: Callable[[str], None] = lambda m: None) -> dict[str, float]:
 
 def main() -> int:
     t0 = time.perf_counter()
-    warm_up(lambda m: print(m, flush=True))
+    warm_up(lambda m: print(m, flush=True), yield_to_rollout=10)
     print(f"kernels ready in {time.perf_counter() - t0:.1f} s", flush=True)
     return 0
 
