@@ -1,8 +1,8 @@
 """Compile the kernels once into numba's cache, before anything else needs them.
 
 On an empty cache the first flight compiles the linkage's kernels (packing a design) and the
-rollout with everything it calls: about 1.5 min of one core (the rollout alone ~1 min). Two processes that start at the
-same time on an empty cache (the test suite's workers, an optimisation's pool) would each
+rollout with everything it calls: about 1.5 min of one core (the rollout alone ~1 min). Two
+processes that start at the same time on an empty cache (the test suite's workers, an optimisation's pool) would each
 compile the same code, since numba has no lock across processes; running this first makes
 them load the compiled code instead (about 1 s). ``make test`` and ``make`` run it first.
 
