@@ -2,9 +2,10 @@
 
 On an empty cache the first flight compiles the linkage's kernels (packing a design) and the
 rollout with everything it calls: about 1.5 min of one core (the rollout alone ~1 min). Two
-processes that start at the same time on an empty cache (the test suite's workers, an optimisation's pool) would each
-compile the same code, since numba has no lock across processes; running this first makes
-them load the compiled code instead (about 1 s). ``make test`` and ``make`` run it first.
+processes that start at the same time on an empty cache (the test suite's workers, an
+optimisation's pool) would each compile the same code, since numba has no lock across
+processes; running this first makes them load the compiled code instead (about 1 s).
+``make test`` and ``make`` run it first.
 
 ``python -m aerobat.warmup`` prints what it compiled and how long each took; on a warm cache
 it returns in about 2 s.
