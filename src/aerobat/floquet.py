@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aerobat.outcome import AnswerIsNo
+
 BatchMap = Callable[[np.ndarray], np.ndarray]
 
 
@@ -55,9 +57,10 @@ def forward_jacobian(P: BatchMap, x: np.ndarray, step: np.ndarray, fx: np.ndarra
     return ((out - fx[None, :]) / step[:, None]).T
 
 
-class FloquetError(RuntimeError):
+class FloquetError(AnswerIsNo):
     """The map failed (a non-finite value) where the analysis needs it: at the first guess,
-    or within a difference step of the best state, so no monodromy matrix exists there."""
+    or within a difference step of the best state, so no monodromy matrix exists there; or no
+    orbit was found. An answer (exit 3 from the CLI, :mod:`aerobat.outcome`), not bad input."""
 
 
 #: how a periodic-orbit solve ended (FixedPoint.status)

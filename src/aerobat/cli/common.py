@@ -31,15 +31,15 @@ from aerobat.io import OutputExistsError, OutputPathError, is_input_error
 from aerobat.limits import MAX_ROLLOUTS, MAX_SWEEP_POINTS, LimitError
 from aerobat.linkage import LinkageError
 from aerobat.optimize.cmaes import GAIT_ROLLOUTS, PITCH_ROLLOUTS
+from aerobat.outcome import EXIT_ANSWER_NO as EXIT_ANSWER_NO
+from aerobat.outcome import EXIT_BAD_INPUT as EXIT_BAD_INPUT
+from aerobat.outcome import EXIT_MACHINE_FAULT as EXIT_MACHINE_FAULT
 
 # the signal handling lives in aerobat.signals (light, for the entry point); re-exported here
 from aerobat.signals import STOP_SIGNALS as STOP_SIGNALS
 from aerobat.signals import Interrupted as Interrupted
 from aerobat.signals import StopRequest as StopRequest
 from aerobat.signals import stop_signals as stop_signals
-
-EXIT_BAD_INPUT = 2  # as click's usage errors
-EXIT_MACHINE_FAULT = 1  # a full disk, an I/O error: the machine's fault, not the input
 
 
 def _flags_show_no_value_type() -> None:
