@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from aerobat import dynamics as dyn
-from aerobat.control import fdc_references, pitch_angle, roll_angle
+from aerobat.control import fdc_references, pitch_angle, roll_angle, yaw_angle
 from aerobat.design import DesignError, load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import simulate
@@ -62,6 +62,56 @@ def test_the_rate_columns_act_on_the_body_rates_and_the_yaw_rate_reference():
     assert out[0, 1] == 0.008 and out[1, 0] == 0.010
 
 
+def test_the_heading_column_acts_on_the_wrapped_heading_error():
+    """ψ_ref − ψ the short way round: a heading of 179° against a reference of −179° is an
+    error of −2°, not 358°."""
+    fdc = _fdc_rows()
+    k_psi = np.array([1e-3, -5e-4])  # m/rad, left wing
+    fdc[dyn.FDC_K + dyn.ATT_HEADING] = k_psi
+    fdc[dyn.FDC_K + dyn.N_ATT + dyn.ATT_HEADING] = -k_psi
+    s = np.zeros(dyn.N_S)
+    s[dyn.S_HEADING_REF] = math.radians(-179.0)
+    out = fdc_references(
+        fdc,
+        s,
+        dyn.CTRL_ATTITUDE,
+        rotation_zyx(math.radians(179.0), 0.0, 0.0),
+        np.zeros(3),
+        np.empty((2, 2)),
+    )
+    e = math.radians(2.0)  # -179° - 179° = -358° = +2°
+    np.testing.assert_allclose(out[0] - fdc[dyn.FDC_ZP], k_psi * e, rtol=1e-9)
+    np.testing.assert_allclose(out[1] - fdc[dyn.FDC_ZP], -k_psi * e, rtol=1e-9)
+
+
+def test_a_gain_file_without_the_heading_column_flies_bit_for_bit_as_with_a_zero_one(tmp_path):
+    """A gain written before the heading column (five states) reads with heading gain 0, and a
+    zero heading column changes no flight: the heading term is added last."""
+    design = load_design("mimic")
+    n_f = len(design.fdcs)
+    k = np.zeros((2 * n_f, len(ATTITUDE_STATES)))
+    k[:n_f, 0], k[n_f:, 0] = 0.05, -0.05
+    k[:n_f, 1] = k[n_f:, 1] = KC
+    new = AttitudeGains(design.name, "", tuple(design.fdcs), k, pitch_ref_deg=33.0)
+    raw = new.to_json()
+    raw.pop("design_sha256")
+    raw["states"], raw["units"] = raw["states"][:5], raw["units"][:5]
+    raw["gain"] = [row[:5] for row in raw["gain"]]
+    raw["reference"].pop("heading_deg")
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(raw))
+    old = load_gains(path, design)
+    assert old.gain_mm.shape == (2 * n_f, 6) and np.all(old.gain_mm[:, 5] == 0.0)
+    base = Settings().with_overrides(sim={**SHORT, "roll_deg": 5.0, "yaw_rate_rad_s": 0.5})
+    a, b = simulate(design, old.apply(base)), simulate(design, new.apply(base))
+    five = base.with_overrides(
+        control={"controller": "attitude", "attitude_gain": tuple(tuple(r[:5]) for r in k)}
+    )
+    assert five.control.attitude_gain == tuple(tuple(r) for r in k)  # padded with heading 0
+    for name in ("x_W", "R_WB", "omega_B", "fdc_length"):
+        assert np.array_equal(a[name], b[name]), name
+
+
 def test_roll_and_pitch_are_the_zyx_angles_of_r_wb():
     rng = np.random.default_rng(3)
     for _ in range(20):
@@ -70,6 +120,7 @@ def test_roll_and_pitch_are_the_zyx_angles_of_r_wb():
         assert roll_angle(r) == pytest.approx(ph, abs=1e-12)
         assert pitch_angle(r) == pytest.approx(th, abs=1e-12)
         assert euler_zyx(r)[2] == pytest.approx(roll_angle(r), abs=1e-14)
+        assert yaw_angle(r) == pytest.approx(psi, abs=1e-12)
 
 
 @pytest.mark.parametrize("roll_deg", [0.0, 4.0])
@@ -149,7 +200,7 @@ def test_a_gain_file_round_trips(tmp_path):
         ({"design_sha256": "0" * 64}, "design_sha256"),
         ({"states": ["pitch", "roll", "roll rate", "pitch rate", "yaw rate"]}, "'states'"),
         ({"inputs": gain_inputs(["a", "b", "c", "d"])}, "'inputs'"),
-        ({"gain": [[float("nan")] + [0.0] * 4] + [[0.0] * 5] * 7}, "'gain[0][0]' = nan"),
+        ({"gain": [[float("nan")] + [0.0] * 5] + [[0.0] * 6] * 7}, "'gain[0][0]' = nan"),
         ({"reference": {"pitch_deg": float("inf")}}, "reference.pitch_deg"),
         ({"kind": "something else"}, "not an attitude gain file"),
     ],

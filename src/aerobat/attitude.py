@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from aerobat import dynamics as dyn
-from aerobat import floquet
+from aerobat import floquet, lawdesign
 from aerobat import sim as S
 from aerobat import stability as st
 from aerobat.design import Design, DesignError, load_design
@@ -58,8 +58,11 @@ from aerobat.flight import Trajectory, _split
 from aerobat.gains import AttitudeGains, design_sha256
 from aerobat.sim import ATTITUDE_STATES
 
-#: the lateral measurements of the law (its antisymmetric columns) and the longitudinal one
-LATERAL_MEASURED = ("roll", "roll rate", "yaw rate")
+#: the lateral measurements of the law (its antisymmetric columns), by their names on the
+#: wingbeat map, with the gain column of each; the heading ("yaw" on the map) is measured where
+#: the map keeps it (:class:`~aerobat.stability.WingbeatMap` ``heading``)
+LATERAL_MEASURED = ("roll", "roll rate", "yaw rate", "yaw")
+GAIN_COLUMN = {"roll": "roll", "roll rate": "roll rate", "yaw rate": "yaw rate", "yaw": "heading"}
 PITCH_COLUMN = ATTITUDE_STATES.index("pitch")
 #: the done-when of issue 21: roll and pitch wingbeat means within this of their references
 #: from HOLD_FROM_S, the yaw rate's within YAW_RATE_TOL_RAD_S from YAW_FROM_S
@@ -67,6 +70,9 @@ ANGLE_TOL_DEG = 3.0
 HOLD_FROM_S = 2.0
 YAW_RATE_TOL_RAD_S = 0.1
 YAW_FROM_S = 3.0
+#: issue 27's heading law: the wingbeat-mean heading within this of ψ_ref from HEADING_FROM_S
+HEADING_TOL_DEG = 3.0
+HEADING_FROM_S = 3.0
 #: the flights of docs/attitude.md
 CROSSWIND_M_S = (-2.0, 0.5, 0.0)
 START_ROLL_DEG = 10.0
@@ -101,13 +107,14 @@ def pitch_gain_mm(kc_mm_per_deg, n_f: int) -> np.ndarray:
     return k
 
 
-def with_lateral(gain_mm: np.ndarray, g_lat_mm: np.ndarray) -> np.ndarray:
-    """gain_mm with the lateral columns set from g_lat (n_f, 3) (the left wing's, mm/deg and
-    mm/(deg/s) on :data:`LATERAL_MEASURED`); the right wing's the opposite (mirror)."""
+def with_lateral(gain_mm: np.ndarray, g_lat_mm: np.ndarray, measured=LATERAL_MEASURED[:3]):
+    """gain_mm with the lateral columns set from g_lat (n_f, k) (the left wing's, mm/deg and
+    mm/(deg/s) on the ``measured`` states of the map, :data:`LATERAL_MEASURED`); the right
+    wing's the opposite (mirror)."""
     out = np.array(gain_mm, float)
     n_f = out.shape[0] // 2
-    for c, name in enumerate(LATERAL_MEASURED):
-        col = ATTITUDE_STATES.index(name)
+    for c, name in enumerate(measured):
+        col = ATTITUDE_STATES.index(GAIN_COLUMN[name])
         out[:n_f, col] = g_lat_mm[:, c]
         out[n_f:, col] = -g_lat_mm[:, c]
     return out
@@ -118,14 +125,18 @@ def with_lateral(gain_mm: np.ndarray, g_lat_mm: np.ndarray) -> np.ndarray:
 
 
 def air_maps(
-    design: Design, settings: Settings, section: st.WingbeatMap, workers=None
+    design: Design,
+    settings: Settings,
+    section: st.WingbeatMap,
+    workers=None,
+    heading: bool | None = None,
 ) -> tuple[st.WingbeatMap, st.WingbeatMap]:
     """(symmetric, full) wingbeat maps of the settings in still air (the wind set to 0: the
-    heading cyclic, velocities air-relative in the heading frame), sharing ``section``'s crank
-    angle and KS warm start (module docstring)."""
+    heading cyclic unless ``heading`` keeps it, velocities air-relative in the heading frame),
+    sharing ``section``'s crank angle and KS warm start (module docstring)."""
     still = settings.with_overrides(aero={"wind_m_s": (0.0, 0.0, 0.0)})
     sym = st.WingbeatMap(design, still, symmetric=True, workers=workers)
-    full = st.WingbeatMap(design, still, symmetric=False, workers=workers)
+    full = st.WingbeatMap(design, still, symmetric=False, workers=workers, heading=heading)
     sym.adopt(section)
     full.adopt(section)
     return sym, full
@@ -152,52 +163,16 @@ def scaled_residual(wmap: st.WingbeatMap, x: np.ndarray) -> float:
 # The lateral block, lifted
 
 
-@dataclass(frozen=True)
-class LateralLifted:
-    """The lateral block of the wingbeat in ``pieces`` crank turns about a symmetric orbit:
-    z_{i+1} = A_i z_i + B_i δ_i, z the antisymmetric motions (scaled, the basis N of
-    :meth:`~aerobat.stability.WingbeatMap.symmetry_bases`), δ the differential FDC
-    references (mm: left + δ, right − δ), held over piece i."""
+#: the lateral block, lifted: z the antisymmetric motions (scaled, the basis N of
+#: :meth:`~aerobat.stability.WingbeatMap.symmetry_bases`), δ the differential FDC references
+#: (mm: left + δ, right − δ), held over each piece (:func:`lateral_lifted`)
+LateralLifted = lawdesign.Lifted
 
-    a: np.ndarray  # (N, m, m)
-    b: np.ndarray  # (N, m, n_f)
-    names: list[str]  # the antisymmetric motions
-    input_names: list[str]
-    scale: np.ndarray  # (m,) the section scale of each motion (its unit state's)
 
-    @property
-    def pieces(self) -> int:
-        return self.a.shape[0]
-
-    def held(self) -> tuple[np.ndarray, np.ndarray]:
-        """(A, B) per wingbeat with δ held over it."""
-        m, k = self.b.shape[1:]
-        a_t, b_t = np.eye(m), np.zeros((m, k))
-        for a, b in zip(self.a, self.b, strict=True):
-            a_t, b_t = a @ a_t, a @ b_t + b
-        return a_t, b_t
-
-    def closed_loop(self, gain: np.ndarray) -> np.ndarray:
-        """Π (A_i − B_i gain), gain (n_f, m) in mm per scaled state."""
-        out = np.eye(self.a.shape[1])
-        for a, b in zip(self.a, self.b, strict=True):
-            out = (a - b @ gain) @ out
-        return out
-
-    def reachability(self) -> np.ndarray:
-        """[Φ_{N−1..1} B_0, …, B_{N−1}] (m, N n_f): where one wingbeat of piecewise δ moves z."""
-        cols, phi = [], np.eye(self.a.shape[1])
-        for a, b in zip(self.a[::-1], self.b[::-1], strict=True):
-            cols.append(phi @ b)
-            phi = phi @ a
-        return np.hstack(cols[::-1])
-
-    def measured(self) -> np.ndarray:
-        """C (3, m): the rows of z that the law measures (:data:`LATERAL_MEASURED`)."""
-        c = np.zeros((len(LATERAL_MEASURED), len(self.names)))
-        for i, name in enumerate(LATERAL_MEASURED):
-            c[i, self.names.index(name)] = 1.0
-        return c
+def measured_names(lifted: lawdesign.Lifted) -> tuple[str, ...]:
+    """The states of the lateral block the law measures: :data:`LATERAL_MEASURED` that the map
+    keeps (the heading only where the map keeps it)."""
+    return tuple(n for n in LATERAL_MEASURED if n in lifted.names)
 
 
 def _differential_input(model: dyn.Model, j: int, delta_mm: float) -> dyn.Model:
@@ -232,7 +207,7 @@ def lateral_lifted(
     proj = diff @ n_anti  # (pieces, m + n_f, m): onto the antisymmetric basis
     a = np.transpose(proj[:, :m], (0, 2, 1))
     b = np.transpose(proj[:, m:], (0, 2, 1))
-    return LateralLifted(
+    return lawdesign.Lifted(
         a=a,
         b=b,
         names=list(anti_names),
@@ -245,78 +220,24 @@ def lateral_lifted(
 # Controllability, projection
 
 
-def pbh(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(λ, σ): for every eigenvalue λ of A (largest |λ| first), σ_min([λI − A, B]) — the PBH
-    test's distance: 0 when no input moves the mode (uncontrollable)."""
-    values = np.linalg.eigvals(a)
-    values = values[np.argsort(-np.abs(values), kind="stable")]
-    n = a.shape[0]
-    sig = np.array(
-        [np.linalg.svd(np.hstack([lam * np.eye(n) - a, b]), compute_uv=False)[-1] for lam in values]
-    )
-    return values, sig
-
-
-def modal_inputs(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(λ, v, |w B|): eigenvalues, right eigenvectors (unit) and, per mode, the norm of its
-    left eigenvector w (w v = 1) times B: how far a unit input held a wingbeat moves the mode's
-    amplitude."""
-    values, vectors = np.linalg.eig(a)
-    order = np.argsort(-np.abs(values), kind="stable")
-    values, vectors = values[order], vectors[:, order]
-    vectors = vectors / np.linalg.norm(vectors, axis=0, keepdims=True)
-    left = np.linalg.inv(vectors)
-    return values, vectors, np.linalg.norm(left @ b, axis=1)
-
-
-def _rho(m: np.ndarray) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(m))))
+pbh = lawdesign.pbh
+modal_inputs = lawdesign.modal_inputs
+_rho = lawdesign.rho
 
 
 def project_gain(
-    lifted: LateralLifted,
+    lifted: lawdesign.Lifted,
     q: np.ndarray,
     r_fdc: float,
     g0: np.ndarray,
     bound: np.ndarray,
     g_base: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The measured-structure gain G (n_f, 3) (mm per scaled measurement) minimising the lifted
-    closed loop's LQR cost trace(X), X = Mᵀ X M + Q + r_fdc Cᵀ Gᵀ G C, M = Π (A_i − B_i (G −
-    G_base) C) (G_base: the gain already in the kernel's loop of the linearisation); Powell
-    from g0 within ±bound (per column). Returns (G, M)."""
-    from scipy.linalg import solve_discrete_lyapunov
-    from scipy.optimize import minimize
-
-    c = lifted.measured()
-    g_base = np.zeros_like(g0) if g_base is None else g_base
-    shape = g0.shape
-
-    def loop(flat):
-        return lifted.closed_loop((flat.reshape(shape) - g_base) @ c)
-
-    def cost(flat):
-        m_cl = loop(flat)
-        rho = _rho(m_cl)
-        if rho >= 1.0:
-            return 1e12 * rho
-        g = flat.reshape(shape) @ c
-        try:
-            x = solve_discrete_lyapunov(m_cl.T, q + r_fdc * g.T @ g)
-        except (ValueError, np.linalg.LinAlgError):
-            return 1e12
-        return float(np.trace(x))
-
-    lim = np.broadcast_to(bound, shape).ravel()
-    start = np.clip(g0.ravel(), -lim, lim)
-    res = minimize(
-        cost,
-        start,
-        method="Powell",
-        bounds=list(zip(-lim, lim, strict=True)),
-        options={"xtol": 1e-6, "ftol": 1e-10, "maxfev": 6000},
-    )
-    return res.x.reshape(shape), loop(res.x)
+    """The measured-structure gain G (n_f, k) (mm per scaled measurement of
+    :func:`measured_names`): :func:`aerobat.lawdesign.project` within ±bound (per column).
+    Returns (G, M)."""
+    c = lifted.rows(measured_names(lifted))
+    return lawdesign.project(lifted, c, q, r_fdc, g0, bound, g_base, ftol=1e-10, maxfev=6000)
 
 
 def _labelled(values, vectors, names) -> list[dict]:
@@ -394,6 +315,8 @@ def synthesize_attitude(
     pitch_ref_deg: float | None = None,
     q_roll: float = 1.0,
     q_yaw_rate: float = 1.0,
+    q_heading: float = 1.0,
+    heading: bool = True,
     q_other: float = 1e-4,
     r_fdc: float = 1e-3,
     bound_mm_per_deg: float = 2.0,
@@ -414,11 +337,16 @@ def synthesize_attitude(
         irrelevant to the orbit (module docstring) and is dropped for the orbit search.
     kc_mm_per_deg, pitch_ref_deg
         The pitch column; None: :func:`aerobat.stability.synthesize_kc` designs it.
-    q_roll, q_yaw_rate, q_other, r_fdc
-        LQR weights on the scaled roll (rad²) and yaw rate ((rad/s / 0.1 ω)²), every other
-        lateral state, and each differential reference (mm²).
+    q_roll, q_yaw_rate, q_heading, q_other, r_fdc
+        LQR weights on the scaled roll (rad²), yaw rate ((rad/s / 0.1 ω)²) and heading (rad²),
+        every other lateral state, and each differential reference (mm²).
+    heading
+        Measure and hold the heading (the law's heading column; the lateral block then keeps
+        the heading ψ, neutral in open loop). False: the law of before, roll and the rates
+        only, whose heading drifts.
     bound_mm_per_deg
-        |G| bound of the roll column, mm/deg (the rate columns: the same per deg/s × 0.1 ω/1).
+        |G| bound of the roll and heading columns, mm/deg (the rate columns: the same per
+        deg/s × 0.1 ω/1).
     """
     begin = time.perf_counter()
     say = progress or (lambda msg: None)
@@ -477,7 +405,7 @@ def synthesize_attitude(
         design, law_settings(search, 0 * pitch_only, pitch_ref), open_solved.wmap, workers
     )
     x_open = to_air(open_solved.wmap, open_solved.fp.x)
-    sym_law, full_law = air_maps(design, closed, sec, workers)
+    sym_law, full_law = air_maps(design, closed, sec, workers, heading=heading)
     x_sym = to_air(sec, solved.fp.x)
     e, _, _ = full_law.symmetry_bases()
     x_full = e @ x_sym
@@ -485,9 +413,9 @@ def synthesize_attitude(
     h = st.FD_STEP[base.aero.model] if step is None else step
     # the open loop's multipliers, labelled (still air: no heading multiplier)
     say("open-loop multipliers")
-    lat_open, _ = st._lateral_block(full_open, e @ x_open, h)
+    e_open, _, anti_names = full_open.symmetry_bases()  # heading cyclic: no neutral multiplier
+    lat_open, _ = st._lateral_block(full_open, e_open @ x_open, h)
     v_lat, w_lat = floquet.multipliers(lat_open)
-    _, _, anti_names = full_open.symmetry_bases()
     m_long = open_solved.fp.monodromy
     v_long, w_long = floquet.multipliers(m_long, open_solved.wmap.scale)
     a_long, b_long = st.linearise(open_solved.wmap, open_solved.fp.x, step=step)
@@ -501,12 +429,16 @@ def synthesize_attitude(
     q = q_other * np.eye(m)
     q[lifted.names.index("roll"), lifted.names.index("roll")] += q_roll
     q[lifted.names.index("yaw rate"), lifted.names.index("yaw rate")] += q_yaw_rate
+    if "yaw" in lifted.names:
+        q[lifted.names.index("yaw"), lifted.names.index("yaw")] += q_heading
     k_full, _ = st.lqr(a_h, b_h, q, r_fdc * np.eye(n_f))
-    c = lifted.measured()
-    g0 = k_full @ c.T  # (n_f, 3): the full-state gain's measured columns
+    measured = measured_names(lifted)
+    c = lifted.rows(measured)
+    g0 = k_full @ c.T  # (n_f, k): the full-state gain's measured columns
     omega = 2 * math.pi * base.control.flap_hz
-    # mm per scaled unit: roll rad (scale 1), rates rad/s (scale 0.1 ω)
-    per_deg = np.array([1.0, 0.1 * omega, 0.1 * omega]) * 180.0 / math.pi
+    # mm per scaled unit: roll and heading rad (scale 1), rates rad/s (scale 0.1 ω)
+    sc_of = {"roll": 1.0, "roll rate": 0.1 * omega, "yaw rate": 0.1 * omega, "yaw": 1.0}
+    per_deg = np.array([sc_of[n] for n in measured]) * 180.0 / math.pi
     bound = bound_mm_per_deg * per_deg
     say("projection onto roll, roll rate and yaw rate")
     g, m_cl = project_gain(lifted, q, r_fdc, g0, bound)
@@ -517,7 +449,7 @@ def synthesize_attitude(
     # (REFINE_STEP), and the gain reported is the visited one of least exact LQR cost
     from scipy.linalg import solve_discrete_lyapunov
 
-    c_meas = lifted.measured()
+    c_meas = c
 
     def exact_cost(g_v, m_v):
         if _rho(m_v) >= 1.0:
@@ -529,12 +461,13 @@ def synthesize_attitude(
     about = "the pitch law's loop (no lateral gain)"
     converged = False
     for it in range(max(1, refine)):
-        gain_mm = with_lateral(pitch_only, g / per_deg)
+        gain_mm = with_lateral(pitch_only, g / per_deg, measured)
         full_g = st.WingbeatMap(
             design,
             full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
             symmetric=False,
             workers=workers,
+            heading=heading,
         )
         full_g.adopt(full_law)
         say(f"the lateral block, lifted, with the gain in the loop (refinement {it + 1})")
@@ -561,7 +494,7 @@ def synthesize_attitude(
         about = f"the loop of the gain before (refinement {it + 1})"
     best = min(range(len(visited)), key=lambda i: visited[i][2])
     g, m_cl = visited[best][0], visited[best][1]
-    gain_mm = with_lateral(pitch_only, g / per_deg)
+    gain_mm = with_lateral(pitch_only, g / per_deg, measured)
     pred_lat = np.linalg.eigvals(m_cl)
     pred_lat = pred_lat[np.argsort(-np.abs(pred_lat), kind="stable")]
     pred_long = None
@@ -629,6 +562,7 @@ def synthesize_attitude(
         "weights": {
             "q_roll": q_roll,
             "q_yaw_rate": q_yaw_rate,
+            "q_heading": q_heading if heading else None,
             "q_other": q_other,
             "r_fdc_mm2": r_fdc,
         },
@@ -676,6 +610,7 @@ def synthesize_attitude(
         full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
         symmetric=False,
         workers=workers,
+        heading=heading,
     )
     flown_map.adopt(full_law)
     return AttitudeSynthesis(gains, data, x_full, flown_map)
@@ -813,6 +748,8 @@ def attitude_metrics(traj: Trajectory, gust_s: float | None = None) -> dict:
     ct = s.control
     period = 1.0 / ct.flap_hz
     t = traj["t"]
+    r = traj["R_WB"]
+    heading_deg = np.degrees(np.unwrap(np.arctan2(r[:, 1, 0], r[:, 0, 0])))
     out = {"ok": traj.ok, "reason": traj.reason, "t_end_s": float(t[-1]) if t.size else 0.0}
     signals = {
         "roll_deg": (
@@ -828,14 +765,19 @@ def attitude_metrics(traj: Trajectory, gust_s: float | None = None) -> dict:
             YAW_FROM_S,
             YAW_RATE_TOL_RAD_S,
         ),
+        "heading_deg": (heading_deg, ct.heading_ref_deg, HEADING_FROM_S, HEADING_TOL_DEG),
     }
+    # the heading is held only by a law that measures it (a non-zero heading column)
+    gain = ct.attitude_gain if ct.controller == "attitude" else None
+    holds_heading = gain is not None and any(row[-1] != 0.0 for row in gain)
     held = True
     for name, (x, ref, t0, tol) in signals.items():
         starts, means = wingbeat_means(t, x, period)
         late = starts >= t0 - 1e-9
         err = float(np.max(np.abs(means[late] - ref))) if late.any() else None
         ok = err is not None and err <= tol and out["t_end_s"] >= t0
-        held = held and ok and traj.ok
+        if name != "heading_deg" or holds_heading:
+            held = held and ok and traj.ok
         out[name] = {
             "max_error_from": err,
             "from_s": t0,
@@ -855,8 +797,7 @@ def attitude_metrics(traj: Trajectory, gust_s: float | None = None) -> dict:
                 out[name]["recovered_after_s"] = None
             else:
                 out[name]["recovered_after_s"] = float(starts[bad[-1] + 1] - gust_s)
-    r = traj["R_WB"]
-    out["heading_change_deg"] = float(np.degrees(np.unwrap(np.arctan2(r[:, 1, 0], r[:, 0, 0]))[-1]))
+    out["heading_change_deg"] = float(heading_deg[-1] - heading_deg[0]) if t.size else 0.0
     out["lateral_drift_m"] = float(traj["x_W"][-1, 1] - traj["x_W"][0, 1])
     out["held"] = bool(held)
     return out

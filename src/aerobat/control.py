@@ -9,12 +9,15 @@ Pure functions of the state, evaluated inside the compiled loop at every RK stag
     l_ref,w = clip(l_ref,zp,w + K_w (e_ref − e), l_min, l_max)   (attitude law, wing w = L, R)
 
 u_g and u_p are accelerations (rad/s², m/s²): the inputs u1 of the massless KS (seed eq. 4).
-The attitude law's measurements are what an IMU gives: e = [φ, θ_y, p, q, r], the ZYX roll
-and pitch of R_WB (φ positive right wing down, θ_y positive nose-down) and the body rates
-ω_B = [p, q, r] (B: x forward, y left, z up), with e_ref = [φ_ref, θ_y,ref, 0, 0, r_ref]. K_w
-(n_f × 5) is wing w's block of the (2 n_f × 5) gain K. The seed's pitch law is the special case
-K_L = K_R = [0, K_c, 0, 0, 0] with l_ref,zp alike on both wings: its pitch term is added first,
-so the two give the same numbers bit for bit (tests/test_attitude.py).
+The attitude law's measurements are what an IMU with a heading reference (a magnetometer)
+gives: e = [φ, θ_y, p, q, r, ψ], the ZYX roll, pitch and heading of R_WB (φ positive right
+wing down, θ_y positive nose-down, ψ positive nose left) and the body rates ω_B = [p, q, r]
+(B: x forward, y left, z up), with e_ref = [φ_ref, θ_y,ref, 0, 0, r_ref, ψ_ref]; the heading
+error ψ_ref − ψ is wrapped into [−π, π). K_w (n_f × 6) is wing w's block of the (2 n_f × 6)
+gain K. The seed's pitch law is the special case K_L = K_R = [0, K_c, 0, 0, 0, 0] with
+l_ref,zp alike on both wings: its pitch term is added first, so the two give the same numbers
+bit for bit (tests/test_attitude.py); the heading term is added last, so a law without a
+heading column flies as it did before the column existed, bit for bit.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import numba as nb
 import numpy as np
 
 from aerobat.dynamics import (
+    ATT_HEADING,
     ATT_PITCH,
     ATT_PITCH_RATE,
     ATT_ROLL,
@@ -39,6 +43,7 @@ from aerobat.dynamics import (
     FDC_ZP,
     FDC_ZP_R,
     N_ATT,
+    S_HEADING_REF,
     S_PITCH_REF,
     S_ROLL_REF,
     S_YAW_RATE_REF,
@@ -57,6 +62,19 @@ def roll_angle(r_wb):
     """Roll φ (rad) of the ZYX attitude R_WB = R_z(ψ) R_y(θ) R_x(φ): φ = atan2(R[2, 1], R[2, 2]),
     positive when the right wing is down (a rotation about body x, forward)."""
     return math.atan2(r_wb[2, 1], r_wb[2, 2])
+
+
+@nb.njit(cache=True, error_model="numpy")
+def yaw_angle(r_wb):
+    """Heading ψ (rad) of the ZYX attitude R_WB = R_z(ψ) R_y(θ) R_x(φ): ψ = atan2(R[1, 0],
+    R[0, 0]), positive nose left (about W z, up)."""
+    return math.atan2(r_wb[1, 0], r_wb[0, 0])
+
+
+@nb.njit(cache=True, error_model="numpy")
+def wrap_angle(a):
+    """a (rad) wrapped into [−π, π): a heading error takes the short way round."""
+    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -104,6 +122,7 @@ def fdc_references(fdc, s, mode, r_wb, omega_b, out):
         e_p = -omega_b[0]
         e_q = -omega_b[1]
         e_r = s[S_YAW_RATE_REF] - omega_b[2]
+        e_psi = wrap_angle(s[S_HEADING_REF] - yaw_angle(r_wb))
         for side in range(2):
             zp = FDC_ZP if side == 0 else FDC_ZP_R
             k = FDC_K + side * N_ATT
@@ -114,6 +133,7 @@ def fdc_references(fdc, s, mode, r_wb, omega_b, out):
                 l_w += fdc[k + ATT_ROLL_RATE, j] * e_p
                 l_w += fdc[k + ATT_PITCH_RATE, j] * e_q
                 l_w += fdc[k + ATT_YAW_RATE, j] * e_r
+                l_w += fdc[k + ATT_HEADING, j] * e_psi  # last: 0 gain, the same sum bit for bit
                 out[side, j] = min(max(l_w, fdc[FDC_MIN, j]), fdc[FDC_MAX, j])
         return out
     fdc_reference(

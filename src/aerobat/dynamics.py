@@ -44,7 +44,8 @@ S_KD1, S_KP2, S_KD2, S_OMEGA_REF, S_PITCH_REF = 19, 20, 21, 22, 23
 S_AERO_SCALE, S_ROD_LIMIT = 24, 25
 S_AERO_SMOOTH_W = 26  # m/s: the smooth strip model's width; 0 the seed's model (aerobat.aero)
 S_ROLL_REF, S_YAW_RATE_REF = 27, 28  # the attitude law's φ_ref (rad) and r_ref (rad/s)
-N_S = 29
+S_HEADING_REF = 29  # the attitude law's ψ_ref (rad): the heading it holds
+N_S = 30
 # vector parameters: rows of Model.vec (left side, segment frames unless noted)
 V_P_SHOULDER = 0  # shoulder in B
 V_L_ELBOW = 1  # elbow in the humerus frame
@@ -67,7 +68,8 @@ N_INT = 10
 CTRL_OPEN, CTRL_PITCH, CTRL_ATTITUDE = 0, 1, 2
 # the attitude law's measurements e (an IMU's attitude and body rates), in this order
 ATT_ROLL, ATT_PITCH, ATT_ROLL_RATE, ATT_PITCH_RATE, ATT_YAW_RATE = 0, 1, 2, 3, 4
-N_ATT = 5
+ATT_HEADING = 5  # the heading ψ (ZYX yaw), last: a zero heading gain leaves the sum bit for bit
+N_ATT = 6
 # rows of Model.fdc (columns: the FDCs): l_ref,zp (both wings in open loop and the pitch law;
 # the left wing's in the attitude law), K_c (m/rad), the bounds, the right wing's l_ref,zp (the
 # attitude law), then the attitude gain K: N_ATT rows for the left wing's FDCs (row FDC_K + i:

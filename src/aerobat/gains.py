@@ -7,18 +7,20 @@ A gain file names what it belongs to, so that a gain cannot be flown on the wron
       "kind": "aerobat attitude gain",
       "design": "mimic",
       "design_sha256": "…",                      # of the validated design (its JSON)
-      "states": ["roll", "pitch", "roll rate", "pitch rate", "yaw rate"],
-      "units": ["mm/deg", "mm/deg", "mm/(deg/s)", "mm/(deg/s)", "mm/(deg/s)"],
+      "states": ["roll", "pitch", "roll rate", "pitch rate", "yaw rate", "heading"],
+      "units": ["mm/deg", "mm/deg", "mm/(deg/s)", "mm/(deg/s)", "mm/(deg/s)", "mm/deg"],
       "inputs": ["l3b left", …, "l10b left", "l3b right", …, "l10b right"],
-      "gain": [[…5 numbers…], …2 n_f rows…],      # l_ref,w = l_ref,zp + K (e_ref − e)
-      "reference": {"roll_deg": 0.0, "pitch_deg": 33.1, "yaw_rate_rad_s": 0.0},
+      "gain": [[…6 numbers…], …2 n_f rows…],      # l_ref,w = l_ref,zp + K (e_ref − e)
+      "reference": {"roll_deg": 0.0, "pitch_deg": 33.1, "yaw_rate_rad_s": 0.0,
+                    "heading_deg": 0.0},
       "fdc_ref_mm": {"l3b": 7.8, …},              # the gait it was designed about (optional)
       "synthesis": {…}                            # how it was made (optional, not read)
     }
 
 :func:`load_gains` validates every field against the design and raises
 :class:`~aerobat.design.DesignError` (a ValueError) in one line naming the file, the key and
-the way out.
+the way out. A file written before the heading column (five states, no "heading") is read
+with heading gain 0: it flies as it did, bit for bit.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import numpy as np
 
 from aerobat.design import Design, DesignError
 from aerobat.design.settings import Settings
-from aerobat.sim import ATTITUDE_STATES, ATTITUDE_UNITS
+from aerobat.sim import ATTITUDE_STATES, ATTITUDE_STATES_V1, ATTITUDE_UNITS, with_heading_column
 
 KIND = "aerobat attitude gain"
 
@@ -50,16 +52,16 @@ def gain_inputs(fdc_names) -> list[str]:
 
 @dataclass(frozen=True)
 class AttitudeGains:
-    """The attitude law's gain K (2 n_f × 5, :data:`aerobat.sim.ATTITUDE_UNITS`) and its
+    """The attitude law's gain K (2 n_f × 6, :data:`aerobat.sim.ATTITUDE_UNITS`) and its
     reference.
 
     Attributes
     ----------
     design, design_sha256 : str
     fdc_names : tuple of str
-    gain_mm : (2 n_f, 5) array
+    gain_mm : (2 n_f, 6) array
         Rows :func:`gain_inputs`, columns :data:`aerobat.sim.ATTITUDE_STATES`.
-    roll_ref_deg, pitch_ref_deg, yaw_rate_ref_rad_s : float
+    roll_ref_deg, pitch_ref_deg, yaw_rate_ref_rad_s, heading_ref_deg : float
     fdc_ref_mm : dict or None
         The gait (l_ref,zp, both wings) the gain was designed about.
     synthesis : dict
@@ -73,6 +75,7 @@ class AttitudeGains:
     roll_ref_deg: float = 0.0
     pitch_ref_deg: float = 33.0
     yaw_rate_ref_rad_s: float = 0.0
+    heading_ref_deg: float = 0.0
     fdc_ref_mm: dict | None = None
     synthesis: dict = field(default_factory=dict)
 
@@ -108,6 +111,7 @@ class AttitudeGains:
                 "roll_deg": self.roll_ref_deg,
                 "pitch_deg": self.pitch_ref_deg,
                 "yaw_rate_rad_s": self.yaw_rate_ref_rad_s,
+                "heading_deg": self.heading_ref_deg,
             },
             "fdc_ref_mm": self.fdc_ref_mm,
             "synthesis": self.synthesis,
@@ -130,6 +134,7 @@ class AttitudeGains:
             "roll_ref_deg": self.roll_ref_deg,
             "pitch_ref_deg": self.pitch_ref_deg,
             "yaw_rate_ref_rad_s": self.yaw_rate_ref_rad_s,
+            "heading_ref_deg": self.heading_ref_deg,
         }
         if self.fdc_ref_mm:
             control["fdc_ref_mm"] = {**self.fdc_ref_mm, **settings.control.fdc_ref_mm}
@@ -162,15 +167,17 @@ def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains
             f"{where}: 'design_sha256' does not match design {design.name} as loaded (the "
             "design changed since the gain was made): synthesize the gain again"
         )
-    if list(raw.get("states", [])) != list(ATTITUDE_STATES):
+    states = list(raw.get("states", []))
+    if states not in (list(ATTITUDE_STATES), list(ATTITUDE_STATES_V1)):
         raise DesignError(
             f"{where}: 'states' = {raw.get('states')!r}; the attitude law measures "
-            f"{list(ATTITUDE_STATES)} in this order"
+            f"{list(ATTITUDE_STATES)} in this order (a file of before the heading column: "
+            f"{list(ATTITUDE_STATES_V1)})"
         )
-    if "units" in raw and list(raw["units"]) != list(ATTITUDE_UNITS):
-        raise DesignError(
-            f"{where}: 'units' = {raw['units']!r}; the gain's columns are in {list(ATTITUDE_UNITS)}"
-        )
+    n_states = len(states)
+    units = list(ATTITUDE_UNITS[:n_states])
+    if "units" in raw and list(raw["units"]) != units:
+        raise DesignError(f"{where}: 'units' = {raw['units']!r}; the gain's columns are in {units}")
     inputs = gain_inputs(names)
     if list(raw.get("inputs", [])) != inputs:
         raise DesignError(
@@ -179,16 +186,14 @@ def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains
         )
     gain = raw.get("gain")
     rows = len(gain) if isinstance(gain, list) else None
-    if rows != len(inputs) or not all(
-        isinstance(r, list) and len(r) == len(ATTITUDE_STATES) for r in gain
-    ):
+    if rows != len(inputs) or not all(isinstance(r, list) and len(r) == n_states for r in gain):
         if rows is None:
             got = f"a {type(gain).__name__}"
         else:
             cols = sorted({len(r) if isinstance(r, list) else 0 for r in gain})
             got = f"{rows} rows of {'/'.join(map(str, cols)) or 0} columns"
         raise DesignError(
-            f"{where}: 'gain' must be {len(inputs)} rows (inputs) of {len(ATTITUDE_STATES)} "
+            f"{where}: 'gain' must be {len(inputs)} rows (inputs) of {n_states} "
             f"columns (states); got {got}"
         )
     k = np.array(
@@ -197,19 +202,24 @@ def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains
             for i, row in enumerate(gain)
         ]
     )
+    k = with_heading_column(k)
     ref = raw.get("reference", {})
     if not isinstance(ref, dict):
         raise DesignError(f"{where}: 'reference' must be a table of roll_deg, pitch_deg, …")
-    unknown = sorted(set(ref) - {"roll_deg", "pitch_deg", "yaw_rate_rad_s"})
+    unknown = sorted(set(ref) - {"roll_deg", "pitch_deg", "yaw_rate_rad_s", "heading_deg"})
     if unknown:
         raise DesignError(
             f"{where}: 'reference' has unknown keys {unknown}; known: roll_deg, pitch_deg, "
-            "yaw_rate_rad_s"
+            "yaw_rate_rad_s, heading_deg"
         )
     vals = {k_: _finite(where, f"reference.{k_}", v) for k_, v in ref.items()}
     for key in ("roll_deg", "pitch_deg"):
         if abs(vals.get(key, 0.0)) > 89.0:
             raise DesignError(f"{where}: 'reference.{key}' = {vals[key]:g} is outside ±89°")
+    if abs(vals.get("heading_deg", 0.0)) > 180.0:
+        raise DesignError(
+            f"{where}: 'reference.heading_deg' = {vals['heading_deg']:g} is outside ±180°"
+        )
     fdc_ref = raw.get("fdc_ref_mm")
     if fdc_ref is not None:
         if not isinstance(fdc_ref, dict) or set(fdc_ref) - set(names):
@@ -226,6 +236,7 @@ def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains
         roll_ref_deg=vals.get("roll_deg", 0.0),
         pitch_ref_deg=vals.get("pitch_deg", 33.0),
         yaw_rate_ref_rad_s=vals.get("yaw_rate_rad_s", 0.0),
+        heading_ref_deg=vals.get("heading_deg", 0.0),
         fdc_ref_mm=fdc_ref,
         synthesis=raw.get("synthesis") or {},
     )

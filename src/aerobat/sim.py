@@ -502,6 +502,7 @@ def _massed_arrays(
     s[dyn.S_PITCH_REF] = deg_to_rad(ct.pitch_ref_deg)
     s[dyn.S_ROLL_REF] = deg_to_rad(ct.roll_ref_deg)
     s[dyn.S_YAW_RATE_REF] = ct.yaw_rate_ref_rad_s
+    s[dyn.S_HEADING_REF] = deg_to_rad(ct.heading_ref_deg)
     s[dyn.S_AERO_SCALE] = ae.scale
     s[dyn.S_ROD_LIMIT] = sp.rod_stretch_limit_m
     s[dyn.S_AERO_SMOOTH_W] = ae.smooth_width_m_s if ae.model == "smooth" else 0.0
@@ -539,9 +540,20 @@ def _massed_fdcs(design: Design) -> set[str]:
 CONTROLLERS = {"open": dyn.CTRL_OPEN, "pitch": dyn.CTRL_PITCH, "attitude": dyn.CTRL_ATTITUDE}
 #: the attitude law's measurements (dynamics.ATT_*), their gain units at the edge and the
 #: factor from those to SI (m per rad, m per rad/s)
-ATTITUDE_STATES = ("roll", "pitch", "roll rate", "pitch rate", "yaw rate")
-ATTITUDE_UNITS = ("mm/deg", "mm/deg", "mm/(deg/s)", "mm/(deg/s)", "mm/(deg/s)")
+ATTITUDE_STATES = ("roll", "pitch", "roll rate", "pitch rate", "yaw rate", "heading")
+ATTITUDE_UNITS = ("mm/deg", "mm/deg", "mm/(deg/s)", "mm/(deg/s)", "mm/(deg/s)", "mm/deg")
+#: the columns of a gain written before the heading column existed (read as heading gain 0)
+ATTITUDE_STATES_V1 = ATTITUDE_STATES[:5]
 MM_PER_DEG_TO_SI = 1e-3 * 180.0 / math.pi
+
+
+def with_heading_column(gain_mm: np.ndarray) -> np.ndarray:
+    """An attitude gain (rows, 5) of :data:`ATTITUDE_STATES_V1` with a zero heading column
+    appended (rows, 6); a gain of any other shape is returned as it is."""
+    k = np.asarray(gain_mm, float)
+    if k.ndim == 2 and k.shape[1] == len(ATTITUDE_STATES_V1):
+        return np.hstack([k, np.zeros((k.shape[0], 1))])
+    return k
 
 
 def attitude_gain_si(gain_mm, fdc_names) -> np.ndarray:
@@ -549,7 +561,7 @@ def attitude_gain_si(gain_mm, fdc_names) -> np.ndarray:
     :data:`ATTITUDE_STATES` in :data:`ATTITUDE_UNITS`) as Model.fdc's rows FDC_K… (2 N_ATT,
     n_f), m per rad and m per rad/s."""
     n_f = len(fdc_names)
-    k = np.asarray(gain_mm, float)
+    k = with_heading_column(np.asarray(gain_mm, float))
     if k.shape != (2 * n_f, dyn.N_ATT):
         raise DesignError(
             f"the attitude gain needs {2 * n_f} rows (the FDCs {', '.join(fdc_names)} of the "

@@ -52,10 +52,11 @@ from typing import Literal
 import numpy as np
 
 from aerobat import dynamics as dyn
-from aerobat import floquet, limits
+from aerobat import floquet, lawdesign, limits
 from aerobat import sim as S
 from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
+from aerobat.outcome import FlightFailed, NotStabilisable
 
 #: central-difference step (scaled) by strip model: the smooth model's map is smooth down to
 #: its rounding (1e-13), the seed's jumps every ~5e-5 (docs/stability.md): a step that spans
@@ -77,6 +78,11 @@ AeroModel = Literal["seed", "smooth"]
 #: the strip model of the analysis unless told otherwise: the smooth one, whose map can be
 #: differentiated (docs/stability.md, What limits the orbit); flights keep the settings' (seed)
 ANALYSIS_MODEL: AeroModel = "smooth"
+
+
+class SettlingFailed(floquet.FloquetError, FlightFailed):
+    """The flight that gives an orbit's first guess failed (a rod stretched, a tumble): an
+    answer about the robot at these settings, not bad input."""
 
 
 def euler_zyx(r: np.ndarray) -> tuple[float, float, float]:
@@ -126,6 +132,11 @@ class WingbeatMap:
         Wingbeats per map application: P^beats (a period-k orbit is a fixed point of P^k).
     names : list of str
         The section state's components; ``scale`` (n,) their scales.
+    heading : bool or None
+        Keep the heading ψ as a state of the full map. None (default): where it is not cyclic —
+        a horizontal wind, or an attitude law that measures the heading (a non-zero heading
+        column). True keeps it in still air too, where the open loop leaves it neutral (a
+        multiplier exactly 1): the map a heading law is designed on.
     """
 
     design: Design
@@ -133,6 +144,7 @@ class WingbeatMap:
     symmetric: bool = False
     workers: int | None = None
     beats: int = 1
+    heading: bool | None = None
     packed: S.Packed = field(init=False)
 
     def __post_init__(self):
@@ -152,7 +164,13 @@ class WingbeatMap:
                 f"dt = {dt:g} s: choose sim.dt_s so that 1/(f dt) is an integer"
             )
         wind = s.aero.wind_m_s
-        self.heading_cyclic = wind[0] == 0.0 and wind[1] == 0.0
+        m = self.packed.model
+        measures_heading = m.ints[dyn.F_CLOSED_LOOP] == dyn.CTRL_ATTITUDE and bool(
+            np.any(m.fdc[dyn.FDC_K + dyn.ATT_HEADING] != 0.0)
+            or np.any(m.fdc[dyn.FDC_K + dyn.N_ATT + dyn.ATT_HEADING] != 0.0)
+        )
+        keep = measures_heading if self.heading is None else self.heading
+        self.heading_cyclic = wind[0] == 0.0 and wind[1] == 0.0 and not keep
         self.mirror_symmetric = wind[1] == 0.0  # the design and the law are mirror-symmetric
         if self.symmetric and not self.mirror_symmetric:
             raise DesignError(
@@ -346,7 +364,7 @@ class WingbeatMap:
         p = self.packed
         y, r, q1, status = self.flow(p.y0, p.r0, p.q1_0, n_beats)
         if status != dyn.STATUS_OK:
-            raise floquet.FloquetError(
+            raise SettlingFailed(
                 f"the {n_beats}-wingbeat settling run failed: "
                 f"{S.failure_reason(self.packed, status, y, q1)}"
             )
@@ -533,7 +551,12 @@ def find_orbit(
     p = wmap
     if orbit.period_beats != 1:
         p = WingbeatMap(
-            wmap.design, wmap.settings, wmap.symmetric, wmap.workers, orbit.period_beats
+            wmap.design,
+            wmap.settings,
+            wmap.symmetric,
+            wmap.workers,
+            orbit.period_beats,
+            heading=wmap.heading,
         )
         p.adopt(wmap)
     fp = orbit.fixed_point
@@ -581,7 +604,9 @@ def _find_orbit(
         nonlocal best, wingbeats
         p = wmap
         if period != 1:
-            p = WingbeatMap(wmap.design, wmap.settings, wmap.symmetric, wmap.workers, period)
+            p = WingbeatMap(
+                wmap.design, wmap.settings, wmap.symmetric, wmap.workers, period, wmap.heading
+            )
             p.adopt(wmap)
         try:
             fp = floquet.newton_fixed_point(
@@ -1055,6 +1080,7 @@ def stability(
     tol: float = NEWTON_TOL,
     workers: int | None = None,
     start: np.ndarray | None = None,
+    section: WingbeatMap | None = None,
 ) -> Stability:
     """The periodic orbit near the settings' flight (:func:`find_orbit`) and its Floquet
     multipliers.
@@ -1077,6 +1103,10 @@ def stability(
     start
         A first guess of the orbit (a state of the map: the full map's unless ``symmetric``)
         tried before the flight's.
+    section
+        With ``start``: the map whose section (crank angle, KS warm start) ``start`` is on, so
+        that no flight from the settings' initial state is needed to find the section (the
+        closed loop of a new gain from rest may not fly at all).
 
     Returns
     -------
@@ -1103,6 +1133,7 @@ def stability(
         tol=tol,
         workers=workers,
         start=sym_start,
+        section=section if start is not None else None,
     )
     wmap, fp = solved.wmap, solved.fp
     evaluations = solved.evaluations
@@ -1225,53 +1256,8 @@ def linearise(
     return a, b
 
 
-@dataclass(frozen=True)
-class Lifted:
-    """The wingbeat in ``pieces`` equal crank turns about an orbit: x_{i+1} = A_i x_i + B_i u_i
-    (scaled states, inputs in their units, u_i held over piece i) — the lifted (multi-rate)
-    linearisation, whose inputs can change within a wingbeat (:func:`lifted_linearisation`).
-
-    Attributes
-    ----------
-    a : (N, n, n) array
-    b : (N, n, m) array
-    x : (N, n) array
-        The orbit at the start of each piece (section units).
-    names, input_names : list of str
-    """
-
-    a: np.ndarray
-    b: np.ndarray
-    x: np.ndarray
-    names: list[str]
-    input_names: list[str]
-
-    @property
-    def pieces(self) -> int:
-        return self.a.shape[0]
-
-    def monodromy(self) -> np.ndarray:
-        """The scaled monodromy A_{N−1} ⋯ A_0."""
-        out = np.eye(self.a.shape[1])
-        for a in self.a:
-            out = a @ out
-        return out
-
-    def held(self) -> tuple[np.ndarray, np.ndarray]:
-        """(A, B) per wingbeat with the input held over it: A = Π A_i, B = Σ_i Π_{j>i} A_j B_i."""
-        n, m = self.b.shape[1:]
-        a_tot, b_tot = np.eye(n), np.zeros((n, m))
-        for a, b in zip(self.a, self.b, strict=True):
-            a_tot, b_tot = a @ a_tot, a @ b_tot + b
-        return a_tot, b_tot
-
-    def closed_loop(self, gain: np.ndarray) -> np.ndarray:
-        """The scaled monodromy with u_i = −gain x_i at the start of every piece:
-        Π (A_i − B_i gain), gain (m, n) in input units per scaled state."""
-        out = np.eye(self.a.shape[1])
-        for a, b in zip(self.a, self.b, strict=True):
-            out = (a - b @ gain) @ out
-        return out
+#: the lifted model (aerobat.lawdesign), shared by every law
+Lifted = lawdesign.Lifted
 
 
 def piece_responses(
@@ -1378,9 +1364,14 @@ SYNTHESIS = {
     "pitch_ref_deg": ("deg", "θ_y,ref: the open-loop orbit's wingbeat-mean pitch"),
     "model": ("", "the strip model of every number"),
     "map": ("", "longitudinal: the synthesis and its predictions are on the symmetric map"),
-    "closed_loop_max_abs": ("1", "predicted largest |λ| with K_c (lifted linear model)"),
+    "closed_loop_max_abs": (
+        "1",
+        "predicted largest |λ| with K_c: the kernel's closed loop linearised about the gain's "
+        "own orbit (symmetric map), else the lifted model's",
+    ),
     "closed_loop_multipliers": ("1", "predicted multipliers with K_c [re, im], largest first"),
     "held_max_abs": ("1", "the prediction of the per-wingbeat model (l_ref held a wingbeat)"),
+    "lifted_max_abs": ("1", "the lifted model's prediction (l_ref held over each piece)"),
     "open_loop_max_abs": ("1", "largest |λ| of the open-loop map"),
     "lqr_max_abs": ("1", "largest |λ| with the full-state LQR gain (per-wingbeat model)"),
     "open_loop_residual": ("1", "scaled residual of the open-loop orbit linearised about"),
@@ -1418,6 +1409,7 @@ class Synthesis:
     map: str = "longitudinal"
     closed_loop_multipliers: list = field(default_factory=list)
     held_max_abs: float = float("nan")
+    lifted_max_abs: float = float("nan")
     open_loop_residual: float = float("nan")
     linearised_about: str = "open loop"
     closed_loop_check: dict | None = None
@@ -1431,17 +1423,8 @@ class Synthesis:
         return {k: getattr(self, k) for k in SYNTHESIS}
 
 
-def _rho(a: np.ndarray) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(a))))
-
-
-def lqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray):
-    """The discrete LQR of x⁺ = A x + B u with the cost Σ xᵀ Q x + uᵀ R u: (K, P), u = −K x,
-    P the discrete Riccati equation's solution (scipy ``solve_discrete_are``)."""
-    from scipy.linalg import solve_discrete_are
-
-    p = solve_discrete_are(a, b, q, r)
-    return np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a), p
+_rho = lawdesign.rho
+lqr = lawdesign.lqr
 
 
 def project_pitch_gain(
@@ -1453,40 +1436,18 @@ def project_pitch_gain(
     bound,
     k_base: np.ndarray | None = None,
 ):
-    """The pitch-only gain k (input units per rad) that minimises the closed loop's quadratic
-    cost trace(X), X = Mᵀ X M + Q + r_fdc |k|² e_θ e_θᵀ (the LQR cost of u = −k θ averaged
-    over unit initial states), M the lifted closed loop with u_i = −(k − k_base) θ_i at every
-    piece on top of the k_base the linearisation already closes; Powell from k0 within
-    ±bound (scalar or per input). Returns (k, M)."""
-    from scipy.linalg import solve_discrete_lyapunov
-    from scipy.optimize import minimize
-
+    """The pitch-only gain k (input units per rad): :func:`aerobat.lawdesign.project` with the
+    pitch as the one measurement (C = e_θᵀ), u_i = −(k − k_base) θ_i at every piece on top of
+    the k_base the linearisation already closes; Powell from k0 within ±bound (scalar or per
+    input). Returns (k, M)."""
     n = lifted.a.shape[1]
-    e_p = np.zeros(n)
-    e_p[i_pitch] = 1.0
-    k_base = np.zeros_like(k0) if k_base is None else k_base
-
-    def loop(k):
-        return lifted.closed_loop(np.outer(k - k_base, e_p))
-
-    def cost(k):
-        m_cl = loop(k)
-        rho = _rho(m_cl)
-        if rho >= 1.0:
-            return 1e12 * rho
-        q_cl = q + r_fdc * np.outer(e_p, e_p) * float(k @ k)
-        return float(np.trace(solve_discrete_lyapunov(m_cl.T, q_cl)))
-
-    bound = np.broadcast_to(np.asarray(bound, float), np.shape(k0))
-    k0 = np.clip(k0, -bound, bound)
-    res = minimize(
-        cost,
-        k0,
-        method="Powell",
-        bounds=list(zip(-bound, bound, strict=True)),
-        options={"xtol": 1e-6, "ftol": 1e-12},
+    c = np.eye(n)[i_pitch][None, :]
+    bound = np.broadcast_to(np.asarray(bound, float), np.shape(k0))[:, None]
+    base = None if k_base is None else np.asarray(k_base, float)[:, None]
+    g, m_cl = lawdesign.project(
+        lifted, c, q, r_fdc, np.asarray(k0, float)[:, None], bound, base, ftol=1e-12
     )
-    return res.x, loop(res.x)
+    return g[:, 0], m_cl
 
 
 def synthesize_kc(
@@ -1660,15 +1621,15 @@ def synthesize_kc(
         )
     elif not visited:
         about += "; the closed loop's orbit was not found along the gain: not refined"
-    values = np.linalg.eigvals(m_cl)
-    values = values[np.argsort(-np.abs(values), kind="stable")]
-    kc = k * math.pi / 180.0  # mm/rad -> mm/deg: u = −k δθ = K_c (θ_ref − θ)
-    check_json = None
-    if check:
-        closed = _closed_settings(open_settings, names, k, pitch_ref)
+    lifted_max_abs = _rho(m_cl)  # the lifted model's prediction (the law held over pieces)
+    near = None
+    if not np.array_equal(k, k_done):
+        # the prediction about the gain's own orbit: the kernel's closed loop (the law at
+        # every RK stage) linearised there, which the lifted model (the law held over each
+        # piece) approximates to a few hundredths (docs/stability.md)
         near = continue_orbit(
             design,
-            [closed],
+            [_closed_settings(open_settings, names, k, pitch_ref)],
             x_closed,
             section,
             symmetric=True,
@@ -1677,6 +1638,46 @@ def synthesize_kc(
             label="the orbit of the gain before, continued",
             before=_closed_settings(open_settings, names, k_done, pitch_ref),
         )
+        if near is not None:
+            h = (FD_STEP[near.wmap.settings.aero.model] if step is None else step) * near.wmap.scale
+            mono = floquet.jacobian(near.wmap, near.fp.x, h)
+            if np.all(np.isfinite(mono)):
+                m_cl = mono * near.wmap.scale[None, :] / near.wmap.scale[:, None]
+                about += "; the prediction: the kernel's closed loop about the gain's own orbit"
+                k_done, x_closed, section = k, near.fp.x, near.wmap
+    values = np.linalg.eigvals(m_cl)
+    values = values[np.argsort(-np.abs(values), kind="stable")]
+    kc = k * math.pi / 180.0  # mm/rad -> mm/deg: u = −k δθ = K_c (θ_ref − θ)
+    if float(np.max(np.abs(values))) >= 1.0:
+        raise NotStabilisable(
+            _no_pitch_gain(
+                design,
+                wmap,
+                fp,
+                a_s,
+                b_s,
+                k_full,
+                held_in,
+                bound,
+                swing,
+                float(np.max(np.abs(values))),
+            )
+        )
+    check_json = None
+    if check:
+        closed = _closed_settings(open_settings, names, k, pitch_ref)
+        if near is None or not np.array_equal(k, k_done):
+            near = continue_orbit(
+                design,
+                [closed],
+                x_closed,
+                section,
+                symmetric=True,
+                step=step,
+                workers=workers,
+                label="the orbit of the gain before, continued",
+                before=_closed_settings(open_settings, names, k_done, pitch_ref),
+            )
         st = stability(
             design,
             closed,
@@ -1687,6 +1688,7 @@ def synthesize_kc(
             step=step,
             workers=workers,
             start=None if near is None else _full_state(design, closed, near.fp.x, workers),
+            section=None if near is None else near.wmap,
         )
         check_json = {
             "converged": st.converged,
@@ -1709,6 +1711,7 @@ def synthesize_kc(
         model=model_label(base),
         map="longitudinal",
         closed_loop_multipliers=[[float(v.real), float(v.imag)] for v in values],
+        lifted_max_abs=lifted_max_abs,
         held_max_abs=held,
         open_loop_residual=fp.residual,
         linearised_about=about,
@@ -1727,6 +1730,40 @@ def synthesize_kc(
             "max_abs": rho_projected,
         },
         dt_s=wmap.packed.dt,
+    )
+
+
+def _no_pitch_gain(design, wmap, fp, a_s, b_s, k_full, held_in, bound, swing, best) -> str:
+    """The one line that says why no pitch-only gain stabilises the orbit, with the evidence:
+    the open loop's unstable multipliers and their PBH σ (0: no FDC moves the mode), what the
+    full-state LQR reaches, and the bound the FDCs' travel sets on K_c."""
+    values, sig = lawdesign.pbh(a_s, b_s)
+    unstable = [(v, s_) for v, s_ in zip(values, sig, strict=True) if abs(v) >= 1.0 and v.imag >= 0]
+    pbh_text = ", ".join(f"|λ| {abs(v):.3f} (PBH σ {s_:.2g})" for v, s_ in unstable) or "none"
+    free = [n for n, h in zip(wmap.packed.fdc_names, held_in, strict=True) if not h]
+    limit = ", ".join(
+        f"{n} {v * math.pi / 180.0:.3g}"
+        for n, v, h in zip(wmap.packed.fdc_names, bound, held_in, strict=True)
+        if not h
+    )
+    lqr_rho = _rho(a_s - b_s @ k_full)
+    pitch = math.degrees(fp.x[wmap.names.index("pitch")])
+    if all(s_ < 1e-6 for _, s_ in unstable):
+        why = "no FDC moves the unstable mode (uncontrollable)"
+    elif lqr_rho < 1.0:
+        why = (
+            f"the mode is controllable (full-state LQR reaches |λ| {lqr_rho:.3f}), but not by "
+            "feedback of the pitch alone within the travel: a law that measures more states "
+            "(synthesize attitude) or wider FDC bounds may"
+        )
+    else:
+        why = f"even full-state feedback reaches only |λ| {lqr_rho:.3f}"
+    return (
+        f"design {design.name}: no pitch-only K_c stabilises the longitudinal orbit (θ_y "
+        f"{pitch:.1f}° at the section, open-loop unstable modes: {pbh_text}); the best gain "
+        f"reaches |λ| {best:.3f} with |K_c| ≤ [{limit}] mm/deg by FDC, the bound that keeps the "
+        f"law's swing over the wingbeat's ±{math.degrees(swing):.1f}° pitch oscillation within "
+        f"half of each free FDC's room ({', '.join(free)}); {why}. No gain written."
     )
 
 

@@ -15,7 +15,14 @@ import tomllib
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, Field, PositiveFloat, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    Field,
+    PositiveFloat,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from aerobat.design.schema import STRICT, DesignError
 from aerobat.files import input_problem
@@ -254,12 +261,13 @@ class Control(_Section):
             "fdc_ref_mm); the other controllers fly both wings at fdc_ref_mm"
         ),
     )
-    attitude_gain: tuple[tuple[float, float, float, float, float], ...] | None = Field(
+    attitude_gain: tuple[tuple[float, float, float, float, float, float], ...] | None = Field(
         None,
         description=(
             "the attitude law's K: one row per FDC of the left wing, then of the right (2 n_f "
             "rows), columns roll, pitch (mm/deg), roll rate, pitch rate, yaw rate (mm per "
-            "deg/s); default 0. Usually read from a gain file (aerobat.gains)"
+            "deg/s), heading (mm/deg); a row of 5 (written before the heading column) reads "
+            "as heading gain 0; default 0. Usually read from a gain file (aerobat.gains)"
         ),
     )
     roll_ref_deg: float = Field(
@@ -268,6 +276,25 @@ class Control(_Section):
     yaw_rate_ref_rad_s: float = Field(
         0.0, ge=-50, le=50, description="r_ref of the attitude law (body z, positive nose left)"
     )
+    heading_ref_deg: float = Field(
+        0.0,
+        ge=-180,
+        le=180,
+        description="ψ_ref of the attitude law: the heading (ZYX yaw, positive nose left from "
+        "W x) it holds through its heading column; 0 is the heading a flight starts at",
+    )
+
+    @field_validator("attitude_gain", mode="before")
+    @classmethod
+    def _heading_column(cls, gain):
+        """Rows of 5 (a gain written before the heading column) get heading gain 0."""
+        if gain is None or isinstance(gain, str):
+            return gain
+        try:
+            rows = [list(row) for row in gain]
+        except TypeError:
+            return gain
+        return [[*row, 0.0] if len(row) == 5 else row for row in rows]
 
 
 #: the seed's RK4 step, s, and the largest automatic one (aerobat.steps): a design whose rods
