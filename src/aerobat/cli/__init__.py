@@ -3,8 +3,25 @@
 The work is done by the library (:mod:`aerobat.analysis`, :mod:`aerobat.flight`,
 :mod:`aerobat.loadcell`, :mod:`aerobat.optimize`, :mod:`aerobat.pipeline`, :mod:`aerobat.report`,
 :mod:`aerobat.plots`) with the same Python API. Degrees and millimetres live here, at the edge
-(STYLE.md). Bad input prints one paragraph to stderr and exits with code
-:data:`EXIT_BAD_INPUT` (:mod:`aerobat.cli.common`).
+(STYLE.md).
+
+Every command ends with one exit code of the scheme of :mod:`aerobat.outcome`
+(docs/reliability.md §0), shown in ``aerobat --help`` (:data:`EXIT_CODES_HELP`):
+
+====  ======================================================================================
+code  meaning
+====  ======================================================================================
+0     ok
+1     the machine's fault (:data:`EXIT_MACHINE_FAULT`): a full disk, an I/O error, an
+      internal error (with its traceback)
+2     bad input (:data:`EXIT_BAD_INPUT`): one paragraph on stderr, ``error: …``, before any
+      work
+3     the work ran and its answer is no (:data:`EXIT_ANSWER_NO`): one line, ``no: …`` — a
+      design check not ok, a flight that failed, no periodic orbit, no stabilising gain
+130   interrupted by Ctrl-C; 143 terminated by SIGTERM
+====  ======================================================================================
+
+:mod:`aerobat.cli.common` (``bad_input_exits``, ``answer_no``) applies it in every command.
 """
 
 from __future__ import annotations
@@ -27,12 +44,24 @@ from aerobat.cli import (
     stability,
     trim,
 )
-from aerobat.cli.common import EXIT_BAD_INPUT, EXIT_MACHINE_FAULT
+from aerobat.cli.common import EXIT_ANSWER_NO, EXIT_BAD_INPUT, EXIT_MACHINE_FAULT
+from aerobat.outcome import AnswerIsNo
 from aerobat.signals import STOP_SIGNALS, exit_code
+
+#: the exit codes, as ``aerobat --help`` ends (markdown: one paragraph)
+EXIT_CODES_HELP = (
+    "Exit codes: 0 ok; "
+    f"{EXIT_MACHINE_FAULT} the machine's fault (a full disk, an I/O error, an internal error); "
+    f"{EXIT_BAD_INPUT} bad input, refused before any work; "
+    f"{EXIT_ANSWER_NO} the work ran and its answer is no (a design check not ok, a failed "
+    "flight, no periodic orbit or stabilising gain); "
+    "130/143 interrupted by Ctrl-C/SIGTERM (docs/reliability.md)."
+)
 
 app = typer.Typer(
     name="aerobat",
     help="Simulate and analyse flapping-wing robots driven by kinetic sculptures (KS).",
+    epilog=EXIT_CODES_HELP,
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -52,7 +81,7 @@ app.add_typer(optimize.app, name="optimize")
 app.command("pipeline")(pipeline.pipeline_cmd)
 app.command("reproduce")(reproduce.reproduce_cmd)
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_MACHINE_FAULT", "app", "main"]
+__all__ = ["EXIT_ANSWER_NO", "EXIT_BAD_INPUT", "EXIT_MACHINE_FAULT", "app", "main"]
 
 
 def main() -> None:
@@ -65,7 +94,8 @@ def main() -> None:
     compiled code Python reports it as a ``SystemError`` chained to the ``KeyboardInterrupt``.
     Either way: one line saying what stopped it and what had been written, exit 128 + the
     signal (130, 143), never a traceback. Memory exhaustion, which the limits of
-    :mod:`aerobat.limits` are there to prevent, is one line too, exit 1.
+    :mod:`aerobat.limits` are there to prevent, is one line too, exit 1. An answer that is no
+    (:class:`aerobat.outcome.AnswerIsNo`) that a command let through is one line, exit 3.
     """
     try:
         app(prog_name="aerobat")
@@ -88,6 +118,9 @@ def main() -> None:
             file=sys.stderr,
         )
         raise SystemExit(EXIT_MACHINE_FAULT) from None
+    except AnswerIsNo as err:  # every command maps it itself (bad_input_exits): the net below
+        print(f"no: {' '.join(str(err).split())}", file=sys.stderr)
+        raise SystemExit(EXIT_ANSWER_NO) from None
 
 
 def _stopped(interrupt: KeyboardInterrupt) -> None:

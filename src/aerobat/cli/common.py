@@ -1,5 +1,8 @@
 """What every ``aerobat`` command shares: options, input parsing, errors and printing.
 
+Every command ends with one of the exit codes of :mod:`aerobat.outcome` (docs/reliability.md §0):
+0 ok, 1 the machine's fault, 2 bad input, 3 the work ran and its answer is no, 130/143 a signal.
+
 Bad input (unknown design, malformed design or config file, FDC out of bounds or malformed, a
 loop that cannot close, an existing output file, an output path that cannot take a file, work
 above a limit of :mod:`aerobat.limits`) prints one paragraph to stderr and exits with code
@@ -34,6 +37,7 @@ from aerobat.optimize.cmaes import GAIT_ROLLOUTS, PITCH_ROLLOUTS
 from aerobat.outcome import EXIT_ANSWER_NO as EXIT_ANSWER_NO
 from aerobat.outcome import EXIT_BAD_INPUT as EXIT_BAD_INPUT
 from aerobat.outcome import EXIT_MACHINE_FAULT as EXIT_MACHINE_FAULT
+from aerobat.outcome import AnswerIsNo
 
 # the signal handling lives in aerobat.signals (light, for the entry point); re-exported here
 from aerobat.signals import STOP_SIGNALS as STOP_SIGNALS
@@ -206,6 +210,13 @@ def machine_fault(message: str) -> None:
     raise typer.Exit(EXIT_MACHINE_FAULT)
 
 
+def answer_no(message: str) -> None:
+    """The work ran and its answer is no (a design not ok, a flight that failed, no orbit):
+    ``no: …`` on stderr in one line, exit :data:`EXIT_ANSWER_NO`."""
+    console(stderr=True).print(f"[bold red]no:[/] {escape(message)}")
+    raise typer.Exit(EXIT_ANSWER_NO)
+
+
 def os_error_text(err: OSError) -> str:
     """An OSError in one line: ``path: No space left on device`` (not ``[Errno 28] …``)."""
     if type(err).__str__ is not OSError.__str__:  # WriteError and others word their own
@@ -217,9 +228,18 @@ def os_error_text(err: OSError) -> str:
 @contextmanager
 def bad_input_exits(*more: type[Exception]) -> Iterator[None]:
     """Turn the errors a user can cause (and ``more``) into one paragraph on stderr, exit 2,
-    and the machine's faults (:func:`aerobat.io.is_input_error`) into one, exit 1."""
+    the machine's faults (:func:`aerobat.io.is_input_error`) into one, exit 1, and an answer
+    that is no (:class:`aerobat.outcome.AnswerIsNo`: a flight that failed inside an analysis,
+    no periodic orbit) into one line, exit 3.
+
+    ``more`` names input errors only: an analysis's failure is an :class:`AnswerIsNo` (a
+    ``RuntimeError``), never bad input, so ``RuntimeError`` does not belong in it. An
+    :class:`AnswerIsNo` is mapped first, whatever ``more`` holds.
+    """
     try:
         yield
+    except AnswerIsNo as err:
+        answer_no(str(err))
     except OutputExistsError as err:
         fail(f"{err.path} already exists; pass --force to overwrite it")
     except OSError as err:
