@@ -33,6 +33,7 @@ from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
 from aerobat.dynamics import STATUS_OK
 from aerobat.metrics import wingbeat_period_s, wingbeat_steps
+from aerobat.outcome import FlightFailed
 from aerobat.so3 import rot_y
 
 SPINUP_BEATS = 5  # wingbeats before the measurement: the crank settles in ≈ 0.1 s (kd1 = 50/s)
@@ -137,8 +138,9 @@ def loadcell(
     ------
     DesignError
         For bad settings (an FDC outside its bounds, a non-positive beat count).
-    RuntimeError
-        If the clamped run fails (a KS loop that cannot close, a rod past its limit).
+    FlightFailed
+        If the clamped run fails (a KS loop that cannot close, a rod past its limit): an
+        answer, not bad input (a ``RuntimeError``, :class:`aerobat.outcome.AnswerIsNo`).
     """
     if beats < 1 or spinup_beats < 0:
         raise DesignError(
@@ -162,7 +164,7 @@ def loadcell(
     if status == STATUS_OK:
         samples, status, _, y, r, q1 = S.rollout(m, y, r, q1, dt, n_avg, 1, n_spin * dt, False)
     if status != STATUS_OK:
-        raise RuntimeError(
+        raise FlightFailed(
             f"the clamped run of {design.name} failed: {S.failure_reason(packed, status, y, q1)} "
             f"(pitch {s.sim.pitch_deg:g}°, FDCs {s.control.fdc_ref_mm or 'nominal'})"
         )
