@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from aerobat import dynamics as dyn
 from aerobat import sim as S
 from aerobat import steps
-from aerobat.cli import EXIT_BAD_INPUT, app
+from aerobat.cli import EXIT_ANSWER_NO, EXIT_BAD_INPUT, app
 from aerobat.design import DesignError, load_design
 from aerobat.design.settings import NOMINAL_DT_S, Settings
 from aerobat.optimize import gait_problem
@@ -116,7 +116,7 @@ def test_design_check_of_the_other_designs_is_ok(design, corners):
 
 def test_a_loop_that_cannot_close_at_nominal_is_a_finding(short_coupler):
     result = invoke("design", "check", str(short_coupler))
-    assert result.exit_code == 1
+    assert result.exit_code == EXIT_ANSWER_NO
     assert "not ok" in result.output and "finding:" in result.output
     assert "does not revolve at its nominal FDC lengths" in result.output
     assert "shoulder_fourbar" in result.output
@@ -124,8 +124,8 @@ def test_a_loop_that_cannot_close_at_nominal_is_a_finding(short_coupler):
 
 def test_corners_that_do_not_revolve_are_named_by_their_fdc_values(wide_bounds):
     result = invoke("design", "check", str(wide_bounds), "--json")
-    assert result.exit_code == 1
-    doc = json.loads(result.output)
+    assert result.exit_code == EXIT_ANSWER_NO
+    doc = json.loads(result.stdout)  # stdout stays pure JSON; the verdict's line is on stderr
     assert doc["ok"] is False and doc["corners_total"] == 9
     assert doc["corners_ok"] == 6 and len(doc["failed_corners"]) == 3
     assert all(c["fdc_mm"]["l2"] == 29.0 for c in doc["failed_corners"])
@@ -133,7 +133,7 @@ def test_corners_that_do_not_revolve_are_named_by_their_fdc_values(wide_bounds):
     assert all("fourbar (closing at j" in c["reason"] for c in doc["failed_corners"])
     assert all("cannot close at crank" in c["reason"] for c in doc["failed_corners"])
     human = invoke("design", "check", str(wide_bounds))
-    assert human.exit_code == 1 and "fails at l2 min, l4 min" in human.output
+    assert human.exit_code == EXIT_ANSWER_NO and "fails at l2 min, l4 min" in human.output
 
 
 def test_design_check_bad_input_exits_2(tmp_path):

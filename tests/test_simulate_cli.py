@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from aerobat.cli import EXIT_BAD_INPUT, app
+from aerobat.cli import EXIT_ANSWER_NO, EXIT_BAD_INPUT, app
 from aerobat.flight import DATASETS, Trajectory
 from aerobat.so3 import rot_y
 
@@ -165,7 +165,7 @@ def test_bad_config_file_is_rejected_naming_the_key(tmp_path):
     assert result.exit_code == EXIT_BAD_INPUT and "aero.strips" in result.output
 
 
-def test_failed_run_is_written_marked_failed_and_exits_1(tmp_path):
+def test_a_failed_flight_is_written_marked_failed_and_exits_3(tmp_path):
     cfg = tmp_path / "stiff.toml"
     # a rod allowed to stretch 10 µm only: the run stops at its first wingbeats
     cfg.write_text("[springs]\nrod_stretch_limit_m = 1e-5\n")
@@ -173,8 +173,8 @@ def test_failed_run_is_written_marked_failed_and_exits_1(tmp_path):
     result = invoke(
         "simulate", "--design", "mimic", "--config", str(cfg), "--t-end", "0.05", "--out", str(out)
     )
-    assert result.exit_code == 1
-    assert "stopped at t =" in result.output
+    assert result.exit_code == EXIT_ANSWER_NO, result.output
+    assert "no: the flight failed: stopped at t =" in result.stderr
     traj = Trajectory.load(out)
     assert traj.status == "failed" and "rod" in traj.reason
 

@@ -20,7 +20,7 @@ import pytest
 from typer.testing import CliRunner
 
 from aerobat import analysis, synthesis
-from aerobat.cli import app
+from aerobat.cli import EXIT_ANSWER_NO, app
 from aerobat.design import design_from_dict, load_design
 from aerobat.linkage import LinkageError
 
@@ -364,7 +364,7 @@ def test_design_target_and_fit_from_the_command_line(tmp_path):
     assert r.exit_code == 2 and "--force" in r.output
 
 
-def test_design_fit_writes_nothing_and_exits_1_when_no_candidate_meets_the_criteria(tmp_path):
+def test_design_fit_writes_nothing_and_exits_3_when_no_candidate_meets_the_criteria(tmp_path):
     target = synthesis.write_target(
         synthesis.wingbeat_target(load_design("ks7"), points=24), tmp_path / "t.json"
     )
@@ -385,7 +385,8 @@ def test_design_fit_writes_nothing_and_exits_1_when_no_candidate_meets_the_crite
         "--min-radius-swing-deg",
         "300",
     )
-    assert r.exit_code == 1 and "radius swing ≥ 300°" in r.output and "nothing written" in r.output
+    assert r.exit_code == EXIT_ANSWER_NO and "radius swing ≥ 300°" in r.output
+    assert "nothing written" in r.output
     assert not out.exists()
 
 

@@ -11,7 +11,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from aerobat.cli import design_fit
-from aerobat.cli.common import bad_input_exits, console, print_json
+from aerobat.cli.common import answer_no, bad_input_exits, console, print_json
 from aerobat.design import shipped_designs
 
 app = typer.Typer(
@@ -70,8 +70,8 @@ def check_cmd(
     fastest mode it makes with the massed link it drives (Hz) and the largest RK4 step that mode
     allows, the step a flight takes by default, and a verdict (aerobat.check).
 
-    Exit code 0 when the design is ok, 1 when it is not (the findings say why), 2 for bad input
-    (no such design, a malformed file).
+    Exit code 0 when the design is ok, 3 when it is not (the findings say why; stderr says
+    ``no: …``), 2 for bad input (no such design, a malformed file).
 
     JSON keys: design, fdcs, corners_total, corners_ok, failed_corners, nominal_ok,
     min_transmission_deg, loops, rods (name, k_n_m, b_ns_m, mode_hz, zeta, max_dt_s, symmetry,
@@ -91,7 +91,11 @@ def check_cmd(
     else:
         _print(result)
     if not result.ok:
-        raise typer.Exit(1)
+        more = len(result.findings) - 1
+        answer_no(
+            f"design {result.design} is not ok: {result.findings[0]}"
+            + (f" (and {more} more finding{'s' if more > 1 else ''})" if more > 0 else "")
+        )
 
 
 def _print(r) -> None:

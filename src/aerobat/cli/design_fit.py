@@ -14,6 +14,7 @@ from aerobat import synthesis
 from aerobat.cli.common import (
     DesignOpt,
     FdcOpt,
+    answer_no,
     bad_input_exits,
     console,
     note,
@@ -170,7 +171,7 @@ def fit_cmd(
     design's reference FDC lengths inside its bounds; multi-start, deterministic for a seed;
     every fitted number is written with its source. The design with the smallest combined
     RMS that meets every criterion is written (exit 0); when none does, nothing is written
-    (exit 1).
+    (exit 3: the answer is no).
 
     JSON keys: template, target, free, seed, budget, evaluations, ok, criteria,
     shoulder_rms_deg, radius_rms_deg, shift_deg, radius_swing_deg, corners_total, corners_ok,
@@ -207,11 +208,10 @@ def fit_cmd(
         check = result.check
         failed = [check.describe(k) for k, v in check.ok.items() if not v] if check else []
         why = ", ".join(failed) if failed else "no start gave a design that assembles"
-        console(stderr=True).print(
-            f"[bold red]failed:[/] no candidate meets every criterion ({why}); nothing written. "
+        answer_no(
+            f"no candidate meets every criterion ({why}); nothing written. "
             "Try more --budget or --starts, a smaller --spread, or other --free parameters."
         )
-        raise typer.Exit(1)
 
 
 def _fit(design, wanted, free, seed, criteria, options, target_path):

@@ -9,7 +9,6 @@ from typing import Annotated
 
 import numpy as np
 import typer
-from rich.markup import escape
 from rich.table import Table
 
 from aerobat import limits
@@ -121,7 +120,8 @@ def loadcell_cmd(
 ) -> None:
     """The bench test the lab runs on the real robot: the body clamped at a pitch, the wings
     flapping, the wind blowing; the aerodynamic force and moment averaged over whole wingbeats
-    after a spin-up (aerobat.loadcell).
+    after a spin-up (aerobat.loadcell). A clamped run that fails (a rod past its stretch limit,
+    a loop that cannot close) exits with code 3, ``no: …``: the answer is no, not bad input.
 
     JSON keys: design, pitch_deg, wind_m_s, fdc_mm, flap_hz, beats, spinup_s, force_W (N, W),
     moment_B (N·m, about the cycle-mean CoM, body axes; + y is nose-down), lift_N (force_W z),
@@ -138,7 +138,9 @@ def loadcell_cmd(
         "spinup_beats": "--spinup-beats",
         "beats": "--beats",
     }
-    with bad_input_exits(ValueError), _failed_run_exits(), _flag_names(given):
+    # a clamped run that blows up is no bad input: FlightFailed, which bad_input_exits maps to
+    # exit 3 (before ValueError)
+    with bad_input_exits(ValueError), _flag_names(given):
         if beats < 1:
             raise BadInput(f"--beats {beats}: average over at least 1 wingbeat")
         if spinup_beats < 0:
@@ -204,16 +206,6 @@ def _flag_names(flags: dict[str, str]):
         yield
     except limits.LimitError as err:
         raise limits.LimitError(with_flags(str(err), flags)) from None
-
-
-@contextmanager
-def _failed_run_exits():
-    """A clamped run that blows up (not bad input): its reason on stderr, exit code 1."""
-    try:
-        yield
-    except RuntimeError as err:
-        console(stderr=True).print(f"[bold red]failed:[/] {escape(str(err))}")
-        raise typer.Exit(1) from None
 
 
 def _print_one(r) -> None:

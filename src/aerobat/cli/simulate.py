@@ -13,6 +13,7 @@ from aerobat.cli.common import (
     DesignOpt,
     FdcOpt,
     StopRequest,
+    answer_no,
     bad_input_exits,
     check_flaps,
     console,
@@ -145,7 +146,7 @@ def simulate_cmd(
 
     Defaults are the seed's conditions: wind [-2, 0, 0] m/s, chord 20 cm, 10 Hz, KS offset
     -10 cm, robot at rest, nominal FDC lengths (--fdc sets l_ref), open loop. A run that blows up
-    is still written, marked failed with the reason, and the command exits with code 1. On
+    is still written, marked failed with the reason, and the command exits with code 3. On
     Ctrl-C (SIGINT) or SIGTERM the run stops within a fraction of a second, the samples so far
     are written, marked interrupted, and the command exits with code 130 (143 for SIGTERM).
     """
@@ -259,7 +260,8 @@ HDF5_OVERHEAD_BYTES = 80_000
 
 def _report(traj, out: Path, steps: int, stop: StopRequest) -> None:
     """What was written, what was run (a t_end that is not a whole number of steps), and the
-    exit: 1 for a failed flight, 130/143 for one interrupted, or stopped after it finished."""
+    exit: 3 for a failed flight (the answer is no), 130/143 for one interrupted, or stopped
+    after it finished."""
     note(
         f"wrote {out} ({traj.status}, {traj['t'][-1]:.4g} s simulated at dt = {traj.dt_s:.3g} s "
         f"in {traj.wall_time_s:.1f} s)"
@@ -278,9 +280,8 @@ def _report(traj, out: Path, steps: int, stop: StopRequest) -> None:
             f"{escape(str(out))}"
         )
         raise typer.Exit(stop.exit_code)
-    if not traj.ok:
-        console(stderr=True).print(f"[bold red]failed:[/] {escape(traj.reason)}")
-        raise typer.Exit(1)
+    if not traj.ok:  # the input was valid; the robot it describes does not fly there
+        answer_no(f"the flight failed: {traj.reason}")
     if stop.reason():  # the signal came after the last step: the file holds the whole flight
         console(stderr=True).print(
             f"[bold yellow]interrupted:[/] {escape(stop.reason())} after the flight finished; "

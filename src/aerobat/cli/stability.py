@@ -183,7 +183,7 @@ def stability_cmd(
     from aerobat.plots.common import FigureFormatError, check_figure_path
     from aerobat.stability import stability
 
-    with bad_input_exits(RuntimeError, FigureFormatError):
+    with bad_input_exits(FigureFormatError):
         if controller not in (None, "open", "pitch"):
             raise BadInput(f"--controller {controller!r}: use 'open' or 'pitch'")
         check_pitch_ref(pitch_ref_deg)
@@ -291,7 +291,7 @@ def synthesize_kc_cmd(
     """
     from aerobat.stability import synthesize_kc
 
-    with bad_input_exits(RuntimeError):
+    with bad_input_exits():
         for value, flag, what in (
             (q_pitch, "--q-pitch", "a weight > 0 (rad²): 0 gives the LQR no reason to act"),
             (r_fdc, "--r-fdc", "a weight > 0 (mm²): the LQR needs a cost on the inputs"),
@@ -428,7 +428,7 @@ def synthesize_attitude_cmd(
     from aerobat.attitude import synthesize_attitude
     from aerobat.io import check_output_path
 
-    with bad_input_exits(RuntimeError):
+    with bad_input_exits():
         for value, flag, what in (
             (q_roll, "--q-roll", "a weight > 0 (rad²)"),
             (q_yaw_rate, "--q-yaw-rate", "a weight > 0"),

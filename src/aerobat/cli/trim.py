@@ -64,7 +64,7 @@ def trim_cmd(
     from aerobat.plots.common import FigureFormatError, check_figure_path
     from aerobat.trim import moment_curves, trim
 
-    with bad_input_exits(RuntimeError, FigureFormatError):
+    with bad_input_exits(FigureFormatError):
         wl, _ = wing(design, fdc)  # names and bounds checked before the long work
         d = wl.design
         fdc_mm = parse_fdc(fdc)
