@@ -184,12 +184,14 @@ def test_a_failed_flight_inside_an_analysis_exits_3_not_2(command, stiff):
     one_answer_no(result, "the 20-wingbeat settling run failed", ROD_STRETCHED)
 
 
-@pytest.mark.slow  # about 15 s: ks7's 20-wingbeat settling run, at its automatic step
-def test_synthesize_kc_of_ks7_at_its_defaults_exits_3_not_2():
-    """The case that was reported: ks7's flight at the defaults fails inside the synthesis
-    ("error: the 20-wingbeat settling run failed: …", exit 2)."""
+@pytest.mark.slow  # about 25 s: ks7's orbit, its lifted linearisation and the gain search
+def test_synthesize_kc_of_ks7_at_its_defaults_answers_no_with_the_controllability_evidence():
+    """The case that was reported (exit 2, "error: the 20-wingbeat settling run failed", the
+    check's closed loop flown from rest): ks7's two free FDCs cannot stabilise its pitch mode
+    (|λ| 2.2 a wingbeat) by feedback of the pitch alone within their travel. The command says
+    so in one line with the PBH evidence, exit 3, and writes no gain."""
     result = invoke("synthesize", "kc", "--design", "ks7")
-    one_answer_no(result, "the 20-wingbeat settling run failed", ROD_STRETCHED)
+    one_answer_no(result, "no pitch-only K_c stabilises", "PBH σ", "No gain written")
 
 
 def test_a_pipeline_whose_stage_answers_no_exits_3_not_2(monkeypatch, tmp_path):

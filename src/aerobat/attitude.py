@@ -316,7 +316,7 @@ def synthesize_attitude(
     q_roll: float = 1.0,
     q_yaw_rate: float = 1.0,
     q_heading: float = 1.0,
-    heading: bool = True,
+    heading: bool = False,
     q_other: float = 1e-4,
     r_fdc: float = 1e-3,
     bound_mm_per_deg: float = 2.0,
@@ -342,8 +342,9 @@ def synthesize_attitude(
         every other lateral state, and each differential reference (mm²).
     heading
         Measure and hold the heading (the law's heading column; the lateral block then keeps
-        the heading ψ, neutral in open loop). False: the law of before, roll and the rates
-        only, whose heading drifts.
+        the heading ψ, neutral in open loop). False (default): roll and the rates only, whose
+        heading drifts. Experimental: at these weights the heading gain saturates the FDCs in
+        the standard crosswind (docs/attitude.md, issue 27).
     bound_mm_per_deg
         |G| bound of the roll and heading columns, mm/deg (the rate columns: the same per
         deg/s × 0.1 ω/1).

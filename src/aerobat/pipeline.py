@@ -341,21 +341,21 @@ def _fly(inp: Inputs, run: _Run, file: str, settings: Settings, pitch_ref_deg=No
 def _stability_json(run: _Run, settings: Settings) -> dict:
     """The longitudinal stability result as JSON, or ``{"error": why}`` when the wingbeat map
     fails near the orbit (a tumbling flight has no periodic orbit to linearise about)."""
-    from aerobat.floquet import FloquetError
+    from aerobat.outcome import AnswerIsNo
     from aerobat.stability import stability
 
     try:
         return stability(
             run.d, settings, symmetric=True, settle_beats=run.budgets.settle_beats
         ).to_json()
-    except FloquetError as err:
+    except AnswerIsNo as err:
         return {"error": str(err)}
 
 
 def _synthesis_json(run: _Run, settings: Settings) -> dict:
     """K_c synthesis as JSON, or ``{"error": why}`` when the linearised map has no orbit or
     no LQR solution."""
-    from aerobat.floquet import FloquetError
+    from aerobat.outcome import AnswerIsNo
     from aerobat.stability import synthesize_kc
 
     try:
@@ -363,7 +363,7 @@ def _synthesis_json(run: _Run, settings: Settings) -> dict:
         return synthesize_kc(
             run.d, settings, settle_beats=b.settle_beats, refine=b.synthesis_refine
         ).to_json()
-    except (FloquetError, np.linalg.LinAlgError, ValueError) as err:
+    except (AnswerIsNo, np.linalg.LinAlgError, ValueError) as err:
         return {"error": f"{type(err).__name__}: {err}"}
 
 
@@ -840,13 +840,13 @@ def _attitude_json(inp: Inputs, run: _Run, settings: Settings, fdc: dict, which:
         attitude_flights,
         synthesize_attitude,
     )
-    from aerobat.floquet import FloquetError
+    from aerobat.outcome import AnswerIsNo
     from aerobat.plots.attitude import save_attitude_figure
 
     inp.check_stop()
     try:
         syn = synthesize_attitude(run.d, settings, workers=run.workers, progress=inp.log)
-    except (FloquetError, np.linalg.LinAlgError, ValueError) as err:
+    except (AnswerIsNo, np.linalg.LinAlgError, ValueError) as err:
         return {"status": "not run", "error": f"the synthesis failed: {type(err).__name__}: {err}"}
     syn.gains.save(inp.path(ATTITUDE_GAIN))
     inp.check_stop()

@@ -399,6 +399,19 @@ def synthesize_attitude_cmd(
             help="LQR weight on the yaw rate in units of 0.1 ω, per (rad/s)² of it, > 0.",
         ),
     ] = 1.0,
+    q_heading: Annotated[
+        float,
+        typer.Option("--q-heading", metavar="W", help="LQR weight on the heading (rad²), > 0."),
+    ] = 1.0,
+    heading: Annotated[
+        bool,
+        typer.Option(
+            "--heading",
+            help="Measure and hold the heading too (a sixth column; experimental: at the "
+            "default weights its gain saturates the FDCs in the standard crosswind, "
+            "docs/attitude.md). Without it the heading drifts.",
+        ),
+    ] = False,
     r_fdc: Annotated[
         float,
         typer.Option(
@@ -413,7 +426,8 @@ def synthesize_attitude_cmd(
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --out.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
 ) -> None:
-    """The attitude law's gain (per-wing FDC references from roll, pitch and the body rates)
+    """The attitude law's gain (per-wing FDC references from roll, pitch, the body rates and
+    the heading)
     from the linearised wingbeat map: the pitch column by synthesize kc, the roll, roll-rate and
     yaw-rate columns (opposite on the two wings) by LQR on the lifted lateral block, projected
     onto those measurements; its predicted multipliers, the controllability of every mode from
@@ -432,6 +446,7 @@ def synthesize_attitude_cmd(
         for value, flag, what in (
             (q_roll, "--q-roll", "a weight > 0 (rad²)"),
             (q_yaw_rate, "--q-yaw-rate", "a weight > 0"),
+            (q_heading, "--q-heading", "a weight > 0 (rad²)"),
             (r_fdc, "--r-fdc", "a weight > 0 (mm²): the LQR needs a cost on the inputs"),
         ):
             finite(value, flag, what)
@@ -450,6 +465,8 @@ def synthesize_attitude_cmd(
             pitch_ref_deg=pitch_ref_deg,
             q_roll=q_roll,
             q_yaw_rate=q_yaw_rate,
+            q_heading=q_heading,
+            heading=heading,
             r_fdc=r_fdc,
             aero_model=None,
             check=not no_check,
@@ -487,6 +504,9 @@ def synthesize_attitude_cmd(
         for name, row in zip(d["inputs"], d["gain_mm"], strict=True):
             table.add_row(f"K {name}", " ".join(f"{v:+.4f}" for v in row))
         console().print(table)
-        note("columns of K: roll, pitch (mm/deg), roll rate, pitch rate, yaw rate (mm/(deg/s))")
+        note(
+            "columns of K: roll, pitch (mm/deg), roll rate, pitch rate, yaw rate (mm/(deg/s)), "
+            "heading (mm/deg)"
+        )
     if out is not None:
         note(f"wrote {out}: aerobat simulate --design {design} --controller attitude --gains {out}")
