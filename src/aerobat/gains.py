@@ -6,7 +6,7 @@ A gain file names what it belongs to, so that a gain cannot be flown on the wron
     {
       "kind": "aerobat attitude gain",
       "design": "mimic",
-      "design_sha256": "…",                      # of the validated design (its JSON)
+      "design_sha256": "…",                      # aerobat.design.digest (or the legacy one)
       "states": ["roll", "pitch", "roll rate", "pitch rate", "yaw rate"],
       "units": ["mm/deg", "mm/deg", "mm/(deg/s)", "mm/(deg/s)", "mm/(deg/s)"],
       "inputs": ["l3b left", …, "l10b left", "l3b right", …, "l10b right"],
@@ -23,7 +23,6 @@ the way out.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -31,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aerobat.design import Design, DesignError
+from aerobat.design import Design, DesignError, digest, digest_matches
 from aerobat.design.settings import Settings
 from aerobat.sim import ATTITUDE_STATES, ATTITUDE_UNITS
 
@@ -39,8 +38,8 @@ KIND = "aerobat attitude gain"
 
 
 def design_sha256(design: Design) -> str:
-    """SHA-256 of the validated design's JSON (as optimisation runs record it)."""
-    return hashlib.sha256(design.model_dump_json().encode()).hexdigest()
+    """The design's digest, :func:`aerobat.design.digest` (as every results file records it)."""
+    return digest(design)
 
 
 def gain_inputs(fdc_names) -> list[str]:
@@ -156,8 +155,9 @@ def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains
             f"synthesize one for {design.name} (aerobat synthesize attitude --design "
             f"{design.name})"
         )
-    digest = design_sha256(design)
-    if raw.get("design_sha256") not in (None, digest):
+    # a gain file written before aerobat.design.digest carries the legacy digest: still read
+    recorded = raw.get("design_sha256")
+    if recorded is not None and not digest_matches(recorded, design):
         raise DesignError(
             f"{where}: 'design_sha256' does not match design {design.name} as loaded (the "
             "design changed since the gain was made): synthesize the gain again"
@@ -220,7 +220,7 @@ def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains
         fdc_ref = {n: _finite(where, f"fdc_ref_mm.{n}", v) for n, v in fdc_ref.items()}
     return AttitudeGains(
         design.name,
-        digest,
+        design_sha256(design),
         names,
         k,
         roll_ref_deg=vals.get("roll_deg", 0.0),

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from aerobat.design import Design, load_design
+from aerobat.design import digest as design_digest
 from aerobat.design.settings import Settings
 from aerobat.disturbance import DISTURBANCES, T_END_S
 from aerobat.flight import Trajectory, simulate
@@ -1017,7 +1018,7 @@ def run_pipeline(
     stages = pipeline_stages(run)
     manifest = prepare_folder(out_dir, planned_files(stages), resume, force)
     out = Path(out_dir)
-    design_sha = digest(d.model_dump(mode="json"))
+    design_sha = design_digest(d)
     try:
         done = run_stages(
             stages,

@@ -13,7 +13,6 @@ counts on them are a null test, not an atomic operation, which had been 45 % of 
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import math
 import threading
@@ -25,7 +24,7 @@ import numpy as np
 from aerobat import dynamics as dyn
 from aerobat import steps
 from aerobat._borrow import borrowed
-from aerobat.design import GROUND, Design, DesignError, tree_order
+from aerobat.design import GROUND, Design, DesignError, digest, tree_order
 from aerobat.design.settings import SegmentPlanform, Settings
 from aerobat.integrate import new_workspace, pitch_angle, rk4_step, solve_ks
 from aerobat.limits import step_count
@@ -821,8 +820,8 @@ _LIMITS_LOCK = threading.Lock()
 
 
 def design_digest(design: Design) -> str:
-    """sha256 of the validated design's JSON: equal designs, equal digests."""
-    return hashlib.sha256(design.model_dump_json().encode()).hexdigest()
+    """The design's digest (:func:`aerobat.design.digest`): equal designs, equal digests."""
+    return digest(design)
 
 
 def _remember(cache: dict, key, value):

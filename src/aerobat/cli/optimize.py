@@ -31,7 +31,7 @@ from aerobat.cli.common import (
     print_json,
     stop_signals,
 )
-from aerobat.design import load_design
+from aerobat.design import digest, digest_matches, load_design
 from aerobat.io import WriteError, check_output_folder
 from aerobat.optimize.cmaes import (
     DEFAULT_ROLLOUTS,
@@ -255,14 +255,14 @@ def read_gait_result(path: Path, design=None) -> tuple[dict[str, float], float]:
 
     With ``design`` (a :class:`aerobat.design.Design`), the result must be one of it: a value
     for each of its FDCs and none other, and, when the run's ``run.json`` lies beside the file,
-    the same design (its SHA-256).
+    the same design (its :func:`aerobat.design.digest`, or the legacy one of a run folder
+    written before).
 
     Raises
     ------
     BadInput
         Naming the file and what is missing or wrong in it.
     """
-    import hashlib
     import math
 
     from aerobat.files import input_problem
@@ -325,8 +325,8 @@ def read_gait_result(path: Path, design=None) -> tuple[dict[str, float], float]:
             theirs = recorded["design_sha256"]
         except (OSError, ValueError, KeyError, TypeError):
             theirs = None
-        ours = hashlib.sha256(design.model_dump_json().encode()).hexdigest()
-        if theirs is not None and theirs != ours:
+        ours = digest(design)
+        if theirs is not None and not digest_matches(theirs, design):
             raise BadInput(
                 f"--gait {path}: made for design {recorded.get('design')!r} (SHA-256 "
                 f"{str(theirs)[:12]}… in {run_file}), not design {design.name} ({ours[:12]}…); "

@@ -1,5 +1,6 @@
 """KS designs as data: schema, validation and loading."""
 
+from aerobat.design.identity import digest, digest_matches, legacy_digest
 from aerobat.design.loader import design_from_dict, design_path, load_design, shipped_designs
 from aerobat.design.schema import (
     GROUND,
@@ -18,6 +19,9 @@ __all__ = [
     "Reference",
     "design_from_dict",
     "design_path",
+    "digest",
+    "digest_matches",
+    "legacy_digest",
     "load_design",
     "mirror_design",
     "schema_reference",

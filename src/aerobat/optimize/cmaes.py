@@ -179,9 +179,13 @@ def _describe(value) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def _check_identity(out: Path, recorded: dict, now: dict) -> list[str]:
-    """Refuse a resume whose command line defines another run; return notes (an extension)."""
+def _check_identity(out: Path, recorded: dict, now: dict, legacy: dict | None = None) -> list[str]:
+    """Refuse a resume whose command line defines another run; return notes (an extension).
+
+    ``legacy`` holds, per field of the problem, the value a run folder written before may
+    record for the same run (``Problem.legacy_definition``: the design's legacy digest)."""
     where = out / RUN_FILE
+    legacy = legacy or {}
     notes = []
     fields = [("problem", k) for k in now["problem"]] + [
         (None, "seed"),
@@ -193,7 +197,8 @@ def _check_identity(out: Path, recorded: dict, now: dict) -> list[str]:
     for section, key in fields:
         old = recorded.get(section, {}).get(key) if section else recorded.get(key)
         new = now[section][key] if section else now[key]
-        if old != new and not (key == "design" and section == "problem"):
+        same = old == new or (section == "problem" and key in legacy and old == legacy[key])
+        if not same and not (key == "design" and section == "problem"):
             name = _FIELD_NAMES.get(key, key)
             if key == "design_sha256":
                 old = f"{recorded['problem'].get('design')} {str(old)[:12]}…"
@@ -322,7 +327,8 @@ def run_cmaes(
     start = time.perf_counter()
     if resume:
         recorded = read_run(out)
-        for note in _check_identity(out, recorded, identity):
+        legacy = getattr(problem, "legacy_definition", dict)()
+        for note in _check_identity(out, recorded, identity, legacy):
             say(note)
         state = _load_checkpoint(out, problem, identity, to_x, say)
         say(f"resuming after generation {state.generation} ({state.evaluations} rollouts)")

@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from aerobat.design import load_design
+from aerobat.design import digest, legacy_digest, load_design
 from aerobat.design.settings import Settings, settings_from_dict
 
 FAIL_PENALTY = 1.0e3  # cost of a rollout that fails at t = 0; it falls linearly to half at t_end
@@ -127,14 +127,13 @@ class Problem:
 
     def definition(self) -> dict:
         """What defines the problem, as a run folder records it (``run.json``): kind, design
-        (as given, and the SHA-256 of the validated design), the SHA-256 of the base settings,
-        parameter names, bounds and weights."""
-        design_json = load_design(self.design).model_dump_json()
+        (as given, and :func:`aerobat.design.digest` of the validated design), the SHA-256 of
+        the base settings, parameter names, bounds and weights."""
         settings_json = json.dumps(self.base, sort_keys=True)
         out = {
             "kind": self.kind,
             "design": self.design,
-            "design_sha256": hashlib.sha256(design_json.encode()).hexdigest(),
+            "design_sha256": digest(load_design(self.design)),
             "settings_sha256": hashlib.sha256(settings_json.encode()).hexdigest(),
             "parameters": list(self.names),
             "lower": list(self.lower),
@@ -145,6 +144,11 @@ class Problem:
             out["cost"] = self.cost_name
             out["starts"] = [list(s) for s in self.starts]
         return out
+
+    def legacy_definition(self) -> dict:
+        """Values of :meth:`definition` that run folders written before recorded instead:
+        ``design_sha256`` as :func:`aerobat.design.legacy_digest` (a resume accepts them)."""
+        return {"design_sha256": legacy_digest(load_design(self.design))}
 
     def settings(self, x) -> Settings:
         """The rollout settings for a parameter vector x."""
