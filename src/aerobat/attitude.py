@@ -799,7 +799,10 @@ def wingbeat_means(t: np.ndarray, x: np.ndarray, period: float) -> tuple[np.ndar
 
 def roll_of(r_wb: np.ndarray) -> np.ndarray:
     """Roll φ (rad) of (N, 3, 3) R_WB (ZYX, positive right wing down)."""
-    return np.arctan2(r_wb[..., 2, 1], r_wb[..., 2, 2])
+    # one home: aerobat.so3.roll_of (imported here so that only this body changes)
+    from aerobat.so3 import roll_of as so3_roll_of
+
+    return so3_roll_of(r_wb)
 
 
 def attitude_metrics(traj: Trajectory, gust_s: float | None = None) -> dict:

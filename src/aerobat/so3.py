@@ -105,10 +105,80 @@ def rot_y(theta: float) -> np.ndarray:
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-def pitch_of(r_wb: np.ndarray) -> np.ndarray:
-    """Pitch θ_y (rad), positive nose-down: asin(−R_WB[2, 0]), the rotation about body y of the
-    ZYX attitude (the lab's convention; research/aerobat-parameters.md §2.1).
+def rot_z(psi: float) -> np.ndarray:
+    """R_z(ψ) (numpy)."""
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
-    Works on (3, 3) or (N, 3, 3) arrays.
+
+# ---------------------------------------------------------------------------------------------
+# The body's attitude as angles: one home (STYLE.md, "One home per quantity")
+#
+# ZYX (yaw ψ, pitch θ, roll φ), R_WB = R_z(ψ) R_y(θ) R_x(φ), B: x forward, y left, z up:
+#
+#     pitch θ = asin(−R_WB[2, 0])                positive nose-down: a right-handed rotation
+#                                                about body y (the seed's θ_y, the lab's
+#                                                convention; research/aerobat-parameters.md §2.1)
+#     roll  φ = atan2(R_WB[2, 1], R_WB[2, 2])    positive right wing down (about body x)
+#     yaw   ψ = atan2(R_WB[1, 0], R_WB[0, 0])    positive nose to the left (about world z)
+#
+# θ ∈ [−π/2, π/2]: asin cannot tell a body pitched past 90° from an upright one (R_WB[2, 2] < 0
+# tells). The kernel's control.pitch_angle and control.roll_angle evaluate the same formulas in
+# its loop; these are bit for bit equal to them (tests/test_so3.py): both are numba calls of the
+# C library's asin and atan2, where numpy's vectorised arcsin and arctan2 differ by an ulp.
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _euler_zyx_into(r, out):
+    """(ψ, θ, φ) of r (n, 3, 3) into out (n, 3), the kernel's expressions."""
+    for i in range(r.shape[0]):
+        out[i, 0] = math.atan2(r[i, 1, 0], r[i, 0, 0])
+        out[i, 1] = math.asin(min(1.0, max(-1.0, -r[i, 2, 0])))
+        out[i, 2] = math.atan2(r[i, 2, 1], r[i, 2, 2])
+
+
+def euler_zyx(r_wb) -> tuple:
+    """The ZYX angles (yaw ψ, pitch θ, roll φ), rad, with R_WB = R_z(ψ) R_y(θ) R_x(φ) (the
+    conventions above).
+
+    Parameters
+    ----------
+    r_wb : (..., 3, 3) array
+        Body-to-world rotations.
+
+    Returns
+    -------
+    yaw, pitch, roll : (...) arrays, or floats for one (3, 3) rotation
     """
-    return np.arcsin(np.clip(-np.asarray(r_wb)[..., 2, 0], -1.0, 1.0))
+    r = np.asarray(r_wb, dtype=float)
+    if r.ndim < 2 or r.shape[-2:] != (3, 3):
+        raise ValueError(f"R_WB needs shape (..., 3, 3); got {r.shape}")
+    lead = r.shape[:-2]
+    out = np.empty((math.prod(lead), 3))
+    _euler_zyx_into(np.ascontiguousarray(r.reshape(-1, 3, 3)), out)
+    out = out.reshape(*lead, 3)
+    # a 0-d result as a float (np.float64), as the kernel's pitch of one rotation
+    return tuple(out[..., k][()] for k in range(3))
+
+
+def yaw_of(r_wb):
+    """Yaw ψ (rad) of R_WB (..., 3, 3): atan2(R[1, 0], R[0, 0]) (:func:`euler_zyx`)."""
+    return euler_zyx(r_wb)[0]
+
+
+def pitch_of(r_wb):
+    """Pitch θ_y (rad) of R_WB (..., 3, 3), positive nose-down: asin(−R_WB[2, 0]), the rotation
+    about body y of the ZYX attitude (:func:`euler_zyx`; the kernel's control.pitch_angle)."""
+    return euler_zyx(r_wb)[1]
+
+
+def roll_of(r_wb):
+    """Roll φ (rad) of R_WB (..., 3, 3), ZYX, positive right wing down: atan2(R[2, 1],
+    R[2, 2]) (:func:`euler_zyx`; the kernel's control.roll_angle)."""
+    return euler_zyx(r_wb)[2]
+
+
+def rotation_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
+    """R_WB = R_z(ψ) R_y(θ) R_x(φ) (3, 3) of the ZYX angles (the inverse of :func:`euler_zyx`
+    for |θ| < π/2)."""
+    return rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)

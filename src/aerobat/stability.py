@@ -81,11 +81,10 @@ ANALYSIS_MODEL: AeroModel = "smooth"
 
 def euler_zyx(r: np.ndarray) -> tuple[float, float, float]:
     """(ψ, θ, φ) with R = R_z(ψ) R_y(θ) R_x(φ); θ is the pitch, positive nose-down."""
-    return (
-        math.atan2(r[1, 0], r[0, 0]),
-        math.asin(max(-1.0, min(1.0, -r[2, 0]))),
-        math.atan2(r[2, 1], r[2, 2]),
-    )
+    # one home: aerobat.so3.euler_zyx (imported here so that only this body changes)
+    from aerobat.so3 import euler_zyx as so3_euler_zyx
+
+    return so3_euler_zyx(r)
 
 
 def rotation_zyx(psi: float, theta: float, phi: float) -> np.ndarray:
