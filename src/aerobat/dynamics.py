@@ -90,6 +90,11 @@ Y_V = 7  # v (10): θ̇ (4), ẋ_B (3), ω_B (3)
 Y_CRANK = 17  # crank angle, left and right
 Y_CRANK_RATE = 19
 Y_FDC = 21  # l (2 × n_f), then l̇ (2 × n_f)
+# the blocks of v inside y, for Python code that reads the state (aerobat.sim's accessors);
+# the kernel indexes v itself
+Y_THETA_DOT = Y_V  # θ̇sL, θ̇eL, θ̇sR, θ̇eR (4), rad/s
+Y_XDOT = Y_V + 4  # ẋ_B (3), m/s, W
+Y_OMEGA = Y_V + 7  # ω_B (3), rad/s, B
 
 
 def n_state(n_f: int) -> int:

@@ -770,6 +770,149 @@ def pack_model(design: Design, settings: Settings) -> Packed:
 
 
 # ---------------------------------------------------------------------------------------------
+# The packed Model changed through named functions, the state read through named accessors
+# (STYLE.md: like MuJoCo's mj_setState family, no index into Model or y outside sim and
+# dynamics). A setter returns a new Model: it copies the one array it changes and shares the
+# others, so a Model that a flight, a batch or another environment holds never changes under
+# it. The copies keep the arrays' types: the kernel is not compiled again.
+
+
+def _row_vector(name: str, value, n: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} needs {n} values, one per FDC; got shape {arr.shape}")
+    return arr
+
+
+def with_fdc_ref(model: dyn.Model, l_ref_left, l_ref_right=None) -> dyn.Model:
+    """The Model with the FDC references l_ref,zp (m): rows ``FDC_ZP`` (the left wing, and
+    both wings in open loop and under the pitch law) and ``FDC_ZP_R`` (the right wing under
+    the attitude law).
+
+    Parameters
+    ----------
+    l_ref_left : (n_f,) array
+        m.
+    l_ref_right : (n_f,) array, optional
+        m; None: the left wing's (both wings alike, as the open loop and the pitch law fly).
+    """
+    n_f = model.fdc.shape[1]
+    left = _row_vector("l_ref_left", l_ref_left, n_f)
+    right = left if l_ref_right is None else _row_vector("l_ref_right", l_ref_right, n_f)
+    fdc = model.fdc.copy()
+    fdc[dyn.FDC_ZP] = left
+    fdc[dyn.FDC_ZP_R] = right
+    return model._replace(fdc=fdc)
+
+
+def fdc_ref(model: dyn.Model) -> tuple[np.ndarray, np.ndarray]:
+    """The FDC references (left, right), each (n_f,) m (copies; :func:`with_fdc_ref`)."""
+    return model.fdc[dyn.FDC_ZP].copy(), model.fdc[dyn.FDC_ZP_R].copy()
+
+
+def with_wind(model: dyn.Model, wind_W) -> dyn.Model:
+    """The Model with the true wind v_∞ (3,) m/s, W (row ``V_V_INF``)."""
+    wind = np.asarray(wind_W, dtype=float)
+    if wind.shape != (3,):
+        raise ValueError(f"wind_W needs 3 values (m/s, W); got shape {wind.shape}")
+    vec = model.vec.copy()
+    vec[dyn.V_V_INF] = wind
+    return model._replace(vec=vec)
+
+
+def wind_W(model: dyn.Model) -> np.ndarray:
+    """The true wind v_∞ (3,) m/s, W (a copy; :func:`with_wind`)."""
+    return model.vec[dyn.V_V_INF].copy()
+
+
+def with_pitch_gain(model: dyn.Model, kc_m_per_rad) -> dyn.Model:
+    """The Model with the pitch law's gain K_c (n_f,) m of FDC length per rad of pitch error
+    (row ``FDC_KC``, seed eq. 22; a held FDC's is 0, :func:`check_gains`)."""
+    fdc = model.fdc.copy()
+    fdc[dyn.FDC_KC] = _row_vector("kc_m_per_rad", kc_m_per_rad, model.fdc.shape[1])
+    return model._replace(fdc=fdc)
+
+
+def pitch_gain(model: dyn.Model) -> np.ndarray:
+    """K_c (n_f,) m/rad (a copy; :func:`with_pitch_gain`)."""
+    return model.fdc[dyn.FDC_KC].copy()
+
+
+def with_attitude_gain(model: dyn.Model, gain_si) -> dyn.Model:
+    """The Model with the attitude law's gain K (rows ``FDC_K`` …).
+
+    Parameters
+    ----------
+    gain_si : (2 n_f, 5) array
+        Rows: the left wing's FDCs, then the right's; columns :data:`ATTITUDE_STATES`; in m
+        per rad (roll, pitch) and m per rad/s (the rates): the layout of a gain file, in SI
+        (:func:`attitude_gain_si` converts one in mm/deg).
+    """
+    n_f = model.fdc.shape[1]
+    k = np.asarray(gain_si, dtype=float)
+    if k.shape != (2 * n_f, dyn.N_ATT):
+        raise ValueError(
+            f"gain_si needs {2 * n_f} rows (the left wing's FDCs, then the right's) of "
+            f"{dyn.N_ATT} columns ({', '.join(ATTITUDE_STATES)}); got shape {k.shape}"
+        )
+    fdc = model.fdc.copy()
+    fdc[dyn.FDC_K :] = np.vstack([k[:n_f].T, k[n_f:].T])
+    return model._replace(fdc=fdc)
+
+
+def attitude_gain(model: dyn.Model) -> np.ndarray:
+    """K (2 n_f, 5), SI, in :func:`with_attitude_gain`'s layout (a copy)."""
+    k = model.fdc[dyn.FDC_K :]
+    return np.vstack([k[: dyn.N_ATT].T, k[dyn.N_ATT :].T])
+
+
+def with_controller(model: dyn.Model, controller: str) -> dyn.Model:
+    """The Model flying the FDC-reference law ``controller``: a key of :data:`CONTROLLERS`
+    ("open", "pitch", "attitude"; ``ints[F_CLOSED_LOOP]``)."""
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller {controller!r}: use one of {', '.join(CONTROLLERS)}")
+    ints = model.ints.copy()
+    ints[dyn.F_CLOSED_LOOP] = CONTROLLERS[controller]
+    return model._replace(ints=ints)
+
+
+def controller_of(model: dyn.Model) -> str:
+    """The law the Model flies (:func:`with_controller`)."""
+    code = int(model.ints[dyn.F_CLOSED_LOOP])
+    return next(name for name, c in CONTROLLERS.items() if c == code)
+
+
+def position_W(y: np.ndarray) -> np.ndarray:
+    """x_B (3,) m, W: the body origin (a view of the state y)."""
+    return y[dyn.Y_X : dyn.Y_X + 3]
+
+
+def joint_angles(y: np.ndarray) -> np.ndarray:
+    """θsL, θeL, θsR, θeR (4,) rad: shoulders and elbows (a view)."""
+    return y[dyn.Y_TH : dyn.Y_TH + 4]
+
+
+def velocity_W(y: np.ndarray) -> np.ndarray:
+    """ẋ_B (3,) m/s, W: the body origin's velocity (a view)."""
+    return y[dyn.Y_XDOT : dyn.Y_XDOT + 3]
+
+
+def omega_B(y: np.ndarray) -> np.ndarray:
+    """ω_B = [p, q, r] (3,) rad/s, B: the body rates (a view)."""
+    return y[dyn.Y_OMEGA : dyn.Y_OMEGA + 3]
+
+
+def crank_angle(y: np.ndarray) -> float:
+    """The left crank's angle, rad (the right one is geared to it)."""
+    return y[dyn.Y_CRANK]
+
+
+def fdc_lengths(y: np.ndarray, n_f: int) -> np.ndarray:
+    """The FDC lengths l (2, n_f) m: row 0 the left wing, 1 the right (a view)."""
+    return y[dyn.Y_FDC : dyn.Y_FDC + 2 * n_f].reshape(2, n_f)
+
+
+# ---------------------------------------------------------------------------------------------
 # The step rule (aerobat.steps): every FDC corner's revolution, the rods' modes over them
 
 
