@@ -1,10 +1,13 @@
 """``aerobat/PitchHold-v0``: hold the body's pitch with the four FDC length references.
 
 A Gymnasium environment on the compiled flight kernel (:func:`aerobat.sim.rollout`): one packed
-model per environment, packed once; an action sets the FDC rows of the model in place
-(``Model.fdc``: both wings track the same references), and the kernel integrates one control
-period from the last state. The argument types never change between calls, so nothing is
-recompiled after the first rollout of the process.
+model per environment, packed once. The class is a shell over a pure step
+(:meth:`PitchHoldEnv.step_state`, ``(State, action) -> State``, :mod:`aerobat.envs.core`): it
+checks its input and delegates. An action gives the Model its FDC references through
+:func:`aerobat.sim.with_fdc_ref` (both wings track the same references; in the ``gains`` mode
+K_c through :func:`aerobat.sim.with_pitch_gain`), and the kernel integrates one control period
+from the last state. The argument types never change between calls, so nothing is recompiled
+after the first rollout of the process.
 
 Spaces (``n_f`` FDCs, four for ``mimic``; ``n_a`` of them free, :func:`aerobat.sim.free_fdcs`:
 all four for ``mimic``, L5a and L5b for ``ks7``, whose L3b and L3c shape the massed humerus and
@@ -54,12 +57,11 @@ kernel's own law, so the seed's K_c through it is the simulated flight exactly.
 
 from __future__ import annotations
 
-import difflib
 import math
-import numbers
 import os
 from concurrent.futures import ThreadPoolExecutor
 from copy import deepcopy
+from dataclasses import replace
 from functools import partial
 from typing import Any, ClassVar
 
@@ -74,8 +76,18 @@ from aerobat import sim as S
 from aerobat.control import fdc_reference_np
 from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
+from aerobat.envs.core import (
+    Option,
+    State,
+    check_action,
+    check_options,
+    check_running,
+    fly,
+    number,
+    vector,
+)
 from aerobat.metrics import wingbeat_period_s
-from aerobat.so3 import rot_y
+from aerobat.so3 import pitch_of, roll_of, rot_y
 from aerobat.units import deg_to_rad, rad_to_deg
 
 ENV_ID = "aerobat/PitchHold-v0"
@@ -92,8 +104,12 @@ TRAIL_POINTS = 2000  # body positions kept for rendering
 PITCH_LIMIT_DEG = 89.0
 #: the longest episode, s: 3.6e7 RK4 steps at dt = 1e-4 s, minutes of compute
 MAX_EPISODE_S = 3600.0
-#: the keys ``reset(options=...)`` reads
-RESET_OPTIONS = ("pitch_deg", "wind_m_s")
+#: the keys ``reset(options=...)`` reads, and their bounds
+RESET_OPTION_BOUNDS = {
+    "pitch_deg": Option(-PITCH_LIMIT_DEG, PITCH_LIMIT_DEG),
+    "wind_m_s": Option(-math.inf, math.inf, size=3),
+}
+RESET_OPTIONS = tuple(RESET_OPTION_BOUNDS)
 #: the observation's entries (the FDC entries follow, one per FDC: ``fdc_<name>``)
 OBSERVATION = (
     "pitch_rad",
@@ -108,45 +124,6 @@ OBSERVATION = (
 
 def _design(design: Design | str) -> Design:
     return design if isinstance(design, Design) else load_design(design)
-
-
-def _is_real(x) -> bool:
-    """A real number (not a bool, a string or a complex)."""
-    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)
-
-
-def _number(where: str, name: str, value, low: float, high: float, *, open_low=False) -> float:
-    """value as a float if it is a finite real in [low, high] (or (low, high]), else one
-    ValueError naming where, the name and the value."""
-    ok = _is_real(value) and math.isfinite(value)
-    ok = ok and (low < value if open_low else low <= value) and value <= high
-    if not ok:
-        bound = f"{'(' if open_low else '['}{low:g}, {high:g}]"
-        raise ValueError(f"{where}: {name} = {value!r}: needs a finite number in {bound}")
-    return float(value)
-
-
-def _vector(where: str, name: str, value, n: int, low: float, high: float) -> np.ndarray:
-    """value as a float array (n,) of finite reals in [low, high], else one ValueError."""
-    arr = np.asarray(value) if not isinstance(value, str | bytes | dict) else None
-    ok = (
-        arr is not None
-        and arr.shape == (n,)
-        and arr.dtype.kind in "fiu"
-        and bool(np.all(np.isfinite(arr)))
-        and bool(np.all((arr >= low) & (arr <= high)))
-    )
-    if not ok:
-        raise ValueError(
-            f"{where}: {name} = {value!r}: needs {n} finite numbers in [{low:g}, {high:g}]"
-        )
-    return arr.astype(float)
-
-
-def _unknown_key(where: str, key, known: tuple[str, ...]) -> ValueError:
-    close = difflib.get_close_matches(str(key), known, n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    return ValueError(f"{where}: unknown key {key!r}{hint}; the keys are {', '.join(known)}")
 
 
 class PitchHoldEnv(gym.Env):
@@ -224,21 +201,21 @@ class PitchHoldEnv(gym.Env):
                 f"{where}: settings must be an aerobat Settings (aerobat.design.settings), "
                 f"got {type(settings).__name__}"
             )
-        kc_bound_mm_per_deg = _number(
+        kc_bound_mm_per_deg = number(
             where, "kc_bound_mm_per_deg", kc_bound_mm_per_deg, 0.0, math.inf, open_low=True
         )
         self.action_mode = action_mode
         self.kc_bound = kc_bound_mm_per_deg * 1e-3 * (180.0 / math.pi)  # m/rad
-        self.action_weight = _number(where, "action_weight", action_weight, 0.0, math.inf)
+        self.action_weight = number(where, "action_weight", action_weight, 0.0, math.inf)
         if tumble_deg is not None:
-            tumble_deg = _number(where, "tumble_deg", tumble_deg, 0.0, 180.0, open_low=True)
-        episode_s = _number(where, "episode_s", episode_s, 0.0, MAX_EPISODE_S, open_low=True)
+            tumble_deg = number(where, "tumble_deg", tumble_deg, 0.0, 180.0, open_low=True)
+        episode_s = number(where, "episode_s", episode_s, 0.0, MAX_EPISODE_S, open_low=True)
         if control_period_s is not None:
-            control_period_s = _number(
+            control_period_s = number(
                 where, "control_period_s", control_period_s, 0.0, episode_s, open_low=True
             )
         if pitch_range_deg is not None:
-            pitch_range_deg = _vector(
+            pitch_range_deg = vector(
                 where, "pitch_range_deg", pitch_range_deg, 2, -PITCH_LIMIT_DEG, PITCH_LIMIT_DEG
             )
             if pitch_range_deg[0] > pitch_range_deg[1]:
@@ -246,7 +223,7 @@ class PitchHoldEnv(gym.Env):
                     f"{where}: pitch_range_deg = {tuple(pitch_range_deg.tolist())}: needs "
                     "(low, high) with low ≤ high"
                 )
-        wind_half_range_m_s = _vector(
+        wind_half_range_m_s = vector(
             where, "wind_half_range_m_s", wind_half_range_m_s, 3, 0.0, math.inf
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -265,14 +242,17 @@ class PitchHoldEnv(gym.Env):
         # the open loop. The actions move only the free FDCs (sim.free_fdcs)
         self.settings = base.with_overrides(control={"controller": "pitch", "kc_mm_per_deg": None})
         try:
-            self.packed = S.pack_model(self.design, self.settings)
+            packed = S.pack_model(self.design, self.settings)
         except DesignError as err:
             raise DesignError(
                 f"aerobat/PitchHold-v0 moves the FDC references in flight: {err}"
             ) from None
+        # the references mode flies the open loop, the gains mode the pitch law, its K_c the
+        # actions' (0 at reset)
+        model = S.with_controller(packed.model, "pitch" if action_mode == "gains" else "open")
+        model = S.with_pitch_gain(model, np.zeros(len(packed.fdc_names)))
+        self.packed = replace(packed, model=model)
         m = self.packed.model
-        m.ints[dyn.F_CLOSED_LOOP] = int(action_mode == "gains")
-        m.fdc[dyn.FDC_KC, :] = 0.0
         self.fdc_names = self.packed.fdc_names
         self.n_f = len(self.fdc_names)
         self.free = S.pitch_inputs(self.design)  # indices of the FDCs the actions move
@@ -330,15 +310,11 @@ class PitchHoldEnv(gym.Env):
         self.render_mode = render_mode
         self.render_view = render_view
         self._renderer = None
-        self._y = self.packed.y0.copy()
-        self._r = self.packed.r0.copy()
-        self._q1 = self.packed.q1_0.copy()
-        self._steps = 0
-        self._t = 0.0
-        self._a_prev = self._initial_action()
+        # the packed start until the first reset, which starts an episode (step() refuses
+        # to go on before)
+        self._state = self._state_at(self.packed.model, self.packed.r0)
+        self._started = False
         self._trail: list[np.ndarray] = []
-        # why step() refuses to go on (None: an episode is running): reset() starts one
-        self._ended: str | None = "no episode has started"
 
     # -- the action mapping -------------------------------------------------------------------
 
@@ -380,37 +356,57 @@ class PitchHoldEnv(gym.Env):
             return self.action_from_gains(self.l_zp, np.zeros(self.n_f))
         return self.action_from_lengths(self.l_zp)
 
-    def _apply(self, a: np.ndarray) -> None:
-        """Write an action (clipped to [−1, 1]) into the model's FDC rows."""
-        m = self.packed.model
-        m.fdc[dyn.FDC_ZP, :] = self.lengths_from_action(a[: self.n_a])
+    def model_for(self, model: dyn.Model, a: np.ndarray) -> dyn.Model:
+        """The Model flying an action (clipped to [−1, 1]): its FDC references, and in the
+        ``gains`` mode its K_c (a held FDC's stays 0)."""
+        model = S.with_fdc_ref(model, self.lengths_from_action(a[: self.n_a]))
         if self.action_mode == "gains":
-            m.fdc[dyn.FDC_KC, self.free] = a[self.n_a :] * self.kc_bound  # held: stay 0
+            kc = np.zeros(self.n_f)
+            kc[self.free] = a[self.n_a :] * self.kc_bound
+            model = S.with_pitch_gain(model, kc)
+        return model
 
     # -- state --------------------------------------------------------------------------------
 
     @property
+    def state(self) -> State:
+        """The episode's current :class:`~aerobat.envs.core.State`."""
+        return self._state
+
+    @property
     def t(self) -> float:
         """Simulated time since the reset, s."""
-        return self._t
+        return self._state.t
 
     @property
     def pitch(self) -> float:
-        """θ = asin(−R_WB[2, 0]), rad, positive nose-down."""
-        return math.asin(min(1.0, max(-1.0, -self._r[2, 0])))
+        """θ = asin(−R_WB[2, 0]), rad, positive nose-down (:func:`aerobat.so3.pitch_of`)."""
+        return float(pitch_of(self._state.r_wb))
 
-    def _observe(self) -> np.ndarray:
-        y, r = self._y, self._r
-        v = y[dyn.Y_V : dyn.Y_V + 10]
-        omega_b = v[7:10]
-        roll = math.atan2(r[2, 1], r[2, 2])
+    # the kernel's state, by name (tests and notebooks set R_WB to try a state)
+    @property
+    def _y(self) -> np.ndarray:
+        return self._state.y
+
+    @property
+    def _r(self) -> np.ndarray:
+        return self._state.r_wb
+
+    @_r.setter
+    def _r(self, r_wb: np.ndarray) -> None:
+        self._state = replace(self._state, r_wb=r_wb)
+
+    def observation(self, y: np.ndarray, r_wb: np.ndarray) -> np.ndarray:
+        """The observation (:data:`OBSERVATION`, then the FDCs) of a kernel state y, R_WB."""
+        omega_b = S.omega_B(y)
+        roll = roll_of(r_wb)
         # the ZYX Euler rate of θ from the body rates: θ̇ = q cos φ − r sin φ
         pitch_rate = omega_b[1] * math.cos(roll) - omega_b[2] * math.sin(roll)
-        v_b = r.T @ v[4:7]
-        crank = y[dyn.Y_CRANK]
-        fdc = self._normalised(y[dyn.Y_FDC : dyn.Y_FDC + self.n_f])
+        v_b = r_wb.T @ S.velocity_W(y)
+        crank = S.crank_angle(y)
+        fdc = self._normalised(S.fdc_lengths(y, self.n_f)[0])
         obs = np.empty(len(OBSERVATION) + self.n_f, dtype=np.float32)
-        obs[0] = self.pitch
+        obs[0] = pitch_of(r_wb)
         obs[1] = pitch_rate
         obs[2:5] = v_b
         obs[5] = math.sin(crank)
@@ -418,18 +414,109 @@ class PitchHoldEnv(gym.Env):
         obs[7:] = np.clip(fdc, -1.0, 1.0)  # the FDC loops do not overshoot; rounding might
         return obs
 
-    def _info(self, status: str, reason: str = "") -> dict[str, Any]:
+    def _observe(self) -> np.ndarray:
+        return self.observation(self._state.y, self._state.r_wb)
+
+    def _info(
+        self, model: dyn.Model, t: float, r_wb: np.ndarray, status: str, reason: str = ""
+    ) -> dict[str, Any]:
+        pitch = float(pitch_of(r_wb))
         return {
-            "t_s": self._t,
-            "pitch_deg": rad_to_deg(self.pitch),
-            "pitch_error_deg": rad_to_deg(self.pitch - self.pitch_ref),
-            "fdc_ref_m": self.packed.model.fdc[dyn.FDC_ZP].copy(),
-            "kc_mm_per_deg": self.packed.model.fdc[dyn.FDC_KC] * (1e3 * math.pi / 180.0),
+            "t_s": t,
+            "pitch_deg": rad_to_deg(pitch),
+            "pitch_error_deg": rad_to_deg(pitch - self.pitch_ref),
+            "fdc_ref_m": S.fdc_ref(model)[0],
+            "kc_mm_per_deg": S.pitch_gain(model) * (1e3 * math.pi / 180.0),
             "status": status,
             "reason": reason,
         }
 
-    # -- the Gymnasium API ----------------------------------------------------------------------
+    def _state_at(self, model: dyn.Model, r_wb: np.ndarray) -> State:
+        """At rest at the packed start (the references of ``model``), attitude R_WB."""
+        y = self.packed.y0.copy()
+        return State(
+            model=model,
+            y=y,
+            r_wb=np.ascontiguousarray(r_wb),
+            q1=self.packed.q1_0.copy(),
+            t=0.0,
+            steps=0,
+            action=self._initial_action(),
+            observation=self.observation(y, r_wb),
+            info=self._info(model, 0.0, r_wb, "ok"),
+        )
+
+    # -- the pure step --------------------------------------------------------------------------
+
+    def initial_state(self, pitch_deg: float, wind_m_s) -> State:
+        """The episode's start: at rest at the FDC references, pitch θ (deg), the wind (3,)
+        m/s, W. Pure: reads only the environment's constants."""
+        model = S.with_wind(self.packed.model, wind_m_s)
+        model = S.with_pitch_gain(S.with_fdc_ref(model, self.l_zp), np.zeros(self.n_f))
+        state = self._state_at(model, rot_y(deg_to_rad(pitch_deg)))
+        info = {**state.info, "wind_m_s": S.wind_W(model), "initial_pitch_deg": pitch_deg}
+        return replace(state, info=info)
+
+    def step_state(self, state: State, a: np.ndarray) -> State:
+        """The state one control period after ``state`` under the action a (checked, clipped:
+        :func:`~aerobat.envs.core.check_action`): the module docstring's reward and episode
+        ends. Pure: reads only the environment's constants; the Model changes through
+        :mod:`aerobat.sim`'s setters."""
+        model = self.model_for(state.model, a)
+        status, n_done, y, r, q1 = fly(state, model, self.dt, self.n_sub)
+        t = state.t + n_done * self.dt
+        steps = state.steps + 1
+        error = float(pitch_of(r)) - self.pitch_ref
+        reward = -(error**2) - self.action_weight * float(np.sum((a - state.action) ** 2))
+        terminated = True
+        if status != dyn.STATUS_OK:
+            info = self._info(
+                model,
+                t,
+                r,
+                "failed",
+                f"stopped at t = {t:.4f} s: {S.failure_reason(self.packed, status, y, q1)}",
+            )
+        elif self.end_on_tumble and abs(error) > self.tumble:
+            info = self._info(
+                model,
+                t,
+                r,
+                "tumbled",
+                f"|θ − θ_ref| = {abs(rad_to_deg(error)):.1f}° > {rad_to_deg(self.tumble):g}° at "
+                f"t = {t:.4f} s",
+            )
+        elif self.end_on_tumble and r[2, 2] < 0.0:
+            info = self._info(
+                model,
+                t,
+                r,
+                "tumbled",
+                f"the body turned over (its z axis {math.degrees(math.asin(-r[2, 2])):.0f}° "
+                f"below the horizon) at t = {t:.4f} s",
+            )
+        else:
+            terminated = False
+            info = self._info(model, t, r, "ok")
+        if terminated:
+            reward -= (self.max_steps - steps) * self.tumble**2
+        truncated = not terminated and steps >= self.max_steps
+        return State(
+            model=model,
+            y=y,
+            r_wb=r,
+            q1=q1,
+            t=t,
+            steps=steps,
+            action=a,
+            observation=self.observation(y, r),
+            reward=float(reward),
+            terminated=terminated,
+            truncated=truncated,
+            info=info,
+        )
+
+    # -- the Gymnasium API: checks, then the pure step ------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start at rest at the FDC references; the initial pitch and wind drawn from the
@@ -442,69 +529,26 @@ class PitchHoldEnv(gym.Env):
             that is not a finite angle within ±:data:`PITCH_LIMIT_DEG`, or a wind that is not
             three finite numbers (m/s, W). Nothing changes then: a running episode goes on.
         """
-        pitch_deg, wind = self._options(options)  # before anything changes
+        given = check_options(  # before anything changes
+            f"{ENV_ID} reset(options=...)",
+            options,
+            RESET_OPTION_BOUNDS,
+            "{'pitch_deg': 33.0, 'wind_m_s': (-2.0, 0.0, 0.0)}",
+        )
         super().reset(seed=seed)
+        pitch_deg = given.get("pitch_deg")
+        wind = given.get("wind_m_s")
         if pitch_deg is None:
             pitch_deg = float(self.np_random.uniform(*self.pitch_range_deg))
         if wind is None:
             wind = self.wind0 + self.np_random.uniform(-1.0, 1.0, 3) * self.wind_half_range
-        m = self.packed.model
-        m.vec[dyn.V_V_INF, :] = wind
-        m.fdc[dyn.FDC_ZP, :] = self.l_zp
-        m.fdc[dyn.FDC_KC, :] = 0.0
-        self._y = self.packed.y0.copy()
-        self._r = np.ascontiguousarray(rot_y(deg_to_rad(pitch_deg)))
-        self._q1 = self.packed.q1_0.copy()
-        self._steps = 0
-        self._t = 0.0
-        self._a_prev = self._initial_action()
-        self._trail = [self._y[dyn.Y_X : dyn.Y_X + 3].copy()]
-        self._ended = None
-        info = self._info("ok")
-        info["wind_m_s"] = wind.copy()
-        info["initial_pitch_deg"] = pitch_deg
-        return self._observe(), info
-
-    def _options(self, options) -> tuple[float | None, np.ndarray | None]:
-        """The initial pitch (deg) and wind (3,) m/s W of reset's options (None: draw it)."""
-        where = f"{ENV_ID} reset(options=...)"
-        if options is None:
-            return None, None
-        if not isinstance(options, dict):
-            raise ValueError(
-                f"{where}: options = {options!r}: needs a dict such as "
-                "{'pitch_deg': 33.0, 'wind_m_s': (-2.0, 0.0, 0.0)} (or None)"
-            )
-        for key in options:
-            if key not in RESET_OPTIONS:
-                raise _unknown_key(where, key, RESET_OPTIONS)
-        pitch_deg = wind = None
-        if "pitch_deg" in options:
-            pitch_deg = _number(
-                where, "'pitch_deg'", options["pitch_deg"], -PITCH_LIMIT_DEG, PITCH_LIMIT_DEG
-            )
-        if "wind_m_s" in options:
-            wind = _vector(where, "'wind_m_s'", options["wind_m_s"], 3, -math.inf, math.inf)
-        return pitch_deg, wind
-
-    def _action(self, action) -> np.ndarray:
-        """The action as a float array of the action space's shape, clipped to [−1, 1]; one
-        ValueError for anything else (no reshaping, no complex parts dropped, no NaN)."""
-        shape = self.action_space.shape
-        arr = np.asarray(action) if not isinstance(action, str | bytes | dict) else None
-        if arr is None or arr.shape != shape or arr.dtype.kind not in "fiu":
-            got = "a string or dict" if arr is None else f"shape {arr.shape} of {arr.dtype}"
-            raise ValueError(
-                f"{ENV_ID} step: the action needs shape {shape} of real numbers in [−1, 1] "
-                f"(action_space); got {got}: {action!r}"
-            )
-        a = arr.astype(float)
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"{ENV_ID} step: action {a.tolist()} is not finite")
-        return np.clip(a, -1.0, 1.0)
+        self._state = self.initial_state(pitch_deg, wind)
+        self._started = True
+        self._trail = [S.position_W(self._state.y).copy()]
+        return self._state.observation, dict(self._state.info)
 
     def step(self, action):
-        """Apply the action for one control period.
+        """Apply the action for one control period (:meth:`step_state`).
 
         Raises
         ------
@@ -512,55 +556,16 @@ class PitchHoldEnv(gym.Env):
             Before the first :meth:`reset` and after an episode ended (terminated or
             truncated): call ``reset()``.
         ValueError
-            For an action that is not of the action space's shape and real (:meth:`_action`).
+            For an action that is not of the action space's shape and real
+            (:func:`~aerobat.envs.core.check_action`).
         """
-        if self._ended is not None:
-            raise gym.error.ResetNeeded(
-                f"{ENV_ID} step: {self._ended}; call reset() to start an episode"
-            )
-        a = self._action(action)
-        self._apply(a)
-        m = self.packed.model
-        # save_every beyond n_steps: no samples, the kernel's state is all the env needs
-        _, status, n_done, y, r, q1 = S.rollout(
-            m, self._y, self._r, self._q1, self.dt, self.n_sub, self.n_sub + 1, self._t, False
-        )
-        self._y, self._r, self._q1 = y, r, q1
-        self._t += n_done * self.dt
-        self._steps += 1
-        self._trail.append(y[dyn.Y_X : dyn.Y_X + 3].copy())
+        where = f"{ENV_ID} step"
+        check_running(where, self._state if self._started else None, self.episode_s)
+        a = check_action(where, action, self.action_space.shape)
+        s = self._state = self.step_state(self._state, a)
+        self._trail.append(S.position_W(s.y).copy())
         del self._trail[:-TRAIL_POINTS]
-        error = self.pitch - self.pitch_ref
-        reward = -(error**2) - self.action_weight * float(np.sum((a - self._a_prev) ** 2))
-        self._a_prev = a
-        terminated = True
-        if status != dyn.STATUS_OK:
-            info = self._info(
-                "failed",
-                f"stopped at t = {self._t:.4f} s: {S.failure_reason(self.packed, status, y, q1)}",
-            )
-        elif self.end_on_tumble and abs(error) > self.tumble:
-            info = self._info(
-                "tumbled",
-                f"|θ − θ_ref| = {abs(rad_to_deg(error)):.1f}° > {rad_to_deg(self.tumble):g}° at "
-                f"t = {self._t:.4f} s",
-            )
-        elif self.end_on_tumble and r[2, 2] < 0.0:
-            info = self._info(
-                "tumbled",
-                f"the body turned over (its z axis {math.degrees(math.asin(-r[2, 2])):.0f}° "
-                f"below the horizon) at t = {self._t:.4f} s",
-            )
-        else:
-            terminated = False
-            info = self._info("ok")
-        if terminated:
-            reward -= (self.max_steps - self._steps) * self.tumble**2
-            self._ended = f"the episode ended at t = {self._t:.4f} s ({info['status']})"
-        truncated = not terminated and self._steps >= self.max_steps
-        if truncated:
-            self._ended = f"the episode reached its time limit episode_s = {self.episode_s:g} s"
-        return self._observe(), float(reward), terminated, truncated, info
+        return s.observation, s.reward, s.terminated, s.truncated, dict(s.info)
 
     def render(self):
         """The current frame (h, w, 3) uint8 (``render_mode="rgb_array"``), else None."""
@@ -575,14 +580,13 @@ class PitchHoldEnv(gym.Env):
                 title=f"{self.design.name}: aerobat/PitchHold-v0",
                 pitch_ref=self.pitch_ref,
             )
-        y = self._y
-        theta = y[dyn.Y_TH : dyn.Y_TH + 4].copy()
+        s = self._state
         state = A.FrameState(
-            t=self._t,
-            x_W=y[dyn.Y_X : dyn.Y_X + 3].copy(),
-            R_WB=self._r,
-            theta=theta,
-            v_W=y[dyn.Y_V + 4 : dyn.Y_V + 7].copy(),
+            t=s.t,
+            x_W=S.position_W(s.y).copy(),
+            R_WB=s.r_wb,
+            theta=S.joint_angles(s.y).copy(),
+            v_W=S.velocity_W(s.y).copy(),
             pitch=self.pitch,
             trail_W=np.array(self._trail),
         )
