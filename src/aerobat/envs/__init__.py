@@ -18,11 +18,11 @@ except ImportError as err:  # pragma: no cover - exercised only without the extr
         "aerobat.envs needs the optional gymnasium package: pip install 'aerobat[gym]'"
     ) from err
 
+from aerobat.envs.attitude_hold import ENV_ID as ATTITUDE_HOLD_ID
 from aerobat.envs.attitude_hold import AttitudeHoldEnv
 from aerobat.envs.pitch_hold import ENV_ID, OBSERVATION, PitchHoldEnv, PitchHoldVectorEnv
 
 PITCH_HOLD_ID = ENV_ID
-ATTITUDE_HOLD_ID = "aerobat/AttitudeHold-v0"
 
 if ATTITUDE_HOLD_ID not in gym.envs.registry:
     gym.register(id=ATTITUDE_HOLD_ID, entry_point="aerobat.envs.attitude_hold:AttitudeHoldEnv")

@@ -251,14 +251,14 @@ class PitchHoldEnv(gym.Env):
         # actions' (0 at reset)
         model = S.with_controller(packed.model, "pitch" if action_mode == "gains" else "open")
         model = S.with_pitch_gain(model, np.zeros(len(packed.fdc_names)))
-        self.packed = replace(packed, model=model)
-        m = self.packed.model
-        self.fdc_names = self.packed.fdc_names
+        self._packed = replace(packed, model=model)
+        m = self._packed.model
+        self.fdc_names = self._packed.fdc_names
         self.n_f = len(self.fdc_names)
         self.free = S.pitch_inputs(self.design)  # indices of the FDCs the actions move
         self.free_names = tuple(self.fdc_names[i] for i in self.free)
         self.n_a = len(self.free)
-        self.dt = float(self.packed.dt)
+        self.dt = float(self._packed.dt)
         ctrl = self.settings.control
         period = control_period_s
         if period is None:
@@ -312,7 +312,7 @@ class PitchHoldEnv(gym.Env):
         self._renderer = None
         # the packed start until the first reset, which starts an episode (step() refuses
         # to go on before)
-        self._state = self._state_at(self.packed.model, self.packed.r0)
+        self._state = self._state_at(self._packed.model, self._packed.r0)
         self._started = False
         self._trail: list[np.ndarray] = []
 
@@ -374,6 +374,12 @@ class PitchHoldEnv(gym.Env):
         return self._state
 
     @property
+    def packed(self) -> S.Packed:
+        """The packed model and start, its Model as the episode's state flies it (the
+        references and wind of the last step or reset)."""
+        return replace(self._packed, model=self._state.model)
+
+    @property
     def t(self) -> float:
         """Simulated time since the reset, s."""
         return self._state.t
@@ -433,12 +439,12 @@ class PitchHoldEnv(gym.Env):
 
     def _state_at(self, model: dyn.Model, r_wb: np.ndarray) -> State:
         """At rest at the packed start (the references of ``model``), attitude R_WB."""
-        y = self.packed.y0.copy()
+        y = self._packed.y0.copy()
         return State(
             model=model,
             y=y,
             r_wb=np.ascontiguousarray(r_wb),
-            q1=self.packed.q1_0.copy(),
+            q1=self._packed.q1_0.copy(),
             t=0.0,
             steps=0,
             action=self._initial_action(),
@@ -451,7 +457,7 @@ class PitchHoldEnv(gym.Env):
     def initial_state(self, pitch_deg: float, wind_m_s) -> State:
         """The episode's start: at rest at the FDC references, pitch θ (deg), the wind (3,)
         m/s, W. Pure: reads only the environment's constants."""
-        model = S.with_wind(self.packed.model, wind_m_s)
+        model = S.with_wind(self._packed.model, wind_m_s)
         model = S.with_pitch_gain(S.with_fdc_ref(model, self.l_zp), np.zeros(self.n_f))
         state = self._state_at(model, rot_y(deg_to_rad(pitch_deg)))
         info = {**state.info, "wind_m_s": S.wind_W(model), "initial_pitch_deg": pitch_deg}
@@ -475,7 +481,7 @@ class PitchHoldEnv(gym.Env):
                 t,
                 r,
                 "failed",
-                f"stopped at t = {t:.4f} s: {S.failure_reason(self.packed, status, y, q1)}",
+                f"stopped at t = {t:.4f} s: {S.failure_reason(self._packed, status, y, q1)}",
             )
         elif self.end_on_tumble and abs(error) > self.tumble:
             info = self._info(
@@ -575,7 +581,7 @@ class PitchHoldEnv(gym.Env):
 
         if self._renderer is None:
             self._renderer = A.RobotRenderer(
-                A.RobotShape.from_packed(self.packed),
+                A.RobotShape.from_packed(self._packed),
                 view=self.render_view,
                 title=f"{self.design.name}: aerobat/PitchHold-v0",
                 pitch_ref=self.pitch_ref,
