@@ -18,7 +18,7 @@ files it wrote::
 
 ``resume=True`` reuses a stage when its record's key equals the stage's key and its files are
 all there, and computes it otherwise; every outcome is reported as ``"computed"`` or
-``"reused"`` (:class:`Outcome`). A stage reads the results and files of the stages it names
+``"reused"`` (:class:`StageRun`). A stage reads the results and files of the stages it names
 through :class:`Inputs`, never another stage's files by name.
 
 The folder's ``manifest.json`` lists every file the pipeline made (a stage's files are added
@@ -88,7 +88,7 @@ class Stage:
 
 
 @dataclass
-class Outcome:
+class StageRun:
     """A stage's outcome in a run: its key, result, ``status`` ("computed" or "reused"), the
     files it wrote and the wall time it took when it was computed (s; a reused stage's is its
     record's)."""
@@ -184,7 +184,7 @@ class Inputs:
         self.out = runner.out
         self.resume = runner.resume
 
-    def _read(self, name: str) -> Outcome:
+    def _read(self, name: str) -> StageRun:
         if name not in self.stage.reads:
             raise KeyError(f"stage {self.stage.name!r} does not read {name!r} (its reads)")
         return self._runner.done[name]
@@ -320,7 +320,7 @@ class Runner:
     def __init__(self, out, resume, log, should_stop, manifest):
         self.out, self.resume, self.log, self.should_stop = Path(out), resume, log, should_stop
         self.manifest = manifest
-        self.done: dict[str, Outcome] = {}
+        self.done: dict[str, StageRun] = {}
 
     def reusable(self, stage: Stage, key: str) -> dict | None:
         """The stage's record when it can be reused: same key, same format, files present."""
@@ -343,14 +343,14 @@ class Runner:
             return None
         return record
 
-    def run(self, stage: Stage, key: str) -> Outcome:
+    def run(self, stage: Stage, key: str) -> StageRun:
         record = self.reusable(stage, key)
         if record is not None:
             self.log(f"{stage.title}: reusing {self.out / record_name(stage)}")
             # a reused stage's files are the pipeline's (a folder from before the manifest)
             self.manifest.add([record_name(stage), *record["files"]])
             wall = float(record.get("wall_s", 0.0))  # the time it took when it was computed
-            return Outcome(stage, key, record["result"], "reused", record["files"], wall)
+            return StageRun(stage, key, record["result"], "reused", record["files"], wall)
         reason = self.should_stop() if self.should_stop else None
         if reason:
             raise PipelineInterrupted(reason)
@@ -375,7 +375,7 @@ class Runner:
                 "result": result,
             },
         )
-        return Outcome(stage, key, result, "computed", files, wall)
+        return StageRun(stage, key, result, "computed", files, wall)
 
 
 def run_stages(
@@ -387,7 +387,7 @@ def run_stages(
     log: Callable[[str], None] = print,
     should_stop: Callable[[], str | None] | None = None,
     manifest: Manifest | None = None,
-) -> dict[str, Outcome]:
+) -> dict[str, StageRun]:
     """Run (or, resuming, reuse) every stage in order into ``out``.
 
     Raises
