@@ -92,7 +92,9 @@ def test_the_pitch_search_covers_the_free_gains_and_holds_the_others_at_zero():
     assert mimic.names == tuple(f"kc_{n}" for n in load_design("mimic").fdcs)
     assert mimic.settings([0.1, 0.2, 0.3, 0.4]).control.kc_mm_per_deg == (0.1, 0.2, 0.3, 0.4)
     # the pipeline reads the search's result back as K_c of every FDC
-    result = {"parameters": {"kc_L5a": 0.1, "kc_L5b": -0.2}}
+    from aerobat.summary import ok
+
+    result = ok({"parameters": {"kc_L5a": 0.1, "kc_L5b": -0.2}})
     assert _gain(load_design("ks7"), result, "pitch") == (0.0, 0.0, 0.1, -0.2)
 
 

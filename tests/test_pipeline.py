@@ -21,6 +21,7 @@ from aerobat.cli import EXIT_BAD_INPUT, app
 from aerobat.design import DesignError, design_from_dict, load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import Trajectory
+from aerobat.outcome import Status
 from aerobat.pipeline import (
     QUICK,
     QUICK_SEARCH_ROLLOUTS,
@@ -33,6 +34,7 @@ from aerobat.pipeline import (
     run_pipeline,
 )
 from aerobat.stages import MANIFEST, Manifest, planned_files, stage_keys
+from aerobat.summary import outcome_of, unlisted_keys
 from aerobat.synthesis import dump_design_toml
 
 SRC = "a new user's design (tests/test_pipeline.py)"
@@ -298,9 +300,16 @@ def test_the_quick_run_of_the_example_design_writes_a_report_without_reference_c
             assert 0.0 <= flights[start]["saturation"] <= 1.0
     assert "## Return from disturbed starts" in report
     # the attitude stage is left out of the quick run, its reason in the report
-    assert summary["attitude"]["status"] == "not run" and "quick" in summary["attitude"]["error"]
+    attitude = outcome_of(summary["attitude"])
+    assert attitude.status is Status.SKIPPED and "quick" in attitude.reason
     assert "## Full attitude from the FDCs (beyond the seed)" in report
-    assert f"Not computed: {summary['attitude']['error']}." in report
+    assert f"Not computed: {attitude.reason}." in report
+    # every other stage ended ok, and every key written is in the summary's table
+    assert {x["stage"]: outcome_of(x).status for x in summary["stages"]} == {
+        x["stage"]: Status.SKIPPED if x["stage"] == "attitude" else Status.OK
+        for x in summary["stages"]
+    }
+    assert unlisted_keys(summary) == []
     assert not (out / "attitude_gain.json").exists()
     assert "K_c by CMA-ES, the robust cost" in report
     assert {x["status"] for x in summary["stages"]} == {"computed"}

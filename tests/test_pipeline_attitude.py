@@ -11,9 +11,11 @@ from tests.test_held_fdcs import all_held_design
 
 from aerobat.design import load_design
 from aerobat.design.settings import Settings
+from aerobat.outcome import Status
 from aerobat.pipeline import QUICK, Budgets, _Run, pipeline_stages
 from aerobat.report import ATTITUDE_TITLE, _attitude
 from aerobat.stages import run_stages, stage_keys
+from aerobat.summary import outcome_of
 
 
 def stages_of(design: str, budgets: Budgets):
@@ -33,11 +35,12 @@ def test_the_quick_run_leaves_the_attitude_stage_out_and_the_report_says_why(tmp
     assert stage.reads == ()
     done = run_only(stages, {"attitude"}, tmp_path)
     result = done["attitude"].result
-    assert result["status"] == "not run" and "quick" in result["error"]
+    outcome = outcome_of(result)
+    assert outcome.status is Status.SKIPPED and "quick" in outcome.reason
     assert not (tmp_path / "attitude_gain.json").exists()
     lines = _attitude({"attitude": result})
     assert lines[0] == ATTITUDE_TITLE
-    assert f"Not computed: {result['error']}." in lines
+    assert f"Not computed: {outcome.reason}." in lines
     assert any("docs/attitude.md" in line for line in lines)
 
 
@@ -49,8 +52,9 @@ def test_a_design_without_a_free_fdc_skips_the_attitude_stage_with_the_reason(tm
     assert stage.reads == ("gait",)  # no reference: it flies the pipeline's gait
     done = run_only(stages, {"gait", "attitude"}, tmp_path / "run")
     result = done["attitude"].result
-    assert result["status"] == "not run" and "no free FDC" in result["error"]
-    assert f"Not computed: {result['error']}." in _attitude({"attitude": result})
+    outcome = outcome_of(result)
+    assert outcome.status is Status.SKIPPED and "no free FDC" in outcome.reason
+    assert f"Not computed: {outcome.reason}." in _attitude({"attitude": result})
 
 
 def test_the_attitude_key_follows_its_budgets_and_not_the_pitch_search():
@@ -92,7 +96,7 @@ def fabricated_attitude() -> dict:
     inputs = [f"{n} {w}" for w in ("left", "right") for n in ("a", "b")]
     names = ("open loop", "attitude law", "open loop, gust", "attitude law, gust")
     return {
-        "status": "ok",
+        "outcome": {"status": "ok", "reason": ""},
         "gait": "the design's reference gait (a paper), as docs/attitude.md validated it",
         "fdc_ref_mm": {"a": 7.8, "b": 10.5},
         "synthesis": {
@@ -156,6 +160,12 @@ def test_the_attitude_section_renders_from_the_summary_alone():
     assert text.count("| open loop, gust |") == 2
     assert "![attitude flights](fig_attitude.png)" in text
     assert "docs/attitude.md" in text
+
+
+def test_every_key_of_the_attitude_stage_is_in_the_summary_table():
+    from aerobat.summary import unlisted_keys
+
+    assert unlisted_keys({"attitude": fabricated_attitude()}) == []
 
 
 def test_a_summary_from_before_the_attitude_stage_renders_no_section():

@@ -55,15 +55,16 @@ from aerobat.stages import (
     MANIFEST,
     Inputs,
     Manifest,
-    Outcome,
     PipelineInterrupted,
     Stage,
+    StageRun,
     clear_manifest,
     digest,
     planned_files,
     run_stages,
     write_json,
 )
+from aerobat.summary import failed, ok, outcome_of, skipped, unlisted_keys
 
 __all__ = [
     "QUICK",
@@ -210,6 +211,10 @@ ATTITUDE_FLIGHTS = {
     "open loop, gust": "attitude_open_loop_gust.h5",
     "attitude law, gust": "attitude_law_gust.h5",
 }
+#: the shape of every stage's result, part of every stage's key: 2, each result carries its
+#: ``outcome`` (:func:`aerobat.summary.outcome_of`). A folder of shape 1 (before: ``{"error":
+#: why}``, ``{"status": "not run", "error": why}``) is recomputed on resume, never misread
+RESULTS_FORMAT = 2
 #: the files written after the stages, from their results
 SUMMARY_FILES = ("summary.json", "report.md")
 #: the two sources of K_c: (label, tag of the stage names, the stage that gives it)
@@ -284,14 +289,16 @@ def _reference_gait(run: _Run) -> dict:
     else:
         fdc = {n: f.nominal_mm for n, f in run.d.fdcs.items()}
         pitch, source = run.base.sim.pitch_deg, "the design's nominal FDCs (no reference)"
-    return {
-        "status": "ok",
-        "parameters": {**fdc, "pitch_deg": pitch},
-        "cost": None,
-        "evaluations": 0,
-        "wall_time_s": 0.0,
-        "source": f"{source} (no search)",
-    }
+    return ok(
+        {
+            "status": "ok",
+            "parameters": {**fdc, "pitch_deg": pitch},
+            "cost": None,
+            "evaluations": 0,
+            "wall_time_s": 0.0,
+            "source": f"{source} (no search)",
+        }
+    )
 
 
 def _optimise(inp: Inputs, run: _Run, problem, folder: str, budget: int, x0) -> dict:
@@ -330,41 +337,43 @@ def _optimise(inp: Inputs, run: _Run, problem, folder: str, budget: int, x0) -> 
 
 
 def _fly(inp: Inputs, run: _Run, file: str, settings: Settings, pitch_ref_deg=None) -> dict:
-    """A flight into ``file`` (HDF5); its result: the flight's metrics."""
+    """A flight into ``file`` (HDF5); its result: the flight's metrics, ok or failed with the
+    flight's reason (a rod stretched, a tumble: the metrics up to then are kept)."""
     traj = simulate(run.d, settings, should_stop=inp.stop)
     if traj.status == "interrupted":
         raise PipelineInterrupted(traj.reason)
     traj.save(inp.path(file), overwrite=True)
-    return flight_metrics(traj, pitch_ref_deg)
+    metrics = flight_metrics(traj, pitch_ref_deg)
+    return ok(metrics) if traj.ok else failed(traj.reason or "the flight failed", metrics)
 
 
 def _stability_json(run: _Run, settings: Settings) -> dict:
-    """The longitudinal stability result as JSON, or ``{"error": why}`` when the wingbeat map
-    fails near the orbit (a tumbling flight has no periodic orbit to linearise about)."""
+    """The longitudinal stability result as JSON, ok; failed with the reason when the wingbeat
+    map fails near the orbit (a tumbling flight has no periodic orbit to linearise about)."""
     from aerobat.floquet import FloquetError
     from aerobat.stability import stability
 
     try:
-        return stability(
-            run.d, settings, symmetric=True, settle_beats=run.budgets.settle_beats
-        ).to_json()
+        result = stability(run.d, settings, symmetric=True, settle_beats=run.budgets.settle_beats)
     except FloquetError as err:
-        return {"error": str(err)}
+        return failed(str(err))
+    return ok(result.to_json())
 
 
 def _synthesis_json(run: _Run, settings: Settings) -> dict:
-    """K_c synthesis as JSON, or ``{"error": why}`` when the linearised map has no orbit or
-    no LQR solution."""
+    """K_c synthesis as JSON, ok; failed with the reason when the linearised map has no orbit
+    or no LQR solution."""
     from aerobat.floquet import FloquetError
     from aerobat.stability import synthesize_kc
 
     try:
         b = run.budgets
-        return synthesize_kc(
+        result = synthesize_kc(
             run.d, settings, settle_beats=b.settle_beats, refine=b.synthesis_refine
-        ).to_json()
+        )
     except (FloquetError, np.linalg.LinAlgError, ValueError) as err:
-        return {"error": f"{type(err).__name__}: {err}"}
+        return failed(f"{type(err).__name__}: {err}")
+    return ok(result.to_json())
 
 
 def _closed_loop_refusal(run: _Run, settings: Settings) -> str | None:
@@ -385,18 +394,16 @@ def _closed_loop_refusal(run: _Run, settings: Settings) -> str | None:
     return None
 
 
-def _not_run(why: str) -> dict:
-    """The result of a stage the design cannot run (its reason in ``error``)."""
-    return {"status": "not run", "error": why, "parameters": None, "evaluations": 0}
-
-
 def _gain(d: Design, result: dict, source: str) -> tuple[float, ...] | None:
     """K_c (mm/deg, one per FDC of ``d``, in order) from a pitch-gain search or a synthesis
-    result; a held FDC (:func:`aerobat.sim.held_fdcs`), which the search does not move, has 0."""
+    result; a held FDC (:func:`aerobat.sim.held_fdcs`), which the search does not move, has 0.
+    None when the stage that gives it did not end ok (or found no parameters)."""
+    if not outcome_of(result).is_ok:
+        return None
     if source in ("pitch", "pitch_robust"):
         params = result.get("parameters")
         return tuple(params.get(f"kc_{n}", 0.0) for n in d.fdcs) if params else None
-    return None if "error" in result else tuple(result["kc_mm_per_deg"].values())
+    return tuple(result["kc_mm_per_deg"].values())
 
 
 def _loop_pitch_ref(result: dict, source: str, pitch0: float) -> float:
@@ -404,7 +411,7 @@ def _loop_pitch_ref(result: dict, source: str, pitch0: float) -> float:
     eq. 23 scores it against), the synthesis's own for its K_c (the open-loop orbit's wingbeat
     mean pitch, about which it designed the gain: flown at another reference the law would
     first have to move the orbit)."""
-    if source == "synthesis" and "pitch_ref_deg" in result:
+    if source == "synthesis" and outcome_of(result).is_ok:
         return float(result["pitch_ref_deg"])
     return pitch0
 
@@ -427,7 +434,7 @@ def pipeline_stages(run: _Run) -> list[Stage]:
     settings_sha = digest(run.base.model_dump(mode="json"))
 
     def depends(*fields: str, seed: bool = False) -> dict:
-        out = {"settings_sha256": settings_sha}
+        out = {"settings_sha256": settings_sha, "results_format": RESULTS_FORMAT}
         out.update({f: _budget(b, f) for f in fields})
         if seed:
             out["seed"] = run.seed
@@ -451,9 +458,8 @@ def pipeline_stages(run: _Run) -> list[Stage]:
             wind = relative_wind_m_s(
                 run.base.aero.wind_m_s, inp.result(ref_flight)["mean_velocity_last_10_beats_m_s"]
             )
-            return trim(
-                d, run.base, wind_m_s=wind, fdc_mm=ref_gait, fdc_bounds=b.trim_fdc_bounds
-            ).to_json()
+            result = trim(d, run.base, wind_m_s=wind, fdc_mm=ref_gait, fdc_bounds=b.trim_fdc_bounds)
+            return ok(result.to_json())
 
         stages += [
             Stage(
@@ -478,7 +484,8 @@ def pipeline_stages(run: _Run) -> list[Stage]:
                 from aerobat.trim import trim
 
                 wind = relative_wind_m_s(run.base.aero.wind_m_s, ref.mean_velocity_m_s)
-                return trim(d, run.base, wind_m_s=wind, fdc_mm=ref_gait, fdc_bounds=False).to_json()
+                result = trim(d, run.base, wind_m_s=wind, fdc_mm=ref_gait, fdc_bounds=False)
+                return ok(result.to_json())
 
             stages.append(
                 Stage(
@@ -500,7 +507,7 @@ def pipeline_stages(run: _Run) -> list[Stage]:
         if b.start_at_seed and ref is not None:
             x0 = [*(ref.fdc_ref_mm[n] for n in d.fdcs), ref.pitch_deg]
         problem = gait_problem(run.design, gait_base, b.gait_weights)
-        return _optimise(inp, run, problem, "gait", b.gait, x0)
+        return ok(_optimise(inp, run, problem, "gait", b.gait, x0))
 
     def open_loop(inp):
         settings, _ = _gait_settings(run, inp.result("gait"))
@@ -513,18 +520,18 @@ def pipeline_stages(run: _Run) -> list[Stage]:
 
     def drift(inp):
         stab = inp.result("stability_open")
-        if "orbit" not in stab:
-            return {}
+        if not outcome_of(stab).is_ok:
+            return skipped("no periodic orbit to measure the drift from (stability, open loop)")
         (path,) = inp.files("open_loop_4s", ".h5")
-        return drift_per_wingbeat(Trajectory.load(path), stab["orbit"]["pitch_deg"])
+        return ok(drift_per_wingbeat(Trajectory.load(path), stab["orbit"]["pitch_deg"]))
 
     def pitch_search(inp, robust: bool):
         base = _pitch_base(run, inp.result("gait"))
         refused = _closed_loop_refusal(run, base)
         if refused:
-            return _not_run(refused)
+            return skipped(refused)
         if robust and b.robust_pitch == 0:
-            return _not_run("no robust search (budget robust_pitch = 0)")
+            return skipped("no robust search (budget robust_pitch = 0)")
         problem = pitch_problem(
             run.design,
             base.with_overrides(sim={"t_end_s": b.pitch_t_end_s}),
@@ -535,12 +542,13 @@ def pipeline_stages(run: _Run) -> list[Stage]:
         if b.start_at_seed and ref is not None and ref.kc_mm_per_deg is not None:
             x0 = [ref.kc_mm_per_deg[n] for n in free_fdcs(d)]
         folder, budget = ("pitch_robust", b.robust_pitch) if robust else ("pitch", b.pitch)
-        return {**_optimise(inp, run, problem, folder, budget, x0), "cost_name": problem.cost_name}
+        done = _optimise(inp, run, problem, folder, budget, x0)
+        return ok({**done, "cost_name": problem.cost_name})
 
     def synthesis(inp):
         settings = _gait_settings(run, inp.result("gait"))[0]
         refused = _closed_loop_refusal(run, settings)
-        return {"error": refused} if refused else _synthesis_json(run, settings)
+        return skipped(refused) if refused else _synthesis_json(run, settings)
 
     gait_files = () if b.gait == 0 else tuple(f"gait/{f}" for f in (*RUN_FILES, "stage.json"))
     stages += [
@@ -617,12 +625,14 @@ def pipeline_stages(run: _Run) -> list[Stage]:
         else:
             fdc, what = _gait_settings(run, inp.result("gait"))[0].control.fdc_ref_mm, "our gait"
         curves = moment_curves(d, run.base, wind_m_s=wind, fdc_mm=fdc, bounds=b.trim_curves)
-        return {
-            "gait": what,
-            "fdc_mm": dict(fdc),
-            "wind_m_s": list(wind),
-            "curves_Nm": {k: np.asarray(v).tolist() for k, v in curves.items()},
-        }
+        return ok(
+            {
+                "gait": what,
+                "fdc_mm": dict(fdc),
+                "wind_m_s": list(wind),
+                "curves_Nm": {k: np.asarray(v).tolist() for k, v in curves.items()},
+            }
+        )
 
     stages.append(
         Stage(
@@ -663,7 +673,7 @@ def _closed_loop_stages(run: _Run, label: str, tag: str, source: str, depends) -
         base = _pitch_base(run, gait)
         why = _closed_loop_refusal(run, base)
         if kc is None and not why:
-            why = f"no K_c by {label}: {inp.result(source).get('error', 'no result')}"
+            why = f"no K_c by {label}: {outcome_of(inp.result(source)).reason or 'no result'}"
         if why:
             return None, pitch0, why
         loop = base.with_overrides(
@@ -682,7 +692,7 @@ def _closed_loop_stages(run: _Run, label: str, tag: str, source: str, depends) -
         def fly(inp, name=name, t_end=t_end):
             loop, _, why = loop_settings(inp)
             if loop is None:
-                return {"error": why}
+                return skipped(why)
             return _fly(
                 inp,
                 run,
@@ -704,7 +714,7 @@ def _closed_loop_stages(run: _Run, label: str, tag: str, source: str, depends) -
 
     def stab(inp):
         loop, _, why = loop_settings(inp)
-        return {"error": why} if loop is None else _stability_json(run, loop)
+        return skipped(why) if loop is None else _stability_json(run, loop)
 
     stages.append(
         Stage(
@@ -735,8 +745,8 @@ def _disturbance_stage(run: _Run, label: str, tag: str, source: str | None, depe
             why = _closed_loop_refusal(run, base)
             kc = None if why else _gain(run.d, inp.result(source), source)
             if kc is None:
-                why = why or f"no K_c: {inp.result(source).get('error', 'no result')}"
-                return {"label": label, "error": why}
+                why = why or f"no K_c: {outcome_of(inp.result(source)).reason or 'no result'}"
+                return skipped(why, {"label": label})
             settings = base.with_overrides(
                 control={
                     "controller": "pitch",
@@ -749,18 +759,20 @@ def _disturbance_stage(run: _Run, label: str, tag: str, source: str | None, depe
         out = disturbance_response(
             run.d, settings, disturbances=starts, t_end_s=b.disturbance_t_end_s, workers=run.workers
         )
-        return {
-            "label": label,
-            "controller": settings.control.controller,
-            "k_c_mm_per_deg": None if source is None else list(settings.control.kc_mm_per_deg),
-            "pitch_ref_deg": settings.control.pitch_ref_deg,
-            "cost_name": inp.result(source).get("cost_name") if source else None,
-            "starts": {n: list(v) for n, v in starts.items()},
-            "t_end_s": b.disturbance_t_end_s,
-            "within_deg": WITHIN_DEG,
-            "from_s": FROM_S,
-            "flights": out,
-        }
+        return ok(
+            {
+                "label": label,
+                "controller": settings.control.controller,
+                "k_c_mm_per_deg": None if source is None else list(settings.control.kc_mm_per_deg),
+                "pitch_ref_deg": settings.control.pitch_ref_deg,
+                "cost_name": inp.result(source).get("cost_name") if source else None,
+                "starts": {n: list(v) for n, v in starts.items()},
+                "t_end_s": b.disturbance_t_end_s,
+                "within_deg": WITHIN_DEG,
+                "from_s": FROM_S,
+                "flights": out,
+            }
+        )
 
     return Stage(
         f"disturbance_{tag}",
@@ -778,12 +790,12 @@ def _attitude_stage(run: _Run, depends) -> Stage:
     otherwise — its gain file, and :func:`~aerobat.attitude.attitude_flights`: open loop
     against the law in the crosswind from the rolled, yawing start, each again with the gust.
 
-    Skipped, its reason the result's ``error``, when the budgets leave it out (``--quick``),
-    when the design has no free FDC (:func:`aerobat.sim.pitch_inputs`) and when the synthesis
-    fails (no orbit, no LQR solution): a reason in the report, never a crash. It reads the gait
-    stage only where it flies the pipeline's gait, so its key follows the design digest, the
-    settings, its budgets and, through the gait's key, the gait's budgets and seed (it draws no
-    random number itself)."""
+    Skipped, with its reason, when the budgets leave it out (``--quick``) and when the design
+    has no free FDC (:func:`aerobat.sim.pitch_inputs`); failed, with the message, when the
+    synthesis fails (no orbit, no LQR solution): a line in the report, never a crash. It reads
+    the gait stage only where it flies the pipeline's gait, so its key follows the design
+    digest, the settings, its budgets and, through the gait's key, the gait's budgets and seed
+    (it draws no random number itself)."""
     d, b, ref = run.d, run.budgets, run.d.reference
 
     def compute(inp):
@@ -791,15 +803,14 @@ def _attitude_stage(run: _Run, depends) -> Stage:
         from aerobat.sim import pitch_inputs
 
         if not b.attitude:
-            return {
-                "status": "not run",
-                "error": "left out of the quick run (budgets: attitude = false); the full run "
-                "synthesises the law (about 2 min) and flies it",
-            }
+            return skipped(
+                "left out of the quick run (budgets: attitude = false); the full run "
+                "synthesises the law (about 2 min) and flies it"
+            )
         try:
             pitch_inputs(d)
         except DesignError as err:
-            return {"status": "not run", "error": str(err)}
+            return skipped(str(err))
         if ref is not None:
             fdc = {n: ref.fdc_ref_mm[n] for n in d.fdcs}
             settings = run.base.with_overrides(
@@ -847,7 +858,7 @@ def _attitude_json(inp: Inputs, run: _Run, settings: Settings, fdc: dict, which:
     try:
         syn = synthesize_attitude(run.d, settings, workers=run.workers, progress=inp.log)
     except (FloquetError, np.linalg.LinAlgError, ValueError) as err:
-        return {"status": "not run", "error": f"the synthesis failed: {type(err).__name__}: {err}"}
+        return failed(f"the synthesis failed: {type(err).__name__}: {err}")
     syn.gains.save(inp.path(ATTITUDE_GAIN))
     inp.check_stop()
     t_end = run.budgets.attitude_t_end_s
@@ -856,32 +867,33 @@ def _attitude_json(inp: Inputs, run: _Run, settings: Settings, fdc: dict, which:
         res["trajectory"].save(inp.path(ATTITUDE_FLIGHTS[name]), overwrite=True)
     save_attitude_figure(flights, inp.path(ATTITUDE_FIGURE))
     t0, dur, extra = GUST
-    return {
-        "status": "ok",
-        "gait": which,
-        "fdc_ref_mm": fdc,
-        "synthesis": syn.data,
-        "gain_file": ATTITUDE_GAIN,
-        "figure": ATTITUDE_FIGURE,
-        "wind_m_s": list(CROSSWIND_M_S),
-        "start": {
-            "roll_deg": START_ROLL_DEG,
-            "yaw_rate_rad_s": START_YAW_RATE_RAD_S,
-            "pitch_deg": syn.gains.pitch_ref_deg,
-        },
-        "gust": {"t_s": t0, "duration_s": dur, "added_wind_m_s": list(extra)},
-        "t_end_s": t_end,
-        "criteria": {
-            "angle_tol_deg": ANGLE_TOL_DEG,
-            "hold_from_s": HOLD_FROM_S,
-            "yaw_rate_tol_rad_s": YAW_RATE_TOL_RAD_S,
-            "yaw_from_s": YAW_FROM_S,
-        },
-        "flights": {
-            name: {"metrics": res["metrics"], "file": ATTITUDE_FLIGHTS[name]}
-            for name, res in flights.items()
-        },
-    }
+    return ok(
+        {
+            "gait": which,
+            "fdc_ref_mm": fdc,
+            "synthesis": syn.data,
+            "gain_file": ATTITUDE_GAIN,
+            "figure": ATTITUDE_FIGURE,
+            "wind_m_s": list(CROSSWIND_M_S),
+            "start": {
+                "roll_deg": START_ROLL_DEG,
+                "yaw_rate_rad_s": START_YAW_RATE_RAD_S,
+                "pitch_deg": syn.gains.pitch_ref_deg,
+            },
+            "gust": {"t_s": t0, "duration_s": dur, "added_wind_m_s": list(extra)},
+            "t_end_s": t_end,
+            "criteria": {
+                "angle_tol_deg": ANGLE_TOL_DEG,
+                "hold_from_s": HOLD_FROM_S,
+                "yaw_rate_tol_rad_s": YAW_RATE_TOL_RAD_S,
+                "yaw_from_s": YAW_FROM_S,
+            },
+            "flights": {
+                name: {"metrics": res["metrics"], "file": ATTITUDE_FLIGHTS[name]}
+                for name, res in flights.items()
+            },
+        }
+    )
 
 
 def _figures(inp: Inputs, run: _Run, flights, stabilities) -> dict:
@@ -910,10 +922,10 @@ def _figures(inp: Inputs, run: _Run, flights, stabilities) -> dict:
     results = {
         label: inp.result(name)
         for label, name in zip(labels, stabilities, strict=True)
-        if "error" not in inp.result(name)
+        if outcome_of(inp.result(name)).is_ok
     }
     save_figure(multipliers_figure(results), inp.path("fig_multipliers.png"))
-    return {"figures": [f for f in FIGURES if inp.path(f).is_file()]}
+    return ok({"figures": [f for f in FIGURES if inp.path(f).is_file()]})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1031,6 +1043,12 @@ def run_pipeline(
     finally:
         run.close()
     summary = _summary(run, done, design_sha)
+    unlisted = unlisted_keys(summary)
+    if unlisted:  # the table's fault, not the run's: said, and the numbers still written
+        log(
+            f"summary.json: {len(unlisted)} keys not in aerobat.summary.SUMMARY "
+            f"({', '.join(unlisted[:3])}{' …' if len(unlisted) > 3 else ''}); please report it"
+        )
     manifest.add(SUMMARY_FILES)
     write_json(out / "summary.json", summary)
     with atomic_output(out / "report.md") as tmp:
@@ -1038,7 +1056,7 @@ def run_pipeline(
     return summary
 
 
-def _summary(run: _Run, done: dict[str, Outcome], design_sha: str) -> dict:
+def _summary(run: _Run, done: dict[str, StageRun], design_sha: str) -> dict:
     """Every stage's numbers, for ``summary.json`` and the report."""
     d, ph = run.d, run.base.physical
 
@@ -1052,7 +1070,7 @@ def _summary(run: _Run, done: dict[str, Outcome], design_sha: str) -> dict:
         kc = _gain(d, result(source), source)
         closed[tag] = {
             "k_c_mm_per_deg": None if kc is None else list(kc),
-            "pitch_ref_deg": _loop_pitch_ref(result(source) or {}, source, pitch0),
+            "pitch_ref_deg": _loop_pitch_ref(result(source), source, pitch0),
             "flight_4s": result(f"closed_loop_{tag}_4s"),
             "flight_10s": result(f"closed_loop_{tag}_10s"),
             "stability": result(f"stability_closed_{tag}"),
@@ -1092,7 +1110,7 @@ def _summary(run: _Run, done: dict[str, Outcome], design_sha: str) -> dict:
         "closed_loop": closed,
         "pitch_ref_deg": pitch0,
         "wall_time_s": {o.stage.title: o.wall_s for o in done.values()},
-        "stages": [o.summary() for o in done.values()],
+        "stages": [{**o.summary(), "outcome": o.result["outcome"]} for o in done.values()],
         "weight_N": float(
             ph.g_m_s2 * (ph.body_mass_kg + 2 * (ph.humerus_mass_kg + ph.radius_mass_kg))
         ),

@@ -4,7 +4,10 @@ The header says which design and which reference; the reference column (the publ
 numbers beside ours) and the section on the reference gait appear only for a design with a
 reference (:class:`aerobat.design.schema.Reference`). The last table lists every stage, the
 stages it reads, its key and whether it was computed or reused. Numbers come from the summary
-only; nothing here computes (the metrics live in :mod:`aerobat.metrics`).
+only, read through its table of keys (:class:`aerobat.summary.SummaryView`: a key the table
+does not list is an error, not a blank); nothing here computes (the metrics live in
+:mod:`aerobat.metrics`). A stage that was skipped is reported with its reason, one that failed
+with its message (:func:`aerobat.summary.outcome_of`).
 """
 
 from __future__ import annotations
@@ -20,11 +23,13 @@ from aerobat.metrics import (
     open_loop_verdict,
     relative_wind_m_s,
 )
+from aerobat.outcome import Outcome, Status
+from aerobat.summary import outcome_of, summary_view
 
 
 def _drift_text(so: dict, dr: dict) -> str:
     """The open-loop multipliers against the 4-s flight's own (``drift_per_wingbeat``)."""
-    if "error" in so:
+    if not outcome_of(so).is_ok:
         return "Open loop: no periodic orbit to linearise about."
     lam = complex(*so["multipliers"][0])
     period = 2 * math.pi / abs(cmath.phase(lam)) if abs(lam.imag) > 1e-12 else None
@@ -49,8 +54,8 @@ def _drift_text(so: dict, dr: dict) -> str:
 
 
 def _st(result: dict, text: Callable[[dict], str]) -> str:
-    """A stability result's table cell: ``text(result)``, or "—" when it was not computed."""
-    return "—" if "error" in result else text(result)
+    """A stability result's table cell: ``text(result)``, or "—" when it did not end ok."""
+    return text(result) if outcome_of(result).is_ok else "—"
 
 
 def _fmt(v, digits=2) -> str:
@@ -74,6 +79,7 @@ def _step(dt_s: float | None) -> str:
 
 
 def _header(s: dict) -> list[str]:
+    s = summary_view(s)
     b = s["budgets"]
     ref = s["reference"]
     gait = (
@@ -106,6 +112,7 @@ def _header(s: dict) -> list[str]:
 
 
 def _main_table(s: dict) -> list[str]:
+    s = summary_view(s)
     g = s["gait"]["parameters"]
     fdcs = s["fdcs"]
     l_ref = [g[n] for n in fdcs]
@@ -162,6 +169,7 @@ def _main_table(s: dict) -> list[str]:
 
 
 def _reference_section(s: dict) -> list[str]:
+    s = summary_view(s)
     """The reference gait on the calibrated robot: its flight and trims."""
     ref = s["reference"]
     sf = s["reference_gait_open_loop_4s"]
@@ -216,6 +224,7 @@ def _reference_section(s: dict) -> list[str]:
 
 
 def _settings_line(s: dict) -> str:
+    s = summary_view(s)
     st = s["settings"]
     return (
         "Calibrated values (tools/calibrate_trim.py, docs/designs.md): "
@@ -226,13 +235,14 @@ def _settings_line(s: dict) -> str:
 
 
 def _flights(s: dict) -> list[str]:
+    s = summary_view(s)
     o = s["open_loop_4s"]
     weight = s["weight_N"]
     ov = open_loop_verdict(o)
     lines = [
         "## What the flights show",
         "",
-        f"- **Open loop, 4 s** ({o['status']}{': ' + o['reason'] if o['reason'] else ''}): "
+        f"- **Open loop, 4 s** ({_outcome_text(outcome_of(o))}): "
         f"pitch from {o['pitch_start_deg']:.1f}° to "
         f"{o['pitch_end_deg']:.1f}° (wingbeat mean), largest excursion "
         f"{o['max_pitch_excursion_deg']:.1f}°; mean velocity over the last 10 wingbeats "
@@ -245,12 +255,13 @@ def _flights(s: dict) -> list[str]:
     ]
     for label, tag in (("CMA-ES", "cmaes"), ("synthesis", "synth")):
         f10 = s["closed_loop"][tag]["flight_10s"]
-        if "error" in f10:
-            lines.append(f"- **Closed loop, 10 s, K_c by {label}**: not flown ({f10['error']})")
+        flown = outcome_of(f10)
+        if flown.status is Status.SKIPPED:
+            lines.append(f"- **Closed loop, 10 s, K_c by {label}**: not flown ({flown.reason})")
             continue
         cv = closed_loop_verdict(f10)
         lines.append(
-            f"- **Closed loop, 10 s, K_c by {label}** ({f10['status']}): settles within "
+            f"- **Closed loop, 10 s, K_c by {label}** ({_outcome_text(flown)}): settles within "
             f"±{SETTLE_BAND_DEG:g}° of θ_y,ref = "
             f"{s['closed_loop'][tag].get('pitch_ref_deg', s['pitch_ref_deg']):.1f}° "
             + (
@@ -274,16 +285,27 @@ def _saturation_cell(r: dict) -> str:
     return "—" if sat is None else f"{100 * sat['fraction']:.0f} %"
 
 
-def _not_computed(errors: dict[str, str | None]) -> list[str]:
-    """One line per distinct reason: "Not computed (a, b): why."."""
-    why: dict[str, list[str]] = {}
-    for label, error in errors.items():
-        if error:
-            why.setdefault(error, []).append(label)
-    return [f"Not computed ({', '.join(labels)}): {error}." for error, labels in why.items()]
+def _outcome_text(outcome: Outcome) -> str:
+    """ "ok", "skipped: why" or "failed: message"."""
+    return outcome.status.value + (f": {outcome.reason}" if outcome.reason else "")
+
+
+def _not_computed(outcomes: dict[str, Outcome]) -> list[str]:
+    """One line per distinct reason of the stages that did not end ok: "Not computed (a, b):
+    why." for those skipped, "Failed (a, b): message." for those that failed."""
+    why: dict[tuple[Status, str], list[str]] = {}
+    for label, outcome in outcomes.items():
+        if not outcome.is_ok:
+            why.setdefault((outcome.status, outcome.reason), []).append(label)
+    head = {Status.SKIPPED: "Not computed", Status.FAILED: "Failed"}
+    return [
+        f"{head[status]} ({', '.join(labels)}): {reason}."
+        for (status, reason), labels in why.items()
+    ]
 
 
 def _stability(s: dict) -> list[str]:
+    s = summary_view(s)
     cm, sy = s["closed_loop"]["cmaes"], s["closed_loop"]["synth"]
     so = s["stability_open"]
     stabs = (so, cm["stability"], sy["stability"])
@@ -330,7 +352,7 @@ def _stability(s: dict) -> list[str]:
         "",
         *_not_computed(
             {
-                label: x.get("error")
+                label: outcome_of(x)
                 for label, x in zip(
                     ("open loop", "K_c by CMA-ES", "K_c by synthesis"), stabs, strict=True
                 )
@@ -343,8 +365,10 @@ def _stability(s: dict) -> list[str]:
 
 
 def _gains(s: dict) -> list[str]:
+    s = summary_view(s)
     cm, sy = s["closed_loop"]["cmaes"], s["closed_loop"]["synth"]
     synth = s["synthesis"]
+    not_ok = _not_computed({"Synthesis": outcome_of(synth), "CMA-ES": outcome_of(s["pitch"])})
 
     def flight(c, key):
         return _fmt(c["flight_10s"].get(key))
@@ -365,19 +389,19 @@ def _gains(s: dict) -> list[str]:
         + (f"{synth['wall_s']:.1f}" if "wall_s" in synth else "—")
         + " |",
         *(_held_note(s.get("held_fdcs") or [])),
-        *(["", f"Synthesis: not computed ({synth['error']})."] if "error" in synth else []),
-        *(["", f"CMA-ES: not run ({s['pitch']['error']})."] if s["pitch"].get("error") else []),
+        *(["", *not_ok] if not_ok else []),
         "",
     ]
 
 
 def _disturbance(s: dict) -> list[str]:
     """Every gain flown from the disturbed starts: the return of the wingbeat-mean pitch."""
+    s = summary_view(s)
     dist = s.get("disturbance") or {}
     rows = [x for x in dist.values() if x is not None]
     if not rows:
         return []
-    done = [x for x in rows if "error" not in x]
+    done = [x for x in rows if outcome_of(x).is_ok]
     starts = list(done[0]["starts"]) if done else []
     ref = done[0] if done else {}
     lines = [
@@ -405,9 +429,15 @@ def _disturbance(s: dict) -> list[str]:
         return f"{_fmt(m['time_to_within_s'], 2)}; {_fmt(err, 2)}; {100 * m['saturation']:.0f} %"
 
     for x in rows:
-        if "error" in x:
+        flown = outcome_of(x)
+        if not flown.is_ok:
             blank = " — |" * len(starts)
-            lines.append(f"| {x.get('label', '—')} | not flown: {x['error']} | — |{blank}")
+            why = (
+                f"not flown: {flown.reason}"
+                if flown.status is Status.SKIPPED
+                else (f"failed: {flown.reason}")
+            )
+            lines.append(f"| {x.get('label') or '—'} | {why} | — |{blank}")
             continue
         lines.append(
             f"| {x['label']} | {_fmt(x['k_c_mm_per_deg'], 3)} | {x['pitch_ref_deg']:.1f} | "
@@ -427,7 +457,8 @@ def _max_abs(pairs) -> float | None:
 def _attitude(s: dict) -> list[str]:
     """The attitude law (issue 21, docs/attitude.md): its synthesis's predicted against the
     kernel's computed multipliers, the controllability number, the gain, the crosswind and gust
-    flights and their figure; or why it was not computed."""
+    flights and their figure; or why it was not computed, or how it failed."""
+    s = summary_view(s)
     at = s.get("attitude")
     if at is None:
         return []
@@ -442,8 +473,11 @@ def _attitude(s: dict) -> list[str]:
         "docs/attitude.md).",
         "",
     ]
-    if "error" in at:
-        return [*lines, f"Not computed: {at['error']}.", ""]
+    done = outcome_of(at)
+    if done.status is Status.SKIPPED:
+        return [*lines, f"Not computed: {done.reason}.", ""]
+    if done.status is Status.FAILED:
+        return [*lines, f"Failed: {done.reason}.", ""]
     from aerobat.attitude import flights_table, gust_table
 
     syn = at["synthesis"]
@@ -540,6 +574,7 @@ def _held_note(held: list[str]) -> list[str]:
 
 
 def _stages(s: dict) -> list[str]:
+    s = summary_view(s)
     return [
         "## Stages",
         "",
@@ -547,13 +582,16 @@ def _stages(s: dict) -> list[str]:
         "keys of the stages it reads; `--resume` reuses a stage whose key matches "
         "(`<stage>.json` holds its key and result).",
         "",
-        "| stage | reads | key | this run | wall time (s) |",
-        "|---|---|---|---|---|",
+        "| stage | reads | key | this run | wall time (s) | outcome |",
+        "|---|---|---|---|---|---|",
         *[
             f"| {x['label']} (`{x['stage']}`) | {', '.join(x['reads']) or '—'} | "
-            f"{x['key'][:12]} | {x['status']} | {x['wall_s']:.1f} |"
+            f"{x['key'][:12]} | {x['status']} | {x['wall_s']:.1f} | "
+            f"{outcome_of(x).status.value} |"
             for x in s["stages"]
         ],
+        "",
+        *_not_computed({x["label"]: outcome_of(x) for x in s["stages"]}),
         "",
         "Figures: `fig2c_wingbeat.png`, `fig2d_sensitivity.png`, `fig4_open_loop.png`, "
         "`fig5_closed_loop.png` (K_c by CMA-ES), `fig5_closed_loop_synthesis.png`, "
@@ -566,7 +604,14 @@ def _stages(s: dict) -> list[str]:
 
 
 def render_report(s: dict) -> str:
-    """The markdown report of a pipeline summary (:func:`aerobat.pipeline.run_pipeline`)."""
+    """The markdown report of a pipeline summary (:func:`aerobat.pipeline.run_pipeline`).
+
+    Raises
+    ------
+    aerobat.summary.SummaryKeyError
+        When it reads a key that :data:`aerobat.summary.SUMMARY` does not list (a bug).
+    """
+    s = summary_view(s)
     lines = [*_header(s), *_main_table(s)]
     if s["reference"]:
         lines += _reference_section(s)
