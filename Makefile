@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: all reproduce wingbeat figures schema-doc test lint format bench clean
+.PHONY: all reproduce wingbeat figures schema-doc summary-doc test lint format bench clean
 
 # The main job: the seed's whole MIMIC pipeline (gait and pitch-gain optimisation, flights,
 # figures, report) -> results/reproduce/report.md
@@ -70,6 +70,9 @@ figures: $(STAMP) $(ATT_GAIN)
 # that the committed file is what the code generates).
 schema-doc: $(STAMP)
 	$(BIN)/python -c "from aerobat.design import schema_reference; print(schema_reference(), end='')" > docs/design-schema.md
+
+summary-doc: $(STAMP)
+	$(BIN)/python -c "from aerobat.summary import summary_reference; print(summary_reference(), end='')" > docs/pipeline-summary.md
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py
