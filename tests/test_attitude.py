@@ -16,7 +16,7 @@ from aerobat.design.settings import Settings
 from aerobat.flight import simulate
 from aerobat.gains import AttitudeGains, gain_inputs, load_gains
 from aerobat.sim import ATTITUDE_STATES, pack_model
-from aerobat.stability import euler_zyx, rotation_zyx
+from aerobat.so3 import euler_zyx, rotation_zyx
 
 KC = (0.42, -0.26, -0.38, -0.097)  # the seed's K_c, mm/deg
 SHORT = {"t_end_s": 0.05, "save_every": 50}

@@ -10,8 +10,9 @@ import pytest
 
 from aerobat import attitude as A
 from aerobat import dynamics as dyn
+from aerobat import lawdesign, pitchlaw
 from aerobat import sim as S
-from aerobat import stability as st
+from aerobat import wingbeat as wb
 from aerobat.design import load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import simulate
@@ -72,7 +73,7 @@ def test_the_projection_onto_every_state_is_the_lqr_gain():
     rng = np.random.default_rng(2)
     lf = _lifted(rng, pieces=1)
     q, r = np.eye(3), 0.5
-    k_lqr, _ = st.lqr(lf.a[0], lf.b[0], q, r * np.eye(2))
+    k_lqr, _ = lawdesign.lqr(lf.a[0], lf.b[0], q, r * np.eye(2))
     g, m_cl = A.project_gain(lf, q, r, k_lqr + 0.05 * rng.normal(size=k_lqr.shape), 100.0)
     np.testing.assert_allclose(g, k_lqr, atol=1e-4)
     np.testing.assert_allclose(m_cl, lf.a[0] - lf.b[0] @ g, atol=1e-12)
@@ -160,29 +161,27 @@ def test_the_lifted_model_with_the_gain_in_the_loop_predicts_the_kernels_lateral
     the same orbit (the seed's gait, still air): within 0.02 in max |λ|, inside the unit circle
     where the open loop's is outside."""
     design = load_design("mimic")
-    names = tuple(design.fdcs)
     kc = np.array(GAIN_MM)[:, 1]
     s = Settings().with_overrides(
         control={"fdc_ref_mm": SEED_GAIT}, sim={"pitch_deg": 33.0}, aero={"model": "smooth"}
     )
     opened = A._converged_orbit(design, s, workers=None, step=None, label="open loop")
     path = [
-        st._closed_settings(s, names, f * kc * 180 / math.pi, math.radians(PITCH_REF_DEG))
-        for f in (0.5, 1.0)
+        pitchlaw.law(s, f * kc * 180 / math.pi, math.radians(PITCH_REF_DEG)) for f in (0.5, 1.0)
     ]
-    solved = st.continue_orbit(
+    solved = wb.continue_orbit(
         design, path, opened.fp.x, opened.wmap, symmetric=True, label="c", before=s
     )
     assert solved is not None and solved.fp.converged
     gain = A.with_lateral(A.pitch_gain_mm(kc, 4), np.array(GAIN_MM)[:, [0, 2, 4]])
-    _, full = A.air_maps(design, A.law_settings(s, gain, PITCH_REF_DEG), solved.wmap)
+    _, full = A.air_maps(design, s.attitude_law(gain, PITCH_REF_DEG), solved.wmap)
     _, full_open = A.air_maps(design, s.with_overrides(control={"controller": "open"}), solved.wmap)
     e, _, _ = full.symmetry_bases()
     x = e @ A.to_air(solved.wmap, solved.fp.x)
     lifted = A.lateral_lifted(full, x, pieces=10)
     predicted = A._rho(lifted.closed_loop(np.zeros((4, len(lifted.names)))))
-    lat, _ = st._lateral_block(full, x, st.FD_STEP["smooth"])
-    lat_open, _ = st._lateral_block(full_open, x, st.FD_STEP["smooth"])
+    lat, _ = wb.lateral_block(full, x, wb.FD_STEP["smooth"])
+    lat_open, _ = wb.lateral_block(full_open, x, wb.FD_STEP["smooth"])
     computed = float(np.max(np.abs(np.linalg.eigvals(lat))))
     assert abs(predicted - computed) <= 0.02
     assert computed < 1.0 < float(np.max(np.abs(np.linalg.eigvals(lat_open))))

@@ -12,8 +12,8 @@ import pytest
 from typer.testing import CliRunner
 
 from aerobat import dynamics as dyn
+from aerobat import lawdesign, pitchlaw
 from aerobat import sim as S
-from aerobat import stability
 from aerobat.cli import EXIT_BAD_INPUT, app
 from aerobat.design import DesignError, load_design
 from aerobat.design.settings import Settings
@@ -111,9 +111,9 @@ def test_the_synthesis_projection_keeps_a_held_fdcs_gain_exactly_zero():
     b = np.zeros((pieces, n, len(d.fdcs)))
     b[:, 0, :] = 0.01 * np.arange(1, len(d.fdcs) + 1)
     b = np.where(held_in[None, None, :], 0.0, b)
-    lifted = stability.Lifted(a, b, np.zeros((pieces, n)), ["pitch", "u", "w"], list(d.fdcs))
+    lifted = lawdesign.Lifted(a, b, np.zeros((pieces, n)), ["pitch", "u", "w"], list(d.fdcs))
     bound = np.where(held_in, 0.0, 50.0)
-    k, m_cl = stability.project_pitch_gain(lifted, np.eye(n), 1e-3, 0, np.ones(4), bound)
+    k, m_cl = pitchlaw.project_pitch_gain(lifted, np.eye(n), 1e-3, 0, np.ones(4), bound)
     assert k[0] == 0.0 and k[1] == 0.0
     assert abs(k[2]) > 1e-3 and abs(k[3]) > 1e-3
     assert max(abs(np.linalg.eigvals(m_cl))) < 1.0
@@ -144,7 +144,7 @@ def test_a_design_without_a_free_fdc_is_refused_by_every_closed_loop(tmp_path):
     for refuse in (
         lambda: S.pitch_inputs(d),
         lambda: pitch_problem(str(path), Settings()),
-        lambda: stability.synthesize_kc(d),  # before any flight
+        lambda: pitchlaw.synthesize_kc(d),  # before any flight
         lambda: PitchHoldEnv(design=d),
     ):
         with pytest.raises(DesignError, match="no free FDC"):

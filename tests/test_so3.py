@@ -10,10 +10,7 @@ import numpy as np
 import pytest
 
 from aerobat import so3
-from aerobat.attitude import roll_of as attitude_roll_of
 from aerobat.control import pitch_angle, roll_angle
-from aerobat.stability import euler_zyx as stability_euler_zyx
-from aerobat.stability import rotation_zyx as stability_rotation_zyx
 
 _TOLERANCE = 1e-12  # double precision through asin/atan2 of a product of three rotations
 
@@ -79,12 +76,3 @@ def test_the_kernels_compiled_pitch_and_roll_equal_so3_bit_for_bit():
     over = np.eye(3)
     over[2, 0] = -(1.0 + 1e-15)
     assert so3.pitch_of(over) == pitch_angle(over) == math.pi / 2
-
-
-def test_the_old_homes_are_aliases_of_so3():
-    r = random_rotations(200, seed=3)
-    assert np.array_equal(attitude_roll_of(r), so3.roll_of(r))
-    for x in r:
-        assert stability_euler_zyx(x) == so3.euler_zyx(x)
-    for angles in np.random.default_rng(4).uniform(-1.5, 1.5, (50, 3)):
-        assert np.array_equal(so3.rotation_zyx(*angles), stability_rotation_zyx(*angles))

@@ -98,13 +98,13 @@ def test_an_old_shape_stage_record_is_recomputed_on_resume_not_misread(tmp_path)
 
 
 def _synthesis_that_raises(monkeypatch):
-    from aerobat import stability
+    from aerobat import pitchlaw
     from aerobat.floquet import FloquetError
 
     def raises(*args, **kwargs):
         raise FloquetError("no periodic orbit near the flight (a test's)")
 
-    monkeypatch.setattr(stability, "synthesize_kc", raises)
+    monkeypatch.setattr(pitchlaw, "synthesize_kc", raises)
 
 
 def test_a_failed_stage_is_reported_with_its_message_and_what_reads_it_is_skipped(

@@ -17,14 +17,14 @@ is the start: a robot at rest over the ground meets a relative wind from its sid
 
 On the mirror-symmetric orbit the full map splits into the longitudinal block (the seed's
 problem, issue 19's synthesis) and the lateral block: roll, lateral air speed, roll and yaw rate
-and the wings' differences (:meth:`aerobat.stability.WingbeatMap.symmetry_bases`). A law whose
+and the wings' differences (:meth:`aerobat.wingbeat.WingbeatMap.symmetry_bases`). A law whose
 pitch column is alike on both wings and whose roll, roll-rate and yaw-rate columns are opposite
 on the two wings keeps that split; its lateral part acts through the *differential* FDC
 references δ_j (left l_ref,zp + δ_j, right − δ_j), n_f inputs.
 
 The synthesis (:func:`synthesize_attitude`)
 ------------------------------------------
-1. Longitudinal: K_c and θ_y,ref from :func:`aerobat.stability.synthesize_kc`, and the
+1. Longitudinal: K_c and θ_y,ref from :func:`aerobat.pitchlaw.synthesize_kc`, and the
    orbit of that closed loop (continued along the gain from the open-loop orbit).
 2. Lateral: the lifted linearisation of the lateral block about that orbit
    (:func:`lateral_lifted`, ``pieces`` per wingbeat, δ held over each piece), the discrete LQR
@@ -49,18 +49,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from aerobat import dynamics as dyn
-from aerobat import floquet, lawdesign
+from aerobat import floquet, lawdesign, pitchlaw
 from aerobat import sim as S
-from aerobat import stability as st
+from aerobat import wingbeat as wb
 from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import Trajectory, _split
 from aerobat.gains import AttitudeGains, design_sha256
 from aerobat.sim import ATTITUDE_STATES
+from aerobat.so3 import roll_of
+from aerobat.stability import mode_label
 
 #: the lateral measurements of the law (its antisymmetric columns), by their names on the
 #: wingbeat map, with the gain column of each; the heading ("yaw" on the map) is measured where
-#: the map keeps it (:class:`~aerobat.stability.WingbeatMap` ``heading``)
+#: the map keeps it (:class:`~aerobat.wingbeat.WingbeatMap` ``heading``)
 LATERAL_MEASURED = ("roll", "roll rate", "yaw rate", "yaw")
 GAIN_COLUMN = {"roll": "roll", "roll rate": "roll rate", "yaw rate": "yaw rate", "yaw": "heading"}
 PITCH_COLUMN = ATTITUDE_STATES.index("pitch")
@@ -83,20 +85,6 @@ REFINE_STEP = 0.5  # of the way to the projection about the last gain's loop (da
 
 # ---------------------------------------------------------------------------------------------
 # Settings of the law
-
-
-def law_settings(
-    settings: Settings, gain_mm: np.ndarray, pitch_ref_deg: float, wind=None
-) -> Settings:
-    """The settings with the attitude law of gain (2 n_f, 5) (mm/deg, mm/(deg/s)) and the
-    reference pitch; ``wind`` replaces the true wind when given."""
-    over = {
-        "controller": "attitude",
-        "attitude_gain": tuple(tuple(float(v) for v in row) for row in gain_mm),
-        "pitch_ref_deg": float(pitch_ref_deg),
-    }
-    aero = {} if wind is None else {"wind_m_s": tuple(float(w) for w in wind)}
-    return settings.with_overrides(control=over, aero=aero)
 
 
 def pitch_gain_mm(kc_mm_per_deg, n_f: int) -> np.ndarray:
@@ -127,22 +115,22 @@ def with_lateral(gain_mm: np.ndarray, g_lat_mm: np.ndarray, measured=LATERAL_MEA
 def air_maps(
     design: Design,
     settings: Settings,
-    section: st.WingbeatMap,
+    section: wb.WingbeatMap,
     workers=None,
     heading: bool | None = None,
-) -> tuple[st.WingbeatMap, st.WingbeatMap]:
+) -> tuple[wb.WingbeatMap, wb.WingbeatMap]:
     """(symmetric, full) wingbeat maps of the settings in still air (the wind set to 0: the
     heading cyclic unless ``heading`` keeps it, velocities air-relative in the heading frame),
     sharing ``section``'s crank angle and KS warm start (module docstring)."""
     still = settings.with_overrides(aero={"wind_m_s": (0.0, 0.0, 0.0)})
-    sym = st.WingbeatMap(design, still, symmetric=True, workers=workers)
-    full = st.WingbeatMap(design, still, symmetric=False, workers=workers, heading=heading)
+    sym = wb.WingbeatMap(design, still, symmetric=True, workers=workers)
+    full = wb.WingbeatMap(design, still, symmetric=False, workers=workers, heading=heading)
     sym.adopt(section)
     full.adopt(section)
     return sym, full
 
 
-def to_air(wmap: st.WingbeatMap, x: np.ndarray) -> np.ndarray:
+def to_air(wmap: wb.WingbeatMap, x: np.ndarray) -> np.ndarray:
     """A symmetric map's state in its wind as the still-air map's: the speeds minus the wind
     (the orbit heads along x: no yaw on the symmetric map)."""
     wind = wmap.settings.aero.wind_m_s
@@ -154,7 +142,7 @@ def to_air(wmap: st.WingbeatMap, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def scaled_residual(wmap: st.WingbeatMap, x: np.ndarray) -> float:
+def scaled_residual(wmap: wb.WingbeatMap, x: np.ndarray) -> float:
     """max |P(x) − x| / scale."""
     return float(np.max(np.abs(wmap(x[None])[0] - x) / wmap.scale))
 
@@ -164,7 +152,7 @@ def scaled_residual(wmap: st.WingbeatMap, x: np.ndarray) -> float:
 
 
 #: the lateral block, lifted: z the antisymmetric motions (scaled, the basis N of
-#: :meth:`~aerobat.stability.WingbeatMap.symmetry_bases`), δ the differential FDC references
+#: :meth:`~aerobat.wingbeat.WingbeatMap.symmetry_bases`), δ the differential FDC references
 #: (mm: left + δ, right − δ), held over each piece (:func:`lateral_lifted`)
 LateralLifted = lawdesign.Lifted
 
@@ -183,20 +171,20 @@ def _differential_input(model: dyn.Model, j: int, delta_mm: float) -> dyn.Model:
 
 
 def lateral_lifted(
-    full: st.WingbeatMap, x: np.ndarray, *, pieces: int = st.PIECES, step: float | None = None
+    full: wb.WingbeatMap, x: np.ndarray, *, pieces: int = wb.PIECES, step: float | None = None
 ) -> LateralLifted:
     """:class:`LateralLifted` about the mirror-symmetric orbit through the full map's state x
     (the map's settings name the attitude controller, so that the differential references
     act). Central differences along the antisymmetric basis: P(x + h n) and P(x − h n) are
     mirror images, so their difference is exactly antisymmetric (as
-    :func:`aerobat.stability._lateral_block`), all pieces in one batch."""
+    :func:`aerobat.wingbeat.lateral_block`), all pieces in one batch."""
     if full.packed.model.ints[dyn.F_CLOSED_LOOP] != dyn.CTRL_ATTITUDE:
         raise ValueError("lateral_lifted needs the attitude controller (per-wing references)")
-    step = st.FD_STEP[full.settings.aero.model] if step is None else step
+    step = wb.fd_step(full.settings, step)
     _, n_anti, anti_names = full.symmetry_bases()
     sc = full.scale
     m, n_f = n_anti.shape[1], full.n_f
-    _, diff = st.piece_responses(
+    _, diff = wb.piece_responses(
         full,
         x,
         pieces=pieces,
@@ -245,7 +233,7 @@ def _labelled(values, vectors, names) -> list[dict]:
         {
             "multiplier": [float(v.real), float(v.imag)],
             "abs": float(abs(v)),
-            "mode": st.mode_label(vectors[:, k], names),
+            "mode": mode_label(vectors[:, k], names),
         }
         for k, v in enumerate(values)
     ]
@@ -292,14 +280,14 @@ class AttitudeSynthesis:
     data: dict = field(default_factory=dict)
     #: the orbit (the still-air full map's state) and that map with the synthesised law
     x_full: np.ndarray | None = field(default=None, repr=False)
-    full_map: st.WingbeatMap | None = field(default=None, repr=False)
+    full_map: wb.WingbeatMap | None = field(default=None, repr=False)
 
     def to_json(self) -> dict:
         return {"gain_file": self.gains.to_json(), **self.data}
 
 
 def _converged_orbit(design, settings, *, workers, step, label):
-    solved = st.solve_orbit(design, settings, symmetric=True, step=step, workers=workers)
+    solved = wb.solve_orbit(design, settings, symmetric=True, step=step, workers=workers)
     if not solved.fp.converged:
         raise floquet.FloquetError(
             f"{label}: the orbit did not converge (scaled residual {solved.fp.residual:.1e})"
@@ -321,8 +309,8 @@ def synthesize_attitude(
     r_fdc: float = 1e-3,
     bound_mm_per_deg: float = 2.0,
     refine: int = 4,
-    aero_model: st.AeroModel | None = st.ANALYSIS_MODEL,
-    pieces: int = st.PIECES,
+    aero_model: wb.AeroModel | None = wb.ANALYSIS_MODEL,
+    pieces: int = wb.PIECES,
     step: float | None = None,
     check: bool = True,
     workers: int | None = None,
@@ -336,7 +324,7 @@ def synthesize_attitude(
         The gait (``control.fdc_ref_mm``) and conditions; the wind's side component is
         irrelevant to the orbit (module docstring) and is dropped for the orbit search.
     kc_mm_per_deg, pitch_ref_deg
-        The pitch column; None: :func:`aerobat.stability.synthesize_kc` designs it.
+        The pitch column; None: :func:`aerobat.pitchlaw.synthesize_kc` designs it.
     q_roll, q_yaw_rate, q_heading, q_other, r_fdc
         LQR weights on the scaled roll (rad²), yaw rate ((rad/s / 0.1 ω)²) and heading (rad²),
         every other lateral state, and each differential reference (mm²).
@@ -352,7 +340,7 @@ def synthesize_attitude(
     begin = time.perf_counter()
     say = progress or (lambda msg: None)
     design = design if isinstance(design, Design) else load_design(design)
-    base = st.with_aero_model(settings or Settings(), aero_model)
+    base = wb.with_aero_model(settings or Settings(), aero_model)
     wind = base.aero.wind_m_s
     # the orbit search in the wind's speed along x (the side component only turns the frame)
     search = base.with_overrides(
@@ -364,7 +352,7 @@ def synthesize_attitude(
     kc_json = None
     if kc_mm_per_deg is None:
         say("longitudinal: synthesize_kc (issue 19)")
-        syn = st.synthesize_kc(
+        syn = pitchlaw.synthesize_kc(
             design, search, aero_model=None, step=step, check=False, workers=workers, pieces=pieces
         )
         kc = np.array([syn.kc_mm_per_deg[n] for n in names])
@@ -380,14 +368,12 @@ def synthesize_attitude(
     say("the open-loop orbit")
     open_solved = _converged_orbit(design, search, workers=workers, step=step, label="open loop")
     pitch_only = pitch_gain_mm(kc, n_f)
-    closed = law_settings(search, pitch_only, pitch_ref)
+    closed = search.attitude_law(pitch_only, pitch_ref)
     say("the pitch law's orbit (continued along the gain)")
     # the seed's pitch law: the attitude law with this gain, bit for bit (tests)
     k_rad = kc * 180.0 / math.pi  # mm/rad
-    path = [
-        st._closed_settings(search, names, f * k_rad, math.radians(pitch_ref)) for f in st.GAIN_PATH
-    ]
-    solved = st.continue_orbit(
+    path = [pitchlaw.law(search, f * k_rad, math.radians(pitch_ref)) for f in wb.GAIN_PATH]
+    solved = wb.continue_orbit(
         design,
         path,
         open_solved.fp.x,
@@ -403,7 +389,7 @@ def synthesize_attitude(
     sec = solved.wmap
     # still air: the same orbit, heading cyclic
     _sym_open, full_open = air_maps(
-        design, law_settings(search, 0 * pitch_only, pitch_ref), open_solved.wmap, workers
+        design, search.attitude_law(0 * pitch_only, pitch_ref), open_solved.wmap, workers
     )
     x_open = to_air(open_solved.wmap, open_solved.fp.x)
     sym_law, full_law = air_maps(design, closed, sec, workers, heading=heading)
@@ -411,16 +397,16 @@ def synthesize_attitude(
     e, _, _ = full_law.symmetry_bases()
     x_full = e @ x_sym
     residual = scaled_residual(sym_law, x_sym)
-    h = st.FD_STEP[base.aero.model] if step is None else step
+    h = wb.fd_step(base, step)
     # the open loop's multipliers, labelled (still air: no heading multiplier)
     say("open-loop multipliers")
     e_open, _, anti_names = full_open.symmetry_bases()  # heading cyclic: no neutral multiplier
-    lat_open, _ = st._lateral_block(full_open, e_open @ x_open, h)
+    lat_open, _ = wb.lateral_block(full_open, e_open @ x_open, h)
     v_lat, w_lat = floquet.multipliers(lat_open)
     m_long = open_solved.fp.monodromy
     v_long, w_long = floquet.multipliers(m_long, open_solved.wmap.scale)
-    a_long, b_long = st.linearise(open_solved.wmap, open_solved.fp.x, step=step)
-    a_long_s = a_long * open_solved.wmap.scale[None, :] / open_solved.wmap.scale[:, None]
+    a_long, b_long = wb.linearise(open_solved.wmap, open_solved.fp.x, step=step)
+    a_long_s = floquet.scaled(a_long, open_solved.wmap.scale)
     b_long_s = b_long / open_solved.wmap.scale[:, None]
     # the lateral block, lifted, about the pitch law's orbit
     say("the lateral block, lifted")
@@ -432,7 +418,7 @@ def synthesize_attitude(
     q[lifted.names.index("yaw rate"), lifted.names.index("yaw rate")] += q_yaw_rate
     if "yaw" in lifted.names:
         q[lifted.names.index("yaw"), lifted.names.index("yaw")] += q_heading
-    k_full, _ = st.lqr(a_h, b_h, q, r_fdc * np.eye(n_f))
+    k_full, _ = lawdesign.lqr(a_h, b_h, q, r_fdc * np.eye(n_f))
     measured = measured_names(lifted)
     c = lifted.rows(measured)
     g0 = k_full @ c.T  # (n_f, k): the full-state gain's measured columns
@@ -463,7 +449,7 @@ def synthesize_attitude(
     converged = False
     for it in range(max(1, refine)):
         gain_mm = with_lateral(pitch_only, g / per_deg, measured)
-        full_g = st.WingbeatMap(
+        full_g = wb.WingbeatMap(
             design,
             full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
             symmetric=False,
@@ -487,7 +473,7 @@ def synthesize_attitude(
         g_new, m_cl = project_gain(lifted_g, q, r_fdc, g, bound, g_base=g)
         moved = float(np.max(np.abs(g_new - g)) / max(1e-12, np.max(np.abs(g))))
         history[-1]["projection_moves"] = moved
-        if moved <= st.REFINED_GAIN:
+        if moved <= lawdesign.REFINED_GAIN:
             converged = True
             break
         g = g + REFINE_STEP * (g_new - g)
@@ -504,7 +490,7 @@ def synthesize_attitude(
     # controllability of the lateral block (per wingbeat, held δ) and of the longitudinal
     lam, sig = pbh(a_h, b_h)
     lam_l, sig_l = pbh(a_long_s, b_long_s)
-    _, vecs, wb = modal_inputs(a_h, b_h)
+    _, vecs, w_in = modal_inputs(a_h, b_h)
     reach = np.linalg.svd(lifted.reachability(), compute_uv=False)
     uncontrollable = [
         {"multiplier": [float(v.real), float(v.imag)], "pbh_sigma": float(s_)}
@@ -517,8 +503,8 @@ def synthesize_attitude(
                 "multiplier": [float(v.real), float(v.imag)],
                 "abs": float(abs(v)),
                 "pbh_sigma": float(s_),
-                "mode": st.mode_label(vecs[:, k], lifted.names),
-                "input_gain_per_mm": float(wb[k]),
+                "mode": mode_label(vecs[:, k], lifted.names),
+                "input_gain_per_mm": float(w_in[k]),
             }
             for k, (v, s_) in enumerate(zip(lam, sig, strict=True))
         ],
@@ -538,7 +524,7 @@ def synthesize_attitude(
     }
     data = {
         "design": design.name,
-        "model": st.model_label(base),
+        "model": wb.model_label(base),
         "frame": "still air, heading cyclic (the orbit of every steady wind)",
         "gain_mm": gain_mm.tolist(),
         "states": list(ATTITUDE_STATES),
@@ -578,7 +564,7 @@ def synthesize_attitude(
         say("the kernel's closed loop (the orbit and multipliers as aerobat.stability)")
         check_json = closed_loop_check(
             design,
-            law_settings(sym_law.settings, gain_mm, pitch_ref),
+            sym_law.settings.attitude_law(gain_mm, pitch_ref),
             x_sym,
             sym_law,
             step=step,
@@ -606,7 +592,7 @@ def synthesize_attitude(
         },
         synthesis={k: data[k] for k in ("model", "predicted_max_abs", "weights", "pieces")},
     )
-    flown_map = st.WingbeatMap(
+    flown_map = wb.WingbeatMap(
         design,
         full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
         symmetric=False,
@@ -621,7 +607,7 @@ def closed_loop_check(
     design: Design,
     still: Settings,
     x_sym: np.ndarray,
-    section: st.WingbeatMap,
+    section: wb.WingbeatMap,
     *,
     step: float | None = None,
     workers: int | None = None,
@@ -632,7 +618,7 @@ def closed_loop_check(
     block by differences along the antisymmetric motions — the computation of
     :func:`aerobat.stability.stability` on the full map, from a given orbit instead of a
     settling flight (which in still air would start the robot in calm air)."""
-    solved = st.solve_orbit(
+    solved = wb.solve_orbit(
         design,
         still,
         symmetric=True,
@@ -645,11 +631,11 @@ def closed_loop_check(
     )
     fp, wmap = solved.fp, solved.wmap
     values, vectors = floquet.multipliers(fp.monodromy, wmap.scale)
-    full = st.WingbeatMap(design, still, symmetric=False, workers=workers)
+    full = wb.WingbeatMap(design, still, symmetric=False, workers=workers)
     full.adopt(wmap)
     e, _, anti_names = full.symmetry_bases()
-    h = st.FD_STEP[still.aero.model] if step is None else step
-    lat, _ = st._lateral_block(full, e @ fp.x, h)
+    h = wb.fd_step(still, step)
+    lat, _ = wb.lateral_block(full, e @ fp.x, h)
     lat_values, lat_vectors = floquet.multipliers(lat)
     return {
         "converged": bool(fp.converged),
@@ -660,7 +646,7 @@ def closed_loop_check(
         "longitudinal": _labelled(values, vectors, wmap.names),
         "lateral": _labelled(lat_values, lat_vectors, anti_names),
         "map": "full (longitudinal and lateral blocks, still air)",
-        "model": st.model_label(still),
+        "model": wb.model_label(still),
     }
 
 
@@ -731,14 +717,6 @@ def wingbeat_means(t: np.ndarray, x: np.ndarray, period: float) -> tuple[np.ndar
     n = int(np.floor((t[-1] - t[0]) / period + 1e-9))
     starts = t[0] + period * np.arange(max(n, 0))
     return starts, centred_wingbeat_mean(t, x, period, starts + 0.5 * period)
-
-
-def roll_of(r_wb: np.ndarray) -> np.ndarray:
-    """Roll φ (rad) of (N, 3, 3) R_WB (ZYX, positive right wing down)."""
-    # one home: aerobat.so3.roll_of (imported here so that only this body changes)
-    from aerobat.so3 import roll_of as so3_roll_of
-
-    return so3_roll_of(r_wb)
 
 
 def attitude_metrics(traj: Trajectory, gust_s: float | None = None) -> dict:
@@ -840,7 +818,7 @@ def attitude_flights(
         "pitch_deg": gains.pitch_ref_deg if pitch_deg is None else pitch_deg,
     }
     closed = closed.with_overrides(sim=start, aero={"wind_m_s": tuple(wind_m_s)})
-    opened = closed.with_overrides(control={"controller": "open"})
+    opened = closed.open_loop()
     t0, dur, extra = gust
     gust_on = tuple(w + d for w, d in zip(wind_m_s, extra, strict=True))
     gust_steps = [(t0, gust_on), (t0 + dur, tuple(wind_m_s))] if t0 + dur < t_end_s else []

@@ -24,6 +24,17 @@ from aerobat.outcome import AnswerIsNo
 BatchMap = Callable[[np.ndarray], np.ndarray]
 
 
+def scaled(m: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """A map's Jacobian or monodromy M (n, n) in scaled states, D⁻¹ M D with D = diag(scale):
+    every state in units of its scale (the form every multiplier and gain is computed in)."""
+    return m * scale[None, :] / scale[:, None]
+
+
+def unscaled(m_s: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`scaled`: D M_s D⁻¹ in the section's own units."""
+    return m_s * scale[:, None] / scale[None, :]
+
+
 def jacobian(P: BatchMap, x: np.ndarray, step: np.ndarray, fx: np.ndarray | None = None):
     """∂P/∂x (n, n) at x by central differences, all 2n evaluations in one batch.
 
@@ -216,7 +227,7 @@ def newton_fixed_point(
             if not np.all(np.isfinite(jac_x)):
                 status = "domain"
                 break
-            a = jac_x * scale[None, :] / scale[:, None] - np.eye(n)
+            a = scaled(jac_x, scale) - np.eye(n)
             fresh = True
         u, sv, vt = np.linalg.svd(a)
         if mu is None:
@@ -269,13 +280,13 @@ def newton_fixed_point(
         mono = jacobian(P, x, h)
         evaluations += 2 * n
     else:
-        mono = (a + np.eye(n)) * scale[:, None] / scale[None, :]
+        mono = unscaled(a + np.eye(n), scale)
     if not np.all(np.isfinite(mono)):
         raise FloquetError(
             f"the map fails within a difference step ({step:g} scaled) of the best state "
             f"(residual {res:.3g}): a perturbed rollout stopped, so there is no monodromy matrix"
         )
-    a_end = mono * scale[None, :] / scale[:, None] - np.eye(n)
+    a_end = scaled(mono, scale) - np.eye(n)
     return FixedPoint(
         x=x,
         residual=res,
@@ -301,7 +312,7 @@ def multipliers(monodromy: np.ndarray, scale: np.ndarray | None = None):
     """
     m = monodromy
     if scale is not None:
-        m = monodromy * scale[None, :] / scale[:, None]
+        m = scaled(monodromy, scale)
     values, vectors = np.linalg.eig(m)
     order = np.argsort(-np.abs(values), kind="stable")
     vectors = vectors[:, order]

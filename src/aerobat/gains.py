@@ -128,16 +128,14 @@ class AttitudeGains:
         """The settings flying this gain: controller attitude, its gain and references, and its
         gait where the settings name no other FDC reference."""
         control = {
-            "controller": "attitude",
-            "attitude_gain": tuple(tuple(float(v) for v in row) for row in self.gain_mm),
             "roll_ref_deg": self.roll_ref_deg,
-            "pitch_ref_deg": self.pitch_ref_deg,
             "yaw_rate_ref_rad_s": self.yaw_rate_ref_rad_s,
             "heading_ref_deg": self.heading_ref_deg,
         }
         if self.fdc_ref_mm:
             control["fdc_ref_mm"] = {**self.fdc_ref_mm, **settings.control.fdc_ref_mm}
-        return settings.with_overrides(control=control)
+        law = settings.attitude_law(self.gain_mm, self.pitch_ref_deg)
+        return law.with_overrides(control=control)
 
 
 def _finite(where: str, key: str, value) -> float:

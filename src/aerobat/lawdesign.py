@@ -2,12 +2,12 @@
 wingbeat, the discrete LQR, the PBH controllability test, the projection of a full-state gain
 onto the structure a law measures, and the search for a stabilising gain of that structure.
 
-A law (the seed's pitch stabiliser in :mod:`aerobat.stability`, the attitude law in
+A law (the seed's pitch stabiliser in :mod:`aerobat.pitchlaw`, the attitude law in
 :mod:`aerobat.attitude`) supplies its lifted model (its inputs), its measurement matrix C and
 its weights; the synthesis is then orbit → lift → :func:`lqr` → :func:`project` → refine →
 check, with :func:`pbh` as the evidence where no gain of the structure stabilises.
 
-Units: states are the section's scaled states (:class:`aerobat.stability.WingbeatMap`
+Units: states are the section's scaled states (:class:`aerobat.wingbeat.WingbeatMap`
 ``scale``), inputs in their own units (mm of FDC reference); a gain G (m, k) maps the k
 measured (scaled) states to the m inputs, u = −G C x.
 """
@@ -18,6 +18,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+REFINED_GAIN = 0.01  # a refinement stops when the gain moves less than this share of itself
 
 
 def rho(m: np.ndarray) -> float:

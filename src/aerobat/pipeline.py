@@ -268,9 +268,7 @@ def _gait_settings(run: _Run, gait: dict) -> tuple[Settings, float]:
     """The open-loop settings of a gait result and its initial pitch θ_y (deg)."""
     params = dict(gait["parameters"])
     pitch0 = params.pop("pitch_deg")
-    settings = run.base.with_overrides(
-        control={"controller": "open", "fdc_ref_mm": params}, sim={"pitch_deg": pitch0}
-    )
+    settings = run.base.open_loop(params).with_overrides(sim={"pitch_deg": pitch0})
     return settings, pitch0
 
 
@@ -365,7 +363,7 @@ def _synthesis_json(run: _Run, settings: Settings) -> dict:
     """K_c synthesis as JSON, ok; failed with the reason when the linearised map has no orbit
     or no LQR solution."""
     from aerobat.outcome import AnswerIsNo
-    from aerobat.stability import synthesize_kc
+    from aerobat.pitchlaw import synthesize_kc
 
     try:
         b = run.budgets
@@ -385,9 +383,7 @@ def _closed_loop_refusal(run: _Run, settings: Settings) -> str | None:
     from aerobat.design import DesignError
     from aerobat.sim import pack_model
 
-    closed = settings.with_overrides(
-        control={"controller": "pitch", "kc_mm_per_deg": (0.0,) * len(run.d.fdcs)}
-    )
+    closed = settings.pitch_law((0.0,) * len(run.d.fdcs), settings.control.pitch_ref_deg)
     try:
         pack_model(run.d, closed)
     except DesignError as err:
@@ -447,9 +443,8 @@ def pipeline_stages(run: _Run) -> list[Stage]:
         ref_flight = "reference_gait_open_loop_4s"
 
         def ref_open_loop(inp):
-            settings = run.base.with_overrides(
-                control={"controller": "open", "fdc_ref_mm": ref_gait},
-                sim={"t_end_s": OPEN_LOOP_S, "pitch_deg": ref.pitch_deg},
+            settings = run.base.open_loop(ref_gait).with_overrides(
+                sim={"t_end_s": OPEN_LOOP_S, "pitch_deg": ref.pitch_deg}
             )
             return _fly(inp, run, f"{ref_flight}.h5", settings)
 
@@ -501,9 +496,7 @@ def pipeline_stages(run: _Run) -> list[Stage]:
     def gait(inp):
         if b.gait == 0:
             return _reference_gait(run)
-        gait_base = run.base.with_overrides(
-            control={"controller": "open"}, sim={"t_end_s": b.gait_t_end_s}
-        )
+        gait_base = run.base.open_loop().with_overrides(sim={"t_end_s": b.gait_t_end_s})
         x0 = None
         if b.start_at_seed and ref is not None:
             x0 = [*(ref.fdc_ref_mm[n] for n in d.fdcs), ref.pitch_deg]
@@ -677,13 +670,7 @@ def _closed_loop_stages(run: _Run, label: str, tag: str, source: str, depends) -
             why = f"no K_c by {label}: {outcome_of(inp.result(source)).reason or 'no result'}"
         if why:
             return None, pitch0, why
-        loop = base.with_overrides(
-            control={
-                "controller": "pitch",
-                "kc_mm_per_deg": kc,
-                "pitch_ref_deg": _loop_pitch_ref(inp.result(source), source, pitch0),
-            }
-        )
+        loop = base.pitch_law(kc, _loop_pitch_ref(inp.result(source), source, pitch0))
         return loop, pitch0, ""
 
     stages = []
@@ -748,13 +735,7 @@ def _disturbance_stage(run: _Run, label: str, tag: str, source: str | None, depe
             if kc is None:
                 why = why or f"no K_c: {outcome_of(inp.result(source)).reason or 'no result'}"
                 return skipped(why, {"label": label})
-            settings = base.with_overrides(
-                control={
-                    "controller": "pitch",
-                    "kc_mm_per_deg": kc,
-                    "pitch_ref_deg": _loop_pitch_ref(inp.result(source), source, pitch0),
-                }
-            )
+            settings = base.pitch_law(kc, _loop_pitch_ref(inp.result(source), source, pitch0))
         starts = {n: DISTURBANCES[n] for n in b.disturbance_starts}
         inp.check_stop()
         out = disturbance_response(
@@ -814,9 +795,7 @@ def _attitude_stage(run: _Run, depends) -> Stage:
             return skipped(str(err))
         if ref is not None:
             fdc = {n: ref.fdc_ref_mm[n] for n in d.fdcs}
-            settings = run.base.with_overrides(
-                control={"controller": "open", "fdc_ref_mm": fdc}, sim={"pitch_deg": ref.pitch_deg}
-            )
+            settings = run.base.open_loop(fdc).with_overrides(sim={"pitch_deg": ref.pitch_deg})
             which = (
                 f"the design's reference gait ({ref.source_of('fdc_ref_mm')}), the orbit "
                 f"searched from its θ_y = {ref.pitch_deg:g}°, as docs/attitude.md validated it"

@@ -29,8 +29,8 @@ from collections.abc import Iterator, Mapping
 from typing import Any
 
 from aerobat.outcome import Outcome
+from aerobat.pitchlaw import SYNTHESIS as SYNTHESIS_RESULTS
 from aerobat.stability import RESULTS as STABILITY_RESULTS
-from aerobat.stability import SYNTHESIS as SYNTHESIS_RESULTS
 from aerobat.trim import RESULTS as TRIM_RESULTS
 
 __all__ = [
@@ -182,7 +182,7 @@ DRIFT = {
     "fitted_period_beats": ("1", "its period in wingbeats (null: real)"),
 }
 
-#: the K_c synthesis's result: :data:`aerobat.stability.SYNTHESIS`
+#: the K_c synthesis's result: :data:`aerobat.pitchlaw.SYNTHESIS`
 SYNTHESIS = {
     **_OUTCOME,
     **SYNTHESIS_RESULTS,

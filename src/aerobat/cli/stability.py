@@ -284,12 +284,12 @@ def synthesize_kc_cmd(
     closed loop: the full map's longitudinal and lateral multipliers (aerobat.stability
     .synthesize_kc).
 
-    JSON keys (aerobat.stability.SYNTHESIS): kc_mm_per_deg, pitch_ref_deg, model, map,
+    JSON keys (aerobat.pitchlaw.SYNTHESIS): kc_mm_per_deg, pitch_ref_deg, model, map,
     closed_loop_max_abs, closed_loop_multipliers, held_max_abs, open_loop_max_abs, lqr_max_abs,
     open_loop_residual, linearised_about, closed_loop_check, pieces, q_pitch, r_fdc, dt_s (the
     RK4 step, s), wall_s.
     """
-    from aerobat.stability import synthesize_kc
+    from aerobat.pitchlaw import synthesize_kc
 
     with bad_input_exits():
         for value, flag, what in (

@@ -396,6 +396,33 @@ class Settings(_Section):
             data[name].update({k: v for k, v in fields.items() if v is not None})
         return settings_from_dict(data, where="overrides")
 
+    # The settings of each control law, built here and nowhere else (docs/architecture.md).
+
+    def open_loop(self, fdc_ref_mm: dict[str, float] | None = None) -> Settings:
+        """Constant l_ref: the gait ``fdc_ref_mm`` (None: this one's), no feedback."""
+        return self.with_overrides(control={"controller": "open", "fdc_ref_mm": fdc_ref_mm})
+
+    def pitch_law(self, kc_mm_per_deg, pitch_ref_deg: float) -> Settings:
+        """The seed's pitch stabiliser (eq. 22): K_c (mm/deg, one per FDC) about θ_y,ref (deg)."""
+        return self.with_overrides(
+            control={
+                "controller": "pitch",
+                "kc_mm_per_deg": tuple(float(v) for v in kc_mm_per_deg),
+                "pitch_ref_deg": float(pitch_ref_deg),
+            }
+        )
+
+    def attitude_law(self, gain_mm, pitch_ref_deg: float) -> Settings:
+        """The attitude law of gain (2 n_f, 5 or 6) (mm/deg, mm/(deg/s); ``control.
+        attitude_gain``) about the reference pitch θ_y,ref (deg)."""
+        return self.with_overrides(
+            control={
+                "controller": "attitude",
+                "attitude_gain": tuple(tuple(float(v) for v in row) for row in gain_mm),
+                "pitch_ref_deg": float(pitch_ref_deg),
+            }
+        )
+
 
 def settings_from_dict(raw: dict, where: str = "<dict>") -> Settings:
     """Validate settings; raises DesignError naming the key, value and why."""

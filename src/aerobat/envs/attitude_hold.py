@@ -168,7 +168,7 @@ class AttitudeHoldEnv(gym.Env):
         n_f = len(self.design.fdcs)
         if gains is None:
             zero = tuple((0.0,) * len(S.ATTITUDE_STATES) for _ in range(2 * n_f))
-            base = base.with_overrides(control={"controller": "attitude", "attitude_gain": zero})
+            base = base.attitude_law(zero, base.control.pitch_ref_deg)
         else:
             if gains.design != self.design.name or gains.fdc_names != tuple(self.design.fdcs):
                 raise DesignError(

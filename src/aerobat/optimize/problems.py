@@ -162,7 +162,7 @@ class Problem:
             if self.fdcs:
                 by_name = dict(zip(self.names, x, strict=True))
                 kc = tuple(by_name.get(f"kc_{n}", 0.0) for n in self.fdcs)
-            return base.with_overrides(control={"controller": "pitch", "kc_mm_per_deg": kc})
+            return base.pitch_law(kc, base.control.pitch_ref_deg)
         raise ValueError(f"unknown problem kind {self.kind!r}: use 'gait' or 'pitch'")
 
     def evaluate(self, x) -> Evaluation:

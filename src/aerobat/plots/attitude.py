@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from aerobat.attitude import ANGLE_TOL_DEG, YAW_RATE_TOL_RAD_S, roll_of, wingbeat_means
+from aerobat.attitude import ANGLE_TOL_DEG, YAW_RATE_TOL_RAD_S, wingbeat_means
 from aerobat.plots.common import new_figure, save_figure
+from aerobat.so3 import roll_of
 
 STYLES = {
     "open loop": ("tab:red", "-"),
