@@ -421,8 +421,8 @@ def _no_pitch_gain(design, wmap, fp, a_s, b_s, k_full, held_in, bound, swing, be
     elif lqr_rho < 1.0:
         why = (
             f"the mode is controllable (full-state LQR reaches |λ| {lqr_rho:.3f}), but not by "
-            "feedback of the pitch alone within the travel: a law that measures more states "
-            "(synthesize attitude) or wider FDC bounds may"
+            "feedback of the pitch alone within the travel: a law that measures more of the "
+            "state (the body's velocities), or FDCs with more travel, may"
         )
     else:
         why = f"even full-state feedback reaches only |λ| {lqr_rho:.3f}"
