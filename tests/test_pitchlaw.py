@@ -24,12 +24,8 @@ def test_synthesis_predicts_the_kernels_closed_loop_within_0_02():
     assert chk["saturation"]["fraction"] == 0.0
     assert syn.model.startswith("smooth") and syn.map == "longitudinal"
     # the closed loop's perturbed flight decays as its dominant multiplier says
-    closed = settings.with_overrides(
-        control={
-            "controller": "pitch",
-            "kc_mm_per_deg": tuple(syn.kc_mm_per_deg.values()),
-            "pitch_ref_deg": syn.pitch_ref_deg,
-        }
+    closed = settings.open_loop(syn.fdc_ref_mm).pitch_law(
+        tuple(syn.kc_mm_per_deg.values()), syn.pitch_ref_deg
     )
     st = stability("mimic", closed, symmetric=True, workers=2)
     assert st.converged and abs(st.max_abs - chk["max_abs_longitudinal"]) <= 1e-6

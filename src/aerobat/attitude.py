@@ -358,21 +358,25 @@ def synthesize_attitude(
         kc = np.array([syn.kc_mm_per_deg[n] for n in names])
         pitch_ref = syn.pitch_ref_deg
         kc_json = syn.to_json()
+        # the pitch law's trim (pitchlaw.synthesize_kc): the same law on the given gait at
+        # θ_y,ref − shift, along which its orbit is followed from the open loop's
+        path_ref = pitch_ref - syn.pitch_shift_deg
+        law_gait = search.open_loop(syn.fdc_ref_mm)
     else:
         kc = np.asarray(kc_mm_per_deg, float)
         if kc.shape != (n_f,):
             raise DesignError(f"K_c needs {n_f} values (one per FDC of {design.name})")
+    if pitch_ref_deg is not None or kc_mm_per_deg is not None:  # a reference of the user's
         pitch_ref = 33.0 if pitch_ref_deg is None else float(pitch_ref_deg)
-    if pitch_ref_deg is not None:
-        pitch_ref = float(pitch_ref_deg)
+        path_ref, law_gait = pitch_ref, search
     say("the open-loop orbit")
     open_solved = _converged_orbit(design, search, workers=workers, step=step, label="open loop")
     pitch_only = pitch_gain_mm(kc, n_f)
-    closed = search.attitude_law(pitch_only, pitch_ref)
+    closed = law_gait.attitude_law(pitch_only, pitch_ref)
     say("the pitch law's orbit (continued along the gain)")
     # the seed's pitch law: the attitude law with this gain, bit for bit (tests)
     k_rad = kc * 180.0 / math.pi  # mm/rad
-    path = [pitchlaw.law(search, f * k_rad, math.radians(pitch_ref)) for f in wb.GAIN_PATH]
+    path = [pitchlaw.law(search, f * k_rad, math.radians(path_ref)) for f in wb.GAIN_PATH]
     solved = wb.continue_orbit(
         design,
         path,
@@ -587,8 +591,7 @@ def synthesize_attitude(
         gain_mm,
         pitch_ref_deg=pitch_ref,
         fdc_ref_mm={
-            n: 1e3 * v
-            for n, v in zip(names, open_solved.wmap.packed.model.fdc[dyn.FDC_ZP], strict=True)
+            n: 1e3 * v for n, v in zip(names, sym_law.packed.model.fdc[dyn.FDC_ZP], strict=True)
         },
         synthesis={k: data[k] for k in ("model", "predicted_max_abs", "weights", "pieces")},
     )

@@ -405,12 +405,20 @@ def _gain(d: Design, result: dict, source: str) -> tuple[float, ...] | None:
 
 def _loop_pitch_ref(result: dict, source: str, pitch0: float) -> float:
     """θ_y,ref (deg) a gain is flown at: the gait's initial pitch for the searched K_c (what
-    eq. 23 scores it against), the synthesis's own for its K_c (the open-loop orbit's wingbeat
-    mean pitch, about which it designed the gain: flown at another reference the law would
-    first have to move the orbit)."""
+    eq. 23 scores it against), the synthesis's own for its K_c (its closed-loop orbit's
+    wingbeat-mean pitch, with the FDC references it reports: :func:`_loop_settings`)."""
     if source == "synthesis" and outcome_of(result).is_ok:
         return float(result["pitch_ref_deg"])
     return pitch0
+
+
+def _loop_settings(base: Settings, kc, result: dict, source: str, pitch0: float) -> Settings:
+    """The pitch law of ``source``'s K_c on ``base``: a synthesised gain with the FDC
+    references it was trimmed to (:func:`aerobat.pitchlaw.synthesize_kc`), a searched one on
+    the gait's."""
+    if source == "synthesis" and outcome_of(result).is_ok and result.get("fdc_ref_mm"):
+        base = base.open_loop(result["fdc_ref_mm"])
+    return base.pitch_law(kc, _loop_pitch_ref(result, source, pitch0))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -670,7 +678,7 @@ def _closed_loop_stages(run: _Run, label: str, tag: str, source: str, depends) -
             why = f"no K_c by {label}: {outcome_of(inp.result(source)).reason or 'no result'}"
         if why:
             return None, pitch0, why
-        loop = base.pitch_law(kc, _loop_pitch_ref(inp.result(source), source, pitch0))
+        loop = _loop_settings(base, kc, inp.result(source), source, pitch0)
         return loop, pitch0, ""
 
     stages = []
@@ -735,7 +743,7 @@ def _disturbance_stage(run: _Run, label: str, tag: str, source: str | None, depe
             if kc is None:
                 why = why or f"no K_c: {outcome_of(inp.result(source)).reason or 'no result'}"
                 return skipped(why, {"label": label})
-            settings = base.pitch_law(kc, _loop_pitch_ref(inp.result(source), source, pitch0))
+            settings = _loop_settings(base, kc, inp.result(source), source, pitch0)
         starts = {n: DISTURBANCES[n] for n in b.disturbance_starts}
         inp.check_stop()
         out = disturbance_response(

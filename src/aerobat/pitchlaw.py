@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -17,6 +18,8 @@ from aerobat import floquet, lawdesign
 from aerobat import sim as S
 from aerobat.design import Design, load_design
 from aerobat.design.settings import Settings
+from aerobat.disturbance import T_END_S, disturbed_settings
+from aerobat.flight import simulate_batch
 from aerobat.outcome import NotStabilisable
 from aerobat.stability import stability
 from aerobat.wingbeat import (
@@ -36,8 +39,11 @@ from aerobat.wingbeat import (
     with_aero_model,
 )
 
-LINEAR_SHARE = 0.5  # of an FDC's room to its bound the law's swing on the orbit may use (the
-# other half for the deviations it corrects: a few degrees of pitch)
+#: the pitch deviation the law is built to correct (its band: ±10° starts back within 3° from
+#: 3 s, issue 27): the law's swing on the orbit plus this much within each FDC's travel
+BAND_DEG = 10.0
+BACKOFF = 2  # times the bound is scaled down where the band's flights ask too much of an FDC
+BACKOFF_MARGIN = 0.95  # the bound scaled to this share of what the flights allowed
 
 # ---------------------------------------------------------------------------------------------
 # K_c from the linearised wingbeat map
@@ -46,7 +52,24 @@ LINEAR_SHARE = 0.5  # of an FDC's room to its bound the law's swing on the orbit
 #: JSON keys of a synthesis result -> (units, description)
 SYNTHESIS = {
     "kc_mm_per_deg": ("mm/deg", "K_c of l_ref = l_ref,zp + K_c (θ_y,ref − θ_y), by FDC"),
-    "pitch_ref_deg": ("deg", "θ_y,ref: the open-loop orbit's wingbeat-mean pitch"),
+    "pitch_ref_deg": (
+        "deg",
+        "θ_y,ref: the closed-loop orbit's wingbeat-mean pitch, the pitch held",
+    ),
+    "fdc_ref_mm": (
+        "mm",
+        "l_ref,zp the gain is flown with: the FDCs' wingbeat-mean references on its orbit",
+    ),
+    "band_flights": (
+        "",
+        "the ±band_deg starts from rest flown with the gain: fdc_demand, the most asked of an "
+        "FDC's travel (≤ 1: none at its bound), asked_by_design (each design's, the bound scaled "
+        "by 0.95/asked between them), bound_scale, the kc limit's scaling",
+    ),
+    "pitch_shift_deg": (
+        "deg",
+        "θ_y,ref − the open-loop orbit's mean pitch: how far the law's own swing moves the orbit",
+    ),
     "model": ("", "the strip model of every number"),
     "map": ("", "longitudinal: the synthesis and its predictions are on the symmetric map"),
     "closed_loop_max_abs": (
@@ -65,7 +88,7 @@ SYNTHESIS = {
     "kc_limit_mm_per_deg": (
         "mm/deg",
         "the |K_c| bound by FDC: the given one, or less where "
-        "the law's swing on the orbit would reach the FDC's bounds",
+        "the law's swing on the orbit and a band_deg deviation would reach the FDC's bounds",
     ),
     "pitch_swing_deg": ("deg", "max |θ_y − θ_y,ref| within the open-loop orbit's wingbeat"),
     "projected": ("", "the last projection's gain and prediction, where K_c is not it"),
@@ -102,6 +125,9 @@ class Synthesis:
     kc_limit_mm_per_deg: dict = field(default_factory=dict)
     pitch_swing_deg: float = float("nan")
     projected: dict | None = None
+    fdc_ref_mm: dict = field(default_factory=dict)
+    band_flights: dict = field(default_factory=dict)
+    pitch_shift_deg: float = 0.0
     dt_s: float = math.nan
 
     def to_json(self) -> dict:
@@ -142,6 +168,7 @@ def synthesize_kc(
     r_fdc: float = 1e-3,
     q_other: float = 1e-4,
     kc_bound_mm_per_deg: float = 2.0,
+    band_deg: float = BAND_DEG,
     aero_model: AeroModel | None = ANALYSIS_MODEL,
     settle_beats: int = SETTLE_BEATS,
     search_beats: int = SEARCH_BEATS,
@@ -161,8 +188,10 @@ def synthesize_kc(
     3. Projected onto the seed's structure u = K_c (θ_y,ref − θ_y): the pitch-only gain that
        minimises the same cost of the lifted closed loop (the law acting on the pitch at every
        piece, as the kernel's acts on it at every step), from K's pitch column, within
-       ±kc_bound_mm_per_deg. θ_y,ref is the orbit's mean pitch over the pieces (the
-       wingbeat-mean pitch), so the law leaves the wingbeat-mean FDC references where they are.
+       ±kc_bound_mm_per_deg and within the FDCs' travel: |K_c| (swing + ``band_deg``) no more
+       than each FDC's room from l_ref,zp to its nearer bound, the swing the orbit's pitch
+       oscillation about its mean within the wingbeat (no FDC at its bound in the flights the
+       law is built for, ±``band_deg`` starts).
     4. Up to ``refine`` times: the kernel's closed loop, its orbit followed from the last one
        as the gain is raised in steps (:data:`GAIN_PATH`) towards the projected gain, as far
        as the orbit goes (a fold ends it), the lifted linearisation about it (the law in the
@@ -170,7 +199,10 @@ def synthesize_kc(
        :data:`aerobat.lawdesign.REFINED_GAIN` of itself. The prediction is then made about the
        orbit of (nearly) the gain itself: the law moves the orbit (it swings l_ref with the
        wingbeat's pitch), which a linearisation about the open-loop orbit cannot see.
-    5. ``check``: the kernel's closed loop with the final gain on the full map — its orbit, its
+    5. The trim: θ_y,ref is the wingbeat-mean pitch of the gain's own orbit and l_ref,zp
+       (``fdc_ref_mm``) the FDCs' wingbeat-mean references there — the same law, written so
+       that it holds the pitch it names (the law's own swing moves the orbit's mean pitch).
+    6. ``check``: the kernel's closed loop with the final gain on the full map — its orbit, its
        longitudinal and lateral multipliers (what ``stability --controller pitch`` computes).
 
     Every number is of one strip model: ``aero_model`` (default :data:`ANALYSIS_MODEL`, the
@@ -222,25 +254,19 @@ def synthesize_kc(
     k_full, _ = lawdesign.lqr(a_s, b_s, q, r)
     pitch = orbit_pitch(wmap, fp.x)
     pitch_ref = float(np.mean(pitch[:-1]))  # the wingbeat mean (every step of one wingbeat)
-    # the law's swing on the orbit, |K_c| max |θ_y − θ_y,ref|, within LINEAR_SHARE of each
-    # FDC's room from l_ref,zp to its nearer bound: the gain the linear model is valid for
+    # the law's swing on the orbit and the deviation it corrects, |K_c| (max |θ_y − θ_y,ref| +
+    # band), within each FDC's room from l_ref,zp to its nearer bound: no FDC at its bound
+    # in the flights the law is built for
     swing = float(np.max(np.abs(pitch - pitch_ref)))
     fdc = wmap.packed.model.fdc
     room_mm = 1e3 * np.minimum(
         fdc[dyn.FDC_ZP] - fdc[dyn.FDC_MIN], fdc[dyn.FDC_MAX] - fdc[dyn.FDC_ZP]
     )
-    bound = np.minimum(kc_bound_mm_per_deg * 180.0 / math.pi, LINEAR_SHARE * room_mm / swing)
+    bound = np.minimum(
+        kc_bound_mm_per_deg * 180.0 / math.pi, room_mm / (swing + math.radians(band_deg))
+    )
     bound = np.where(held_in, 0.0, bound)
-    k, m_cl = project_pitch_gain(lifted, q, r_fdc, i_pitch, k_full[:, i_pitch], bound)
-    e_p = np.eye(n)[i_pitch]
-    held = _rho(a_s - np.outer(b_s @ k, e_p))
-    about = "the open-loop orbit"
-    x_closed = fp.x
     names = wmap.packed.fdc_names
-    section, k_done = wmap, np.zeros_like(k)
-    refined, converged = 0, False
-    visited = []  # (gain, solved): the closed-loop orbits the refinement went through
-    k_projected, rho_projected = k, _rho(m_cl)
 
     def along(k_from, k_to, x, sec, label):
         """The closed loop's orbit of gain k_to continued from that of k_from (x on sec)."""
@@ -256,91 +282,157 @@ def synthesize_kc(
             before=law(open_settings, k_from, pitch_ref),
         )
 
-    for _ in range(refine):
-        # follow the closed loop's orbit from the gain linearised about towards the new one,
-        # in steps; as far as it goes (a fold ends the branch): linearise there, project again
-        reached, k_prev = None, k_done
-        for frac in GAIN_PATH:
-            k_step = k_done + frac * (k - k_done)
-            c_solved = along(
-                k_prev, k_step, x_closed, section, "the open-loop orbit, continued along the gain"
-            )
-            if c_solved is None:
-                break
-            x_closed, section, reached, k_prev = c_solved.fp.x, c_solved.wmap, k_step, k_step
-            visited.append((k_step, c_solved))
-        if reached is None:
-            break
-        k_done = reached
-        c_lifted = lifted_linearisation(section, x_closed, pieces=pieces, step=step)
-        k, m_cl = project_pitch_gain(c_lifted, q, r_fdc, i_pitch, k_done, bound, k_base=k_done)
+    def within(bound):
+        """Steps 3–4 within the |K_c| bound (mm/rad, by FDC): the projected, refined gain and
+        its prediction; NotStabilisable where it leaves the loop unstable."""
+        k, m_cl = project_pitch_gain(lifted, q, r_fdc, i_pitch, k_full[:, i_pitch], bound)
+        e_p = np.eye(n)[i_pitch]
+        held = _rho(a_s - np.outer(b_s @ k, e_p))
+        about = "the open-loop orbit"
+        x_closed = fp.x
+        section, k_done = wmap, np.zeros_like(k)
+        refined, converged = 0, False
+        visited = []  # (gain, solved): the closed-loop orbits the refinement went through
         k_projected, rho_projected = k, _rho(m_cl)
-        refined += 1
-        about = (
-            f"the closed-loop orbit of K_c = {_mm_per_deg(k_done)} mm/deg (refinement {refined})"
-        )
-        if np.max(np.abs(k - k_done)) <= lawdesign.REFINED_GAIN * max(1e-12, np.max(np.abs(k))):
-            converged = True
-            break
-    if visited and (not converged or rho_projected >= 1.0):
-        # the projected gain is not one whose own orbit the linearisation was made about (or
-        # it leaves the loop unstable): report the gain the refinement reached of least cost,
-        # stable if one is, with its own orbit's multipliers (exact: the prediction is then
-        # the linearisation about that very orbit)
-        def exact(item):
-            k_v, sv = item
-            m_v = floquet.scaled(sv.fp.monodromy, sv.wmap.scale)
-            rho = _rho(m_v)
-            if rho >= 1.0:
-                return (1, rho, m_v)
-            q_v = q + r_fdc * np.outer(e_p, e_p) * float(k_v @ k_v)
-            return (0, float(np.trace(solve_discrete_lyapunov(m_v.T, q_v))), m_v)
 
-        scored = [exact(v) for v in visited]
-        best_i = min(range(len(scored)), key=lambda i: scored[i][:2])
-        k_v, sv = visited[best_i]
-        k, k_done, x_closed, section = k_v, k_v, sv.fp.x, sv.wmap
-        m_cl = floquet.scaled(central_monodromy(section, x_closed, step), section.scale)
-        about = (
-            f"the closed-loop orbit of K_c = {_mm_per_deg(k)} mm/deg itself, the "
-            f"{'stable one of least cost' if scored[best_i][0] == 0 else 'least unstable'} "
-            "of those the refinement reached (the projected gain "
-            f"{_mm_per_deg(k_projected)} mm/deg, predicted |λ| = {rho_projected:.3f}, "
-            + ("left the loop unstable)" if converged else "was not reached along the gain)")
-        )
-    elif not visited:
-        about += "; the closed loop's orbit was not found along the gain: not refined"
-    lifted_max_abs = _rho(m_cl)  # the lifted model's prediction (the law held over pieces)
-    near = None
-    if not np.array_equal(k, k_done):
-        # the prediction about the gain's own orbit: the kernel's closed loop (the law at
-        # every RK stage) linearised there, which the lifted model (the law held over each
-        # piece) approximates to a few hundredths (docs/stability.md)
-        near = along(k_done, k, x_closed, section, "the orbit of the gain before, continued")
-        if near is not None:
-            mono = central_monodromy(near.wmap, near.fp.x, step)
-            if np.all(np.isfinite(mono)):
-                m_cl = floquet.scaled(mono, near.wmap.scale)
-                about += "; the prediction: the kernel's closed loop about the gain's own orbit"
-                k_done, x_closed, section = k, near.fp.x, near.wmap
-    values = np.linalg.eigvals(m_cl)
-    values = values[np.argsort(-np.abs(values), kind="stable")]
-    kc = k * math.pi / 180.0  # mm/rad -> mm/deg: u = −k δθ = K_c (θ_ref − θ)
-    if float(np.max(np.abs(values))) >= 1.0:
-        raise NotStabilisable(
-            _no_pitch_gain(
-                design,
-                wmap,
-                fp,
-                a_s,
-                b_s,
-                k_full,
-                held_in,
-                bound,
-                swing,
-                float(np.max(np.abs(values))),
+        for _ in range(refine):
+            # follow the closed loop's orbit from the gain linearised about towards the new one,
+            # in steps; as far as it goes (a fold ends the branch): linearise there, project again
+            reached, k_prev = None, k_done
+            for frac in GAIN_PATH:
+                k_step = k_done + frac * (k - k_done)
+                c_solved = along(
+                    k_prev,
+                    k_step,
+                    x_closed,
+                    section,
+                    "the open-loop orbit, continued along the gain",
+                )
+                if c_solved is None:
+                    break
+                x_closed, section, reached, k_prev = c_solved.fp.x, c_solved.wmap, k_step, k_step
+                visited.append((k_step, c_solved))
+            if reached is None:
+                break
+            k_done = reached
+            c_lifted = lifted_linearisation(section, x_closed, pieces=pieces, step=step)
+            k, m_cl = project_pitch_gain(c_lifted, q, r_fdc, i_pitch, k_done, bound, k_base=k_done)
+            k_projected, rho_projected = k, _rho(m_cl)
+            refined += 1
+            about = f"the closed-loop orbit of K_c = {_mm_per_deg(k_done)} mm/deg"
+            about += f" (refinement {refined})"
+            moved = np.max(np.abs(k - k_done))
+            if moved <= lawdesign.REFINED_GAIN * max(1e-12, np.max(np.abs(k))):
+                converged = True
+                break
+        if visited and (not converged or rho_projected >= 1.0):
+            # the projected gain is not one whose own orbit the linearisation was made about (or
+            # it leaves the loop unstable): report the gain the refinement reached of least cost,
+            # stable if one is, with its own orbit's multipliers (exact: the prediction is then
+            # the linearisation about that very orbit)
+            def exact(item):
+                k_v, sv = item
+                m_v = floquet.scaled(sv.fp.monodromy, sv.wmap.scale)
+                rho = _rho(m_v)
+                if rho >= 1.0:
+                    return (1, rho, m_v)
+                q_v = q + r_fdc * np.outer(e_p, e_p) * float(k_v @ k_v)
+                return (0, float(np.trace(solve_discrete_lyapunov(m_v.T, q_v))), m_v)
+
+            scored = [exact(v) for v in visited]
+            best_i = min(range(len(scored)), key=lambda i: scored[i][:2])
+            k_v, sv = visited[best_i]
+            k, k_done, x_closed, section = k_v, k_v, sv.fp.x, sv.wmap
+            m_cl = floquet.scaled(central_monodromy(section, x_closed, step), section.scale)
+            about = (
+                f"the closed-loop orbit of K_c = {_mm_per_deg(k)} mm/deg itself, the "
+                f"{'stable one of least cost' if scored[best_i][0] == 0 else 'least unstable'} "
+                "of those the refinement reached (the projected gain "
+                f"{_mm_per_deg(k_projected)} mm/deg, predicted |λ| = {rho_projected:.3f}, "
+                + ("left the loop unstable)" if converged else "was not reached along the gain)")
             )
+        elif not visited:
+            about += "; the closed loop's orbit was not found along the gain: not refined"
+        lifted_max_abs = _rho(m_cl)  # the lifted model's prediction (the law held over pieces)
+        near = None
+        if not np.array_equal(k, k_done):
+            # the prediction about the gain's own orbit: the kernel's closed loop (the law at
+            # every RK stage) linearised there, which the lifted model (the law held over each
+            # piece) approximates to a few hundredths (docs/stability.md)
+            near = along(k_done, k, x_closed, section, "the orbit of the gain before, continued")
+            if near is not None:
+                mono = central_monodromy(near.wmap, near.fp.x, step)
+                if np.all(np.isfinite(mono)):
+                    m_cl = floquet.scaled(mono, near.wmap.scale)
+                    about += "; the prediction: the kernel's closed loop about the gain's own orbit"
+                    k_done, x_closed, section = k, near.fp.x, near.wmap
+        values = np.linalg.eigvals(m_cl)
+        values = values[np.argsort(-np.abs(values), kind="stable")]
+        if float(np.max(np.abs(values))) >= 1.0:
+            raise NotStabilisable(
+                _no_pitch_gain(
+                    design,
+                    wmap,
+                    fp,
+                    a_s,
+                    b_s,
+                    k_full,
+                    held_in,
+                    bound,
+                    swing,
+                    band_deg,
+                    float(np.max(np.abs(values))),
+                )
+            )
+        return SimpleNamespace(
+            k=k,
+            k_done=k_done,
+            x=x_closed,
+            section=section,
+            near=near,
+            values=values,
+            about=about,
+            lifted_max_abs=lifted_max_abs,
+            held=held,
+            k_projected=k_projected,
+            rho_projected=rho_projected,
         )
+
+    flown = settings or Settings()  # the flights' own strip model
+    law_open, law_ref = open_settings, pitch_ref
+    scale_bound, asked = 1.0, []
+    for attempts in range(1, BACKOFF + 2):
+        got = within(bound * scale_bound)
+        k, k_done, x_closed, section = got.k, got.k_done, got.x, got.section
+        # the law's trim. l = l_ref,zp + K_c (θ_y,ref − θ_y) is the same law as
+        # (l_ref,zp + K_c (θ_y,ref − θ̄)) + K_c (θ̄ − θ_y) for any θ̄. On its orbit the law's own
+        # swing within the wingbeat moves the wingbeat-mean pitch θ̄ off θ_y,ref (by 3–5° on a
+        # design whose pitch swings ±7° in a wingbeat, issue 27; and a proportional law follows
+        # a moved reference one for one, so the offset stays): the gain is reported with θ_y,ref
+        # = θ̄ and l_ref,zp the FDCs' wingbeat-mean references on that orbit — the same flights,
+        # a law that holds the pitch it names.
+        shift = 0.0
+        if np.array_equal(k, k_done):  # the orbit of k itself is at hand
+            shift = float(np.mean(orbit_pitch(section, x_closed)[:-1])) - pitch_ref
+        l_zp_mm = 1e3 * wmap.packed.model.fdc[dyn.FDC_ZP] - k * shift
+        fdc_ref_mm = {nm: float(v) for nm, v in zip(names, l_zp_mm, strict=True)}
+        law_open = open_settings.open_loop(fdc_ref_mm) if shift != 0.0 else open_settings
+        law_ref = pitch_ref + shift
+        # step 6: the flights the law is built for, ±band_deg starts; where they ask an FDC
+        # for more than its travel, the bound is scaled down by what they asked (twice at most)
+        kc_try = dict(zip(names, (k * math.pi / 180.0).tolist(), strict=True))
+        asked.append(
+            band_demand(design, flown, kc_try, fdc_ref_mm, math.degrees(law_ref), band_deg)
+        )
+        if asked[-1] <= 1.0 or attempts > BACKOFF:
+            break
+        scale_bound *= BACKOFF_MARGIN / asked[-1]
+    open_settings, pitch_ref = law_open, law_ref  # the trimmed law, for the check
+    values, about, near = got.values, got.about, got.near
+    lifted_max_abs, held = got.lifted_max_abs, got.held
+    k_projected, rho_projected = got.k_projected, got.rho_projected
+    kc = k * math.pi / 180.0  # mm/rad -> mm/deg: u = −k δθ = K_c (θ_ref − θ)
+
     check_json = None
     if check:
         closed = law(open_settings, k, pitch_ref)
@@ -372,6 +464,8 @@ def synthesize_kc(
         open_loop_max_abs=_rho(a_s),
         lqr_max_abs=_rho(a_s - b_s @ k_full),
         pitch_ref_deg=math.degrees(pitch_ref),
+        fdc_ref_mm=fdc_ref_mm,
+        pitch_shift_deg=math.degrees(shift),
         q_pitch=q_pitch,
         r_fdc=r_fdc,
         wall_s=time.perf_counter() - begin,
@@ -386,7 +480,13 @@ def synthesize_kc(
         closed_loop_check=check_json,
         pieces=pieces,
         kc_limit_mm_per_deg={
-            nm: float(v * math.pi / 180.0) for nm, v in zip(names, bound, strict=True)
+            nm: float(v * math.pi / 180.0) for nm, v in zip(names, bound * scale_bound, strict=True)
+        },
+        band_flights={
+            "starts_deg": [band_deg, -band_deg],
+            "fdc_demand": asked[-1],
+            "asked_by_design": asked,
+            "bound_scale": scale_bound,
         },
         pitch_swing_deg=math.degrees(swing),
         projected=None
@@ -401,7 +501,39 @@ def synthesize_kc(
     )
 
 
-def _no_pitch_gain(design, wmap, fp, a_s, b_s, k_full, held_in, bound, swing, best) -> str:
+def band_demand(
+    design: Design,
+    settings: Settings,
+    kc_mm_per_deg: dict[str, float],
+    fdc_ref_mm: dict[str, float],
+    pitch_ref_deg: float,
+    band_deg: float = BAND_DEG,
+) -> float:
+    """The most the pitch law asks of an FDC's travel in the flights it is built for: starts
+    from rest at θ_y,ref ± band_deg, :data:`aerobat.disturbance.T_END_S` long, on the
+    settings' strip model. For every sample and FDC, |K_c (θ_y,ref − θ_y)| as a share of the
+    room from l_ref,zp to the bound it moves towards; the largest (≤ 1: no FDC at its bound)."""
+    flown = settings.open_loop(fdc_ref_mm).pitch_law(list(kc_mm_per_deg.values()), pitch_ref_deg)
+    runs = disturbed_settings(
+        flown.with_overrides(sim={"t_end_s": T_END_S}),
+        {"up": (band_deg, 0.0), "down": (-band_deg, 0.0)},
+    )
+    worst = 0.0
+    for traj in simulate_batch(design, list(runs.values())):
+        names = traj.fdc_names
+        kc = np.array([kc_mm_per_deg[n] for n in names])
+        l_zp = np.array([fdc_ref_mm[n] for n in names])
+        lo = np.array([design.fdcs[n].min_mm for n in names])
+        hi = np.array([design.fdcs[n].max_mm for n in names])
+        ask = np.outer(pitch_ref_deg - np.degrees(traj["pitch"]), kc)  # mm, (samples, n_f)
+        room = np.where(ask > 0.0, hi - l_zp, l_zp - lo)
+        worst = max(worst, float(np.max(np.abs(ask) / np.maximum(room, 1e-12))))
+    return worst
+
+
+def _no_pitch_gain(
+    design, wmap, fp, a_s, b_s, k_full, held_in, bound, swing, band_deg, best
+) -> str:
     """The one line that says why no pitch-only gain stabilises the orbit, with the evidence:
     the open loop's unstable multipliers and their PBH σ (0: no FDC moves the mode), what the
     full-state LQR reaches, and the bound the FDCs' travel sets on K_c."""
@@ -430,8 +562,9 @@ def _no_pitch_gain(design, wmap, fp, a_s, b_s, k_full, held_in, bound, swing, be
         f"design {design.name}: no pitch-only K_c stabilises the longitudinal orbit (θ_y "
         f"{pitch:.1f}° at the section, open-loop unstable modes: {pbh_text}); the best gain "
         f"reaches |λ| {best:.3f} with |K_c| ≤ [{limit}] mm/deg by FDC, the bound that keeps the "
-        f"law's swing over the wingbeat's ±{math.degrees(swing):.1f}° pitch oscillation within "
-        f"half of each free FDC's room ({', '.join(free)}); {why}. No gain written."
+        f"law's swing over the wingbeat's ±{math.degrees(swing):.1f}° pitch oscillation and a "
+        f"{band_deg:g}° deviation within each free FDC's travel ({', '.join(free)}); {why}. "
+        "No gain written."
     )
 
 

@@ -761,6 +761,7 @@ def pack_model(design: Design, settings: Settings) -> Packed:
     y0[dyn.Y_FDC : dyn.Y_FDC + 2 * n_f] = np.concatenate([l_zp, l_zp])
     y0[dyn.Y_V + 8] = sm.pitch_rate_rad_s  # ω_y (B): 0 at rest, or a kick
     y0[dyn.Y_V + 9] = sm.yaw_rate_rad_s  # ω_z (B)
+    y0[dyn.Y_XDOT : dyn.Y_XDOT + 3] = sm.velocity_m_s  # ẋ_B (W): 0 at rest
     r0 = rot_y(deg_to_rad(sm.pitch_deg))  # R_y(θ_y): positive θ_y is nose-down
     if sm.roll_deg != 0.0:  # ZYX: R_y(θ_y) R_x(φ) (no product at φ = 0: the flights stay bitwise)
         r0 = r0 @ rot_x(deg_to_rad(sm.roll_deg))

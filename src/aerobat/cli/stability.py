@@ -281,7 +281,7 @@ def synthesize_kc_cmd(
     LQR on the open-loop orbit's linearisation, projected onto the pitch-only structure
     l_ref = l_ref,zp + K_c (θ_y,ref − θ_y) with the law acting within the wingbeat (a lifted
     linearisation), refined about the closed loop's own orbit, and checked on the kernel's
-    closed loop: the full map's longitudinal and lateral multipliers (aerobat.stability
+    closed loop: the full map's longitudinal and lateral multipliers (aerobat.pitchlaw
     .synthesize_kc).
 
     JSON keys (aerobat.pitchlaw.SYNTHESIS): kc_mm_per_deg, pitch_ref_deg, model, map,
@@ -329,7 +329,22 @@ def synthesize_kc_cmd(
     table.add_column("value", justify="right")
     for name, v in result.kc_mm_per_deg.items():
         table.add_row(f"K_c {name}", f"{v:+.4f} mm/deg")
-    table.add_row("θ_y,ref (the orbit's wingbeat-mean pitch)", f"{result.pitch_ref_deg:.3f}°")
+    table.add_row(
+        "θ_y,ref (the closed-loop orbit's wingbeat-mean pitch)", f"{result.pitch_ref_deg:.3f}°"
+    )
+    for name, v in result.fdc_ref_mm.items():
+        table.add_row(f"l_ref,zp {name} (its wingbeat-mean reference)", f"{v:.4f} mm")
+    table.add_row(
+        "θ_y,ref − the open-loop orbit's mean pitch (the law's own swing)",
+        f"{result.pitch_shift_deg:+.3f}°",
+    )
+    band = result.band_flights
+    if band:
+        table.add_row(
+            f"±{band['starts_deg'][0]:g}° starts: most of an FDC's travel asked",
+            f"{100 * band['fdc_demand']:.0f} %"
+            + ("" if band["bound_scale"] == 1.0 else f" (bound × {band['bound_scale']:.2f})"),
+        )
     table.add_row("max |λ| open loop (longitudinal)", f"{result.open_loop_max_abs:.4f}")
     table.add_row("max |λ| LQR, full state (longitudinal)", f"{result.lqr_max_abs:.4f}")
     table.add_row("max |λ| K_c predicted (longitudinal)", f"{result.closed_loop_max_abs:.4f}")
@@ -352,7 +367,12 @@ def synthesize_kc_cmd(
     kc = ",".join(f"{v:.6g}" for v in result.kc_mm_per_deg.values())
     check = ["aerobat", "stability", "--design", str(design), "--controller", "pitch"]
     check += ["--kc-mm-per-deg", kc, "--pitch-ref-deg", f"{result.pitch_ref_deg:.6g}"]
-    note(f"the kernel's closed loop: {shlex.join(check)} (add the same options as here)")
+    for name, v in result.fdc_ref_mm.items():  # the gait the gain is trimmed to
+        check += ["--fdc", f"{name}={v:.6g}"]
+    note(
+        f"the kernel's closed loop: {shlex.join(check)} (add the other options given here "
+        "but --fdc: these are the gait the gain is trimmed to)"
+    )
 
 
 @app.command("attitude")

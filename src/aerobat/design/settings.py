@@ -348,6 +348,13 @@ class Sim(_Section):
         le=50,
         description="initial yaw rate ω_z (body z, positive nose left), rad/s: a kick",
     )
+    velocity_m_s: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0),
+        description=(
+            "initial body velocity ẋ_B (W), m/s: 0 starts from rest; a flight's own velocity "
+            "starts it in flight (a disturbance of an orbit rather than a launch)"
+        ),
+    )
     gravity: bool = Field(True, description="false: no gravity")
     clamped: bool = Field(
         False,
