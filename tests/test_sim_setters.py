@@ -132,3 +132,17 @@ def test_the_state_accessors_name_the_blocks_of_y(packed):
         load_design("mimic"), Settings().with_overrides(sim={"yaw_rate_rad_s": 1.5})
     )
     assert S.omega_B(kick.y0).tolist() == [0.0, 0.0, 1.5]
+
+
+def test_an_initial_velocity_is_the_body_velocity_of_y0_and_rest_is_the_default(packed):
+    """sim.velocity_m_s starts a flight in flight (ẋ_B, W); the default starts it from rest."""
+    assert S.velocity_W(packed.y0).tolist() == [0.0, 0.0, 0.0]
+    moving = S.pack_model(
+        load_design("mimic"), Settings().with_overrides(sim={"velocity_m_s": (1.5, 0.0, -0.5)})
+    )
+    assert S.velocity_W(moving.y0).tolist() == [1.5, 0.0, -0.5]
+    rest = dict(enumerate(packed.y0.tolist()))
+    assert {i: v for i, v in enumerate(moving.y0.tolist()) if rest[i] != v}.keys() == {
+        dyn.Y_XDOT,
+        dyn.Y_XDOT + 2,
+    }
