@@ -79,6 +79,27 @@ class State:
         return f"the episode reached its time limit episode_s = {episode_s:g} s"
 
 
+def stepped(
+    model, y, r_wb, q1, t, steps, action, observation, reward, terminated, info, max_steps
+) -> State:
+    """The State after a step (:class:`State`'s fields in order); truncated where the episode
+    reaches ``max_steps`` control periods without having ended."""
+    return State(
+        model=model,
+        y=y,
+        r_wb=r_wb,
+        q1=q1,
+        t=t,
+        steps=steps,
+        action=action,
+        observation=observation,
+        reward=float(reward),
+        terminated=terminated,
+        truncated=not terminated and steps >= max_steps,
+        info=info,
+    )
+
+
 def fly(
     state: State, model: dyn.Model, dt: float, n_sub: int
 ) -> tuple[int, int, np.ndarray, np.ndarray, np.ndarray]:

@@ -84,6 +84,7 @@ from aerobat.envs.core import (
     check_running,
     fly,
     number,
+    stepped,
     vector,
 )
 from aerobat.metrics import wingbeat_period_s
@@ -506,20 +507,9 @@ class PitchHoldEnv(gym.Env):
             info = self._info(model, t, r, "ok")
         if terminated:
             reward -= (self.max_steps - steps) * self.tumble**2
-        truncated = not terminated and steps >= self.max_steps
-        return State(
-            model=model,
-            y=y,
-            r_wb=r,
-            q1=q1,
-            t=t,
-            steps=steps,
-            action=a,
-            observation=self.observation(y, r),
-            reward=float(reward),
-            terminated=terminated,
-            truncated=truncated,
-            info=info,
+        observation = self.observation(y, r)
+        return stepped(
+            model, y, r, q1, t, steps, a, observation, reward, terminated, info, self.max_steps
         )
 
     # -- the Gymnasium API: checks, then the pure step ------------------------------------------
