@@ -14,6 +14,7 @@ Printed text never goes through rich's markup or emoji codes: echoed input stays
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
 import re
@@ -30,6 +31,7 @@ from typer.core import TyperOption
 
 from aerobat import analysis
 from aerobat.design import Design, DesignError, load_design, shipped_designs
+from aerobat.design.settings import Settings
 from aerobat.io import OutputExistsError, OutputPathError, is_input_error
 from aerobat.limits import MAX_ROLLOUTS, MAX_SWEEP_POINTS, LimitError
 from aerobat.linkage import LinkageError
@@ -44,6 +46,26 @@ from aerobat.signals import STOP_SIGNALS as STOP_SIGNALS
 from aerobat.signals import Interrupted as Interrupted
 from aerobat.signals import StopRequest as StopRequest
 from aerobat.signals import stop_signals as stop_signals
+
+#: the settings every default a help text shows is read from (one home: aerobat.design.settings)
+DEFAULTS = Settings()
+
+
+def shown(value) -> str:
+    """A default as a help text shows it: -2,0,0 or 33 or 0.01."""
+    if isinstance(value, tuple | list):
+        return ",".join(f"{v:g}" for v in value)
+    return f"{value:g}"
+
+
+def defaults_of(func) -> dict:
+    """The keyword defaults of a library function, for the options that pass them on (one
+    home: the function's signature)."""
+    return {
+        name: p.default
+        for name, p in inspect.signature(func).parameters.items()
+        if p.default is not inspect.Parameter.empty
+    }
 
 
 def _flags_show_no_value_type() -> None:

@@ -13,6 +13,7 @@ from rich.table import Table
 
 from aerobat import limits
 from aerobat.cli.common import (
+    DEFAULTS,
     BadInput,
     ConfigOpt,
     DesignOpt,
@@ -23,6 +24,7 @@ from aerobat.cli.common import (
     note,
     parse_fdc,
     print_json,
+    shown,
     with_flags,
 )
 from aerobat.io import check_output_path
@@ -76,7 +78,11 @@ def loadcell_cmd(
     fdc: FdcOpt = None,
     flap_hz: Annotated[
         float | None,
-        typer.Option("--flap-hz", metavar="F", help="Flapping frequency, Hz [10]; 0: still."),
+        typer.Option(
+            "--flap-hz",
+            metavar="F",
+            help=f"Flapping frequency, Hz [{shown(DEFAULTS.control.flap_hz)}]; 0: still.",
+        ),
     ] = None,
     beats: Annotated[
         int, typer.Option("--beats", metavar="N", help="Wingbeats averaged (≥ 1).")

@@ -9,6 +9,7 @@ import typer
 from rich.markup import escape
 
 from aerobat.cli.common import (
+    DEFAULTS,
     BadInput,
     DesignOpt,
     FdcOpt,
@@ -21,6 +22,7 @@ from aerobat.cli.common import (
     name_flags,
     note,
     parse_fdc,
+    shown,
     stop_signals,
 )
 from aerobat.design import DesignError, load_design
@@ -50,7 +52,10 @@ def simulate_cmd(
         ),
     ] = None,
     t_end: Annotated[
-        float | None, typer.Option("--t-end", metavar="S", help="Simulated time, s [1].")
+        float | None,
+        typer.Option(
+            "--t-end", metavar="S", help=f"Simulated time, s [{shown(DEFAULTS.sim.t_end_s)}]."
+        ),
     ] = None,
     dt: Annotated[
         float | None,
@@ -67,7 +72,8 @@ def simulate_cmd(
         typer.Option(
             "--pitch-deg",
             metavar="DEG",
-            help="Initial pitch θ_y, positive nose-down (the lab's convention), deg [0].",
+            help="Initial pitch θ_y, positive nose-down (the lab's convention), deg "
+            f"[{shown(DEFAULTS.sim.pitch_deg)}].",
         ),
     ] = None,
     roll_deg: Annotated[
@@ -75,7 +81,8 @@ def simulate_cmd(
         typer.Option(
             "--roll-deg",
             metavar="DEG",
-            help="Initial roll φ (ZYX, after the pitch), positive right wing down, deg [0].",
+            help="Initial roll φ (ZYX, after the pitch), positive right wing down, deg "
+            f"[{shown(DEFAULTS.sim.roll_deg)}].",
         ),
     ] = None,
     yaw_rate: Annotated[
@@ -83,15 +90,26 @@ def simulate_cmd(
         typer.Option(
             "--yaw-rate",
             metavar="RAD_S",
-            help="Initial yaw rate ω_z (body z, positive nose left), rad/s [0].",
+            help="Initial yaw rate ω_z (body z, positive nose left), rad/s "
+            f"[{shown(DEFAULTS.sim.yaw_rate_rad_s)}].",
         ),
     ] = None,
     fdc: FdcOpt = None,
     wind_ms: Annotated[
-        str | None, typer.Option("--wind-ms", metavar="X,Y,Z", help="True wind in W, m/s [-2,0,0].")
+        str | None,
+        typer.Option(
+            "--wind-ms",
+            metavar="X,Y,Z",
+            help=f"True wind in W, m/s [{shown(DEFAULTS.aero.wind_m_s)}].",
+        ),
     ] = None,
     flap_hz: Annotated[
-        float | None, typer.Option("--flap-hz", metavar="F", help="Flapping frequency, Hz [10].")
+        float | None,
+        typer.Option(
+            "--flap-hz",
+            metavar="F",
+            help=f"Flapping frequency, Hz [{shown(DEFAULTS.control.flap_hz)}].",
+        ),
     ] = None,
     no_aero: Annotated[bool, typer.Option("--no-aero", help="Turn aerodynamics off.")] = False,
     no_gravity: Annotated[bool, typer.Option("--no-gravity", help="Turn gravity off.")] = False,
@@ -125,7 +143,9 @@ def simulate_cmd(
     pitch_ref_deg: Annotated[
         float | None,
         typer.Option(
-            "--pitch-ref-deg", metavar="DEG", help="θ_y,ref, positive nose-down, deg [33]."
+            "--pitch-ref-deg",
+            metavar="DEG",
+            help=f"θ_y,ref, positive nose-down, deg [{shown(DEFAULTS.control.pitch_ref_deg)}].",
         ),
     ] = None,
     save_every: Annotated[
@@ -134,8 +154,8 @@ def simulate_cmd(
             "--save-every",
             metavar="K",
             min=1,
-            help="Keep every K-th step [10]; with the automatic step, every K-th step of 1e-4 s "
-            "(samples K × 0.1 ms apart).",
+            help=f"Keep every K-th step [{DEFAULTS.sim.save_every}]; with the automatic step, "
+            "every K-th step of 1e-4 s (samples K × 0.1 ms apart).",
         ),
     ] = None,
     force: Annotated[

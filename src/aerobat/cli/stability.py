@@ -12,19 +12,26 @@ import typer
 from rich.table import Table
 
 from aerobat.cli.common import (
+    DEFAULTS,
     BadInput,
     ConfigOpt,
     DesignOpt,
     FdcOpt,
     bad_input_exits,
     console,
+    defaults_of,
     floats,
     name_flags,
     note,
     parse_fdc,
     print_json,
+    shown,
     wing,
 )
+from aerobat.pitchlaw import synthesize_kc
+from aerobat.wingbeat import ANALYSIS_MODEL, SEARCH_BEATS, SETTLE_BEATS
+
+KC = defaults_of(synthesize_kc)  # synthesize kc's defaults: the library's
 
 app = typer.Typer(
     help="Design controllers from the linearised wingbeat map.",
@@ -36,14 +43,17 @@ PITCH_LIMIT_DEG = 89.0  # a pitch reference beyond it is past the ZYX pitch's ±
 
 WindOpt = Annotated[
     str | None,
-    typer.Option("--wind-ms", metavar="X,Y,Z", help="True wind in W, m/s [-2,0,0]."),
+    typer.Option(
+        "--wind-ms", metavar="X,Y,Z", help=f"True wind in W, m/s [{shown(DEFAULTS.aero.wind_m_s)}]."
+    ),
 ]
 PitchOpt = Annotated[
     float | None,
     typer.Option(
         "--pitch-deg",
         metavar="DEG",
-        help="Initial pitch of the settling run (the orbit's first guess), nose-down [0].",
+        help="Initial pitch of the settling run (the orbit's first guess), nose-down "
+        f"[{shown(DEFAULTS.sim.pitch_deg)}].",
     ),
 ]
 AeroModelOpt = Annotated[
@@ -61,7 +71,8 @@ WidthOpt = Annotated[
     typer.Option(
         "--smooth-width-m-s",
         metavar="W",
-        help="Width of the smooth model's switches, m/s [0.01]; the orbit search uses it.",
+        help="Width of the smooth model's switches, m/s "
+        f"[{shown(DEFAULTS.aero.smooth_width_m_s)}]; the orbit search uses it.",
     ),
 ]
 SettleOpt = Annotated[
@@ -150,7 +161,11 @@ def stability_cmd(
     ] = None,
     pitch_ref_deg: Annotated[
         float | None,
-        typer.Option("--pitch-ref-deg", metavar="DEG", help="θ_y,ref, nose-down [33]."),
+        typer.Option(
+            "--pitch-ref-deg",
+            metavar="DEG",
+            help=f"θ_y,ref, nose-down [{shown(DEFAULTS.control.pitch_ref_deg)}].",
+        ),
     ] = None,
     wind_ms: WindOpt = None,
     pitch_deg: PitchOpt = None,
@@ -158,10 +173,10 @@ def stability_cmd(
         bool,
         typer.Option("--symmetric", help="Longitudinal (mirror-symmetric) motions only."),
     ] = False,
-    aero_model: AeroModelOpt = "smooth",
+    aero_model: AeroModelOpt = ANALYSIS_MODEL,
     width: WidthOpt = None,
-    settle_beats: SettleOpt = 20,
-    search_beats: SearchOpt = 120,
+    settle_beats: SettleOpt = SETTLE_BEATS,
+    search_beats: SearchOpt = SEARCH_BEATS,
     plot: PlotOpt = None,
     force: Annotated[
         bool, typer.Option("--force", help="Overwrite an existing --plot file.")
@@ -262,19 +277,19 @@ def synthesize_kc_cmd(
     pitch_deg: PitchOpt = None,
     q_pitch: Annotated[
         float, typer.Option("--q-pitch", metavar="W", help="LQR weight on pitch (rad²), > 0.")
-    ] = 1.0,
+    ] = KC["q_pitch"],
     r_fdc: Annotated[
         float,
         typer.Option("--r-fdc", metavar="W", help="LQR weight on each FDC reference (mm²), > 0."),
-    ] = 1e-3,
+    ] = KC["r_fdc"],
     kc_bound: Annotated[
         float,
         typer.Option("--kc-bound-mm-per-deg", metavar="B", help="|K_c| bound, mm/deg, > 0."),
-    ] = 2.0,
-    aero_model: AeroModelOpt = "smooth",
+    ] = KC["kc_bound_mm_per_deg"],
+    aero_model: AeroModelOpt = ANALYSIS_MODEL,
     width: WidthOpt = None,
-    settle_beats: SettleOpt = 20,
-    search_beats: SearchOpt = 120,
+    settle_beats: SettleOpt = SETTLE_BEATS,
+    search_beats: SearchOpt = SEARCH_BEATS,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
 ) -> None:
     """K_c for the seed's pitch stabiliser (eq. 22) from the linearised wingbeat map: a discrete
@@ -289,7 +304,6 @@ def synthesize_kc_cmd(
     open_loop_residual, linearised_about, closed_loop_check, pieces, q_pitch, r_fdc, dt_s (the
     RK4 step, s), wall_s.
     """
-    from aerobat.pitchlaw import synthesize_kc
 
     with bad_input_exits():
         for value, flag, what in (
@@ -438,7 +452,7 @@ def synthesize_attitude_cmd(
             "--r-fdc", metavar="W", help="LQR weight on each differential reference (mm²), > 0."
         ),
     ] = 1e-3,
-    aero_model: AeroModelOpt = "smooth",
+    aero_model: AeroModelOpt = ANALYSIS_MODEL,
     width: WidthOpt = None,
     no_check: Annotated[
         bool, typer.Option("--no-check", help="Skip the kernel's closed-loop multipliers.")
