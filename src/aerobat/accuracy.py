@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aerobat.design import Design
+from aerobat.design import Design, as_design
 from aerobat.design.settings import NOMINAL_DT_S, Settings
-from aerobat.flight import Trajectory, _as_design, simulate
+from aerobat.flight import Trajectory, simulate
 
 #: the signals of the measure: (dataset, its name in reports)
 SIGNALS = ("pitch", "x_W", "v_W")
@@ -143,7 +143,7 @@ def seed_flight(
     base : Settings, optional
         Everything else (default: the shipped defaults).
     """
-    d = _as_design(design)
+    d = as_design(design)
     base = Settings() if base is None else base
     ref = d.reference
     if ref is not None:
@@ -195,7 +195,7 @@ def flight_error(
     reference_dt_s : float
         The reference's step when it is flown here, s.
     """
-    d = _as_design(design)
+    d = as_design(design)
     flight = simulate(d, settings)
     if reference is None:
         reference = simulate(d, reference_settings(settings, reference_dt_s))
@@ -231,7 +231,7 @@ def step_study(
         none (the step refused by the rods' limit, :mod:`aerobat.steps`, or the flight failed).
     reference : Trajectory
     """
-    d = _as_design(design)
+    d = as_design(design)
     if reference is None:
         reference = simulate(d, reference_settings(settings, reference_dt_s))
     out: dict[float, dict[str, float] | str] = {}

@@ -21,7 +21,7 @@ import numpy as np
 
 from aerobat import __version__, limits
 from aerobat import sim as S
-from aerobat.design import Design, load_design
+from aerobat.design import Design, as_design
 from aerobat.design.settings import Settings, settings_from_dict
 from aerobat.dynamics import STATUS_OK
 from aerobat.io import Signal, read_h5, write_h5
@@ -254,10 +254,6 @@ def _split(samples: np.ndarray, n_f: int) -> dict[str, np.ndarray]:
     }
 
 
-def _as_design(design: Design | str) -> Design:
-    return design if isinstance(design, Design) else load_design(design)
-
-
 #: the longest piece of a run between two progress reports and stop requests, RK4 steps (0.1 to
 #: 0.15 s of wall time on one core: docs/performance.md), so that Ctrl-C is answered promptly
 MAX_CHUNK_STEPS = 10_000
@@ -322,7 +318,7 @@ def simulate(
     aerobat.limits.LimitError
         Before any step, for a run above the limits (:func:`check_work`).
     """
-    design = _as_design(design)
+    design = as_design(design)
     settings = Settings() if settings is None else settings
     packed = S.pack_model(design, settings)
     check_work(packed)
@@ -391,7 +387,7 @@ def simulate_batch(
     workers
         Threads (default: the number of cores).
     """
-    design = _as_design(design)
+    design = as_design(design)
     if not settings:
         return []
     workers = workers or os.cpu_count() or 1

@@ -29,7 +29,7 @@ import numpy as np
 
 from aerobat import limits
 from aerobat import sim as S
-from aerobat.design import Design, DesignError, load_design
+from aerobat.design import Design, DesignError, as_design
 from aerobat.design.settings import Settings
 from aerobat.dynamics import STATUS_OK
 from aerobat.metrics import wingbeat_period_s, wingbeat_steps
@@ -147,7 +147,7 @@ def loadcell(
             f"beats = {beats}, spinup_beats = {spinup_beats}: average over at least one "
             "wingbeat after a non-negative spin-up"
         )
-    design = design if isinstance(design, Design) else load_design(design)
+    design = as_design(design)
     s = clamped_settings(settings or Settings(), pitch_deg, wind_m_s, fdc_mm, flap_hz)
     f = s.control.flap_hz
     # the wingbeat window of aerobat.metrics: whole wingbeats of steps, after the spin-up
@@ -253,7 +253,7 @@ def loadcell_sweep(
     DesignError
         For a variable that is neither a sweepable setting nor an FDC of the design.
     """
-    design = design if isinstance(design, Design) else load_design(design)
+    design = as_design(design)
     if variable not in SWEEP_SCALARS and variable not in design.fdcs:
         raise DesignError(
             f"cannot sweep {variable!r}: use one of {', '.join(SWEEP_SCALARS)} or an FDC of "
@@ -377,7 +377,7 @@ def following(
     from aerobat.analysis import sweep_wing, wing_linkages
     from aerobat.flight import simulate
 
-    design = design if isinstance(design, Design) else load_design(design)
+    design = as_design(design)
     s = clamped_settings(settings or Settings(), pitch_deg=pitch_deg, fdc_mm=fdc_mm)
     s = s.with_overrides(sim={"t_end_s": t_end_s})
     traj = simulate(design, s)
@@ -417,7 +417,7 @@ def following_at_corners(
     """:func:`following` at every low/nominal/high FDC corner (3^m), in parallel."""
     from aerobat.synthesis import corner_settings
 
-    design = design if isinstance(design, Design) else load_design(design)
+    design = as_design(design)
     names = list(design.fdcs)
     corners = [dict(zip(names, 1e3 * c, strict=True)) for c in corner_settings(design)]
     with ThreadPoolExecutor(workers or os.cpu_count() or 1) as pool:

@@ -16,7 +16,7 @@ import numpy as np
 from aerobat import dynamics as dyn
 from aerobat import floquet, lawdesign
 from aerobat import sim as S
-from aerobat.design import Design, load_design
+from aerobat.design import Design, as_design
 from aerobat.design.settings import Settings
 from aerobat.disturbance import T_END_S, disturbed_settings
 from aerobat.flight import simulate_batch
@@ -220,7 +220,7 @@ def synthesize_kc(
     from scipy.linalg import solve_discrete_lyapunov
 
     begin = time.perf_counter()
-    design = design if isinstance(design, Design) else load_design(design)
+    design = as_design(design)
     inputs = S.pitch_inputs(design)  # the free FDCs' indices; refuses a design with none
     base = with_aero_model(settings or Settings(), aero_model)
     open_settings = base.open_loop()

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from aerobat import floquet
-from aerobat.design import Design, load_design
+from aerobat.design import Design, as_design
 from aerobat.design.settings import Settings
 from aerobat.wingbeat import (
     ANALYSIS_MODEL,
@@ -241,7 +241,7 @@ def stability(
         those at the best state found (see ``status`` and ``flight``).
     """
     begin = time.perf_counter()
-    design = design if isinstance(design, Design) else load_design(design)
+    design = as_design(design)
     settings = with_aero_model(settings or Settings(), aero_model)
     full_symmetric = not symmetric and settings.aero.wind_m_s[1] == 0.0
     sym_start = start
@@ -359,7 +359,7 @@ def perturbation_check(
         growth against the linear map's (``norm_growth``, ``linear_norm_growth``), the per-beat
         ``mode_amplitude`` and ``deviation`` (scaled max norm), and the model and map.
     """
-    design = design if isinstance(design, Design) else load_design(design)
+    design = as_design(design)
     symmetric = result.map == "longitudinal"
     wmap = WingbeatMap(
         design, settings, symmetric=symmetric, workers=workers, beats=result.period_beats

@@ -24,7 +24,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from aerobat import sim as S
-from aerobat.design import Design, load_design
+from aerobat.design import Design, as_design
 from aerobat.design.settings import Settings
 from aerobat.loadcell import LoadCell, loadcell
 
@@ -171,7 +171,7 @@ def trim(
     Trim
         ``trim_pitch_deg`` is None when the moment keeps one sign over the range.
     """
-    design = design if isinstance(design, Design) else load_design(design)
+    design = as_design(design)
     settings = settings or Settings()
     moment = _Moment(design, settings, wind_m_s, fdc_mm, beats, spinup_beats)
     lo, hi = pitch_range_deg
@@ -265,7 +265,7 @@ def moment_curves(
     dict
         ``"pitch_deg"`` (P,), ``"gait"`` (P,) N·m, and ``"<fdc> min"``, ``"<fdc> max"`` (P,).
     """
-    design = design if isinstance(design, Design) else load_design(design)
+    design = as_design(design)
     moment = _Moment(design, settings or Settings(), wind_m_s, fdc_mm, beats, spinup_beats)
     pitch = np.arange(-60.0, 60.1, 10.0) if pitch_deg is None else np.asarray(pitch_deg, float)
     cases: dict[str, dict | None] = {"gait": None}

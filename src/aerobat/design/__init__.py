@@ -1,7 +1,13 @@
 """KS designs as data: schema, validation and loading."""
 
 from aerobat.design.identity import digest, digest_matches, legacy_digest
-from aerobat.design.loader import design_from_dict, design_path, load_design, shipped_designs
+from aerobat.design.loader import (
+    as_design,
+    design_from_dict,
+    design_path,
+    load_design,
+    shipped_designs,
+)
 from aerobat.design.schema import (
     GROUND,
     Design,
@@ -17,6 +23,7 @@ __all__ = [
     "Design",
     "DesignError",
     "Reference",
+    "as_design",
     "design_from_dict",
     "design_path",
     "digest",

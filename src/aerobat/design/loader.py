@@ -73,3 +73,8 @@ def design_from_dict(raw: dict, where: str = "<dict>") -> Design:
         raise DesignError(f"{where}: key '{key}' = {shown!r}: {first['msg']}{more}") from None
     check_design(design, where)
     return design
+
+
+def as_design(design: Design | str | Path) -> Design:
+    """A design as given, or loaded from its name or path (:func:`load_design`)."""
+    return design if isinstance(design, Design) else load_design(design)

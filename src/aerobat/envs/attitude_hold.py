@@ -48,7 +48,7 @@ from gymnasium import spaces
 
 from aerobat import dynamics as dyn
 from aerobat import sim as S
-from aerobat.design import Design, DesignError, load_design
+from aerobat.design import Design, DesignError, as_design
 from aerobat.design.settings import Settings
 from aerobat.envs.core import (
     Option,
@@ -164,7 +164,7 @@ class AttitudeHoldEnv(gym.Env):
             where, "wind_half_range_m_s", wind_half_range_m_s, 3, 0.0, math.inf
         )
         self.render_mode = None
-        self.design = design if isinstance(design, Design) else load_design(design)
+        self.design = as_design(design)
         base = Settings() if settings is None else settings
         n_f = len(self.design.fdcs)
         if gains is None:

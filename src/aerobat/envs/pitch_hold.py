@@ -74,7 +74,7 @@ from gymnasium.vector.utils import concatenate, iterate
 from aerobat import dynamics as dyn
 from aerobat import sim as S
 from aerobat.control import fdc_reference_np
-from aerobat.design import Design, DesignError, load_design
+from aerobat.design import Design, DesignError, as_design
 from aerobat.design.settings import Settings
 from aerobat.envs.core import (
     Option,
@@ -124,7 +124,7 @@ OBSERVATION = (
 
 
 def _design(design: Design | str) -> Design:
-    return design if isinstance(design, Design) else load_design(design)
+    return as_design(design)
 
 
 class PitchHoldEnv(gym.Env):
