@@ -222,3 +222,21 @@ def test_bad_input_still_exits_2_before_any_work(args):
     result = invoke(*args)
     assert result.exit_code == EXIT_BAD_INPUT, result.output
     assert result.stderr.startswith("error: ") and "no: " not in result.stderr
+
+
+def test_a_reader_that_closes_the_output_gets_141_and_one_line_not_a_machine_fault():
+    """`aerobat design check mimic | head -1`: click and rich exit 1 on EPIPE, which the scheme
+    reserves for the machine's faults; the shell's own code for a writer whose reader left is
+    128 + SIGPIPE."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "aerobat", "design", "check", "mimic"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    proc.stdout.close()  # the reader leaves before the first line
+    err = proc.stderr.read().decode()
+    assert proc.wait() == cli.EXIT_PIPE_CLOSED == 141
+    assert len(err.strip().splitlines()) == 1 and "closed it" in err, err

@@ -32,6 +32,7 @@ EXIT_OK = 0
 EXIT_MACHINE_FAULT = 1  # a full disk, an I/O error: the machine's fault, not the input
 EXIT_BAD_INPUT = 2  # as click's usage errors
 EXIT_ANSWER_NO = 3  # the analysis ran and its answer is no
+EXIT_PIPE_CLOSED = 141  # 128 + SIGPIPE: the output's reader closed it (`| head`), as the shell's
 
 
 class AnswerIsNo(RuntimeError):

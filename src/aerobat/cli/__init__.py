@@ -19,6 +19,7 @@ code  meaning
 3     the work ran and its answer is no (:data:`EXIT_ANSWER_NO`): one line, ``no: …`` — a
       design check not ok, a flight that failed, no periodic orbit, no stabilising gain
 130   interrupted by Ctrl-C; 143 terminated by SIGTERM
+141   the reader of the output closed it (``aerobat … | head -1``; as the shell's SIGPIPE)
 ====  ======================================================================================
 
 :mod:`aerobat.cli.common` (``bad_input_exits``, ``answer_no``) applies it in every command.
@@ -45,7 +46,7 @@ from aerobat.cli import (
     trim,
 )
 from aerobat.cli.common import EXIT_ANSWER_NO, EXIT_BAD_INPUT, EXIT_MACHINE_FAULT
-from aerobat.outcome import AnswerIsNo
+from aerobat.outcome import EXIT_PIPE_CLOSED, AnswerIsNo
 from aerobat.signals import STOP_SIGNALS, exit_code
 
 #: the exit codes, as ``aerobat --help`` ends (markdown: one paragraph)
@@ -55,7 +56,8 @@ EXIT_CODES_HELP = (
     f"{EXIT_BAD_INPUT} bad input, refused before any work; "
     f"{EXIT_ANSWER_NO} the work ran and its answer is no (a design check not ok, a failed "
     "flight, no periodic orbit or stabilising gain); "
-    "130/143 interrupted by Ctrl-C/SIGTERM (docs/reliability.md)."
+    "130/143 interrupted by Ctrl-C/SIGTERM; 141 the output's reader closed it "
+    "(docs/reliability.md)."
 )
 
 app = typer.Typer(
@@ -81,7 +83,14 @@ app.add_typer(optimize.app, name="optimize")
 app.command("pipeline")(pipeline.pipeline_cmd)
 app.command("reproduce")(reproduce.reproduce_cmd)
 
-__all__ = ["EXIT_ANSWER_NO", "EXIT_BAD_INPUT", "EXIT_MACHINE_FAULT", "app", "main"]
+__all__ = [
+    "EXIT_ANSWER_NO",
+    "EXIT_BAD_INPUT",
+    "EXIT_MACHINE_FAULT",
+    "EXIT_PIPE_CLOSED",
+    "app",
+    "main",
+]
 
 
 def main() -> None:
@@ -110,6 +119,15 @@ def main() -> None:
         interrupt = _keyboard_interrupt(err)
         if err.code == 130 and interrupt is not None:  # typer's silent exit on Ctrl-C
             _stopped(interrupt)
+        if err.code == EXIT_MACHINE_FAULT and (
+            _in_chain(err, BrokenPipeError) is not None or _stdout_closed()
+        ):
+            print(
+                "stopped: the reader of the output closed it (a pipe into head?); what the "
+                "command wrote to files before is complete",
+                file=sys.stderr,
+            )
+            raise SystemExit(EXIT_PIPE_CLOSED) from None
         raise
     except MemoryError:
         print(
@@ -139,12 +157,29 @@ def _stopped(interrupt: KeyboardInterrupt) -> None:
     raise SystemExit(exit_code(signum)) from None
 
 
-def _keyboard_interrupt(err: BaseException) -> KeyboardInterrupt | None:
-    """The KeyboardInterrupt down err's chain of causes, if there is one."""
+def _stdout_closed() -> bool:
+    """Whether standard output is a pipe whose reader has gone (POLLERR on its write end)."""
+    import select
+
+    try:
+        poll = select.poll()
+        poll.register(sys.__stdout__.fileno(), select.POLLERR)
+        return any(event & select.POLLERR for _, event in poll.poll(0))
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+def _in_chain(err: BaseException, kind: type) -> BaseException | None:
+    """The exception of ``kind`` down err's chain of causes, if there is one."""
     seen = set()
     while err is not None and id(err) not in seen:
-        if isinstance(err, KeyboardInterrupt):
+        if isinstance(err, kind):
             return err
         seen.add(id(err))
         err = err.__cause__ or err.__context__
     return None
+
+
+def _keyboard_interrupt(err: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt down err's chain of causes, if there is one."""
+    return _in_chain(err, KeyboardInterrupt)
