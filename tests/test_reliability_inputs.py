@@ -213,3 +213,24 @@ def test_optimize_refuses_a_design_that_cannot_flap_before_any_rollout(tmp_path)
     result = invoke("optimize", "gait", "-d", str(design), "--workers", "1", "--out", str(out))
     assert result.exit_code == EXIT_BAD_INPUT, result.output
     assert "cannot flap" in result.stderr and not out.exists()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--q-pitch", "1e308"],
+        ["--r-fdc", "1e308"],
+        ["--q-pitch", "1e-12"],
+        ["--r-fdc", "0"],
+        ["--search-beats", "100000000"],
+    ],
+    ids=["q-1e308", "r-1e308", "q-tiny", "r-0", "search-1e8"],
+)
+def test_synthesize_kc_refuses_an_unbounded_weight_or_search_before_any_work(args):
+    """Issue 28 items 9 and 13: the weights within aerobat.limits' MIN/MAX_LQR_WEIGHT (1e308
+    ended in a LinAlgError after 10 s), the orbit search within MAX_RK4_STEPS (1e8 search
+    wingbeats ran on)."""
+    result = runner.invoke(app, ["synthesize", "kc", "--design", "mimic", *args])
+    assert result.exit_code == EXIT_BAD_INPUT, result.output
+    text = " ".join(result.output.split())
+    assert args[0] in text and ("give a weight from 1e-09 to 1e+09" in text or "MAX_RK4" in text)

@@ -46,6 +46,10 @@ MAX_FPS = 240.0
 MAX_ROLLOUTS = 100_000
 #: points of a load-cell sweep (--sweep START:STOP:STEP)
 MAX_LOADCELL_POINTS = 1000
+#: an LQR weight (--q-pitch, --r-fdc, …) lies within these: 18 decades, beyond which the
+#: discrete Riccati equation of a wingbeat map loses every digit (1e308 found no solution)
+MIN_LQR_WEIGHT = 1e-9
+MAX_LQR_WEIGHT = 1e9
 
 #: every limit, by name (the docs table and its test read this)
 LIMITS = {
@@ -59,6 +63,8 @@ LIMITS = {
     "MAX_FPS": MAX_FPS,
     "MAX_ROLLOUTS": MAX_ROLLOUTS,
     "MAX_LOADCELL_POINTS": MAX_LOADCELL_POINTS,
+    "MIN_LQR_WEIGHT": MIN_LQR_WEIGHT,
+    "MAX_LQR_WEIGHT": MAX_LQR_WEIGHT,
 }
 
 

@@ -511,7 +511,22 @@ def find_orbit(
     -------
     Orbit
         The first converged solve, else the best (the smallest residual), with every attempt.
+
+    Raises
+    ------
+    LimitError
+        Before any flight, where the settling run and the search would fly more than
+        :data:`aerobat.limits.MAX_RK4_STEPS`.
     """
+    if search:
+        limits.refuse_above(
+            wmap.n_steps * (settle_beats + search_beats),
+            "MAX_RK4_STEPS",
+            unit="RK4 steps",
+            what=f"an orbit search of {settle_beats} settling and {search_beats} search "
+            f"wingbeats of {wmap.n_steps} steps",
+            way_out="give fewer --settle-beats or --search-beats",
+        )
     orbit = _find_orbit(
         wmap,
         settle_beats=settle_beats,

@@ -28,6 +28,7 @@ from aerobat.cli.common import (
     shown,
     wing,
 )
+from aerobat.limits import MAX_LQR_WEIGHT, MIN_LQR_WEIGHT
 from aerobat.pitchlaw import synthesize_kc
 from aerobat.wingbeat import ANALYSIS_MODEL, SEARCH_BEATS, SETTLE_BEATS
 
@@ -103,6 +104,14 @@ def finite(value: float | None, flag: str, what: str) -> None:
     """A float option must be finite: ``--q-pitch inf`` is named, with the way out."""
     if value is not None and not math.isfinite(value):
         raise BadInput(f"{flag} {value}: not finite; give {what}")
+
+
+def weight(value: float, flag: str, unit: str) -> None:
+    """An LQR weight: finite, within aerobat.limits' MIN_LQR_WEIGHT…MAX_LQR_WEIGHT."""
+    what = f"a weight from {MIN_LQR_WEIGHT:g} to {MAX_LQR_WEIGHT:g} ({unit})"
+    finite(value, flag, what)
+    if not MIN_LQR_WEIGHT <= value <= MAX_LQR_WEIGHT:
+        raise BadInput(f"{flag} {value:g}: give {what}")
 
 
 def check_pitch_ref(value: float | None, flag: str = "--pitch-ref-deg") -> None:
@@ -306,14 +315,11 @@ def synthesize_kc_cmd(
     """
 
     with bad_input_exits():
-        for value, flag, what in (
-            (q_pitch, "--q-pitch", "a weight > 0 (rad²): 0 gives the LQR no reason to act"),
-            (r_fdc, "--r-fdc", "a weight > 0 (mm²): the LQR needs a cost on the inputs"),
-            (kc_bound, "--kc-bound-mm-per-deg", "a bound > 0 in mm/deg"),
-        ):
-            finite(value, flag, what)
-            if value <= 0.0:
-                raise BadInput(f"{flag} {value:g}: give {what}")
+        weight(q_pitch, "--q-pitch", "rad²; 0 gives the LQR no reason to act")
+        weight(r_fdc, "--r-fdc", "mm²; the LQR needs a cost on the inputs")
+        finite(kc_bound, "--kc-bound-mm-per-deg", "a bound > 0 in mm/deg")
+        if kc_bound <= 0.0:
+            raise BadInput(f"--kc-bound-mm-per-deg {kc_bound:g}: give a bound > 0 in mm/deg")
         wl, _ = wing(design, fdc)
         settings = _settings(config, fdc, wind_ms, pitch_deg, {}, aero_model, width)
         if settings.aero.wind_m_s[1] != 0.0:
