@@ -3,6 +3,7 @@ stages that count their calls (no physics)."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 
 import pytest
@@ -189,3 +190,61 @@ def test_a_manifest_that_cannot_be_trusted_removes_nothing(tmp_path, body):
     with pytest.raises(ManifestError, match=r"manifest\.json"):
         clear_manifest(tmp_path)
     assert sorted(p.name for p in tmp_path.rglob("*")) == before
+
+
+# -- the folder contract (issue 28) ------------------------------------------------------------
+
+
+def test_the_manifest_records_what_was_written_with_its_size_and_hash_and_not_what_was_not(
+    tmp_path,
+):
+    def writes_one(inp):
+        inp.path("made.txt").write_text("made")
+        return {}
+
+    run_stages([Stage("w", (), writes_one, {}, ("made.txt", "never.txt"))], tmp_path, DESIGN)
+    m = Manifest.read(tmp_path)
+    assert set(m.files) == {"w.json", "made.txt"}
+    assert m.files["made.txt"] == {
+        "bytes": 4,
+        "sha256": hashlib.sha256(b"made").hexdigest(),
+    }
+    assert m.holds("made.txt") and m.holds("w.json") and not m.holds("never.txt")
+
+
+def test_resume_recomputes_a_stage_whose_file_or_record_was_changed_after_it_was_written(
+    tmp_path,
+):
+    run(tmp_path, Toy())
+    (tmp_path / "a.txt").write_text("made by a, then cut")  # another size
+    record = json.loads((tmp_path / "b.json").read_text())
+    record["result"]["y"] = 999  # a number edited into a stage's record
+    (tmp_path / "b.json").write_text(json.dumps(record))
+    toy = Toy()
+    done = run(tmp_path, toy, resume=True)
+    assert toy.calls == ["a", "b"]  # c's key is b's key, not b's numbers: c is as it was
+    assert done["b"].result["y"] == 20 and done["c"].status == "reused"
+
+
+def test_force_never_removes_through_a_folder_that_is_a_link(tmp_path):
+    out, victim = tmp_path / "out_dir", tmp_path / "victim"
+    run(out, Toy())
+    victim.mkdir()
+    (victim / "c.txt").write_text("the victim's own")
+    for p in (out / "out").iterdir():
+        p.unlink()
+    (out / "out").rmdir()
+    (out / "out").symlink_to(victim)  # the stage folder now points out of the output folder
+    removed = clear_manifest(out)
+    assert "out/c.txt" not in removed
+    assert (victim / "c.txt").read_text() == "the victim's own"
+
+
+def test_an_older_aerobats_manifest_is_refused_before_anything_is_removed(tmp_path):
+    run(tmp_path, Toy())
+    (tmp_path / MANIFEST).write_text(
+        json.dumps({"format_version": 1, "files": ["a.txt"], "folders": []})
+    )
+    with pytest.raises(ManifestError, match="older aerobat"):
+        clear_manifest(tmp_path)
+    assert (tmp_path / "a.txt").exists()

@@ -30,6 +30,7 @@ reference gait, and the report's reference column, exist only for a design with 
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -63,6 +64,7 @@ from aerobat.stages import (
     digest,
     planned_files,
     run_stages,
+    through_link,
     write_json,
 )
 from aerobat.summary import failed, ok, outcome_of, skipped, unlisted_keys
@@ -921,19 +923,29 @@ def _figures(inp: Inputs, run: _Run, flights, stabilities) -> dict:
 
 
 def prepare_folder(
-    out: str | Path, planned: list[str], resume: bool = False, force: bool = False
+    out: str | Path,
+    planned: list[str],
+    resume: bool = False,
+    force: bool = False,
+    design: dict | None = None,
 ) -> Manifest:
-    """Check a results folder before any work, and (``force``) remove the files of the run it
-    holds — those its manifest lists, nothing else.
+    """Check a results folder before any work (the folder contract, docs/reliability.md §2),
+    and (``force``) remove the files of the run it holds — those its manifest lists, nothing
+    else, never through a link.
+
+    ``design`` ({"name", "digest"}): the folder's identity. ``resume`` refuses a folder made
+    with another design; a fresh run records it.
 
     Raises
     ------
     PipelineInputError
-        ``resume`` and ``force`` together; a folder that holds results without either of them.
+        ``resume`` and ``force`` together; a folder that holds results without either of them;
+        ``resume`` of another design's folder; a file the run would write that is not the
+        pipeline's (a user's own, of a name the pipeline writes); a stage folder that is a link.
     OutputPathError
         An empty path, a path that is not a folder, a folder that cannot be written.
     ManifestError
-        A damaged manifest (before anything is removed).
+        A damaged manifest, or an older aerobat's (before anything is removed).
     """
     if resume and force:
         raise PipelineInputError(
@@ -944,16 +956,41 @@ def prepare_folder(
     out = Path(out)
     check_output_folder(out, (*SUMMARY_FILES, MANIFEST))
     manifest = Manifest.read(out)
-    held = [f for f in (MANIFEST, *planned, *SUMMARY_FILES) if (out / f).exists()]
+    names = (*planned, *SUMMARY_FILES)
+    for f in names:
+        link = through_link(out, f)
+        if link is not None:
+            raise PipelineInputError(
+                f"{link} is a link (to {os.path.realpath(link)}); the pipeline writes only "
+                f"inside {out}: remove the link, or give another folder"
+            )
+    held = [f for f in (MANIFEST, *names) if (out / f).exists()]
     if held and not (resume or force):
         shown = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
         raise PipelineInputError(
             f"{out} already holds results ({shown}); resume them (--resume) or run afresh "
             f"(--force removes only the files the pipeline made, listed in {MANIFEST})"
         )
+    theirs = [f for f in names if (out / f).exists() and f not in manifest.files]
+    if theirs:
+        shown = ", ".join(theirs[:3]) + (f" and {len(theirs) - 3} more" if len(theirs) > 3 else "")
+        raise PipelineInputError(
+            f"{out} holds {shown}, which the run would write but the pipeline did not make (not "
+            f"in {MANIFEST}): move them, or give another folder"
+        )
+    if resume and design is not None and manifest.design not in (None, design):
+        was = manifest.design
+        raise PipelineInputError(
+            f"{out} holds the results of design {was['name']} (digest {was['digest'][:12]}), "
+            f"not of {design['name']} (digest {design['digest'][:12]}): --force replaces them, "
+            "or give another folder"
+        )
     if force:
         clear_manifest(out)
         manifest = Manifest(out)
+    if manifest.design is None and design is not None:
+        manifest.design = design
+        manifest.save()
     return manifest
 
 
@@ -1015,9 +1052,11 @@ def run_pipeline(
     resolve_step(d, base)
     run = _Run(str(design), d, base, budgets, seed, workers, ray)
     stages = pipeline_stages(run)
-    manifest = prepare_folder(out_dir, planned_files(stages), resume, force)
-    out = Path(out_dir)
     design_sha = design_digest(d)
+    manifest = prepare_folder(
+        out_dir, planned_files(stages), resume, force, {"name": d.name, "digest": design_sha}
+    )
+    out = Path(out_dir)
     try:
         done = run_stages(
             stages,
@@ -1037,10 +1076,11 @@ def run_pipeline(
             f"summary.json: {len(unlisted)} keys not in aerobat.summary.SUMMARY "
             f"({', '.join(unlisted[:3])}{' …' if len(unlisted) > 3 else ''}); please report it"
         )
-    manifest.add(SUMMARY_FILES)
+    manifest.plan(SUMMARY_FILES)
     write_json(out / "summary.json", summary)
     with atomic_output(out / "report.md") as tmp:
         tmp.write_text(render_report(summary), encoding="utf-8")
+    manifest.record(SUMMARY_FILES)
     return summary
 
 

@@ -21,10 +21,12 @@ all there, and computes it otherwise; every outcome is reported as ``"computed"`
 ``"reused"`` (:class:`StageRun`). A stage reads the results and files of the stages it names
 through :class:`Inputs`, never another stage's files by name.
 
-The folder's ``manifest.json`` lists every file the pipeline made (a stage's files are added
-before it writes them, so an interrupted stage's files are listed too) and the folders it
-created. :func:`clear_manifest` (``--force``) removes exactly those — the files, then each listed
-folder if it is empty — never anything by pattern: a user's own files stay.
+The folder's ``manifest.json`` is its contract (:class:`Manifest`): the design it was made with,
+every file the pipeline wrote with its size and SHA-256 (a stage's files are listed pending
+before it writes them, so an interrupted stage's files are listed too), and the folders it
+created. ``resume`` reuses a stage only where its record and files are as the manifest says;
+:func:`clear_manifest` (``--force``) removes exactly the listed files — then each listed folder
+if it is empty — never anything by pattern and never through a link: a user's own files stay.
 """
 
 from __future__ import annotations
@@ -217,13 +219,53 @@ class Inputs:
         self._runner.log(message)
 
 
-class Manifest:
-    """The files and folders a pipeline made in its output folder (``manifest.json``)."""
+#: of the manifest: 2 lists each file the run wrote with its size and SHA-256 (1 listed every
+#: file a run might write, so --force removed a user's file of such a name: issue 28)
+MANIFEST_FORMAT = 2
+DESIGN_KEYS = {"name", "digest"}  # a manifest's design: its name and digest
 
-    def __init__(self, out: Path, files: list[str] | None = None, folders: list[str] | None = None):
+
+def file_digest(path: Path) -> dict:
+    """{"bytes", "sha256"} of a file as it is now."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return {"bytes": path.stat().st_size, "sha256": h.hexdigest()}
+
+
+def through_link(out: Path, relative: str) -> Path | None:
+    """The first folder of ``relative`` below ``out`` that is a symbolic link (a stage folder
+    pointing out of the output folder), or None."""
+    here = out
+    for part in PurePosixPath(relative).parts[:-1]:
+        here = here / part
+        if here.is_symlink():
+            return here
+    return None
+
+
+class Manifest:
+    """The files a pipeline wrote in its output folder and the folders it created
+    (``manifest.json``), and the design the folder was made with: the folder's contract.
+
+    A file is listed ``{"pending": true}`` before a stage writes it (an interrupted stage's files
+    are the pipeline's too) and with its ``bytes`` and ``sha256`` once the stage has written it;
+    a file planned but not written is not listed. ``design`` is ``{"name", "digest"}``: a
+    folder holds the results of one design (:func:`aerobat.design.digest`).
+    """
+
+    def __init__(
+        self,
+        out: Path,
+        files: dict[str, dict] | None = None,
+        folders: list[str] | None = None,
+        design: dict | None = None,
+    ):
         self.out = Path(out)
-        self.files: list[str] = list(files or [])
+        self.files: dict[str, dict] = dict(files or {})
         self.folders: list[str] = list(folders or [])
+        self.design = design
 
     @classmethod
     def read(cls, out: str | Path) -> Manifest:
@@ -232,33 +274,48 @@ class Manifest:
         Raises
         ------
         ManifestError
-            When it is unreadable, not of this format, or names a path outside the folder.
+            When it is unreadable, of another format (an older aerobat's), or names a path
+            outside the folder.
         """
         out = Path(out)
         path = out / MANIFEST
         if not path.exists():
             return cls(out)
+        way_out = "remove what you do not want kept by hand, or give another folder"
         try:
             raw = json.loads(path.read_text(encoding="utf-8"))
-            files, folders = raw["files"], raw["folders"]
-            ok = raw.get("format_version") == FORMAT_VERSION and all(
-                isinstance(f, str) for f in (*files, *folders)
-            )
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
+            version = raw.get("format_version")
+            files, folders, design = raw["files"], raw["folders"], raw.get("design")
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, AttributeError) as e:
             raise ManifestError(
-                f"{path}: damaged or unreadable ({err}); the pipeline cannot tell its files from "
-                "yours: remove what you do not want kept by hand, then run again"
+                f"{path}: damaged or unreadable ({e}); the pipeline cannot tell its files from "
+                f"yours: {way_out}"
             ) from None
-        if not ok:
+        if version == 1:
             raise ManifestError(
-                f"{path}: not a manifest of format {FORMAT_VERSION}; remove what you do not want "
-                "kept by hand, then run again"
+                f"{path}: made by an older aerobat (manifest format 1 lists every file a run "
+                "might write, not those it wrote, so it cannot tell its files from yours): "
+                f"{way_out}"
             )
+        entry_ok = all(
+            isinstance(f, str)
+            and isinstance(e, dict)
+            and (e == {"pending": True} or set(e) == {"bytes", "sha256"})
+            for f, e in (files.items() if isinstance(files, dict) else [(None, None)])
+        )
+        if (
+            version != MANIFEST_FORMAT
+            or not entry_ok
+            or not isinstance(folders, list)
+            or not all(isinstance(f, str) for f in folders)
+            or not (design is None or (isinstance(design, dict) and set(design) == DESIGN_KEYS))
+        ):
+            raise ManifestError(f"{path}: not a manifest of format {MANIFEST_FORMAT}; {way_out}")
         for f in (*files, *folders):
             _check_relative(f, str(path), ManifestError)
-        return cls(out, files, folders)
+        return cls(out, files, folders, design)
 
-    def add(self, relatives: Iterable[str]) -> None:
+    def plan(self, relatives: Iterable[str]) -> None:
         """List files (and their new parent folders) before they are written; saved at once."""
         new_files = [f for f in relatives if f not in self.files]
         if not new_files:
@@ -268,11 +325,36 @@ class Manifest:
                 folder = str(parent)
                 if folder not in self.folders and not (self.out / folder).exists():
                     self.folders.append(folder)
-        self.files += new_files
+            self.files[f] = {"pending": True}
         self.save()
 
+    def record(self, relatives: Iterable[str]) -> None:
+        """The files as written: their size and hash; a planned one not written is dropped."""
+        for f in relatives:
+            path = self.out / f
+            if path.is_file() and not path.is_symlink():
+                self.files[f] = file_digest(path)
+            else:
+                self.files.pop(f, None)
+        self.save()
+
+    def holds(self, relative: str) -> bool:
+        """Whether the file is there as the pipeline wrote it (its size and hash)."""
+        entry = self.files.get(relative)
+        path = self.out / relative
+        if not entry or "sha256" not in entry or through_link(self.out, relative) is not None:
+            return False
+        if not path.is_file() or path.is_symlink() or path.stat().st_size != entry["bytes"]:
+            return False
+        return file_digest(path)["sha256"] == entry["sha256"]
+
     def save(self) -> None:
-        body = {"format_version": FORMAT_VERSION, "files": self.files, "folders": self.folders}
+        body = {
+            "format_version": MANIFEST_FORMAT,
+            "design": self.design,
+            "files": self.files,
+            "folders": self.folders,
+        }
         self.out.mkdir(parents=True, exist_ok=True)
         with atomic_output(self.out / MANIFEST) as tmp:
             tmp.write_text(json.dumps(body, indent=2) + "\n", encoding="utf-8")
@@ -286,7 +368,8 @@ def _check_relative(path: str, where: str, error: type[Exception] = ValueError) 
 
 def clear_manifest(out: str | Path) -> list[str]:
     """Remove the files the manifest lists, then each listed folder that is then empty, then the
-    manifest; nothing else (a user's own files and folders stay).
+    manifest; nothing else (a user's own files and folders stay), and nothing through a link:
+    a listed file below a folder that is a symbolic link stays where the link points.
 
     Returns
     -------
@@ -303,11 +386,15 @@ def clear_manifest(out: str | Path) -> list[str]:
     removed = []
     for f in m.files:
         path = out / f
+        if through_link(out, f) is not None:
+            continue
         if path.is_symlink() or path.is_file():
             path.unlink()
             removed.append(f)
     for folder in sorted(m.folders, key=lambda f: -len(PurePosixPath(f).parts)):
         path = out / folder
+        if through_link(out, folder + "/x") is not None:
+            continue
         if path.is_dir() and not path.is_symlink() and not any(path.iterdir()):
             path.rmdir()
     (out / MANIFEST).unlink(missing_ok=True)
@@ -339,7 +426,12 @@ class Runner:
         files = record.get("files", [])
         if not all(isinstance(f, str) and f in stage.files for f in files):
             return None
-        if not all((self.out / f).is_file() for f in files):
+        changed = [f for f in (record_name(stage), *files) if not self.manifest.holds(f)]
+        if changed:
+            self.log(
+                f"{stage.name}: {', '.join(changed)} not as the pipeline wrote it (its size or "
+                "hash in the manifest differs, or it is missing); computing it again"
+            )
             return None
         return record
 
@@ -347,15 +439,13 @@ class Runner:
         record = self.reusable(stage, key)
         if record is not None:
             self.log(f"{stage.title}: reusing {self.out / record_name(stage)}")
-            # a reused stage's files are the pipeline's (a folder from before the manifest)
-            self.manifest.add([record_name(stage), *record["files"]])
             wall = float(record.get("wall_s", 0.0))  # the time it took when it was computed
             return StageRun(stage, key, record["result"], "reused", record["files"], wall)
         reason = self.should_stop() if self.should_stop else None
         if reason:
             raise PipelineInterrupted(reason)
         self.log(stage.title)
-        self.manifest.add([record_name(stage), *stage.files])
+        self.manifest.plan([record_name(stage), *stage.files])
         # an old record must not outlive a stage computed again (and then interrupted)
         (self.out / record_name(stage)).unlink(missing_ok=True)
         start = time.perf_counter()
@@ -375,6 +465,7 @@ class Runner:
                 "result": result,
             },
         )
+        self.manifest.record([record_name(stage), *stage.files])
         return StageRun(stage, key, result, "computed", files, wall)
 
 
@@ -397,7 +488,7 @@ def run_stages(
         that watches it (a flight, an optimisation); the finished stages' records are saved.
     """
     keys = stage_keys(stages, design_digest)
-    runner = Runner(out, resume, log, should_stop, manifest or Manifest(Path(out)))
+    runner = Runner(out, resume, log, should_stop, manifest or Manifest.read(out))
     for s in stages:
         runner.done[s.name] = runner.run(s, keys[s.name])
     return runner.done
