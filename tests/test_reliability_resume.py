@@ -304,3 +304,23 @@ def test_cli_a_damaged_checkpoint_is_one_line_on_stderr(gait_run):
     assert result.exit_code == EXIT_BAD_INPUT
     assert result.stderr.startswith("error: ") and "checkpoint.npz: damaged" in result.stderr
     assert result.stderr.strip().count("\n") == 0
+
+
+class RobustSphere(SphereProblem):
+    """The sphere with a cost recorded as the robust pitch search records its own."""
+
+    def definition(self) -> dict:
+        return {**super().definition(), "cost": "robust", "starts": [[10.0, 0.0]]}
+
+
+def test_resume_without_the_robust_cost_of_a_robust_run_is_refused_naming_the_cost(tmp_path):
+    """Issue 28 item 4: a --robust pitch search resumed without --robust went on with the
+    other cost (only the fields of the command line's problem were compared)."""
+    out = tmp_path / "robust"
+    robust = RobustSphere(SPHERE.centre, SPHERE.lower, SPHERE.upper)
+    with pytest.raises(Interrupt):
+        run_cmaes(robust, StopAfter(2), out, BUDGET, seed=4)
+    before = (out / "run.json").read_bytes()
+    with pytest.raises(RunFolderError, match=r"its cost .* is \"robust\""):
+        run_cmaes(SPHERE, SerialEvaluator(), out, BUDGET, seed=4, resume=True)
+    assert (out / "run.json").read_bytes() == before

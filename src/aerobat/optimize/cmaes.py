@@ -166,6 +166,8 @@ _FIELD_NAMES = {
     "lower": "lower bounds",
     "upper": "upper bounds",
     "weights": "cost weights",
+    "cost": "cost (null: the seed's eq. 23 from its one start; robust: with --robust)",
+    "starts": "disturbed starts of the robust cost",
     "seed": "seed",
     "popsize": "population size",
     "sigma0": "initial step",
@@ -187,7 +189,12 @@ def _check_identity(out: Path, recorded: dict, now: dict, legacy: dict | None = 
     where = out / RUN_FILE
     legacy = legacy or {}
     notes = []
-    fields = [("problem", k) for k in now["problem"]] + [
+    # both sides' keys: a field one run records and the other does not (the robust cost's
+    # "cost" and "starts") is a difference too
+    keys = list(now["problem"]) + [
+        k for k in recorded.get("problem", {}) if k not in now["problem"]
+    ]
+    fields = [("problem", k) for k in keys] + [
         (None, "seed"),
         ("budget", "popsize"),
         ("budget", "sigma0"),
@@ -196,7 +203,7 @@ def _check_identity(out: Path, recorded: dict, now: dict, legacy: dict | None = 
     ]
     for section, key in fields:
         old = recorded.get(section, {}).get(key) if section else recorded.get(key)
-        new = now[section][key] if section else now[key]
+        new = now[section].get(key) if section else now[key]
         same = old == new or (section == "problem" and key in legacy and old == legacy[key])
         if not same and not (key == "design" and section == "problem"):
             name = _FIELD_NAMES.get(key, key)
