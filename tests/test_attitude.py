@@ -11,7 +11,7 @@ import pytest
 
 from aerobat import dynamics as dyn
 from aerobat.control import fdc_references, pitch_angle, roll_angle, yaw_angle
-from aerobat.design import DesignError, load_design
+from aerobat.design import DesignError, digest, load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import simulate
 from aerobat.gains import AttitudeGains, gain_inputs, load_gains
@@ -92,9 +92,11 @@ def test_a_gain_file_without_the_heading_column_flies_bit_for_bit_as_with_a_zero
     k = np.zeros((2 * n_f, len(ATTITUDE_STATES)))
     k[:n_f, 0], k[n_f:, 0] = 0.05, -0.05
     k[:n_f, 1] = k[n_f:, 1] = KC
-    new = AttitudeGains(design.name, "", tuple(design.fdcs), k, pitch_ref_deg=33.0)
+    nominal = {n: f.nominal_mm for n, f in design.fdcs.items()}
+    new = AttitudeGains(
+        design.name, digest(design), tuple(design.fdcs), k, pitch_ref_deg=33.0, fdc_ref_mm=nominal
+    )
     raw = new.to_json()
-    raw.pop("design_sha256")
     raw["states"], raw["units"] = raw["states"][:5], raw["units"][:5]
     raw["gain"] = [row[:5] for row in raw["gain"]]
     raw["reference"].pop("heading_deg")
@@ -201,11 +203,17 @@ def test_a_gain_file_round_trips(tmp_path):
         ({"states": ["pitch", "roll", "roll rate", "pitch rate", "yaw rate"]}, "'states'"),
         ({"inputs": gain_inputs(["a", "b", "c", "d"])}, "'inputs'"),
         ({"gain": [[float("nan")] + [0.0] * 5] + [[0.0] * 6] * 7}, "'gain[0][0]' = nan"),
-        ({"reference": {"pitch_deg": float("inf")}}, "reference.pitch_deg"),
+        (
+            {"reference": {"roll_deg": 0.0, "pitch_deg": float("inf"), "yaw_rate_rad_s": 0.0}},
+            "reference.pitch_deg",
+        ),
+        ({"reference": {"roll_deg": 0.0}}, "'reference' = {'roll_deg': 0.0} must be a table"),
+        ({"fdc_ref_mm": None}, "'fdc_ref_mm' = None must name FDCs of mimic"),
         ({"kind": "something else"}, "not an attitude gain file"),
     ],
 )
 def test_a_bad_gain_file_is_named_in_one_line(tmp_path, changes, words):
+    """Issue 28 item 5 too: a file without its reference used to fly at 33°."""
     design = load_design("mimic")
     with pytest.raises(DesignError) as err:
         load_gains(_gain_file(tmp_path, design, changes), design)
@@ -262,3 +270,16 @@ def test_synthesize_attitude_refuses_bad_input_in_one_line(tmp_path, extra, word
     )
     assert res.exit_code == 2, res.output
     assert words in res.output and not out.exists()
+
+
+@pytest.mark.parametrize("key", ["design_sha256", "reference", "fdc_ref_mm"])
+def test_a_gain_file_without_what_it_was_designed_about_is_refused_naming_the_key(tmp_path, key):
+    """Issue 28 item 5: without its reference the law flew at the default 33° (the synthesis's
+    was −5.83°), without its digest or gait in silence."""
+    design = load_design("mimic")
+    path = _gain_file(tmp_path, design)
+    raw = json.loads(path.read_text())
+    raw.pop(key)
+    path.write_text(json.dumps(raw))
+    with pytest.raises(DesignError, match=f"no '{key}'.*synthesize the gain again"):
+        load_gains(path, design)

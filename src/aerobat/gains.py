@@ -112,7 +112,7 @@ class AttitudeGains:
                 "yaw_rate_rad_s": self.yaw_rate_ref_rad_s,
                 "heading_deg": self.heading_ref_deg,
             },
-            "fdc_ref_mm": self.fdc_ref_mm,
+            "fdc_ref_mm": dict(self.fdc_ref_mm or {}),  # {}: every FDC at its nominal length
             "synthesis": self.synthesis,
         }
 
@@ -158,9 +158,16 @@ def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains
             f"synthesize one for {design.name} (aerobat synthesize attitude --design "
             f"{design.name})"
         )
+    again = f"synthesize the gain again (aerobat synthesize attitude --design {design.name})"
+    for key in ("design_sha256", "reference", "fdc_ref_mm"):
+        if key not in raw:  # else the law flies a default reference or gait: issue 28 item 5
+            raise DesignError(
+                f"{where}: no '{key}' (a gain file records the design's digest, the law's "
+                f"reference and the FDC references it was designed about): {again}"
+            )
     # a gain file written before aerobat.design.digest carries the legacy digest: still read
     recorded = raw.get("design_sha256")
-    if recorded is not None and not digest_matches(recorded, design):
+    if not digest_matches(recorded, design):
         raise DesignError(
             f"{where}: 'design_sha256' does not match design {design.name} as loaded (the "
             "design changed since the gain was made): synthesize the gain again"
@@ -201,9 +208,12 @@ def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains
         ]
     )
     k = with_heading_column(k)
-    ref = raw.get("reference", {})
-    if not isinstance(ref, dict):
-        raise DesignError(f"{where}: 'reference' must be a table of roll_deg, pitch_deg, …")
+    ref = raw["reference"]
+    if not isinstance(ref, dict) or not {"roll_deg", "pitch_deg", "yaw_rate_rad_s"} <= set(ref):
+        raise DesignError(
+            f"{where}: 'reference' = {ref!r} must be a table of roll_deg, pitch_deg and "
+            f"yaw_rate_rad_s (and heading_deg): {again}"
+        )
     unknown = sorted(set(ref) - {"roll_deg", "pitch_deg", "yaw_rate_rad_s", "heading_deg"})
     if unknown:
         raise DesignError(
@@ -218,21 +228,20 @@ def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains
         raise DesignError(
             f"{where}: 'reference.heading_deg' = {vals['heading_deg']:g} is outside ±180°"
         )
-    fdc_ref = raw.get("fdc_ref_mm")
-    if fdc_ref is not None:
-        if not isinstance(fdc_ref, dict) or set(fdc_ref) - set(names):
-            raise DesignError(
-                f"{where}: 'fdc_ref_mm' = {fdc_ref!r} must name FDCs of {design.name} "
-                f"({', '.join(names)})"
-            )
-        fdc_ref = {n: _finite(where, f"fdc_ref_mm.{n}", v) for n, v in fdc_ref.items()}
+    fdc_ref = raw["fdc_ref_mm"]
+    if not isinstance(fdc_ref, dict) or set(fdc_ref) - set(names):
+        raise DesignError(
+            f"{where}: 'fdc_ref_mm' = {fdc_ref!r} must name FDCs of {design.name} "
+            f"({', '.join(names)}; one not named flies at its nominal length)"
+        )
+    fdc_ref = {n: _finite(where, f"fdc_ref_mm.{n}", v) for n, v in fdc_ref.items()}
     return AttitudeGains(
         design.name,
         design_sha256(design),
         names,
         k,
         roll_ref_deg=vals.get("roll_deg", 0.0),
-        pitch_ref_deg=vals.get("pitch_deg", 33.0),
+        pitch_ref_deg=vals["pitch_deg"],
         yaw_rate_ref_rad_s=vals.get("yaw_rate_rad_s", 0.0),
         heading_ref_deg=vals.get("heading_deg", 0.0),
         fdc_ref_mm=fdc_ref,
