@@ -234,3 +234,40 @@ def test_synthesize_kc_refuses_an_unbounded_weight_or_search_before_any_work(arg
     assert result.exit_code == EXIT_BAD_INPUT, result.output
     text = " ".join(result.output.split())
     assert args[0] in text and ("give a weight from 1e-09 to 1e+09" in text or "MAX_RK4" in text)
+
+
+def _oneloop_with(old: str, new: str, tmp_path, name="d.toml"):
+    text = (design_path("examples/designs/oneloop.toml")).read_text(encoding="utf-8")
+    assert old in text
+    path = tmp_path / name
+    path.write_text(text.replace(old, new), encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "words"),
+    [
+        ("value_mm = 7.5", "value_mm = true", "'value_mm' = True: give a number, not true/false"),
+        ("value_mm = 31.324", "value_mm = 1e300", "less than or equal to 10000"),
+    ],
+    ids=["true-as-a-length", "1e300-mm"],
+)
+def test_a_length_that_is_not_a_plausible_number_is_refused_naming_it(tmp_path, old, new, words):
+    """Issue 28 items 14, 15: `value_mm = true` was read as 1 mm; 1e300 mm flooded stderr with
+    overflow warnings and printed a 300-digit gap."""
+    result = runner.invoke(app, ["design", "check", str(_oneloop_with(old, new, tmp_path))])
+    assert result.exit_code == EXIT_BAD_INPUT, result.output
+    assert words in " ".join(result.output.split()) and "Warning" not in result.output
+
+
+def test_a_file_nested_thousands_deep_is_one_line_not_a_recursion_error(tmp_path):
+    """Issue 28 item 11: a deeply nested TOML design ended in a RecursionError traceback."""
+    path = tmp_path / "deep.toml"
+    path.write_text("[x]\na = " + "[" * 3000 + "]" * 3000 + "\n", encoding="utf-8")
+    for args in (
+        ["design", "check", str(path)],
+        ["simulate", "-d", "mimic", "--config", str(path), "--out", str(tmp_path / "f.h5")],
+    ):
+        result = runner.invoke(app, args)
+        assert result.exit_code == EXIT_BAD_INPUT, result.output
+        assert "nested too deeply" in result.output and "Traceback" not in result.output

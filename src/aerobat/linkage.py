@@ -1410,7 +1410,12 @@ def build(design: Design, system: str = "ks") -> Linkage:
         raise LinkageError(
             f"design {design.name}: the [assembly] guess does not close {index.loops[worst]} "
             f"(closing at {index.loop_joints[worst]}) at crank {design.assembly.crank_deg:g}° "
-            f"(closest gap {m_to_mm(gaps[worst]):.3f} mm); check the lengths or give a guess "
+            f"(closest gap {_mm_text(m_to_mm(gaps[worst]))} mm); check the lengths or give a guess "
             "nearer the intended branch"
         )
     return lk
+
+
+def _mm_text(mm: float) -> str:
+    """A length as a message shows it: 3 decimals, or 3 digits where it is huge."""
+    return f"{mm:.3f}" if abs(mm) < 1e6 else f"{mm:.3g}"

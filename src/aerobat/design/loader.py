@@ -8,7 +8,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from aerobat.design.schema import Design, DesignError, check_design
+from aerobat.design.schema import NESTED_TOO_DEEP, Design, DesignError, check_design
 from aerobat.files import input_problem
 
 
@@ -55,6 +55,8 @@ def load_design(name_or_path: str | Path) -> Design:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as err:
         raise DesignError(f"{path}: not valid TOML: {err}") from None
+    except RecursionError:  # arrays or tables nested thousands deep
+        raise DesignError(f"{path}: {NESTED_TOO_DEEP}") from None
     except (OSError, UnicodeDecodeError) as err:
         raise DesignError(f"{path}: cannot read the design file: {err}") from None
     return design_from_dict(raw, where=str(path))

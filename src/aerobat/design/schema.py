@@ -37,14 +37,25 @@ KS links, and its rods couple them to massed copies with zero rest length.
 from __future__ import annotations
 
 import math
+import typing
 from collections import deque
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 GROUND = "ground"
 
 Name = Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
+
+#: what a file nested past Python's recursion limit is told (a TOML or JSON parser recurses)
+NESTED_TOO_DEEP = (
+    "nested too deeply to read (arrays or tables inside each other hundreds of levels deep); "
+    "no design or settings key nests more than 3: fix the file"
+)
+
+#: every length and coordinate of a design lies within ± this, mm: a KS of a flapping robot is
+#: centimetres across; 10 m leaves room for any, and 1e300 mm overflowed the solver's squares
+MAX_SIZE_MM = 10_000.0
 
 #: the description of every ``source`` key
 SOURCE = "where the number comes from: a publication, a CAD file, a fit, or your own choice"
@@ -56,8 +67,38 @@ SOURCE = "where the number comes from: a publication, a CAD file, a fit, or your
 STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
+def _takes_numbers(annotation) -> bool:
+    """Whether a field's type holds numbers (float, int, or tuples and lists of them) and no
+    booleans."""
+    if annotation in (float, int):
+        return True
+    args = typing.get_args(annotation)
+    return bool(args) and bool not in args and any(_takes_numbers(a) for a in args)
+
+
+def _has_bool(value) -> bool:
+    if isinstance(value, bool):
+        return True
+    return isinstance(value, list | tuple) and any(_has_bool(v) for v in value)
+
+
+def refuse_bool_numbers(model: type[BaseModel], data):
+    """TOML's true/false where a number belongs (``value_mm = true`` was read as 1 mm):
+    refused, naming the key."""
+    if isinstance(data, dict):
+        for name, info in model.model_fields.items():
+            if name in data and _takes_numbers(info.annotation) and _has_bool(data[name]):
+                raise ValueError(f"'{name}' = {data[name]!r}: give a number, not true/false")
+    return data
+
+
 class _Frozen(BaseModel):
     model_config = STRICT
+
+    @model_validator(mode="before")
+    @classmethod
+    def _numbers_are_not_booleans(cls, data):
+        return refuse_bool_numbers(cls, data)
 
 
 class DesignInfo(_Frozen):
@@ -77,7 +118,9 @@ class Length(_Frozen):
     """A constant sub-length. Offsets may be negative (a point on the other side of an axis)."""
 
     value_mm: float = Field(
-        description="the sub-length, mm (negative: the other way along its direction)"
+        ge=-MAX_SIZE_MM,
+        le=MAX_SIZE_MM,
+        description="the sub-length, mm (negative: the other way along its direction)",
     )
     source: str = Field(min_length=1, description=SOURCE)
 
@@ -91,16 +134,18 @@ class FDC(_Frozen):
 
     nominal_mm: float = Field(
         gt=0,
+        le=MAX_SIZE_MM,
         description="nominal length l0, mm: the design assembles at it, and it is the FDC "
         "reference l_ref where a flight sets none",
     )
     min_mm: float = Field(
         gt=0,
+        le=MAX_SIZE_MM,
         description="lower bound l_min, mm: the stabiliser saturates l_ref here (seed eq. 22) "
         "and the optimisers search above it; every low/nominal/high corner of the bounds must "
         "revolve",
     )
-    max_mm: float = Field(gt=0, description="upper bound l_max, mm (as min_mm)")
+    max_mm: float = Field(gt=0, le=MAX_SIZE_MM, description="upper bound l_max, mm (as min_mm)")
     source: str = Field(min_length=1, description=SOURCE)
     source_min_mm: float | None = Field(
         None,
@@ -117,9 +162,13 @@ class Stationary(_Frozen):
     """A joint fixed in the body, in the KS plane (body y, body z)."""
 
     y_mm: float = Field(
-        description="body y (outward for the left wing; KS x), mm from the body CoM"
+        ge=-MAX_SIZE_MM,
+        le=MAX_SIZE_MM,
+        description="body y (outward for the left wing; KS x), mm from the body CoM",
     )
-    z_mm: float = Field(description="body z (up; KS y), mm from the body CoM")
+    z_mm: float = Field(
+        ge=-MAX_SIZE_MM, le=MAX_SIZE_MM, description="body z (up; KS y), mm from the body CoM"
+    )
     source: str = Field(min_length=1, description=SOURCE)
 
 

@@ -24,12 +24,17 @@ from pydantic import (
     model_validator,
 )
 
-from aerobat.design.schema import STRICT, DesignError
+from aerobat.design.schema import NESTED_TOO_DEEP, STRICT, DesignError, refuse_bool_numbers
 from aerobat.files import input_problem
 
 
 class _Section(BaseModel):
     model_config = STRICT  # every float finite, as in designs
+
+    @model_validator(mode="before")
+    @classmethod
+    def _numbers_are_not_booleans(cls, data):
+        return refuse_bool_numbers(cls, data)
 
 
 class Physical(_Section):
@@ -460,4 +465,6 @@ def load_settings(path: str | Path | None) -> Settings:
         raise DesignError(f"{path}: cannot read the config file: {err}") from None
     except tomllib.TOMLDecodeError as err:
         raise DesignError(f"{path}: not valid TOML: {err}") from None
+    except RecursionError:
+        raise DesignError(f"{path}: {NESTED_TOO_DEEP}") from None
     return settings_from_dict(raw, where=str(path))
