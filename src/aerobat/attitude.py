@@ -56,6 +56,7 @@ from aerobat.design import Design, DesignError, load_design
 from aerobat.design.settings import Settings
 from aerobat.flight import Trajectory, _split
 from aerobat.gains import AttitudeGains, design_sha256
+from aerobat.outcome import NotStabilisable
 from aerobat.sim import ATTITUDE_STATES
 
 #: the lateral measurements of the law (its antisymmetric columns), by their names on the
@@ -79,6 +80,19 @@ START_ROLL_DEG = 10.0
 START_YAW_RATE_RAD_S = 1.0
 GUST = (4.0, 0.3, (0.0, 1.0, 0.0))  # start (s), duration (s), added wind (W, m/s)
 REFINE_STEP = 0.5  # of the way to the projection about the last gain's loop (damped)
+#: the band the law is built for (Bryson's rule, :func:`bryson`): the largest excursion of each
+#: lateral state (SI: rad, rad/s) that the law should meet with its differential references
+#: within their travel — the standard start's roll and yaw rate, and the heading error that
+#: start turns the robot through before the law brings it back (docs/attitude.md)
+BAND = {
+    "roll": math.radians(START_ROLL_DEG),
+    "roll rate": 2.0,  # rad/s: the wingbeat-mean roll rate of a 10° recovery in ~0.1 s
+    "yaw rate": START_YAW_RATE_RAD_S,
+    "yaw": 0.25,  # rad (14°): the heading error of the start (docs/attitude.md)
+}
+#: the lateral measurements of the default law: roll, yaw rate and (``heading``) the heading;
+#: not the roll rate, whose feedback the lifted model mispredicts (docs/attitude.md)
+DEFAULT_MEASURED = ("roll", "yaw rate", "yaw")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -169,10 +183,17 @@ def scaled_residual(wmap: st.WingbeatMap, x: np.ndarray) -> float:
 LateralLifted = lawdesign.Lifted
 
 
-def measured_names(lifted: lawdesign.Lifted) -> tuple[str, ...]:
-    """The states of the lateral block the law measures: :data:`LATERAL_MEASURED` that the map
-    keeps (the heading only where the map keeps it)."""
-    return tuple(n for n in LATERAL_MEASURED if n in lifted.names)
+def measured_names(lifted: lawdesign.Lifted, measured=LATERAL_MEASURED) -> tuple[str, ...]:
+    """The states of the lateral block the law measures: those of ``measured``
+    (:data:`LATERAL_MEASURED`, in its order) that the map keeps (the heading only where the map
+    keeps it)."""
+    unknown = sorted(set(measured) - set(LATERAL_MEASURED))
+    if unknown:
+        raise DesignError(
+            f"the attitude law cannot measure {', '.join(unknown)}: choose among "
+            + ", ".join(LATERAL_MEASURED)
+        )
+    return tuple(n for n in LATERAL_MEASURED if n in measured and n in lifted.names)
 
 
 def _differential_input(model: dyn.Model, j: int, delta_mm: float) -> dyn.Model:
@@ -232,12 +253,68 @@ def project_gain(
     g0: np.ndarray,
     bound: np.ndarray,
     g_base: np.ndarray | None = None,
+    *,
+    measured=LATERAL_MEASURED,
+    unit_mm: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The measured-structure gain G (n_f, k) (mm per scaled measurement of
-    :func:`measured_names`): :func:`aerobat.lawdesign.project` within ±bound (per column).
-    Returns (G, M)."""
-    c = lifted.rows(measured_names(lifted))
-    return lawdesign.project(lifted, c, q, r_fdc, g0, bound, g_base, ftol=1e-10, maxfev=6000)
+    :func:`measured_names`): :func:`aerobat.lawdesign.project` within ±bound (per column, or
+    (n_f, k)). ``unit_mm`` (n_f,): each input's unit for the cost (r_fdc per unit², Bryson's
+    rule: its travel), default 1 mm. Returns (G, M)."""
+    c = lifted.rows(measured_names(lifted, measured))
+    unit = np.ones(lifted.b.shape[2]) if unit_mm is None else np.asarray(unit_mm, float)
+    per = unit[:, None]
+    g_n, m_cl = lawdesign.project(
+        in_units(lifted, unit),
+        c,
+        q,
+        r_fdc,
+        g0 / per,
+        np.broadcast_to(bound, g0.shape) / per,
+        None if g_base is None else g_base / per,
+        ftol=1e-10,
+        maxfev=6000,
+    )
+    return g_n * per, m_cl
+
+
+def in_units(lifted: lawdesign.Lifted, unit_mm: np.ndarray) -> lawdesign.Lifted:
+    """The lifted model with input j in units of unit_mm[j] mm (B's columns times it)."""
+    return lawdesign.Lifted(
+        a=lifted.a,
+        b=lifted.b * np.asarray(unit_mm, float)[None, None, :],
+        names=lifted.names,
+        input_names=lifted.input_names,
+        x=lifted.x,
+        scale=lifted.scale,
+    )
+
+
+def lateral_travel_mm(design: Design, model: dyn.Model) -> np.ndarray:
+    """Each FDC's travel (mm) left to the differential references: the room from l_ref,zp to
+    its nearer bound, less the share :data:`aerobat.stability.LINEAR_SHARE` the pitch law's
+    swing may take on the orbit (issue 19's K_c bound), (n_f,)."""
+    fdc = model.fdc
+    room = 1e3 * np.minimum(fdc[dyn.FDC_ZP] - fdc[dyn.FDC_MIN], fdc[dyn.FDC_MAX] - fdc[dyn.FDC_ZP])
+    return (1.0 - st.LINEAR_SHARE) * room
+
+
+def bryson(
+    names, travel_mm: np.ndarray, band=None
+) -> tuple[dict[str, float], np.ndarray, dict[str, np.ndarray]]:
+    """Bryson's rule for the lateral law: (q, unit_mm, bound).
+
+    q[name] = 1 / (band / scale)² per scaled state (the band: :data:`BAND`), each input in
+    units of its travel (r = 1 per unit², ``unit_mm`` = travel_mm), and the gain bound of
+    each measured column, mm per scaled unit: the gain at which the band's excursion alone
+    takes the whole travel, travel_mm / (band / scale) (n_f,)."""
+    band = BAND if band is None else band
+    q, bound = {}, {}
+    for name, sc in names:
+        x_max = band[name] / sc  # scaled
+        q[name] = 1.0 / x_max**2
+        bound[name] = np.asarray(travel_mm, float) / x_max
+    return q, np.asarray(travel_mm, float), bound
 
 
 def _labelled(values, vectors, names) -> list[dict]:
@@ -313,13 +390,15 @@ def synthesize_attitude(
     *,
     kc_mm_per_deg=None,
     pitch_ref_deg: float | None = None,
-    q_roll: float = 1.0,
-    q_yaw_rate: float = 1.0,
-    q_heading: float = 1.0,
-    heading: bool = False,
+    q_roll: float | None = None,
+    q_yaw_rate: float | None = None,
+    q_heading: float | None = None,
+    heading: bool = True,
+    measured: tuple[str, ...] = DEFAULT_MEASURED,
+    band: dict[str, float] | None = None,
     q_other: float = 1e-4,
-    r_fdc: float = 1e-3,
-    bound_mm_per_deg: float = 2.0,
+    r_fdc: float | None = None,
+    bound_mm_per_deg: float | None = None,
     refine: int = 4,
     aero_model: st.AeroModel | None = st.ANALYSIS_MODEL,
     pieces: int = st.PIECES,
@@ -339,15 +418,30 @@ def synthesize_attitude(
         The pitch column; None: :func:`aerobat.stability.synthesize_kc` designs it.
     q_roll, q_yaw_rate, q_heading, q_other, r_fdc
         LQR weights on the scaled roll (rad²), yaw rate ((rad/s / 0.1 ω)²) and heading (rad²),
-        every other lateral state, and each differential reference (mm²).
+        every other lateral state, and each differential reference (mm²). None (default):
+        Bryson's rule (:func:`bryson`): each state's weight 1 / :data:`BAND`², each reference
+        in units of its travel left by the pitch law (:func:`lateral_travel_mm`), r = 1 per
+        travel².
     heading
         Measure and hold the heading (the law's heading column; the lateral block then keeps
-        the heading ψ, neutral in open loop). False (default): roll and the rates only, whose
-        heading drifts. Experimental: at these weights the heading gain saturates the FDCs in
-        the standard crosswind (docs/attitude.md, issue 27).
+        the heading ψ, neutral in open loop; ψ_ref = 0, the heading the flight starts at).
+        False: no heading column, whose heading drifts.
+    measured
+        The lateral measurements (of :data:`LATERAL_MEASURED`), default
+        :data:`DEFAULT_MEASURED`: roll, yaw rate and the heading (where ``heading``).
+    band
+        Bryson's band (:data:`BAND`, SI) with these entries replaced.
     bound_mm_per_deg
         |G| bound of the roll and heading columns, mm/deg (the rate columns: the same per
-        deg/s × 0.1 ω/1).
+        deg/s × 0.1 ω/1). None (default): Bryson's, each FDC's travel over the band of each
+        column (:func:`bryson`).
+
+    Raises
+    ------
+    NotStabilisable
+        Where no lateral gain of the structure within the bound stabilises the orbit, predicted
+        or on the kernel's check (max |λ| ≥ 1), with the evidence (:func:`_no_lateral_gain`):
+        nothing is returned, so no gain file is written.
     """
     begin = time.perf_counter()
     say = progress or (lambda msg: None)
@@ -406,7 +500,10 @@ def synthesize_attitude(
         design, law_settings(search, 0 * pitch_only, pitch_ref), open_solved.wmap, workers
     )
     x_open = to_air(open_solved.wmap, open_solved.fp.x)
-    sym_law, full_law = air_maps(design, closed, sec, workers, heading=heading)
+    # the roll and yaw-rate columns on the map with the heading cyclic (a law that does not
+    # measure it leaves it neutral); the heading column after them, on the map that keeps it
+    sym_law, full_law = air_maps(design, closed, sec, workers, heading=False)
+    full_heading, x_heading = None, None
     x_sym = to_air(sec, solved.fp.x)
     e, _, _ = full_law.symmetry_bases()
     x_full = e @ x_sym
@@ -427,22 +524,38 @@ def synthesize_attitude(
     lifted = lateral_lifted(full_law, x_full, pieces=pieces, step=step)
     a_h, b_h = lifted.held()
     m = len(lifted.names)
-    q = q_other * np.eye(m)
-    q[lifted.names.index("roll"), lifted.names.index("roll")] += q_roll
-    q[lifted.names.index("yaw rate"), lifted.names.index("yaw rate")] += q_yaw_rate
-    if "yaw" in lifted.names:
-        q[lifted.names.index("yaw"), lifted.names.index("yaw")] += q_heading
-    k_full, _ = st.lqr(a_h, b_h, q, r_fdc * np.eye(n_f))
-    measured = measured_names(lifted)
-    c = lifted.rows(measured)
-    g0 = k_full @ c.T  # (n_f, k): the full-state gain's measured columns
+    measured = measured_names(lifted, measured if heading else [n for n in measured if n != "yaw"])
     omega = 2 * math.pi * base.control.flap_hz
     # mm per scaled unit: roll and heading rad (scale 1), rates rad/s (scale 0.1 ω)
     sc_of = {"roll": 1.0, "roll rate": 0.1 * omega, "yaw rate": 0.1 * omega, "yaw": 1.0}
     per_deg = np.array([sc_of[n] for n in measured]) * 180.0 / math.pi
-    bound = bound_mm_per_deg * per_deg
-    say("projection onto roll, roll rate and yaw rate")
-    g, m_cl = project_gain(lifted, q, r_fdc, g0, bound)
+    travel = lateral_travel_mm(design, full_law.packed.model)
+    band = {**BAND, **(band or {})}
+    q_b, unit, bound_b = bryson([(n, sc_of[n]) for n in ("roll", "yaw rate", "yaw")], travel, band)
+    weights = {
+        "roll": q_b["roll"] if q_roll is None else q_roll,
+        "yaw rate": q_b["yaw rate"] if q_yaw_rate is None else q_yaw_rate,
+        "yaw": q_b["yaw"] if q_heading is None else q_heading,
+    }
+    r_u = 1.0 if r_fdc is None else r_fdc  # per unit² of each input
+    unit = unit if r_fdc is None else np.ones(n_f)
+    q = q_other * np.eye(m)
+    for name, w in weights.items():
+        if name in lifted.names:
+            q[lifted.names.index(name), lifted.names.index(name)] += w
+    b_u = b_h * unit[None, :]
+    k_full, _ = st.lqr(a_h, b_u, q, r_u * np.eye(n_f))
+    c = lifted.rows(measured)
+    g0 = (k_full @ c.T) * unit[:, None]  # (n_f, k) mm: the full-state gain's measured columns
+    if bound_mm_per_deg is None:
+        bound = np.column_stack(
+            [bound_b[n] if n in bound_b else travel / (band[n] / sc_of[n]) for n in measured]
+        )
+    else:
+        bound = np.broadcast_to(bound_mm_per_deg * per_deg, (n_f, len(measured)))
+    say(f"projection onto {', '.join(measured)}")
+    proj = {"measured": measured, "unit_mm": unit}
+    g, m_cl = project_gain(lifted, q, r_u, g0, bound, **proj)
     # refined about the loop with the gain in the kernel (its law acting at every RK stage
     # inside the pieces' rollouts): the lifted model with δ held over a piece mispredicts the
     # law on the rates (docs/attitude.md), so each gain visited is linearised with itself in
@@ -450,52 +563,112 @@ def synthesize_attitude(
     # (REFINE_STEP), and the gain reported is the visited one of least exact LQR cost
     from scipy.linalg import solve_discrete_lyapunov
 
-    c_meas = c
+    def refined(base_mm, g, m_cl, cols, q_k, bound_k, kept: bool, about: str):
+        """(g, M, history, chosen, converged) of the refinement of the columns ``cols`` of
+        base_mm (the law of base_mm in the kernel's loop), from g and its prediction M."""
+        c_k = None
+        per_k = np.array([sc_of[n] for n in cols]) * 180.0 / math.pi
+        history, visited, converged = [], [], False
+        wmap = full_heading if kept else full_law
+        x_k = x_heading if kept else x_full
+        for it in range(max(1, refine)):
+            gain_v = with_lateral(base_mm, g / per_k, cols)
+            full_g = st.WingbeatMap(
+                design,
+                wmap.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_v))}),
+                symmetric=False,
+                workers=workers,
+                heading=kept,
+            )
+            full_g.adopt(full_law)
+            say(f"the lateral block, lifted, with the gain in the loop (refinement {it + 1})")
+            lifted_g = lateral_lifted(full_g, x_k, pieces=pieces, step=step)
+            c_k = lifted_g.rows(cols)
+            m_own = lifted_g.closed_loop(np.zeros((n_f, len(lifted_g.names))))
+            cost = float("inf")
+            if _rho(m_own) < 1.0:
+                gc = (g / unit[:, None]) @ c_k
+                cost = float(np.trace(solve_discrete_lyapunov(m_own.T, q_k + r_u * gc.T @ gc)))
+            visited.append((g, m_own, cost))
+            history.append(
+                {
+                    "columns": list(cols),
+                    "gain_mm": (g / per_k).tolist(),
+                    "predicted_max_abs": _rho(m_cl),
+                    "predicted_from": about,
+                    "exact_max_abs": _rho(m_own),
+                    "exact_cost": cost,
+                }
+            )
+            proj_k = {"measured": cols, "unit_mm": unit}
+            g_new, m_cl = project_gain(lifted_g, q_k, r_u, g, bound_k, g_base=g, **proj_k)
+            moved = float(np.max(np.abs(g_new - g)) / max(1e-12, np.max(np.abs(g))))
+            history[-1]["projection_moves"] = moved
+            if moved <= st.REFINED_GAIN:
+                converged = True
+                break
+            g = g + REFINE_STEP * (g_new - g)
+            m_cl = lifted_g.closed_loop((g - visited[-1][0]) @ c_k)
+            about = f"the loop of the gain before (refinement {it + 1})"
+        chosen = min(range(len(visited)), key=lambda i: (visited[i][2], _rho(visited[i][1])))
+        g, m_own, _ = visited[chosen]
+        return g, m_own, history, chosen, converged, with_lateral(base_mm, g / per_k, cols)
 
-    def exact_cost(g_v, m_v):
-        if _rho(m_v) >= 1.0:
-            return float("inf")
-        gc = g_v @ c_meas
-        return float(np.trace(solve_discrete_lyapunov(m_v.T, q + r_fdc * gc.T @ gc)))
-
-    history, visited = [], []
-    about = "the pitch law's loop (no lateral gain)"
-    converged = False
-    for it in range(max(1, refine)):
-        gain_mm = with_lateral(pitch_only, g / per_deg, measured)
-        full_g = st.WingbeatMap(
+    g, m_cl, history, best, converged, gain_mm = refined(
+        pitch_only, g, m_cl, measured, q, bound, False, "the pitch law's loop (no lateral gain)"
+    )
+    bound_json = {n: (bound[:, i] / per_deg[i]).tolist() for i, n in enumerate(measured)}
+    if _rho(m_cl) >= 1.0:
+        raise NotStabilisable(
+            _no_lateral_gain(design, a_h, b_h, _rho(a_h - b_u @ k_full), history, bound_json)
+        )
+    heading_json = None
+    if heading:
+        # the heading column about the loop of the roll and yaw-rate gain, the heading kept
+        # (neutral with that gain: |λ| = 1), its own LQR, projection and refinement
+        say("the heading column: the lateral block with the heading, lifted")
+        full_heading = st.WingbeatMap(
             design,
             full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
             symmetric=False,
             workers=workers,
-            heading=heading,
+            heading=True,
         )
-        full_g.adopt(full_law)
-        say(f"the lateral block, lifted, with the gain in the loop (refinement {it + 1})")
-        lifted_g = lateral_lifted(full_g, x_full, pieces=pieces, step=step)
-        m_own = lifted_g.closed_loop(np.zeros((n_f, m)))
-        visited.append((g, m_own, exact_cost(g, m_own)))
-        history.append(
-            {
-                "gain_mm": (g / per_deg).tolist(),
-                "predicted_max_abs": _rho(m_cl),
-                "predicted_from": about,
-                "exact_max_abs": _rho(m_own),
-                "exact_cost": visited[-1][2],
-            }
+        full_heading.adopt(full_law)
+        x_heading = full_heading.symmetry_bases()[0] @ x_sym
+        lifted_h = lateral_lifted(full_heading, x_heading, pieces=pieces, step=step)
+        q_h = q_other * np.eye(len(lifted_h.names))
+        for name, w in weights.items():
+            q_h[lifted_h.names.index(name), lifted_h.names.index(name)] += w
+        a_hh, b_hh = lifted_h.held()
+        k_h, _ = st.lqr(a_hh, b_hh * unit[None, :], q_h, r_u * np.eye(n_f))
+        cols_h = ("yaw",)
+        g0_h = (k_h @ lifted_h.rows(cols_h).T) * unit[:, None]
+        bound_h = bound_b["yaw"][:, None] if bound_mm_per_deg is None else bound[:, :1]
+        g_h, m_h = project_gain(lifted_h, q_h, r_u, g0_h, bound_h, measured=cols_h, unit_mm=unit)
+        g_h, m_cl, history_h, best_h, converged_h, gain_mm = refined(
+            gain_mm, g_h, m_h, cols_h, q_h, bound_h, True, "the loop of the gain above"
         )
-        g_new, m_cl = project_gain(lifted_g, q, r_fdc, g, bound, g_base=g)
-        moved = float(np.max(np.abs(g_new - g)) / max(1e-12, np.max(np.abs(g))))
-        history[-1]["projection_moves"] = moved
-        if moved <= st.REFINED_GAIN:
-            converged = True
-            break
-        g = g + REFINE_STEP * (g_new - g)
-        m_cl = lifted_g.closed_loop((g - visited[-1][0]) @ c_meas)
-        about = f"the loop of the gain before (refinement {it + 1})"
-    best = min(range(len(visited)), key=lambda i: visited[i][2])
-    g, m_cl = visited[best][0], visited[best][1]
-    gain_mm = with_lateral(pitch_only, g / per_deg, measured)
+        if _rho(m_cl) >= 1.0:
+            raise NotStabilisable(
+                _no_lateral_gain(
+                    design, a_hh, b_hh, _rho(a_hh - b_hh * unit @ k_h), history_h, bound_json
+                )
+            )
+        lam_h, sig_h = pbh(a_hh, b_hh)
+        heading_json = {
+            "history": history_h,
+            "chosen": best_h,
+            "converged": converged_h,
+            "with_roll_yaw_rate_gain_max_abs": _rho(a_hh),
+            "pbh": [
+                {"abs": float(abs(v)), "pbh_sigma": float(s_)}
+                for v, s_ in zip(lam_h, sig_h, strict=True)
+                if abs(v) >= 0.9
+            ],
+        }
+        measured = (*measured, *cols_h)
+        bound_json["yaw"] = (bound_h[:, 0] * math.pi / 180.0).tolist()
     pred_lat = np.linalg.eigvals(m_cl)
     pred_lat = pred_lat[np.argsort(-np.abs(pred_lat), kind="stable")]
     pred_long = None
@@ -550,7 +723,7 @@ def synthesize_attitude(
         "open_loop_longitudinal": _labelled(v_long, w_long, open_solved.wmap.names),
         "pitch_law_lateral_max_abs": _rho(lifted.closed_loop(np.zeros((n_f, m)))),
         "controllability": controllability,
-        "lqr_lateral_max_abs": _rho(a_h - b_h @ k_full),
+        "lqr_lateral_max_abs": _rho(a_h - b_u @ k_full),
         "predicted_lateral": [[float(v.real), float(v.imag)] for v in pred_lat],
         "predicted_longitudinal": None
         if pred_long is None
@@ -560,12 +733,17 @@ def synthesize_attitude(
         ),
         "uncontrollable": uncontrollable,
         "refinement": {"converged": converged, "history": history, "chosen": best},
+        "heading_column": heading_json,
         "weights": {
-            "q_roll": q_roll,
-            "q_yaw_rate": q_yaw_rate,
-            "q_heading": q_heading if heading else None,
+            "rule": "Bryson" if r_fdc is None else "given",
+            "q_roll": weights["roll"],
+            "q_yaw_rate": weights["yaw rate"],
+            "q_heading": weights["yaw"] if heading else None,
             "q_other": q_other,
-            "r_fdc_mm2": r_fdc,
+            "r_per_unit2": r_u,
+            "unit_mm": unit.tolist(),
+            "measured": list(measured),
+            "bound_mm_per_deg": bound_json,
         },
         "pieces": pieces,
         "kc_synthesis": None
@@ -593,6 +771,13 @@ def synthesize_attitude(
             if pred_long is None
             else abs(float(max(abs(v) for v in pred_long)) - comp_long),
         }
+        if max(comp_lat, comp_long) >= 1.0:
+            raise NotStabilisable(
+                f"design {design.name}: the gain predicted stable (max |λ| "
+                f"{data['predicted_max_abs']:.3f}) leaves the kernel's closed loop unstable: "
+                f"lateral |λ| {comp_lat:.3f}, longitudinal {comp_long:.3f} (orbit residual "
+                f"{check_json['orbit_residual']:.1e}). No gain written."
+            )
     data["wall_s"] = time.perf_counter() - begin
     gains = AttitudeGains(
         design.name,
@@ -615,6 +800,33 @@ def synthesize_attitude(
     )
     flown_map.adopt(full_law)
     return AttitudeSynthesis(gains, data, x_full, flown_map)
+
+
+def _no_lateral_gain(design, a_h, b_h, lqr_rho, history, bound_mm_per_deg) -> str:
+    """The one line that says why no lateral gain of the law's structure stabilises the orbit,
+    with the evidence: the worst unstable lateral mode and its PBH σ (0: no FDC moves it),
+    what full-state LQR reaches, the best |λ| the refinement reached and the gain's bound."""
+    values, sig = pbh(a_h, b_h)
+    worst = max(range(len(values)), key=lambda i: abs(values[i]))
+    best = min(h["exact_max_abs"] for h in history)
+    cols = ", ".join(
+        f"{n if n != 'yaw' else 'heading'} ≤ {max(v):.3g}" for n, v in bound_mm_per_deg.items()
+    )
+    if sig[worst] < 1e-6:
+        why = "no FDC moves that mode (uncontrollable)"
+    elif lqr_rho < 1.0:
+        why = (
+            f"the mode is controllable (full-state LQR reaches |λ| {lqr_rho:.3f}) but not by "
+            "the measured columns within the bound: wider FDC travel or a larger "
+            "--bound-mm-per-deg may"
+        )
+    else:
+        why = f"even full-state feedback within the inputs' cost reaches only |λ| {lqr_rho:.3f}"
+    return (
+        f"design {design.name}: no lateral gain stabilises the orbit (worst lateral mode |λ| "
+        f"{abs(values[worst]):.3f}, PBH σ {sig[worst]:.2g} scaled/mm); the best gain reached "
+        f"|λ| {best:.3f} with |K| [{cols}] mm/deg, mm/(deg/s); {why}. No gain written."
+    )
 
 
 def closed_loop_check(
@@ -741,13 +953,48 @@ def roll_of(r_wb: np.ndarray) -> np.ndarray:
     return so3_roll_of(r_wb)
 
 
+def law_saturation(traj: Trajectory) -> dict | None:
+    """Where the attitude law's l_ref,w = l_ref,zp,w + K_w (e_ref − e) (before the kernel's
+    clip, :func:`aerobat.control.fdc_references`) lies outside an FDC's bounds along a flight's
+    saved samples: the share of samples at which any FDC of either wing does, by FDC (either
+    wing), and the last such time (None: never). None for a flight without the attitude law."""
+    from aerobat.disturbance import flown_design
+    from aerobat.so3 import pitch_of, yaw_of
+
+    s = traj.settings
+    if s.control.controller != "attitude" or not traj["t"].size:
+        return None
+    m = S.pack_model(flown_design(traj), s).model
+    fdc, ref = m.fdc, m.s
+    r_wb, omega_b = traj["R_WB"], traj["omega_B"]
+    e = np.empty((len(r_wb), dyn.N_ATT))  # e_ref − e, as the kernel's
+    e[:, dyn.ATT_ROLL] = ref[dyn.S_ROLL_REF] - roll_of(r_wb)
+    e[:, dyn.ATT_PITCH] = ref[dyn.S_PITCH_REF] - pitch_of(r_wb)
+    e[:, dyn.ATT_ROLL_RATE] = -omega_b[:, 0]
+    e[:, dyn.ATT_PITCH_RATE] = -omega_b[:, 1]
+    e[:, dyn.ATT_YAW_RATE] = ref[dyn.S_YAW_RATE_REF] - omega_b[:, 2]
+    d_psi = ref[dyn.S_HEADING_REF] - yaw_of(r_wb)
+    e[:, dyn.ATT_HEADING] = d_psi - 2.0 * np.pi * np.floor((d_psi + np.pi) / (2.0 * np.pi))
+    out = np.zeros((len(r_wb), fdc.shape[1]), dtype=bool)
+    for side, zp in enumerate((dyn.FDC_ZP, dyn.FDC_ZP_R)):
+        k = fdc[dyn.FDC_K + side * dyn.N_ATT : dyn.FDC_K + (side + 1) * dyn.N_ATT]
+        l_w = fdc[zp][None, :] + e @ k
+        out |= (l_w < fdc[dyn.FDC_MIN][None, :]) | (l_w > fdc[dyn.FDC_MAX][None, :])
+    hit = np.any(out, axis=1)
+    return {
+        "fraction": float(np.mean(hit)),
+        "by_fdc": {n: float(v) for n, v in zip(traj.fdc_names, out.mean(axis=0), strict=True)},
+        "last_s": float(traj["t"][hit][-1]) if hit.any() else None,
+    }
+
+
 def attitude_metrics(traj: Trajectory, gust_s: float | None = None) -> dict:
     """The done-when's measures on a flight's wingbeat means: the largest |roll − φ_ref| and
     |pitch − θ_y,ref| (deg) from :data:`HOLD_FROM_S` and |yaw rate − r_ref| (rad/s) from
     :data:`YAW_FROM_S`, whether each is within its tolerance, and the heading and lateral
     drift at the end. With a gust at ``gust_s``: each signal's largest error after it and
     ``recovered_after_s``, the time from the gust's onset until the wingbeat means stay within
-    the tolerance (None: never)."""
+    the tolerance (None: never). ``saturation``: :func:`law_saturation`."""
     s = traj.settings
     ct = s.control
     period = 1.0 / ct.flap_hz
@@ -801,6 +1048,7 @@ def attitude_metrics(traj: Trajectory, gust_s: float | None = None) -> dict:
                 out[name]["recovered_after_s"] = None
             else:
                 out[name]["recovered_after_s"] = float(starts[bad[-1] + 1] - gust_s)
+    out["saturation"] = law_saturation(traj)
     out["heading_change_deg"] = float(heading_deg[-1] - heading_deg[0]) if t.size else 0.0
     out["lateral_drift_m"] = float(traj["x_W"][-1, 1] - traj["x_W"][0, 1])
     out["held"] = bool(held)

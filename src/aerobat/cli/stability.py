@@ -389,35 +389,56 @@ def synthesize_attitude_cmd(
         ),
     ] = None,
     q_roll: Annotated[
-        float, typer.Option("--q-roll", metavar="W", help="LQR weight on roll (rad²), > 0.")
-    ] = 1.0,
+        float | None,
+        typer.Option(
+            "--q-roll", metavar="W", help="LQR weight on roll (rad²), > 0 [Bryson: 1/(10°)²]."
+        ),
+    ] = None,
     q_yaw_rate: Annotated[
-        float,
+        float | None,
         typer.Option(
             "--q-yaw-rate",
             metavar="W",
-            help="LQR weight on the yaw rate in units of 0.1 ω, per (rad/s)² of it, > 0.",
+            help="LQR weight on the yaw rate in units of 0.1 ω, per (rad/s)² of it, > 0 "
+            "[Bryson: 1 rad/s].",
         ),
-    ] = 1.0,
+    ] = None,
     q_heading: Annotated[
-        float,
-        typer.Option("--q-heading", metavar="W", help="LQR weight on the heading (rad²), > 0."),
-    ] = 1.0,
+        float | None,
+        typer.Option(
+            "--q-heading",
+            metavar="W",
+            help="LQR weight on the heading (rad²), > 0 [Bryson: 1/(0.25 rad)²].",
+        ),
+    ] = None,
     heading: Annotated[
         bool,
         typer.Option(
             "--heading",
-            help="Measure and hold the heading too (a sixth column; experimental: at the "
-            "default weights its gain saturates the FDCs in the standard crosswind, "
-            "docs/attitude.md). Without it the heading drifts.",
+            help="Measure and hold the heading too (a sixth column, designed after the roll "
+            "and yaw-rate columns about their loop; ψ_ref the start's heading). In the "
+            "standard crosswind it brings the heading back, but not within 3° by 3 s "
+            "(docs/attitude.md). Without it the heading drifts.",
         ),
     ] = False,
     r_fdc: Annotated[
-        float,
+        float | None,
         typer.Option(
-            "--r-fdc", metavar="W", help="LQR weight on each differential reference (mm²), > 0."
+            "--r-fdc",
+            metavar="W",
+            help="LQR weight on each differential reference (mm²), > 0 [Bryson: each "
+            "reference per its travel left by the pitch law, weight 1].",
         ),
-    ] = 1e-3,
+    ] = None,
+    bound: Annotated[
+        float | None,
+        typer.Option(
+            "--bound-mm-per-deg",
+            metavar="B",
+            help="|K| bound of the roll and heading columns, mm/deg, > 0 (the yaw-rate "
+            "column's the same per deg/s × 0.1 ω) [Bryson: each FDC's travel over the band].",
+        ),
+    ] = None,
     aero_model: AeroModelOpt = "smooth",
     width: WidthOpt = None,
     no_check: Annotated[
@@ -448,7 +469,10 @@ def synthesize_attitude_cmd(
             (q_yaw_rate, "--q-yaw-rate", "a weight > 0"),
             (q_heading, "--q-heading", "a weight > 0 (rad²)"),
             (r_fdc, "--r-fdc", "a weight > 0 (mm²): the LQR needs a cost on the inputs"),
+            (bound, "--bound-mm-per-deg", "a bound > 0 in mm/deg"),
         ):
+            if value is None:
+                continue
             finite(value, flag, what)
             if value <= 0.0:
                 raise BadInput(f"{flag} {value:g}: give {what}")
@@ -468,6 +492,7 @@ def synthesize_attitude_cmd(
             q_heading=q_heading,
             heading=heading,
             r_fdc=r_fdc,
+            bound_mm_per_deg=bound,
             aero_model=None,
             check=not no_check,
         )
