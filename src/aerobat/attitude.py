@@ -1055,6 +1055,30 @@ def attitude_metrics(traj: Trajectory, gust_s: float | None = None) -> dict:
     return out
 
 
+def standard_settings(
+    gains: AttitudeGains,
+    settings: Settings | None = None,
+    *,
+    t_end_s: float = 10.0,
+    wind_m_s=CROSSWIND_M_S,
+    roll_deg: float = START_ROLL_DEG,
+    yaw_rate_rad_s: float = START_YAW_RATE_RAD_S,
+    pitch_deg: float | None = None,
+) -> Settings:
+    """The settings of the standard test of docs/attitude.md with the gain file's law: its
+    gait in the crosswind, from the rolled, yawing start, the start pitch the law's reference
+    unless given (:func:`attitude_flights`' closed loop)."""
+    start = {
+        "t_end_s": t_end_s,
+        "roll_deg": roll_deg,
+        "yaw_rate_rad_s": yaw_rate_rad_s,
+        "pitch_deg": gains.pitch_ref_deg if pitch_deg is None else pitch_deg,
+    }
+    return gains.apply(settings or Settings()).with_overrides(
+        sim=start, aero={"wind_m_s": tuple(wind_m_s)}
+    )
+
+
 def attitude_flights(
     design: Design | str,
     gains: AttitudeGains,
@@ -1080,14 +1104,15 @@ def attitude_flights(
     from concurrent.futures import ThreadPoolExecutor
 
     design = design if isinstance(design, Design) else load_design(design)
-    closed = gains.apply(settings or Settings())
-    start = {
-        "t_end_s": t_end_s,
-        "roll_deg": roll_deg,
-        "yaw_rate_rad_s": yaw_rate_rad_s,
-        "pitch_deg": gains.pitch_ref_deg if pitch_deg is None else pitch_deg,
-    }
-    closed = closed.with_overrides(sim=start, aero={"wind_m_s": tuple(wind_m_s)})
+    closed = standard_settings(
+        gains,
+        settings,
+        t_end_s=t_end_s,
+        wind_m_s=wind_m_s,
+        roll_deg=roll_deg,
+        yaw_rate_rad_s=yaw_rate_rad_s,
+        pitch_deg=pitch_deg,
+    )
     opened = closed.with_overrides(control={"controller": "open"})
     t0, dur, extra = gust
     gust_on = tuple(w + d for w, d in zip(wind_m_s, extra, strict=True))
