@@ -3,9 +3,9 @@ at its defaults on ``mimic`` — stable on the kernel's closed loop as predicted
 standard crosswind from the rolled, yawing start (docs/attitude.md) — and its refusal, with
 the controllability evidence and no gain file, where the FDCs lack the authority.
 
-The targets the synthesis does not meet yet (the heading back within 3° from 3 s with the
-heading column, no FDC at its bound during the start) are tests marked ``xfail(strict=True)``
-with the measured numbers: they fail today and will say so when they pass.
+The target the synthesis does not meet (no FDC at its bound during the start) is a test marked
+``xfail(strict=True)`` with the measured numbers: it fails today and will say so when it
+passes.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def test_the_synthesised_law_is_stable_on_the_kernels_closed_loop_as_predicted(s
     assert d["predicted_max_abs"] < 1.0
     # the heading is a state of the loop checked: the law measures it
     assert any(row[HEADING] != 0.0 for row in synthesis.gains.gain_mm)
-    assert d["weights"]["rule"] == "Bryson"
+    assert d["heading_column"]["history"], d["heading_column"]
 
 
 @pytest.mark.slow
@@ -83,37 +83,30 @@ def test_the_default_law_holds_roll_pitch_and_yaw_rate_in_the_crosswind(default_
 
 
 @pytest.mark.slow
-def test_the_heading_column_brings_the_heading_back_where_the_default_law_lets_it_drift(
-    default_flight, heading_flight
-):
-    """Measured: without the column the heading settles ~30° off, with it the final
-    wingbeat mean is back within 3° (by ~4.4 s), roll and pitch still within 3° from 2 s."""
+def test_the_default_law_lets_the_heading_drift(default_flight):
+    """It does not measure the heading: the crosswind start turns it ~20° for good."""
     assert not default_flight["heading_deg"]["within"]
     assert abs(default_flight["heading_deg"]["final_mean"]) > 10.0
+
+
+@pytest.mark.slow
+def test_with_the_heading_column_every_band_is_met_from_its_time(heading_flight):
+    """Roll and pitch within 3° from 2 s, the yaw rate within 0.1 rad/s and the heading within
+    3° of the start's from 3 s (measured: 1.55°, 1.05°, 0.090 rad/s, 2.95°: thin margins,
+    docs/attitude.md)."""
     mt = heading_flight
     assert mt["ok"], mt["reason"]
-    assert abs(mt["heading_deg"]["final_mean"]) < 3.0, mt["heading_deg"]
-    assert mt["roll_deg"]["within"] and mt["pitch_deg"]["within"], mt
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 27 open: with the heading column the heading is back within 3° only after "
-    "~4.4 s (7.5° from 3 s) and the yaw rate within 0.1 rad/s after ~3.6 s (docs/attitude.md)",
-)
-def test_with_the_heading_column_every_band_is_met_from_its_time(heading_flight):
-    mt = heading_flight
     for key in ("roll_deg", "pitch_deg", "yaw_rate_rad_s", "heading_deg"):
         assert mt[key]["within"], (key, mt[key])
+    assert mt["held"]
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 27 open: the crosswind start saturates the law for its first ~1 s (5–7 % "
-    "of the samples); laws of smaller gain that would not saturate roll over "
-    "(docs/attitude.md)",
+    reason="issue 27 open: the crosswind start saturates the law (5 % of the samples, to "
+    "0.65 s; with the heading column 8 %, to 1.74 s); laws of smaller gain that would not "
+    "saturate are unstable or roll over (docs/attitude.md)",
 )
 @pytest.mark.parametrize("flight", ["default_flight", "heading_flight"])
 def test_no_fdc_reaches_its_bound_in_the_crosswind_flight(flight, request):

@@ -80,18 +80,19 @@ START_ROLL_DEG = 10.0
 START_YAW_RATE_RAD_S = 1.0
 GUST = (4.0, 0.3, (0.0, 1.0, 0.0))  # start (s), duration (s), added wind (W, m/s)
 REFINE_STEP = 0.5  # of the way to the projection about the last gain's loop (damped)
-#: the band the law is built for (Bryson's rule, :func:`bryson`): the largest excursion of each
-#: lateral state (SI: rad, rad/s) that the law should meet with its differential references
-#: within their travel — the standard start's roll and yaw rate, and the heading error that
-#: start turns the robot through before the law brings it back (docs/attitude.md)
-BAND = {
-    "roll": math.radians(START_ROLL_DEG),
-    "roll rate": 2.0,  # rad/s: the wingbeat-mean roll rate of a 10° recovery in ~0.1 s
-    "yaw rate": START_YAW_RATE_RAD_S,
-    "yaw": 0.25,  # rad (14°): the heading error of the start (docs/attitude.md)
-}
+#: the excursion of each lateral state (SI: rad, rad/s) at which the heading column alone may
+#: take an FDC's whole travel (its gain bound, :func:`bryson`): the standard start's roll and
+#: yaw rate, and the heading error that start turns the robot through (0.3 rad measured: a
+#: wingbeat-mean peak of 17–36°, docs/attitude.md)
+BAND = {"roll": math.radians(START_ROLL_DEG), "yaw rate": START_YAW_RATE_RAD_S, "yaw": 0.3}
+#: the excursion at which each lateral state is weighed in the heading column's LQR (Bryson's
+#: weights, :func:`bryson`): the heading at its done-when tolerance (the band it must be back
+#: in), roll and yaw rate at the start's excursion (which the column must not add to); measured
+#: against weighing all three at their tolerances in docs/attitude.md
+TOLERANCE = {**BAND, "yaw": math.radians(HEADING_TOL_DEG)}
 #: the lateral measurements of the default law: roll, yaw rate and (``heading``) the heading;
-#: not the roll rate, whose feedback the lifted model mispredicts (docs/attitude.md)
+#: not the roll rate: its wingbeat oscillation (hundreds of deg/s when the wings differ) makes
+#: its feedback saturate the FDCs and the lifted model mispredict it (docs/attitude.md)
 DEFAULT_MEASURED = ("roll", "yaw rate", "yaw")
 
 
@@ -300,20 +301,21 @@ def lateral_travel_mm(design: Design, model: dyn.Model) -> np.ndarray:
 
 
 def bryson(
-    names, travel_mm: np.ndarray, band=None
+    names, travel_mm: np.ndarray, band=None, tolerance=None
 ) -> tuple[dict[str, float], np.ndarray, dict[str, np.ndarray]]:
-    """Bryson's rule for the lateral law: (q, unit_mm, bound).
+    """Bryson's rule for the heading column: (q, unit_mm, bound).
 
-    q[name] = 1 / (band / scale)² per scaled state (the band: :data:`BAND`), each input in
-    units of its travel (r = 1 per unit², ``unit_mm`` = travel_mm), and the gain bound of
-    each measured column, mm per scaled unit: the gain at which the band's excursion alone
-    takes the whole travel, travel_mm / (band / scale) (n_f,)."""
+    q[name] = 1 / (tolerance / scale)² per scaled state (:data:`TOLERANCE`), each input in
+    units of its travel (r = 1 per unit², ``unit_mm`` = travel_mm), and the gain bound of each
+    column, mm per scaled unit: the gain at which the start's excursion (:data:`BAND`) alone
+    takes the whole travel, travel_mm / (band / scale) (n_f,). ``names``: (name, scale) of
+    the states."""
     band = BAND if band is None else band
+    tolerance = TOLERANCE if tolerance is None else tolerance
     q, bound = {}, {}
     for name, sc in names:
-        x_max = band[name] / sc  # scaled
-        q[name] = 1.0 / x_max**2
-        bound[name] = np.asarray(travel_mm, float) / x_max
+        q[name] = 1.0 / (tolerance[name] / sc) ** 2
+        bound[name] = np.asarray(travel_mm, float) / (band[name] / sc)
     return q, np.asarray(travel_mm, float), bound
 
 
@@ -390,15 +392,16 @@ def synthesize_attitude(
     *,
     kc_mm_per_deg=None,
     pitch_ref_deg: float | None = None,
-    q_roll: float | None = None,
-    q_yaw_rate: float | None = None,
+    q_roll: float = 1.0,
+    q_yaw_rate: float = 1.0,
     q_heading: float | None = None,
-    heading: bool = True,
+    heading: bool = False,
     measured: tuple[str, ...] = DEFAULT_MEASURED,
     band: dict[str, float] | None = None,
+    tolerance: dict[str, float] | None = None,
     q_other: float = 1e-4,
-    r_fdc: float | None = None,
-    bound_mm_per_deg: float | None = None,
+    r_fdc: float = 1e-3,
+    bound_mm_per_deg: float = 2.0,
     refine: int = 4,
     aero_model: st.AeroModel | None = st.ANALYSIS_MODEL,
     pieces: int = st.PIECES,
@@ -416,25 +419,25 @@ def synthesize_attitude(
         irrelevant to the orbit (module docstring) and is dropped for the orbit search.
     kc_mm_per_deg, pitch_ref_deg
         The pitch column; None: :func:`aerobat.stability.synthesize_kc` designs it.
-    q_roll, q_yaw_rate, q_heading, q_other, r_fdc
-        LQR weights on the scaled roll (rad²), yaw rate ((rad/s / 0.1 ω)²) and heading (rad²),
-        every other lateral state, and each differential reference (mm²). None (default):
-        Bryson's rule (:func:`bryson`): each state's weight 1 / :data:`BAND`², each reference
-        in units of its travel left by the pitch law (:func:`lateral_travel_mm`), r = 1 per
-        travel².
+    q_roll, q_yaw_rate, q_other, r_fdc
+        LQR weights of the roll and yaw-rate columns on the scaled roll (rad²) and yaw rate
+        ((rad/s / 0.1 ω)²), every other lateral state, and each differential reference (mm²).
     heading
-        Measure and hold the heading (the law's heading column; the lateral block then keeps
-        the heading ψ, neutral in open loop; ψ_ref = 0, the heading the flight starts at).
-        False: no heading column, whose heading drifts.
+        Measure and hold the heading too (the law's heading column, designed after the roll
+        and yaw-rate columns, about their loop, on the lateral block that keeps the heading ψ;
+        ψ_ref = 0, the heading the flight starts at). False (default): no heading column, the
+        heading drifts.
+    q_heading, band
+        The heading column's LQR by Bryson's rule (:func:`bryson`): the band of the start
+        (:data:`BAND`, SI; ``band`` replaces entries), each reference in units of its travel
+        left by the pitch law (:func:`lateral_travel_mm`); ``q_heading`` replaces the
+        heading's weight 1 / band².
     measured
         The lateral measurements (of :data:`LATERAL_MEASURED`), default
-        :data:`DEFAULT_MEASURED`: roll, yaw rate and the heading (where ``heading``).
-    band
-        Bryson's band (:data:`BAND`, SI) with these entries replaced.
+        :data:`DEFAULT_MEASURED`: roll and yaw rate (and the heading where ``heading``).
     bound_mm_per_deg
-        |G| bound of the roll and heading columns, mm/deg (the rate columns: the same per
-        deg/s × 0.1 ω/1). None (default): Bryson's, each FDC's travel over the band of each
-        column (:func:`bryson`).
+        |G| bound of the roll column, mm/deg (the rate columns: the same per deg/s); the
+        heading column's is Bryson's.
 
     Raises
     ------
@@ -524,38 +527,20 @@ def synthesize_attitude(
     lifted = lateral_lifted(full_law, x_full, pieces=pieces, step=step)
     a_h, b_h = lifted.held()
     m = len(lifted.names)
-    measured = measured_names(lifted, measured if heading else [n for n in measured if n != "yaw"])
+    measured = measured_names(lifted, measured)  # the heading cyclic here: not "yaw"
     omega = 2 * math.pi * base.control.flap_hz
     # mm per scaled unit: roll and heading rad (scale 1), rates rad/s (scale 0.1 ω)
     sc_of = {"roll": 1.0, "roll rate": 0.1 * omega, "yaw rate": 0.1 * omega, "yaw": 1.0}
     per_deg = np.array([sc_of[n] for n in measured]) * 180.0 / math.pi
-    travel = lateral_travel_mm(design, full_law.packed.model)
-    band = {**BAND, **(band or {})}
-    q_b, unit, bound_b = bryson([(n, sc_of[n]) for n in ("roll", "yaw rate", "yaw")], travel, band)
-    weights = {
-        "roll": q_b["roll"] if q_roll is None else q_roll,
-        "yaw rate": q_b["yaw rate"] if q_yaw_rate is None else q_yaw_rate,
-        "yaw": q_b["yaw"] if q_heading is None else q_heading,
-    }
-    r_u = 1.0 if r_fdc is None else r_fdc  # per unit² of each input
-    unit = unit if r_fdc is None else np.ones(n_f)
     q = q_other * np.eye(m)
-    for name, w in weights.items():
-        if name in lifted.names:
-            q[lifted.names.index(name), lifted.names.index(name)] += w
-    b_u = b_h * unit[None, :]
-    k_full, _ = st.lqr(a_h, b_u, q, r_u * np.eye(n_f))
+    for name, w in (("roll", q_roll), ("yaw rate", q_yaw_rate)):
+        q[lifted.names.index(name), lifted.names.index(name)] += w
+    k_full, _ = st.lqr(a_h, b_h, q, r_fdc * np.eye(n_f))
     c = lifted.rows(measured)
-    g0 = (k_full @ c.T) * unit[:, None]  # (n_f, k) mm: the full-state gain's measured columns
-    if bound_mm_per_deg is None:
-        bound = np.column_stack(
-            [bound_b[n] if n in bound_b else travel / (band[n] / sc_of[n]) for n in measured]
-        )
-    else:
-        bound = np.broadcast_to(bound_mm_per_deg * per_deg, (n_f, len(measured)))
+    g0 = k_full @ c.T  # (n_f, k): the full-state gain's measured columns
+    bound = np.broadcast_to(bound_mm_per_deg * per_deg, (n_f, len(measured)))
     say(f"projection onto {', '.join(measured)}")
-    proj = {"measured": measured, "unit_mm": unit}
-    g, m_cl = project_gain(lifted, q, r_u, g0, bound, **proj)
+    g, m_cl = project_gain(lifted, q, r_fdc, g0, bound, measured=measured)
     # refined about the loop with the gain in the kernel (its law acting at every RK stage
     # inside the pieces' rollouts): the lifted model with δ held over a piece mispredicts the
     # law on the rates (docs/attitude.md), so each gain visited is linearised with itself in
@@ -563,7 +548,7 @@ def synthesize_attitude(
     # (REFINE_STEP), and the gain reported is the visited one of least exact LQR cost
     from scipy.linalg import solve_discrete_lyapunov
 
-    def refined(base_mm, g, m_cl, cols, q_k, bound_k, kept: bool, about: str):
+    def refined(base_mm, g, m_cl, cols, q_k, r_k, unit_k, bound_k, kept: bool, about: str):
         """(g, M, history, chosen, converged) of the refinement of the columns ``cols`` of
         base_mm (the law of base_mm in the kernel's loop), from g and its prediction M."""
         c_k = None
@@ -587,8 +572,8 @@ def synthesize_attitude(
             m_own = lifted_g.closed_loop(np.zeros((n_f, len(lifted_g.names))))
             cost = float("inf")
             if _rho(m_own) < 1.0:
-                gc = (g / unit[:, None]) @ c_k
-                cost = float(np.trace(solve_discrete_lyapunov(m_own.T, q_k + r_u * gc.T @ gc)))
+                gc = (g / unit_k[:, None]) @ c_k
+                cost = float(np.trace(solve_discrete_lyapunov(m_own.T, q_k + r_k * gc.T @ gc)))
             visited.append((g, m_own, cost))
             history.append(
                 {
@@ -600,8 +585,8 @@ def synthesize_attitude(
                     "exact_cost": cost,
                 }
             )
-            proj_k = {"measured": cols, "unit_mm": unit}
-            g_new, m_cl = project_gain(lifted_g, q_k, r_u, g, bound_k, g_base=g, **proj_k)
+            proj_k = {"measured": cols, "unit_mm": unit_k}
+            g_new, m_cl = project_gain(lifted_g, q_k, r_k, g, bound_k, g_base=g, **proj_k)
             moved = float(np.max(np.abs(g_new - g)) / max(1e-12, np.max(np.abs(g))))
             history[-1]["projection_moves"] = moved
             if moved <= st.REFINED_GAIN:
@@ -615,12 +600,21 @@ def synthesize_attitude(
         return g, m_own, history, chosen, converged, with_lateral(base_mm, g / per_k, cols)
 
     g, m_cl, history, best, converged, gain_mm = refined(
-        pitch_only, g, m_cl, measured, q, bound, False, "the pitch law's loop (no lateral gain)"
+        pitch_only,
+        g,
+        m_cl,
+        measured,
+        q,
+        r_fdc,
+        np.ones(n_f),
+        bound,
+        False,
+        "the pitch law's loop (no lateral gain)",
     )
     bound_json = {n: (bound[:, i] / per_deg[i]).tolist() for i, n in enumerate(measured)}
     if _rho(m_cl) >= 1.0:
         raise NotStabilisable(
-            _no_lateral_gain(design, a_h, b_h, _rho(a_h - b_u @ k_full), history, bound_json)
+            _no_lateral_gain(design, a_h, b_h, _rho(a_h - b_h @ k_full), history, bound_json)
         )
     heading_json = None
     if heading:
@@ -637,26 +631,35 @@ def synthesize_attitude(
         full_heading.adopt(full_law)
         x_heading = full_heading.symmetry_bases()[0] @ x_sym
         lifted_h = lateral_lifted(full_heading, x_heading, pieces=pieces, step=step)
+        # Bryson's rule (:func:`bryson`): the band of the start, each reference per its
+        # travel left by the pitch law, the column bounded so that the band's heading error
+        # alone takes that travel
+        travel = lateral_travel_mm(design, full_law.packed.model)
+        names_h = [(n, sc_of[n]) for n in ("roll", "yaw rate", "yaw")]
+        q_b, unit, bound_b = bryson(names_h, travel, {**BAND, **(band or {})}, tolerance)
+        if q_heading is not None:
+            q_b["yaw"] = q_heading
         q_h = q_other * np.eye(len(lifted_h.names))
-        for name, w in weights.items():
+        for name, w in q_b.items():
             q_h[lifted_h.names.index(name), lifted_h.names.index(name)] += w
         a_hh, b_hh = lifted_h.held()
-        k_h, _ = st.lqr(a_hh, b_hh * unit[None, :], q_h, r_u * np.eye(n_f))
+        k_h, _ = st.lqr(a_hh, b_hh * unit[None, :], q_h, np.eye(n_f))
         cols_h = ("yaw",)
         g0_h = (k_h @ lifted_h.rows(cols_h).T) * unit[:, None]
-        bound_h = bound_b["yaw"][:, None] if bound_mm_per_deg is None else bound[:, :1]
-        g_h, m_h = project_gain(lifted_h, q_h, r_u, g0_h, bound_h, measured=cols_h, unit_mm=unit)
+        bound_h = bound_b["yaw"][:, None]
+        g_h, m_h = project_gain(lifted_h, q_h, 1.0, g0_h, bound_h, measured=cols_h, unit_mm=unit)
         g_h, m_cl, history_h, best_h, converged_h, gain_mm = refined(
-            gain_mm, g_h, m_h, cols_h, q_h, bound_h, True, "the loop of the gain above"
+            gain_mm, g_h, m_h, cols_h, q_h, 1.0, unit, bound_h, True, "the loop of the gain above"
         )
         if _rho(m_cl) >= 1.0:
             raise NotStabilisable(
                 _no_lateral_gain(
-                    design, a_hh, b_hh, _rho(a_hh - b_hh * unit @ k_h), history_h, bound_json
+                    design, a_hh, b_hh, _rho(a_hh - (b_hh * unit) @ k_h), history_h, bound_json
                 )
             )
         lam_h, sig_h = pbh(a_hh, b_hh)
         heading_json = {
+            "weights": {"q": q_b, "r_per_travel2": 1.0, "travel_mm": travel.tolist()},
             "history": history_h,
             "chosen": best_h,
             "converged": converged_h,
@@ -723,7 +726,7 @@ def synthesize_attitude(
         "open_loop_longitudinal": _labelled(v_long, w_long, open_solved.wmap.names),
         "pitch_law_lateral_max_abs": _rho(lifted.closed_loop(np.zeros((n_f, m)))),
         "controllability": controllability,
-        "lqr_lateral_max_abs": _rho(a_h - b_u @ k_full),
+        "lqr_lateral_max_abs": _rho(a_h - b_h @ k_full),
         "predicted_lateral": [[float(v.real), float(v.imag)] for v in pred_lat],
         "predicted_longitudinal": None
         if pred_long is None
@@ -735,14 +738,13 @@ def synthesize_attitude(
         "refinement": {"converged": converged, "history": history, "chosen": best},
         "heading_column": heading_json,
         "weights": {
-            "rule": "Bryson" if r_fdc is None else "given",
-            "q_roll": weights["roll"],
-            "q_yaw_rate": weights["yaw rate"],
-            "q_heading": weights["yaw"] if heading else None,
+            "q_roll": q_roll,
+            "q_yaw_rate": q_yaw_rate,
+            "q_heading": None if heading_json is None else heading_json["weights"]["q"]["yaw"],
             "q_other": q_other,
-            "r_per_unit2": r_u,
-            "unit_mm": unit.tolist(),
+            "r_fdc_mm2": r_fdc,
             "measured": list(measured),
+            "heading_column": None if heading_json is None else "Bryson (heading_column)",
             "bound_mm_per_deg": bound_json,
         },
         "pieces": pieces,

@@ -389,26 +389,23 @@ def synthesize_attitude_cmd(
         ),
     ] = None,
     q_roll: Annotated[
-        float | None,
-        typer.Option(
-            "--q-roll", metavar="W", help="LQR weight on roll (rad²), > 0 [Bryson: 1/(10°)²]."
-        ),
-    ] = None,
+        float, typer.Option("--q-roll", metavar="W", help="LQR weight on roll (rad²), > 0.")
+    ] = 1.0,
     q_yaw_rate: Annotated[
-        float | None,
+        float,
         typer.Option(
             "--q-yaw-rate",
             metavar="W",
-            help="LQR weight on the yaw rate in units of 0.1 ω, per (rad/s)² of it, > 0 "
-            "[Bryson: 1 rad/s].",
+            help="LQR weight on the yaw rate in units of 0.1 ω, per (rad/s)² of it, > 0.",
         ),
-    ] = None,
+    ] = 1.0,
     q_heading: Annotated[
         float | None,
         typer.Option(
             "--q-heading",
             metavar="W",
-            help="LQR weight on the heading (rad²), > 0 [Bryson: 1/(0.25 rad)²].",
+            help="LQR weight on the heading (rad²), > 0 [Bryson's: 1/(0.25 rad)², each "
+            "reference per its travel left by the pitch law].",
         ),
     ] = None,
     heading: Annotated[
@@ -422,23 +419,20 @@ def synthesize_attitude_cmd(
         ),
     ] = False,
     r_fdc: Annotated[
-        float | None,
+        float,
         typer.Option(
-            "--r-fdc",
-            metavar="W",
-            help="LQR weight on each differential reference (mm²), > 0 [Bryson: each "
-            "reference per its travel left by the pitch law, weight 1].",
+            "--r-fdc", metavar="W", help="LQR weight on each differential reference (mm²), > 0."
         ),
-    ] = None,
+    ] = 1e-3,
     bound: Annotated[
-        float | None,
+        float,
         typer.Option(
             "--bound-mm-per-deg",
             metavar="B",
-            help="|K| bound of the roll and heading columns, mm/deg, > 0 (the yaw-rate "
-            "column's the same per deg/s × 0.1 ω) [Bryson: each FDC's travel over the band].",
+            help="|K| bound of the roll column, mm/deg, and of the yaw-rate column, "
+            "mm/(deg/s), > 0 (the heading column's: Bryson's, from each FDC's travel).",
         ),
-    ] = None,
+    ] = 2.0,
     aero_model: AeroModelOpt = "smooth",
     width: WidthOpt = None,
     no_check: Annotated[
