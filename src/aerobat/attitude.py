@@ -28,16 +28,20 @@ The synthesis (:func:`synthesize_attitude`)
    orbit of that closed loop (continued along the gain from the open-loop orbit).
 2. Lateral: the lifted linearisation of the lateral block about that orbit
    (:func:`lateral_lifted`, ``pieces`` per wingbeat, δ held over each piece), the discrete LQR
-   of the per-wingbeat model, projected onto the measured structure δ = −G [φ, p, r]
-   (:func:`project_gain`: the gain that minimises the lifted closed loop's LQR cost), then once
-   more about the loop with that gain in the kernel (the prediction is then made with the law
-   acting at every RK stage inside the pieces' rollouts).
+   of the per-wingbeat model, projected onto the measured structure δ = −G [φ, r]
+   (:data:`DEFAULT_MEASURED`; :func:`project_gain`: the gain that minimises the lifted closed
+   loop's LQR cost), then refined about the loop with that gain in the kernel (the prediction
+   is then made with the law acting at every RK stage inside the pieces' rollouts).
+   With ``heading``: the heading column after them, about their loop, on the map that keeps
+   the heading, by Bryson's rule (:func:`bryson`), refined the same way.
 3. Controllability (:func:`controllability`): for every lateral and longitudinal multiplier
    λ, σ_min([λI − A, B]) of the per-wingbeat model in scaled units (the PBH test: 0 means no
    input moves that mode), and the singular values of the one-wingbeat reachability matrix of
    the lifted model.
 4. The check (``check``): the kernel's closed loop with the whole law — its orbit and
    multipliers by :func:`aerobat.stability.stability`, the issue-19 computation.
+5. No stabilising gain (predicted or checked max |λ| ≥ 1): :class:`NotStabilisable`, with the
+   controllability evidence (:func:`_no_lateral_gain`).
 """
 
 from __future__ import annotations
@@ -82,8 +86,8 @@ GUST = (4.0, 0.3, (0.0, 1.0, 0.0))  # start (s), duration (s), added wind (W, m/
 REFINE_STEP = 0.5  # of the way to the projection about the last gain's loop (damped)
 #: the excursion of each lateral state (SI: rad, rad/s) at which the heading column alone may
 #: take an FDC's whole travel (its gain bound, :func:`bryson`): the standard start's roll and
-#: yaw rate, and the heading error that start turns the robot through (0.3 rad measured: a
-#: wingbeat-mean peak of 17–36°, docs/attitude.md)
+#: yaw rate, and the heading error that start turns the robot through (0.3 rad = 17°; the
+#: wingbeat-mean peaks measured: 15–26°, docs/attitude.md)
 BAND = {"roll": math.radians(START_ROLL_DEG), "yaw rate": START_YAW_RATE_RAD_S, "yaw": 0.3}
 #: the excursion at which each lateral state is weighed in the heading column's LQR (Bryson's
 #: weights, :func:`bryson`): the heading at its done-when tolerance (the band it must be back

@@ -413,9 +413,10 @@ def synthesize_attitude_cmd(
         typer.Option(
             "--heading",
             help="Measure and hold the heading too (a sixth column, designed after the roll "
-            "and yaw-rate columns about their loop; ψ_ref the start's heading). In the "
-            "standard crosswind it brings the heading back, but not within 3° by 3 s "
-            "(docs/attitude.md). Without it the heading drifts.",
+            "and yaw-rate columns about their loop by Bryson's rule; ψ_ref the start's "
+            "heading). On mimic's nominal gait in the standard crosswind the heading is back "
+            "within 3° from 3 s; the start still saturates the FDCs (docs/attitude.md). "
+            "Without it the heading drifts.",
         ),
     ] = False,
     r_fdc: Annotated[
