@@ -360,8 +360,9 @@ ATTITUDE_SYNTHESIS = {
     "uncontrollable": ("", "modes with |λ| ≥ 1 that no input moves (PBH σ below 1e-6)"),
     "closed_loop_check": ("", "the kernel's closed loop with the gain (stability, issue 19)"),
     "agreement": ("1", "|max |λ| predicted − computed|, lateral and longitudinal"),
-    "weights": ("", "the LQR weights (scaled states², mm²)"),
+    "weights": ("", "the LQR weights (scaled states², mm²), the measured columns and bounds"),
     "refinement": ("", "each projection's gain, prediction and its loop's own lifted |λ|"),
+    "heading_column": ("", "the heading column's design (its weights, refinement, PBH); None"),
     "pieces": ("1", "sub-sections per wingbeat of the lifted linearisation"),
     "wall_s": ("s", "wall time"),
 }
