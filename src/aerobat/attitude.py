@@ -94,10 +94,11 @@ BAND = {"roll": math.radians(START_ROLL_DEG), "yaw rate": START_YAW_RATE_RAD_S, 
 #: in), roll and yaw rate at the start's excursion (which the column must not add to); measured
 #: against weighing all three at their tolerances in docs/attitude.md
 TOLERANCE = {**BAND, "yaw": math.radians(HEADING_TOL_DEG)}
-#: the lateral measurements of the default law: roll, yaw rate and (``heading``) the heading;
-#: not the roll rate: its wingbeat oscillation (hundreds of deg/s when the wings differ) makes
-#: its feedback saturate the FDCs and the lifted model mispredict it (docs/attitude.md)
-DEFAULT_MEASURED = ("roll", "yaw rate", "yaw")
+#: the lateral measurements of the default law: roll and yaw rate (the heading with
+#: ``heading``); not the roll rate: its wingbeat oscillation (hundreds of deg/s when the wings
+#: differ) makes its feedback saturate the FDCs and the lifted model mispredict it
+#: (docs/attitude.md)
+DEFAULT_MEASURED = ("roll", "yaw rate")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -432,14 +433,15 @@ def synthesize_attitude(
         and yaw-rate columns, about their loop, on the lateral block that keeps the heading ψ;
         ψ_ref = 0, the heading the flight starts at). False (default): no heading column, the
         heading drifts.
-    q_heading, band
-        The heading column's LQR by Bryson's rule (:func:`bryson`): the band of the start
-        (:data:`BAND`, SI; ``band`` replaces entries), each reference in units of its travel
-        left by the pitch law (:func:`lateral_travel_mm`); ``q_heading`` replaces the
-        heading's weight 1 / band².
+    q_heading, band, tolerance
+        The heading column's LQR by Bryson's rule (:func:`bryson`): each state weighed at its
+        :data:`TOLERANCE` (SI; ``tolerance`` replaces it), each reference in units of its
+        travel left by the pitch law (:func:`lateral_travel_mm`), the column bounded by that
+        travel over the start's heading error (:data:`BAND`; ``band`` replaces entries);
+        ``q_heading`` replaces the heading's weight 1 / (3°)².
     measured
-        The lateral measurements (of :data:`LATERAL_MEASURED`), default
-        :data:`DEFAULT_MEASURED`: roll and yaw rate (and the heading where ``heading``).
+        The lateral measurements of the columns designed first (of :data:`LATERAL_MEASURED`
+        but the heading, which ``heading`` adds), default :data:`DEFAULT_MEASURED`.
     bound_mm_per_deg
         |G| bound of the roll column, mm/deg (the rate columns: the same per deg/s); the
         heading column's is Bryson's.
@@ -556,7 +558,6 @@ def synthesize_attitude(
     def refined(base_mm, g, m_cl, cols, q_k, r_k, unit_k, bound_k, kept: bool, about: str):
         """(g, M, history, chosen, converged) of the refinement of the columns ``cols`` of
         base_mm (the law of base_mm in the kernel's loop), from g and its prediction M."""
-        c_k = None
         per_k = np.array([sc_of[n] for n in cols]) * 180.0 / math.pi
         history, visited, converged = [], [], False
         wmap = full_heading if kept else full_law
@@ -636,9 +637,9 @@ def synthesize_attitude(
         full_heading.adopt(full_law)
         x_heading = full_heading.symmetry_bases()[0] @ x_sym
         lifted_h = lateral_lifted(full_heading, x_heading, pieces=pieces, step=step)
-        # Bryson's rule (:func:`bryson`): the band of the start, each reference per its
-        # travel left by the pitch law, the column bounded so that the band's heading error
-        # alone takes that travel
+        # Bryson's rule (:func:`bryson`): each state weighed at its tolerance, each reference
+        # per its travel left by the pitch law, the column bounded so that the start's
+        # heading error alone takes that travel
         travel = lateral_travel_mm(design, full_law.packed.model)
         names_h = [(n, sc_of[n]) for n in ("roll", "yaw rate", "yaw")]
         q_b, unit, bound_b = bryson(names_h, travel, {**BAND, **(band or {})}, tolerance)
