@@ -28,16 +28,20 @@ The synthesis (:func:`synthesize_attitude`)
    orbit of that closed loop (continued along the gain from the open-loop orbit).
 2. Lateral: the lifted linearisation of the lateral block about that orbit
    (:func:`lateral_lifted`, ``pieces`` per wingbeat, δ held over each piece), the discrete LQR
-   of the per-wingbeat model, projected onto the measured structure δ = −G [φ, p, r]
-   (:func:`project_gain`: the gain that minimises the lifted closed loop's LQR cost), then once
-   more about the loop with that gain in the kernel (the prediction is then made with the law
-   acting at every RK stage inside the pieces' rollouts).
+   of the per-wingbeat model, projected onto the measured structure δ = −G [φ, r]
+   (:data:`DEFAULT_MEASURED`; :func:`project_gain`: the gain that minimises the lifted closed
+   loop's LQR cost), then refined about the loop with that gain in the kernel (the prediction
+   is then made with the law acting at every RK stage inside the pieces' rollouts).
+   With ``heading``: the heading column after them, about their loop, on the map that keeps
+   the heading, by Bryson's rule (:func:`bryson`), refined the same way.
 3. Controllability (:func:`controllability`): for every lateral and longitudinal multiplier
    λ, σ_min([λI − A, B]) of the per-wingbeat model in scaled units (the PBH test: 0 means no
    input moves that mode), and the singular values of the one-wingbeat reachability matrix of
    the lifted model.
 4. The check (``check``): the kernel's closed loop with the whole law — its orbit and
    multipliers by :func:`aerobat.stability.stability`, the issue-19 computation.
+5. No stabilising gain (predicted or checked max |λ| ≥ 1): :class:`NotStabilisable`, with the
+   controllability evidence (:func:`_no_lateral_gain`).
 """
 
 from __future__ import annotations
@@ -52,10 +56,11 @@ from aerobat import dynamics as dyn
 from aerobat import floquet, lawdesign, pitchlaw
 from aerobat import sim as S
 from aerobat import wingbeat as wb
-from aerobat.design import Design, DesignError, load_design
+from aerobat.design import Design, DesignError, as_design
 from aerobat.design.settings import Settings
 from aerobat.flight import Trajectory, _split
 from aerobat.gains import AttitudeGains, design_sha256
+from aerobat.outcome import NotStabilisable
 from aerobat.sim import ATTITUDE_STATES
 from aerobat.so3 import roll_of
 from aerobat.stability import mode_label
@@ -81,6 +86,21 @@ START_ROLL_DEG = 10.0
 START_YAW_RATE_RAD_S = 1.0
 GUST = (4.0, 0.3, (0.0, 1.0, 0.0))  # start (s), duration (s), added wind (W, m/s)
 REFINE_STEP = 0.5  # of the way to the projection about the last gain's loop (damped)
+#: the excursion of each lateral state (SI: rad, rad/s) at which the heading column alone may
+#: take an FDC's whole travel (its gain bound, :func:`bryson`): the standard start's roll and
+#: yaw rate, and the heading error that start turns the robot through (0.3 rad = 17°; the
+#: wingbeat-mean peaks measured: 15–26°, docs/attitude.md)
+BAND = {"roll": math.radians(START_ROLL_DEG), "yaw rate": START_YAW_RATE_RAD_S, "yaw": 0.3}
+#: the excursion at which each lateral state is weighed in the heading column's LQR (Bryson's
+#: weights, :func:`bryson`): the heading at its done-when tolerance (the band it must be back
+#: in), roll and yaw rate at the start's excursion (which the column must not add to); measured
+#: against weighing all three at their tolerances in docs/attitude.md
+TOLERANCE = {**BAND, "yaw": math.radians(HEADING_TOL_DEG)}
+#: the lateral measurements of the default law: roll and yaw rate (the heading with
+#: ``heading``); not the roll rate: its wingbeat oscillation (hundreds of deg/s when the wings
+#: differ) makes its feedback saturate the FDCs and the lifted model mispredict it
+#: (docs/attitude.md)
+DEFAULT_MEASURED = ("roll", "yaw rate")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -157,10 +177,17 @@ def scaled_residual(wmap: wb.WingbeatMap, x: np.ndarray) -> float:
 LateralLifted = lawdesign.Lifted
 
 
-def measured_names(lifted: lawdesign.Lifted) -> tuple[str, ...]:
-    """The states of the lateral block the law measures: :data:`LATERAL_MEASURED` that the map
-    keeps (the heading only where the map keeps it)."""
-    return tuple(n for n in LATERAL_MEASURED if n in lifted.names)
+def measured_names(lifted: lawdesign.Lifted, measured=LATERAL_MEASURED) -> tuple[str, ...]:
+    """The states of the lateral block the law measures: those of ``measured``
+    (:data:`LATERAL_MEASURED`, in its order) that the map keeps (the heading only where the map
+    keeps it)."""
+    unknown = sorted(set(measured) - set(LATERAL_MEASURED))
+    if unknown:
+        raise DesignError(
+            f"the attitude law cannot measure {', '.join(unknown)}: choose among "
+            + ", ".join(LATERAL_MEASURED)
+        )
+    return tuple(n for n in LATERAL_MEASURED if n in measured and n in lifted.names)
 
 
 def _differential_input(model: dyn.Model, j: int, delta_mm: float) -> dyn.Model:
@@ -220,12 +247,75 @@ def project_gain(
     g0: np.ndarray,
     bound: np.ndarray,
     g_base: np.ndarray | None = None,
+    *,
+    measured=LATERAL_MEASURED,
+    unit_mm: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The measured-structure gain G (n_f, k) (mm per scaled measurement of
-    :func:`measured_names`): :func:`aerobat.lawdesign.project` within ±bound (per column).
-    Returns (G, M)."""
-    c = lifted.rows(measured_names(lifted))
-    return lawdesign.project(lifted, c, q, r_fdc, g0, bound, g_base, ftol=1e-10, maxfev=6000)
+    :func:`measured_names`): :func:`aerobat.lawdesign.project` within ±bound (per column, or
+    (n_f, k)). ``unit_mm`` (n_f,): each input's unit for the cost (r_fdc per unit², Bryson's
+    rule: its travel), default 1 mm. Returns (G, M)."""
+    c = lifted.rows(measured_names(lifted, measured))
+    unit = np.ones(lifted.b.shape[2]) if unit_mm is None else np.asarray(unit_mm, float)
+    per = unit[:, None]
+    g_n, m_cl = lawdesign.project(
+        in_units(lifted, unit),
+        c,
+        q,
+        r_fdc,
+        g0 / per,
+        np.broadcast_to(bound, g0.shape) / per,
+        None if g_base is None else g_base / per,
+        ftol=1e-10,
+        maxfev=6000,
+    )
+    return g_n * per, m_cl
+
+
+def in_units(lifted: lawdesign.Lifted, unit_mm: np.ndarray) -> lawdesign.Lifted:
+    """The lifted model with input j in units of unit_mm[j] mm (B's columns times it)."""
+    return lawdesign.Lifted(
+        a=lifted.a,
+        b=lifted.b * np.asarray(unit_mm, float)[None, None, :],
+        names=lifted.names,
+        input_names=lifted.input_names,
+        x=lifted.x,
+        scale=lifted.scale,
+    )
+
+
+#: of each FDC's room to its bound the pitch law's swing on the orbit takes: at most half (the
+#: K_c synthesis's bound, |K_c| (swing + 10°) ≤ room, gives swing / (swing + 10°), 0.49 on
+#: mimic's seed gait)
+PITCH_SHARE = 0.5
+
+
+def lateral_travel_mm(design: Design, model: dyn.Model) -> np.ndarray:
+    """Each FDC's travel (mm) left to the differential references: the room from l_ref,zp to
+    its nearer bound, less the share :data:`PITCH_SHARE` the pitch law's swing may take on
+    the orbit, (n_f,)."""
+    fdc = model.fdc
+    room = 1e3 * np.minimum(fdc[dyn.FDC_ZP] - fdc[dyn.FDC_MIN], fdc[dyn.FDC_MAX] - fdc[dyn.FDC_ZP])
+    return (1.0 - PITCH_SHARE) * room
+
+
+def bryson(
+    names, travel_mm: np.ndarray, band=None, tolerance=None
+) -> tuple[dict[str, float], np.ndarray, dict[str, np.ndarray]]:
+    """Bryson's rule for the heading column: (q, unit_mm, bound).
+
+    q[name] = 1 / (tolerance / scale)² per scaled state (:data:`TOLERANCE`), each input in
+    units of its travel (r = 1 per unit², ``unit_mm`` = travel_mm), and the gain bound of each
+    column, mm per scaled unit: the gain at which the start's excursion (:data:`BAND`) alone
+    takes the whole travel, travel_mm / (band / scale) (n_f,). ``names``: (name, scale) of
+    the states."""
+    band = BAND if band is None else band
+    tolerance = TOLERANCE if tolerance is None else tolerance
+    q, bound = {}, {}
+    for name, sc in names:
+        q[name] = 1.0 / (tolerance[name] / sc) ** 2
+        bound[name] = np.asarray(travel_mm, float) / (band[name] / sc)
+    return q, np.asarray(travel_mm, float), bound
 
 
 def _labelled(values, vectors, names) -> list[dict]:
@@ -265,8 +355,9 @@ ATTITUDE_SYNTHESIS = {
     "uncontrollable": ("", "modes with |λ| ≥ 1 that no input moves (PBH σ below 1e-6)"),
     "closed_loop_check": ("", "the kernel's closed loop with the gain (stability, issue 19)"),
     "agreement": ("1", "|max |λ| predicted − computed|, lateral and longitudinal"),
-    "weights": ("", "the LQR weights (scaled states², mm²)"),
+    "weights": ("", "the LQR weights (scaled states², mm²), the measured columns and bounds"),
     "refinement": ("", "each projection's gain, prediction and its loop's own lifted |λ|"),
+    "heading_column": ("", "the heading column's design (its weights, refinement, PBH); None"),
     "pieces": ("1", "sub-sections per wingbeat of the lifted linearisation"),
     "wall_s": ("s", "wall time"),
 }
@@ -303,8 +394,11 @@ def synthesize_attitude(
     pitch_ref_deg: float | None = None,
     q_roll: float = 1.0,
     q_yaw_rate: float = 1.0,
-    q_heading: float = 1.0,
+    q_heading: float | None = None,
     heading: bool = False,
+    measured: tuple[str, ...] = DEFAULT_MEASURED,
+    band: dict[str, float] | None = None,
+    tolerance: dict[str, float] | None = None,
     q_other: float = 1e-4,
     r_fdc: float = 1e-3,
     bound_mm_per_deg: float = 2.0,
@@ -325,21 +419,37 @@ def synthesize_attitude(
         irrelevant to the orbit (module docstring) and is dropped for the orbit search.
     kc_mm_per_deg, pitch_ref_deg
         The pitch column; None: :func:`aerobat.pitchlaw.synthesize_kc` designs it.
-    q_roll, q_yaw_rate, q_heading, q_other, r_fdc
-        LQR weights on the scaled roll (rad²), yaw rate ((rad/s / 0.1 ω)²) and heading (rad²),
-        every other lateral state, and each differential reference (mm²).
+    q_roll, q_yaw_rate, q_other, r_fdc
+        LQR weights of the roll and yaw-rate columns on the scaled roll (rad²) and yaw rate
+        ((rad/s / 0.1 ω)²), every other lateral state, and each differential reference (mm²).
     heading
-        Measure and hold the heading (the law's heading column; the lateral block then keeps
-        the heading ψ, neutral in open loop). False (default): roll and the rates only, whose
-        heading drifts. Experimental: at these weights the heading gain saturates the FDCs in
-        the standard crosswind (docs/attitude.md, issue 27).
+        Measure and hold the heading too (the law's heading column, designed after the roll
+        and yaw-rate columns, about their loop, on the lateral block that keeps the heading ψ;
+        ψ_ref = 0, the heading the flight starts at). False (default): no heading column, the
+        heading drifts.
+    q_heading, band, tolerance
+        The heading column's LQR by Bryson's rule (:func:`bryson`): each state weighed at its
+        :data:`TOLERANCE` (SI; ``tolerance`` replaces it), each reference in units of its
+        travel left by the pitch law (:func:`lateral_travel_mm`), the column bounded by that
+        travel over the start's heading error (:data:`BAND`; ``band`` replaces entries);
+        ``q_heading`` replaces the heading's weight 1 / (3°)².
+    measured
+        The lateral measurements of the columns designed first (of :data:`LATERAL_MEASURED`
+        but the heading, which ``heading`` adds), default :data:`DEFAULT_MEASURED`.
     bound_mm_per_deg
-        |G| bound of the roll and heading columns, mm/deg (the rate columns: the same per
-        deg/s × 0.1 ω/1).
+        |G| bound of the roll column, mm/deg (the rate columns: the same per deg/s); the
+        heading column's is Bryson's.
+
+    Raises
+    ------
+    NotStabilisable
+        Where no lateral gain of the structure within the bound stabilises the orbit, predicted
+        or on the kernel's check (max |λ| ≥ 1), with the evidence (:func:`_no_lateral_gain`):
+        nothing is returned, so no gain file is written.
     """
     begin = time.perf_counter()
     say = progress or (lambda msg: None)
-    design = design if isinstance(design, Design) else load_design(design)
+    design = as_design(design)
     base = wb.with_aero_model(settings or Settings(), aero_model)
     wind = base.aero.wind_m_s
     # the orbit search in the wind's speed along x (the side component only turns the frame)
@@ -358,10 +468,14 @@ def synthesize_attitude(
         kc = np.array([syn.kc_mm_per_deg[n] for n in names])
         pitch_ref = syn.pitch_ref_deg
         kc_json = syn.to_json()
-        # the pitch law's trim (pitchlaw.synthesize_kc): the same law on the given gait at
-        # θ_y,ref − shift, along which its orbit is followed from the open loop's
-        path_ref = pitch_ref - syn.pitch_shift_deg
-        law_gait = search.open_loop(syn.fdc_ref_mm)
+        # the pitch column about the open-loop orbit's mean pitch on the given gait, not the
+        # pitch law's trim (pitchlaw.synthesize_kc, step 6): the trim moves l_ref,zp towards
+        # the FDCs' bounds by K_c × its shift, travel the lateral columns need (measured on
+        # mimic's nominal gait with the heading column: trimmed, the crosswind flight
+        # saturates to 9.8 s and misses the yaw-rate band by 0.8 rad/s; untrimmed it is held,
+        # its pitch 1.5° off θ_y,ref, the law's own offset, inside the 3° band)
+        pitch_ref = path_ref = pitch_ref - syn.pitch_shift_deg
+        law_gait = search
     else:
         kc = np.asarray(kc_mm_per_deg, float)
         if kc.shape != (n_f,):
@@ -396,7 +510,10 @@ def synthesize_attitude(
         design, search.attitude_law(0 * pitch_only, pitch_ref), open_solved.wmap, workers
     )
     x_open = to_air(open_solved.wmap, open_solved.fp.x)
-    sym_law, full_law = air_maps(design, closed, sec, workers, heading=heading)
+    # the roll and yaw-rate columns on the map with the heading cyclic (a law that does not
+    # measure it leaves it neutral); the heading column after them, on the map that keeps it
+    sym_law, full_law = air_maps(design, closed, sec, workers, heading=False)
+    full_heading, x_heading = None, None
     x_sym = to_air(sec, solved.fp.x)
     e, _, _ = full_law.symmetry_bases()
     x_full = e @ x_sym
@@ -417,22 +534,20 @@ def synthesize_attitude(
     lifted = lateral_lifted(full_law, x_full, pieces=pieces, step=step)
     a_h, b_h = lifted.held()
     m = len(lifted.names)
-    q = q_other * np.eye(m)
-    q[lifted.names.index("roll"), lifted.names.index("roll")] += q_roll
-    q[lifted.names.index("yaw rate"), lifted.names.index("yaw rate")] += q_yaw_rate
-    if "yaw" in lifted.names:
-        q[lifted.names.index("yaw"), lifted.names.index("yaw")] += q_heading
-    k_full, _ = lawdesign.lqr(a_h, b_h, q, r_fdc * np.eye(n_f))
-    measured = measured_names(lifted)
-    c = lifted.rows(measured)
-    g0 = k_full @ c.T  # (n_f, k): the full-state gain's measured columns
+    measured = measured_names(lifted, measured)  # the heading cyclic here: not "yaw"
     omega = 2 * math.pi * base.control.flap_hz
     # mm per scaled unit: roll and heading rad (scale 1), rates rad/s (scale 0.1 ω)
     sc_of = {"roll": 1.0, "roll rate": 0.1 * omega, "yaw rate": 0.1 * omega, "yaw": 1.0}
     per_deg = np.array([sc_of[n] for n in measured]) * 180.0 / math.pi
-    bound = bound_mm_per_deg * per_deg
-    say("projection onto roll, roll rate and yaw rate")
-    g, m_cl = project_gain(lifted, q, r_fdc, g0, bound)
+    q = q_other * np.eye(m)
+    for name, w in (("roll", q_roll), ("yaw rate", q_yaw_rate)):
+        q[lifted.names.index(name), lifted.names.index(name)] += w
+    k_full, _ = lawdesign.lqr(a_h, b_h, q, r_fdc * np.eye(n_f))
+    c = lifted.rows(measured)
+    g0 = k_full @ c.T  # (n_f, k): the full-state gain's measured columns
+    bound = np.broadcast_to(bound_mm_per_deg * per_deg, (n_f, len(measured)))
+    say(f"projection onto {', '.join(measured)}")
+    g, m_cl = project_gain(lifted, q, r_fdc, g0, bound, measured=measured)
     # refined about the loop with the gain in the kernel (its law acting at every RK stage
     # inside the pieces' rollouts): the lifted model with δ held over a piece mispredicts the
     # law on the rates (docs/attitude.md), so each gain visited is linearised with itself in
@@ -440,52 +555,129 @@ def synthesize_attitude(
     # (REFINE_STEP), and the gain reported is the visited one of least exact LQR cost
     from scipy.linalg import solve_discrete_lyapunov
 
-    c_meas = c
+    def refined(base_mm, g, m_cl, cols, q_k, r_k, unit_k, bound_k, kept: bool, about: str):
+        """(g, M, history, chosen, converged) of the refinement of the columns ``cols`` of
+        base_mm (the law of base_mm in the kernel's loop), from g and its prediction M."""
+        per_k = np.array([sc_of[n] for n in cols]) * 180.0 / math.pi
+        history, visited, converged = [], [], False
+        wmap = full_heading if kept else full_law
+        x_k = x_heading if kept else x_full
+        for it in range(max(1, refine)):
+            gain_v = with_lateral(base_mm, g / per_k, cols)
+            full_g = wb.WingbeatMap(
+                design,
+                wmap.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_v))}),
+                symmetric=False,
+                workers=workers,
+                heading=kept,
+            )
+            full_g.adopt(full_law)
+            say(f"the lateral block, lifted, with the gain in the loop (refinement {it + 1})")
+            lifted_g = lateral_lifted(full_g, x_k, pieces=pieces, step=step)
+            c_k = lifted_g.rows(cols)
+            m_own = lifted_g.closed_loop(np.zeros((n_f, len(lifted_g.names))))
+            cost = float("inf")
+            if _rho(m_own) < 1.0:
+                gc = (g / unit_k[:, None]) @ c_k
+                cost = float(np.trace(solve_discrete_lyapunov(m_own.T, q_k + r_k * gc.T @ gc)))
+            visited.append((g, m_own, cost))
+            history.append(
+                {
+                    "columns": list(cols),
+                    "gain_mm": (g / per_k).tolist(),
+                    "predicted_max_abs": _rho(m_cl),
+                    "predicted_from": about,
+                    "exact_max_abs": _rho(m_own),
+                    "exact_cost": cost,
+                }
+            )
+            proj_k = {"measured": cols, "unit_mm": unit_k}
+            g_new, m_cl = project_gain(lifted_g, q_k, r_k, g, bound_k, g_base=g, **proj_k)
+            moved = float(np.max(np.abs(g_new - g)) / max(1e-12, np.max(np.abs(g))))
+            history[-1]["projection_moves"] = moved
+            if moved <= lawdesign.REFINED_GAIN:
+                converged = True
+                break
+            g = g + REFINE_STEP * (g_new - g)
+            m_cl = lifted_g.closed_loop((g - visited[-1][0]) @ c_k)
+            about = f"the loop of the gain before (refinement {it + 1})"
+        chosen = min(range(len(visited)), key=lambda i: (visited[i][2], _rho(visited[i][1])))
+        g, m_own, _ = visited[chosen]
+        return g, m_own, history, chosen, converged, with_lateral(base_mm, g / per_k, cols)
 
-    def exact_cost(g_v, m_v):
-        if _rho(m_v) >= 1.0:
-            return float("inf")
-        gc = g_v @ c_meas
-        return float(np.trace(solve_discrete_lyapunov(m_v.T, q + r_fdc * gc.T @ gc)))
-
-    history, visited = [], []
-    about = "the pitch law's loop (no lateral gain)"
-    converged = False
-    for it in range(max(1, refine)):
-        gain_mm = with_lateral(pitch_only, g / per_deg, measured)
-        full_g = wb.WingbeatMap(
+    g, m_cl, history, best, converged, gain_mm = refined(
+        pitch_only,
+        g,
+        m_cl,
+        measured,
+        q,
+        r_fdc,
+        np.ones(n_f),
+        bound,
+        False,
+        "the pitch law's loop (no lateral gain)",
+    )
+    bound_json = {n: (bound[:, i] / per_deg[i]).tolist() for i, n in enumerate(measured)}
+    if _rho(m_cl) >= 1.0:
+        raise NotStabilisable(
+            _no_lateral_gain(design, a_h, b_h, _rho(a_h - b_h @ k_full), history, bound_json)
+        )
+    heading_json = None
+    if heading:
+        # the heading column about the loop of the roll and yaw-rate gain, the heading kept
+        # (neutral with that gain: |λ| = 1), its own LQR, projection and refinement
+        say("the heading column: the lateral block with the heading, lifted")
+        full_heading = wb.WingbeatMap(
             design,
             full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
             symmetric=False,
             workers=workers,
-            heading=heading,
+            heading=True,
         )
-        full_g.adopt(full_law)
-        say(f"the lateral block, lifted, with the gain in the loop (refinement {it + 1})")
-        lifted_g = lateral_lifted(full_g, x_full, pieces=pieces, step=step)
-        m_own = lifted_g.closed_loop(np.zeros((n_f, m)))
-        visited.append((g, m_own, exact_cost(g, m_own)))
-        history.append(
-            {
-                "gain_mm": (g / per_deg).tolist(),
-                "predicted_max_abs": _rho(m_cl),
-                "predicted_from": about,
-                "exact_max_abs": _rho(m_own),
-                "exact_cost": visited[-1][2],
-            }
+        full_heading.adopt(full_law)
+        x_heading = full_heading.symmetry_bases()[0] @ x_sym
+        lifted_h = lateral_lifted(full_heading, x_heading, pieces=pieces, step=step)
+        # Bryson's rule (:func:`bryson`): each state weighed at its tolerance, each reference
+        # per its travel left by the pitch law, the column bounded so that the start's
+        # heading error alone takes that travel
+        travel = lateral_travel_mm(design, full_law.packed.model)
+        names_h = [(n, sc_of[n]) for n in ("roll", "yaw rate", "yaw")]
+        q_b, unit, bound_b = bryson(names_h, travel, {**BAND, **(band or {})}, tolerance)
+        if q_heading is not None:
+            q_b["yaw"] = q_heading
+        q_h = q_other * np.eye(len(lifted_h.names))
+        for name, w in q_b.items():
+            q_h[lifted_h.names.index(name), lifted_h.names.index(name)] += w
+        a_hh, b_hh = lifted_h.held()
+        k_h, _ = lawdesign.lqr(a_hh, b_hh * unit[None, :], q_h, np.eye(n_f))
+        cols_h = ("yaw",)
+        g0_h = (k_h @ lifted_h.rows(cols_h).T) * unit[:, None]
+        bound_h = bound_b["yaw"][:, None]
+        g_h, m_h = project_gain(lifted_h, q_h, 1.0, g0_h, bound_h, measured=cols_h, unit_mm=unit)
+        g_h, m_cl, history_h, best_h, converged_h, gain_mm = refined(
+            gain_mm, g_h, m_h, cols_h, q_h, 1.0, unit, bound_h, True, "the loop of the gain above"
         )
-        g_new, m_cl = project_gain(lifted_g, q, r_fdc, g, bound, g_base=g)
-        moved = float(np.max(np.abs(g_new - g)) / max(1e-12, np.max(np.abs(g))))
-        history[-1]["projection_moves"] = moved
-        if moved <= lawdesign.REFINED_GAIN:
-            converged = True
-            break
-        g = g + REFINE_STEP * (g_new - g)
-        m_cl = lifted_g.closed_loop((g - visited[-1][0]) @ c_meas)
-        about = f"the loop of the gain before (refinement {it + 1})"
-    best = min(range(len(visited)), key=lambda i: visited[i][2])
-    g, m_cl = visited[best][0], visited[best][1]
-    gain_mm = with_lateral(pitch_only, g / per_deg, measured)
+        if _rho(m_cl) >= 1.0:
+            raise NotStabilisable(
+                _no_lateral_gain(
+                    design, a_hh, b_hh, _rho(a_hh - (b_hh * unit) @ k_h), history_h, bound_json
+                )
+            )
+        lam_h, sig_h = pbh(a_hh, b_hh)
+        heading_json = {
+            "weights": {"q": q_b, "r_per_travel2": 1.0, "travel_mm": travel.tolist()},
+            "history": history_h,
+            "chosen": best_h,
+            "converged": converged_h,
+            "with_roll_yaw_rate_gain_max_abs": _rho(a_hh),
+            "pbh": [
+                {"abs": float(abs(v)), "pbh_sigma": float(s_)}
+                for v, s_ in zip(lam_h, sig_h, strict=True)
+                if abs(v) >= 0.9
+            ],
+        }
+        measured = (*measured, *cols_h)
+        bound_json["yaw"] = (bound_h[:, 0] * math.pi / 180.0).tolist()
     pred_lat = np.linalg.eigvals(m_cl)
     pred_lat = pred_lat[np.argsort(-np.abs(pred_lat), kind="stable")]
     pred_long = None
@@ -550,12 +742,16 @@ def synthesize_attitude(
         ),
         "uncontrollable": uncontrollable,
         "refinement": {"converged": converged, "history": history, "chosen": best},
+        "heading_column": heading_json,
         "weights": {
             "q_roll": q_roll,
             "q_yaw_rate": q_yaw_rate,
-            "q_heading": q_heading if heading else None,
+            "q_heading": None if heading_json is None else heading_json["weights"]["q"]["yaw"],
             "q_other": q_other,
             "r_fdc_mm2": r_fdc,
+            "measured": list(measured),
+            "heading_column": None if heading_json is None else "Bryson (heading_column)",
+            "bound_mm_per_deg": bound_json,
         },
         "pieces": pieces,
         "kc_synthesis": None
@@ -583,6 +779,13 @@ def synthesize_attitude(
             if pred_long is None
             else abs(float(max(abs(v) for v in pred_long)) - comp_long),
         }
+        if max(comp_lat, comp_long) >= 1.0:
+            raise NotStabilisable(
+                f"design {design.name}: the gain predicted stable (max |λ| "
+                f"{data['predicted_max_abs']:.3f}) leaves the kernel's closed loop unstable: "
+                f"lateral |λ| {comp_lat:.3f}, longitudinal {comp_long:.3f} (orbit residual "
+                f"{check_json['orbit_residual']:.1e}). No gain written."
+            )
     data["wall_s"] = time.perf_counter() - begin
     gains = AttitudeGains(
         design.name,
@@ -604,6 +807,33 @@ def synthesize_attitude(
     )
     flown_map.adopt(full_law)
     return AttitudeSynthesis(gains, data, x_full, flown_map)
+
+
+def _no_lateral_gain(design, a_h, b_h, lqr_rho, history, bound_mm_per_deg) -> str:
+    """The one line that says why no lateral gain of the law's structure stabilises the orbit,
+    with the evidence: the worst unstable lateral mode and its PBH σ (0: no FDC moves it),
+    what full-state LQR reaches, the best |λ| the refinement reached and the gain's bound."""
+    values, sig = pbh(a_h, b_h)
+    worst = max(range(len(values)), key=lambda i: abs(values[i]))
+    best = min(h["exact_max_abs"] for h in history)
+    cols = ", ".join(
+        f"{n if n != 'yaw' else 'heading'} ≤ {max(v):.3g}" for n, v in bound_mm_per_deg.items()
+    )
+    if sig[worst] < 1e-6:
+        why = "no FDC moves that mode (uncontrollable)"
+    elif lqr_rho < 1.0:
+        why = (
+            f"the mode is controllable (full-state LQR reaches |λ| {lqr_rho:.3f}) but not by "
+            "the measured columns within the bound: wider FDC travel or a larger "
+            "--bound-mm-per-deg may"
+        )
+    else:
+        why = f"even full-state feedback within the inputs' cost reaches only |λ| {lqr_rho:.3f}"
+    return (
+        f"design {design.name}: no lateral gain stabilises the orbit (worst lateral mode |λ| "
+        f"{abs(values[worst]):.3f}, PBH σ {sig[worst]:.2g} scaled/mm); the best gain reached "
+        f"|λ| {best:.3f} with |K| [{cols}] mm/deg, mm/(deg/s); {why}. No gain written."
+    )
 
 
 def closed_loop_check(
@@ -664,7 +894,7 @@ def fly_with_wind_steps(
     times: ``steps`` [(t_s, wind_W_m_s), …] in time order, each from its t on (a gust is two:
     on, off). The same compiled rollout, continued from where the last piece left it with the
     Model's wind replaced (``Model.vec[V_V_INF]``)."""
-    design = design if isinstance(design, Design) else load_design(design)
+    design = as_design(design)
     packed = S.pack_model(design, settings)
     dt, k = packed.dt, packed.save_every
     m = packed.model
@@ -722,13 +952,48 @@ def wingbeat_means(t: np.ndarray, x: np.ndarray, period: float) -> tuple[np.ndar
     return starts, centred_wingbeat_mean(t, x, period, starts + 0.5 * period)
 
 
+def law_saturation(traj: Trajectory) -> dict | None:
+    """Where the attitude law's l_ref,w = l_ref,zp,w + K_w (e_ref − e) (before the kernel's
+    clip, :func:`aerobat.control.fdc_references`) lies outside an FDC's bounds along a flight's
+    saved samples: the share of samples at which any FDC of either wing does, by FDC (either
+    wing), and the last such time (None: never). None for a flight without the attitude law."""
+    from aerobat.disturbance import flown_design
+    from aerobat.so3 import pitch_of, yaw_of
+
+    s = traj.settings
+    if s.control.controller != "attitude" or not traj["t"].size:
+        return None
+    m = S.pack_model(flown_design(traj), s).model
+    fdc, ref = m.fdc, m.s
+    r_wb, omega_b = traj["R_WB"], traj["omega_B"]
+    e = np.empty((len(r_wb), dyn.N_ATT))  # e_ref − e, as the kernel's
+    e[:, dyn.ATT_ROLL] = ref[dyn.S_ROLL_REF] - roll_of(r_wb)
+    e[:, dyn.ATT_PITCH] = ref[dyn.S_PITCH_REF] - pitch_of(r_wb)
+    e[:, dyn.ATT_ROLL_RATE] = -omega_b[:, 0]
+    e[:, dyn.ATT_PITCH_RATE] = -omega_b[:, 1]
+    e[:, dyn.ATT_YAW_RATE] = ref[dyn.S_YAW_RATE_REF] - omega_b[:, 2]
+    d_psi = ref[dyn.S_HEADING_REF] - yaw_of(r_wb)
+    e[:, dyn.ATT_HEADING] = d_psi - 2.0 * np.pi * np.floor((d_psi + np.pi) / (2.0 * np.pi))
+    out = np.zeros((len(r_wb), fdc.shape[1]), dtype=bool)
+    for side, zp in enumerate((dyn.FDC_ZP, dyn.FDC_ZP_R)):
+        k = fdc[dyn.FDC_K + side * dyn.N_ATT : dyn.FDC_K + (side + 1) * dyn.N_ATT]
+        l_w = fdc[zp][None, :] + e @ k
+        out |= (l_w < fdc[dyn.FDC_MIN][None, :]) | (l_w > fdc[dyn.FDC_MAX][None, :])
+    hit = np.any(out, axis=1)
+    return {
+        "fraction": float(np.mean(hit)),
+        "by_fdc": {n: float(v) for n, v in zip(traj.fdc_names, out.mean(axis=0), strict=True)},
+        "last_s": float(traj["t"][hit][-1]) if hit.any() else None,
+    }
+
+
 def attitude_metrics(traj: Trajectory, gust_s: float | None = None) -> dict:
     """The done-when's measures on a flight's wingbeat means: the largest |roll − φ_ref| and
     |pitch − θ_y,ref| (deg) from :data:`HOLD_FROM_S` and |yaw rate − r_ref| (rad/s) from
     :data:`YAW_FROM_S`, whether each is within its tolerance, and the heading and lateral
     drift at the end. With a gust at ``gust_s``: each signal's largest error after it and
     ``recovered_after_s``, the time from the gust's onset until the wingbeat means stay within
-    the tolerance (None: never)."""
+    the tolerance (None: never). ``saturation``: :func:`law_saturation`."""
     s = traj.settings
     ct = s.control
     period = 1.0 / ct.flap_hz
@@ -782,10 +1047,35 @@ def attitude_metrics(traj: Trajectory, gust_s: float | None = None) -> dict:
                 out[name]["recovered_after_s"] = None
             else:
                 out[name]["recovered_after_s"] = float(starts[bad[-1] + 1] - gust_s)
+    out["saturation"] = law_saturation(traj)
     out["heading_change_deg"] = float(heading_deg[-1] - heading_deg[0]) if t.size else 0.0
     out["lateral_drift_m"] = float(traj["x_W"][-1, 1] - traj["x_W"][0, 1])
     out["held"] = bool(held)
     return out
+
+
+def standard_settings(
+    gains: AttitudeGains,
+    settings: Settings | None = None,
+    *,
+    t_end_s: float = 10.0,
+    wind_m_s=CROSSWIND_M_S,
+    roll_deg: float = START_ROLL_DEG,
+    yaw_rate_rad_s: float = START_YAW_RATE_RAD_S,
+    pitch_deg: float | None = None,
+) -> Settings:
+    """The settings of the standard test of docs/attitude.md with the gain file's law: its
+    gait in the crosswind, from the rolled, yawing start, the start pitch the law's reference
+    unless given (:func:`attitude_flights`' closed loop)."""
+    start = {
+        "t_end_s": t_end_s,
+        "roll_deg": roll_deg,
+        "yaw_rate_rad_s": yaw_rate_rad_s,
+        "pitch_deg": gains.pitch_ref_deg if pitch_deg is None else pitch_deg,
+    }
+    return gains.apply(settings or Settings()).with_overrides(
+        sim=start, aero={"wind_m_s": tuple(wind_m_s)}
+    )
 
 
 def attitude_flights(
@@ -812,15 +1102,16 @@ def attitude_flights(
     """
     from concurrent.futures import ThreadPoolExecutor
 
-    design = design if isinstance(design, Design) else load_design(design)
-    closed = gains.apply(settings or Settings())
-    start = {
-        "t_end_s": t_end_s,
-        "roll_deg": roll_deg,
-        "yaw_rate_rad_s": yaw_rate_rad_s,
-        "pitch_deg": gains.pitch_ref_deg if pitch_deg is None else pitch_deg,
-    }
-    closed = closed.with_overrides(sim=start, aero={"wind_m_s": tuple(wind_m_s)})
+    design = as_design(design)
+    closed = standard_settings(
+        gains,
+        settings,
+        t_end_s=t_end_s,
+        wind_m_s=wind_m_s,
+        roll_deg=roll_deg,
+        yaw_rate_rad_s=yaw_rate_rad_s,
+        pitch_deg=pitch_deg,
+    )
     opened = closed.open_loop()
     t0, dur, extra = gust
     gust_on = tuple(w + d for w, d in zip(wind_m_s, extra, strict=True))

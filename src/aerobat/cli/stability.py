@@ -440,16 +440,23 @@ def synthesize_attitude_cmd(
         ),
     ] = 1.0,
     q_heading: Annotated[
-        float,
-        typer.Option("--q-heading", metavar="W", help="LQR weight on the heading (rad²), > 0."),
-    ] = 1.0,
+        float | None,
+        typer.Option(
+            "--q-heading",
+            metavar="W",
+            help="LQR weight on the heading (rad²), > 0 [Bryson's: 1/(0.25 rad)², each "
+            "reference per its travel left by the pitch law].",
+        ),
+    ] = None,
     heading: Annotated[
         bool,
         typer.Option(
             "--heading",
-            help="Measure and hold the heading too (a sixth column; experimental: at the "
-            "default weights its gain saturates the FDCs in the standard crosswind, "
-            "docs/attitude.md). Without it the heading drifts.",
+            help="Measure and hold the heading too (a sixth column, designed after the roll "
+            "and yaw-rate columns about their loop by Bryson's rule; ψ_ref the start's "
+            "heading). On mimic's nominal gait in the standard crosswind the heading is back "
+            "within 3° from 3 s; the start still saturates the FDCs (docs/attitude.md). "
+            "Without it the heading drifts.",
         ),
     ] = False,
     r_fdc: Annotated[
@@ -458,6 +465,15 @@ def synthesize_attitude_cmd(
             "--r-fdc", metavar="W", help="LQR weight on each differential reference (mm²), > 0."
         ),
     ] = 1e-3,
+    bound: Annotated[
+        float,
+        typer.Option(
+            "--bound-mm-per-deg",
+            metavar="B",
+            help="|K| bound of the roll column, mm/deg, and of the yaw-rate column, "
+            "mm/(deg/s), > 0 (the heading column's: Bryson's, from each FDC's travel).",
+        ),
+    ] = 2.0,
     aero_model: AeroModelOpt = ANALYSIS_MODEL,
     width: WidthOpt = None,
     no_check: Annotated[
@@ -488,7 +504,10 @@ def synthesize_attitude_cmd(
             (q_yaw_rate, "--q-yaw-rate", "a weight > 0"),
             (q_heading, "--q-heading", "a weight > 0 (rad²)"),
             (r_fdc, "--r-fdc", "a weight > 0 (mm²): the LQR needs a cost on the inputs"),
+            (bound, "--bound-mm-per-deg", "a bound > 0 in mm/deg"),
         ):
+            if value is None:
+                continue
             finite(value, flag, what)
             if value <= 0.0:
                 raise BadInput(f"{flag} {value:g}: give {what}")
@@ -508,6 +527,7 @@ def synthesize_attitude_cmd(
             q_heading=q_heading,
             heading=heading,
             r_fdc=r_fdc,
+            bound_mm_per_deg=bound,
             aero_model=None,
             check=not no_check,
         )
