@@ -165,7 +165,8 @@ def test_the_lifted_model_with_the_gain_in_the_loop_predicts_the_kernels_lateral
     s = Settings().with_overrides(
         control={"fdc_ref_mm": SEED_GAIT}, sim={"pitch_deg": 33.0}, aero={"model": "smooth"}
     )
-    opened = A._converged_orbit(design, s, workers=None, step=None, label="open loop")
+    opened = wb.solve_orbit(design, s, symmetric=True)
+    assert opened.fp.converged
     path = [
         pitchlaw.law(s, f * kc * 180 / math.pi, math.radians(PITCH_REF_DEG)) for f in (0.5, 1.0)
     ]

@@ -11,6 +11,13 @@ from __future__ import annotations
 
 import pytest
 
+from aerobat.attitude import (
+    CROSSWIND_M_S,
+    attitude_metrics,
+    fly_with_wind_steps,
+    standard_settings,
+    synthesize_attitude,
+)
 from aerobat.design.settings import Settings
 from aerobat.disturbance import DISTURBANCES, disturbance_response
 from aerobat.outcome import NotStabilisable
@@ -53,3 +60,23 @@ def test_a_design_whose_fdcs_lack_the_travel_is_answered_no_with_the_evidence():
     assert "\n" not in line
     assert "no pitch-only K_c stabilises" in line and "PBH σ" in line
     assert "full-state LQR reaches" in line and "No gain written" in line
+
+
+@pytest.mark.slow
+def test_the_attitude_law_on_oneloop_holds_every_band_with_the_heading_column():
+    """`synthesize attitude --design oneloop --wind-ms -2,0.5,0 --heading`: its prediction and
+    the kernel's closed loop within 0.02, stable, and the standard crosswind flight (10° roll,
+    1 rad/s yaw rate) within 3° roll and pitch from 2 s, 0.1 rad/s yaw rate and 3° heading
+    from 3 s (measured: 0.57°, 2.66°, 0.001 rad/s, 0.01°; its open-loop orbit, nearly neutral,
+    stalls at a residual 6.5e-3, and the pitch law's orbit is followed from there)."""
+    design = "examples/designs/oneloop.toml"
+    settings = Settings().with_overrides(aero={"wind_m_s": CROSSWIND_M_S})
+    syn = synthesize_attitude(design, settings, heading=True, workers=2)
+    chk = syn.data["closed_loop_check"]
+    assert chk["converged"] and chk["max_abs_lateral"] < 1.0 and chk["max_abs_longitudinal"] < 1.0
+    assert syn.data["agreement"]["lateral"] <= 0.02
+    assert syn.data["agreement"]["longitudinal"] <= 0.02
+    metrics = attitude_metrics(fly_with_wind_steps(design, standard_settings(syn.gains)))
+    assert metrics["ok"], metrics["reason"]
+    for key in ("roll_deg", "pitch_deg", "yaw_rate_rad_s", "heading_deg"):
+        assert metrics[key]["within"], (key, metrics[key])

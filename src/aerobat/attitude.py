@@ -346,6 +346,11 @@ ATTITUDE_SYNTHESIS = {
     "orbit_residual": ("1", "scaled residual of the orbit linearised about (still air)"),
     "open_loop_lateral": ("1", "the open-loop orbit's lateral multipliers, labelled"),
     "open_loop_longitudinal": ("1", "the open-loop orbit's longitudinal multipliers, labelled"),
+    "open_loop_residual": (
+        "1",
+        "scaled residual of the open-loop orbit (above the tolerance: its multipliers are "
+        "those at the best state found)",
+    ),
     "pitch_law_lateral_max_abs": ("1", "largest lateral |λ| with the pitch law alone"),
     "controllability": ("", "PBH σ_min([λI − A, B]) per mode, reachability singular values"),
     "lqr_lateral_max_abs": ("1", "lateral |λ| with the full-state LQR gain (held model)"),
@@ -375,15 +380,6 @@ class AttitudeSynthesis:
 
     def to_json(self) -> dict:
         return {"gain_file": self.gains.to_json(), **self.data}
-
-
-def _converged_orbit(design, settings, *, workers, step, label):
-    solved = wb.solve_orbit(design, settings, symmetric=True, step=step, workers=workers)
-    if not solved.fp.converged:
-        raise floquet.FloquetError(
-            f"{label}: the orbit did not converge (scaled residual {solved.fp.residual:.1e})"
-        )
-    return solved
 
 
 def synthesize_attitude(
@@ -484,7 +480,10 @@ def synthesize_attitude(
         pitch_ref = 33.0 if pitch_ref_deg is None else float(pitch_ref_deg)
         path_ref, law_gait = pitch_ref, search
     say("the open-loop orbit")
-    open_solved = _converged_orbit(design, search, workers=workers, step=step, label="open loop")
+    # near a neutral open loop (oneloop's |λ| 0.999) the shooting may stall short of the
+    # tolerance: its multipliers are then those at the best state found (reported), and the
+    # pitch law's orbit is followed from there, or found from the pitch law's own flight
+    open_solved = wb.solve_orbit(design, search, symmetric=True, step=step, workers=workers)
     pitch_only = pitch_gain_mm(kc, n_f)
     closed = law_gait.attitude_law(pitch_only, pitch_ref)
     say("the pitch law's orbit (continued along the gain)")
@@ -503,7 +502,15 @@ def synthesize_attitude(
         before=search,
     )
     if solved is None:
-        raise floquet.FloquetError("the pitch law's orbit was not found along the gain")
+        say("the pitch law's orbit (from its own flight)")
+        solved = wb.solve_orbit(design, path[-1], symmetric=True, step=step, workers=workers)
+    if not solved.fp.converged:
+        raise floquet.FloquetError(
+            "the pitch law's orbit was found neither along the gain from the open loop's "
+            f"(scaled residual {open_solved.fp.residual:.1e}) nor from its own flight (scaled "
+            f"residual {solved.fp.residual:.1e}); give the pitch column (--kc-mm-per-deg, "
+            "--pitch-ref-deg) or another --pitch-deg to start from"
+        )
     sec = solved.wmap
     # still air: the same orbit, heading cyclic
     _sym_open, full_open = air_maps(
@@ -730,6 +737,7 @@ def synthesize_attitude(
         "orbit_residual": residual,
         "open_loop_lateral": _labelled(v_lat, w_lat, anti_names),
         "open_loop_longitudinal": _labelled(v_long, w_long, open_solved.wmap.names),
+        "open_loop_residual": open_solved.fp.residual,
         "pitch_law_lateral_max_abs": _rho(lifted.closed_loop(np.zeros((n_f, m)))),
         "controllability": controllability,
         "lqr_lateral_max_abs": _rho(a_h - b_h @ k_full),

@@ -30,7 +30,7 @@ from aerobat.cli.common import (
 )
 from aerobat.limits import MAX_LQR_WEIGHT, MIN_LQR_WEIGHT
 from aerobat.pitchlaw import synthesize_kc
-from aerobat.wingbeat import ANALYSIS_MODEL, SEARCH_BEATS, SETTLE_BEATS
+from aerobat.wingbeat import ANALYSIS_MODEL, NEWTON_TOL, SEARCH_BEATS, SETTLE_BEATS
 
 KC = defaults_of(synthesize_kc)  # synthesize kc's defaults: the library's
 
@@ -545,6 +545,11 @@ def synthesize_attitude_cmd(
         table.add_column("value", justify="right")
         lat = d["open_loop_lateral"][0]
         table.add_row(f"max |λ| open loop, lateral ({lat['mode']})", f"{lat['abs']:.4f}")
+        if d["open_loop_residual"] > NEWTON_TOL:
+            table.add_row(
+                "open-loop orbit residual (not converged: its |λ| at the best state)",
+                f"{d['open_loop_residual']:.1e}",
+            )
         table.add_row("max |λ| pitch law alone, lateral", f"{d['pitch_law_lateral_max_abs']:.4f}")
         ctl = d["controllability"]["lateral_min_pbh_sigma_unstable"]
         table.add_row("min PBH σ of the unstable lateral modes (scaled/mm)", f"{ctl:.3g}")
