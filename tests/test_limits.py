@@ -212,3 +212,17 @@ def test_optimize_refuses_a_rollout_above_the_limits_before_starting(tmp_path):
         "MAX_RK4_STEPS",
     )
     assert not out.exists()
+
+
+def test_a_design_of_more_fdcs_than_the_corner_limit_is_refused_before_any_sweep():
+    """Issue 28 item 8: 20 FDCs were 3^20 corners, `design check` still running at 60 s."""
+    from types import SimpleNamespace
+
+    from aerobat import sim as S
+
+    fdc = SimpleNamespace(min_mm=4.0, nominal_mm=5.0, max_mm=6.0)
+    many = SimpleNamespace(name="many", fdcs={f"f{i}": fdc for i in range(8)})
+    with pytest.raises(limits.LimitError, match=r"MAX_FDC_CORNERS.*fewer FDCs"):
+        S.fdc_corners(many)
+    seven = SimpleNamespace(name="seven", fdcs={f"f{i}": fdc for i in range(7)})
+    assert len(S.fdc_corners(seven)) == limits.MAX_FDC_CORNERS

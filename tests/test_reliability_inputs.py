@@ -271,3 +271,20 @@ def test_a_file_nested_thousands_deep_is_one_line_not_a_recursion_error(tmp_path
         result = runner.invoke(app, args)
         assert result.exit_code == EXIT_BAD_INPUT, result.output
         assert "nested too deeply" in result.output and "Traceback" not in result.output
+
+
+def test_an_fdc_no_link_uses_and_a_loop_closing_on_the_ground_are_named_not_a_traceback(tmp_path):
+    """Issue 28 items 8 and 10: unused FDCs were accepted (and multiplied the corners); a loop
+    closing at a ground joint ended in `ValueError: ('ground', 'j1') is not in list`."""
+    unused = '[fdcs.spare]\nnominal_mm = 5.0\nmin_mm = 4.0\nmax_mm = 6.0\nsource = "x"\n\n'
+    cases = (
+        (_oneloop_with("[fdcs.l3]", unused + "[fdcs.l3]", tmp_path, "a.toml"), "'spare'"),
+        (
+            _oneloop_with('closes_at = "j3"', 'closes_at = "j1"', tmp_path, "b.toml"),
+            "not at a joint on the ground",
+        ),
+    )
+    for path, words in cases:
+        result = runner.invoke(app, ["design", "check", str(path)])
+        assert result.exit_code == EXIT_BAD_INPUT, result.output
+        assert words in result.output and "Traceback" not in result.output

@@ -46,6 +46,9 @@ MAX_FPS = 240.0
 MAX_ROLLOUTS = 100_000
 #: points of a load-cell sweep (--sweep START:STOP:STEP)
 MAX_LOADCELL_POINTS = 1000
+#: low/nominal/high FDC corners a design's checks visit (3^n for n FDCs: 7 FDCs, each corner a
+#: crank revolution; 20 FDCs were 3.5e9 corners, running past a minute with no end)
+MAX_FDC_CORNERS = 3**7
 #: an LQR weight (--q-pitch, --r-fdc, …) lies within these: 18 decades, beyond which the
 #: discrete Riccati equation of a wingbeat map loses every digit (1e308 found no solution)
 MIN_LQR_WEIGHT = 1e-9
@@ -63,6 +66,7 @@ LIMITS = {
     "MAX_FPS": MAX_FPS,
     "MAX_ROLLOUTS": MAX_ROLLOUTS,
     "MAX_LOADCELL_POINTS": MAX_LOADCELL_POINTS,
+    "MAX_FDC_CORNERS": MAX_FDC_CORNERS,
     "MIN_LQR_WEIGHT": MIN_LQR_WEIGHT,
     "MAX_LQR_WEIGHT": MAX_LQR_WEIGHT,
 }

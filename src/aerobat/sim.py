@@ -22,7 +22,7 @@ import numba as nb
 import numpy as np
 
 from aerobat import dynamics as dyn
-from aerobat import steps
+from aerobat import limits, steps
 from aerobat._borrow import borrowed
 from aerobat.design import GROUND, Design, DesignError, digest, tree_order
 from aerobat.design.settings import SegmentPlanform, Settings
@@ -931,7 +931,20 @@ def fdc_lengths(y: np.ndarray, n_f: int) -> np.ndarray:
 
 def fdc_corners(design: Design) -> list[np.ndarray]:
     """All 3^m combinations of low/nominal/high FDC lengths (m), in the order of
-    ``itertools.product`` over the design's FDCs (the all-nominal one in the middle)."""
+    ``itertools.product`` over the design's FDCs (the all-nominal one in the middle).
+
+    Raises
+    ------
+    LimitError
+        Above :data:`aerobat.limits.MAX_FDC_CORNERS` corners.
+    """
+    limits.refuse_above(
+        3 ** len(design.fdcs),
+        "MAX_FDC_CORNERS",
+        unit="corners",
+        what=f"design {design.name}'s {len(design.fdcs)} FDCs at low/nominal/high",
+        way_out="give fewer FDCs (hold some as [lengths])",
+    )
     levels = [
         [mm_to_m(f.min_mm), mm_to_m(f.nominal_mm), mm_to_m(f.max_mm)] for f in design.fdcs.values()
     ]

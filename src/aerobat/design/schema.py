@@ -395,7 +395,9 @@ def check_design(d: Design, where: str) -> None:
     - a joint joins at least two distinct members, each a link with a point of the joint's name,
       or 'ground', and then the joint has a [stationary] entry; every [stationary] joint lists
       'ground' in [joints]
-    - a loop closes at a known joint of exactly two members; loop names are unique
+    - every FDC is a sub-length of some link's point
+    - a loop closes at a known joint of exactly two members, neither the ground; loop names are
+      unique
     - a crank is a 'ks' link turning about a stationary joint on it, with an arm longer than
       zero at nominal lengths; the first crank is the input, phase 0
     - [assembly] guesses every link angle but the input crank's, and nothing else
@@ -440,6 +442,17 @@ def check_design(d: Design, where: str) -> None:
                         f"unknown length; define it under [lengths] or [fdcs] "
                         f"(known: {', '.join(sorted(known_lengths))})",
                     )
+    used = {
+        length for link in d.links.values() for segs in link.points.values() for length, _ in segs
+    }
+    unused = [n for n in d.fdcs if n not in used]
+    if unused:
+        fail(
+            "fdcs",
+            unused,
+            "no link's point uses these FDCs: an FDC is a sub-length of a point; remove them, "
+            "or name them in a point of [links]",
+        )
     for jname, members in d.joints.items():
         if len(members) < 2 or len(set(members)) != len(members):
             fail(f"joints.{jname}", members, "a joint joins at least two distinct members")
@@ -460,6 +473,14 @@ def check_design(d: Design, where: str) -> None:
             fail(f"loops[{i}].closes_at", lp.closes_at, "unknown joint")
         if len(members) != 2:
             fail(f"loops[{i}].closes_at", lp.closes_at, "a closing joint must join two members")
+        if GROUND in members:
+            fail(
+                f"loops[{i}].closes_at",
+                lp.closes_at,
+                "a loop closes where two of its links meet, not at a joint on the ground (the "
+                "ground holds no angle to solve for): close it at the joint of its two moving "
+                "chains",
+            )
     if len({lp.name for lp in d.loops}) != len(d.loops):
         fail("loops", [lp.name for lp in d.loops], "loop names must be unique")
     for i, c in enumerate(d.cranks):
