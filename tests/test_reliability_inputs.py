@@ -288,3 +288,24 @@ def test_an_fdc_no_link_uses_and_a_loop_closing_on_the_ground_are_named_not_a_tr
         result = runner.invoke(app, ["design", "check", str(path)])
         assert result.exit_code == EXIT_BAD_INPUT, result.output
         assert words in result.output and "Traceback" not in result.output
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "words"),
+    [("shoulder_deg", 1e308, "beyond ±3600°"), ("fdc_mm", {"l3b": 1e308}, "each > 0")],
+)
+def test_a_fit_target_holding_an_absurd_number_is_refused_naming_the_key(key, value, words):
+    """Issue 28 item 12: a target holding 1e308 ended in scipy's `Residuals are not finite in
+    the initial point`."""
+    import json
+    from pathlib import Path
+
+    from aerobat.synthesis import FitInputError, target_from_json
+
+    raw = json.loads((Path(__file__).parents[1] / "tools" / "mimic_target.json").read_text())
+    if key == "shoulder_deg":
+        raw[key][3] = value
+    else:
+        raw[key] = value
+    with pytest.raises(FitInputError, match=f"{key}.*{re.escape(words)}"):
+        target_from_json(raw)

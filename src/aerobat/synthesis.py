@@ -45,6 +45,7 @@ from aerobat.analysis import (
     wingbeat_errors,
 )
 from aerobat.design import Design, DesignError, design_from_dict, tree_order
+from aerobat.design.schema import MAX_SIZE_MM, NESTED_TOO_DEEP
 from aerobat.io import atomic_output
 from aerobat.linkage import (
     CONTINUATION_STEP_RAD,
@@ -497,6 +498,10 @@ def wingbeat_target(
     )
 
 
+#: a target's angles lie within ± this (ten turns), deg: 1e308 overflowed the fit's residuals
+MAX_TARGET_ANGLE_DEG = 3600.0
+
+
 def target_from_json(raw, where: str = "<target>") -> Target:
     """Validate a target file's content (see :func:`load_target`). Raises FitInputError."""
 
@@ -527,15 +532,28 @@ def target_from_json(raw, where: str = "<target>") -> Target:
             fail(key, f"{got} values for points = {points}")
         if not np.all(np.isfinite(arr)):
             fail(key, "holds a value that is not finite")
+        if np.max(np.abs(arr), initial=0.0) > MAX_TARGET_ANGLE_DEG:
+            fail(
+                key,
+                f"holds {np.max(np.abs(arr)):.3g}°, beyond ±{MAX_TARGET_ANGLE_DEG:g}° (ten turns: "
+                "a wingbeat's angles, continuous, stay within a turn or two)",
+            )
         arrays[key] = arr
     if not np.allclose(arrays["crank_deg"], np.arange(points) * (360.0 / points), atol=1e-6):
         fail("crank_deg", f"not evenly spaced from 0° in steps of 360°/{points}")
     crank0 = raw.get("crank0_deg", 0.0)
-    if not isinstance(crank0, int | float) or not math.isfinite(crank0):
-        fail("crank0_deg", f"{crank0!r} is not a finite number")
+    if (
+        not isinstance(crank0, int | float)
+        or not math.isfinite(crank0)
+        or abs(crank0) > MAX_TARGET_ANGLE_DEG
+    ):
+        fail("crank0_deg", f"{crank0!r} is not a number within ±{MAX_TARGET_ANGLE_DEG:g}°")
     fdc = raw.get("fdc_mm", {})
-    if not isinstance(fdc, dict) or not all(isinstance(v, int | float) for v in fdc.values()):
-        fail("fdc_mm", "not a table of lengths in mm")
+    if not isinstance(fdc, dict) or not all(
+        isinstance(v, int | float) and not isinstance(v, bool) and 0 < v <= MAX_SIZE_MM
+        for v in fdc.values()
+    ):
+        fail("fdc_mm", f"not a table of lengths in mm (each > 0 and ≤ {MAX_SIZE_MM:g})")
     design = raw.get("design")
     if not isinstance(design, str) or not design:
         fail("design", f"{design!r} is not a design name")
@@ -589,6 +607,8 @@ def load_target(path: str | os.PathLike) -> Target:
         raise FitInputError(
             f"{path}: not JSON ({err}); make the file with `aerobat design target`"
         ) from None
+    except RecursionError:
+        raise FitInputError(f"{path}: {NESTED_TOO_DEEP}") from None
     return target_from_json(raw, where=str(path))
 
 
