@@ -309,3 +309,24 @@ def test_a_fit_target_holding_an_absurd_number_is_refused_naming_the_key(key, va
         raw[key] = value
     with pytest.raises(FitInputError, match=f"{key}.*{re.escape(words)}"):
         target_from_json(raw)
+
+
+def test_two_rods_of_one_name_and_a_crank_of_an_unknown_link_are_named_as_such(tmp_path):
+    """Issue 28 item 15: two rods with one name passed; an unknown crank link was reported as
+    "a crank must be a 'ks' link"."""
+    cases = (
+        (
+            _oneloop_with('name = "L6"\nks_link', 'name = "L4"\nks_link', tmp_path, "r.toml"),
+            "unique",
+        ),
+        (
+            _oneloop_with(
+                'link = "L1"\njoint = "j1"', 'link = "L9"\njoint = "j1"', tmp_path, "c.toml"
+            ),
+            "unknown link",
+        ),
+    )
+    for path, words in cases:
+        result = runner.invoke(app, ["design", "check", str(path)])
+        assert result.exit_code == EXIT_BAD_INPUT, result.output
+        assert words in result.output, result.output

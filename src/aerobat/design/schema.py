@@ -402,7 +402,7 @@ def check_design(d: Design, where: str) -> None:
       zero at nominal lengths; the first crank is the input, phase 0
     - [assembly] guesses every link angle but the input crank's, and nothing else
     - the wing's humerus and radius are links; the tip is a point of the radius
-    - a rod's links and points exist; its `link`, when given, is a link
+    - a rod's links and points exist; its `link`, when given, is a link; rod names are unique
     - in both systems — 'ks' (the ks links) and 'rigid' (every link, rods rigid) — the joints
       other than the loop closures form a tree from the ground that reaches every link, and
       2 × loops + cranks = links: one degree of freedom, the input crank
@@ -484,7 +484,9 @@ def check_design(d: Design, where: str) -> None:
     if len({lp.name for lp in d.loops}) != len(d.loops):
         fail("loops", [lp.name for lp in d.loops], "loop names must be unique")
     for i, c in enumerate(d.cranks):
-        if c.link not in d.links or d.links[c.link].kind != "ks":
+        if c.link not in d.links:
+            fail(f"cranks[{i}].link", c.link, f"unknown link (links: {', '.join(d.links)})")
+        if d.links[c.link].kind != "ks":
             fail(f"cranks[{i}].link", c.link, "a crank must be a 'ks' link")
         if c.joint not in d.stationary or c.link not in d.joints.get(c.joint, []):
             fail(f"cranks[{i}].joint", c.joint, f"must be a stationary joint on link {c.link}")
@@ -525,6 +527,11 @@ def check_design(d: Design, where: str) -> None:
                 fail(f"rods[{i}].{pk}", pname, f"link {lname} has no such point")
         if r.link is not None and d.links.get(r.link, None) is None:
             fail(f"rods[{i}].link", r.link, "unknown link")
+    names = [r.name for r in d.rods]
+    if len(set(names)) != len(names):
+        fail(
+            "rods", names, "rod names must be unique (errors and `design check` name rods by them)"
+        )
     for system in ("ks", "rigid"):
         _check_system(d, system, fail)
     if d.reference is not None:
