@@ -192,3 +192,18 @@ def test_a_real_file_size_limit_is_one_line_exit_1_not_a_crash(tmp_path):
         f"failed: cannot write {out}: File too large; the earlier file is kept"
     )
     assert out.read_bytes() == b"the earlier sweep" and leftovers(tmp_path) == []
+
+
+def test_a_pipeline_on_a_full_disk_names_what_was_kept_and_the_command_that_resumes(
+    tmp_path, monkeypatch
+):
+    """Issue 28 item 17: the message named neither what was kept nor the resume command."""
+    import aerobat.pipeline
+
+    monkeypatch.setattr(aerobat.pipeline, "run_pipeline", disk_full)
+    out = tmp_path / "run"
+    result = invoke("pipeline", "--design", "mimic", "--quick", "--out", str(out))
+    assert result.exit_code == EXIT_MACHINE_FAULT, result.output
+    text = " ".join(result.output.split())
+    assert "No space left on device" in text and f"saved in {out}" in text
+    assert f"aerobat pipeline --design mimic --out {out} --resume --quick" in text

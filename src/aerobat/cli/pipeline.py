@@ -16,9 +16,12 @@ from aerobat.cli.common import (
     WorkersOpt,
     bad_input_exits,
     check_flaps,
+    machine_fault,
     note,
+    os_error_text,
     stop_signals,
 )
+from aerobat.io import is_input_error
 
 OutOpt = Annotated[
     str | None,
@@ -106,6 +109,9 @@ def run_command(
             check_ray_address(ray)  # an address that does not answer fails here, within 30 s
         folder = Path(out) if out is not None else Path("results") / "pipeline" / d.name
         start = time.perf_counter()
+        again = f"aerobat {command} --design {design} --out {folder} --resume"
+        again += (" --quick" if quick else "") + (f" --config {config}" if config else "")
+        again += f" --seed {seed}" if seed != 1 else ""
         with stop_signals() as stop:
             try:
                 run_pipeline(
@@ -122,13 +128,15 @@ def run_command(
                     should_stop=stop.reason,
                 )
             except PipelineInterrupted as err:
-                again = f"aerobat {command} --design {design} --out {folder} --resume"
-                extra = (" --quick" if quick else "") + (f" --config {config}" if config else "")
-                note(
-                    f"{err}: the finished stages are saved in {folder}; continue with: "
-                    f"{again}{extra}{f' --seed {seed}' if seed != 1 else ''}"
-                )
+                note(f"{err}: the finished stages are saved in {folder}; continue with: {again}")
                 raise typer.Exit(stop.exit_code) from None
+            except OSError as err:  # a full disk, an I/O error: what was kept, and the way on
+                if is_input_error(err):
+                    raise
+                machine_fault(
+                    f"{os_error_text(err)}; the stages finished before it are saved in {folder} "
+                    f"(listed in its manifest.json): free some space, then continue with: {again}"
+                )
     note(f"wrote {folder / 'report.md'} ({time.perf_counter() - start:.0f} s)")
 
 
