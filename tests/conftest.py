@@ -12,8 +12,11 @@ from __future__ import annotations
 from pathlib import Path
 
 #: the most expensive files, most expensive first (CPU seconds measured with a warm numba
-#: cache, 2026-12-17): a stale entry only costs balance
+#: cache, 2026-12-17; the first two added 2026-12-24, about 55 s and 50 s): a stale entry only
+#: costs balance
 FIRST = (
+    "test_control_on_every_design.py",
+    "test_attitude_heading.py",
     "test_reproduce.py",
     "test_pipeline.py",
     "test_reliability_signals.py",
