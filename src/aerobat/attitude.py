@@ -520,7 +520,7 @@ def synthesize_attitude(
     # the roll and yaw-rate columns on the map with the heading cyclic (a law that does not
     # measure it leaves it neutral); the heading column after them, on the map that keeps it
     sym_law, full_law = air_maps(design, closed, sec, workers, heading=False)
-    full_heading, x_heading = None, None
+    x_heading = None  # the heading-kept map's orbit (the heading column's refinement)
     x_sym = to_air(sec, solved.fp.x)
     e, _, _ = full_law.symmetry_bases()
     x_full = e @ x_sym
@@ -562,23 +562,27 @@ def synthesize_attitude(
     # (REFINE_STEP), and the gain reported is the visited one of least exact LQR cost
     from scipy.linalg import solve_discrete_lyapunov
 
+    def law_map(gain, kept: bool) -> wb.WingbeatMap:
+        """The full map flying the attitude law of gain (mm), at full_law's section; ``kept``:
+        the heading kept as a state."""
+        out = wb.WingbeatMap(
+            design,
+            full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain))}),
+            symmetric=False,
+            workers=workers,
+            heading=kept,
+        )
+        out.adopt(full_law)
+        return out
+
     def refined(base_mm, g, m_cl, cols, q_k, r_k, unit_k, bound_k, kept: bool, about: str):
         """(g, M, history, chosen, converged) of the refinement of the columns ``cols`` of
         base_mm (the law of base_mm in the kernel's loop), from g and its prediction M."""
         per_k = np.array([sc_of[n] for n in cols]) * 180.0 / math.pi
         history, visited, converged = [], [], False
-        wmap = full_heading if kept else full_law
         x_k = x_heading if kept else x_full
         for it in range(max(1, refine)):
-            gain_v = with_lateral(base_mm, g / per_k, cols)
-            full_g = wb.WingbeatMap(
-                design,
-                wmap.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_v))}),
-                symmetric=False,
-                workers=workers,
-                heading=kept,
-            )
-            full_g.adopt(full_law)
+            full_g = law_map(with_lateral(base_mm, g / per_k, cols), kept)
             say(f"the lateral block, lifted, with the gain in the loop (refinement {it + 1})")
             lifted_g = lateral_lifted(full_g, x_k, pieces=pieces, step=step)
             c_k = lifted_g.rows(cols)
@@ -634,14 +638,7 @@ def synthesize_attitude(
         # the heading column about the loop of the roll and yaw-rate gain, the heading kept
         # (neutral with that gain: |λ| = 1), its own LQR, projection and refinement
         say("the heading column: the lateral block with the heading, lifted")
-        full_heading = wb.WingbeatMap(
-            design,
-            full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
-            symmetric=False,
-            workers=workers,
-            heading=True,
-        )
-        full_heading.adopt(full_law)
+        full_heading = law_map(gain_mm, True)
         x_heading = full_heading.symmetry_bases()[0] @ x_sym
         lifted_h = lateral_lifted(full_heading, x_heading, pieces=pieces, step=step)
         # Bryson's rule (:func:`bryson`): each state weighed at its tolerance, each reference
@@ -806,15 +803,7 @@ def synthesize_attitude(
         },
         synthesis={k: data[k] for k in ("model", "predicted_max_abs", "weights", "pieces")},
     )
-    flown_map = wb.WingbeatMap(
-        design,
-        full_law.settings.with_overrides(control={"attitude_gain": tuple(map(tuple, gain_mm))}),
-        symmetric=False,
-        workers=workers,
-        heading=heading,
-    )
-    flown_map.adopt(full_law)
-    return AttitudeSynthesis(gains, data, x_full, flown_map)
+    return AttitudeSynthesis(gains, data, x_full, law_map(gain_mm, heading))
 
 
 def _no_lateral_gain(design, a_h, b_h, lqr_rho, history, bound_mm_per_deg) -> str:

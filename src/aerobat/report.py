@@ -467,10 +467,11 @@ def _attitude(s: dict) -> list[str]:
         "",
         "The seed holds pitch only, the same FDC references on both wings. The attitude law "
         "gives each wing its own references, l_ref,w = l_ref,zp + K_w (e_ref − e) with e = "
-        "[roll, pitch, roll rate, pitch rate, yaw rate] (what an IMU gives), designed by LQR "
-        "on the full wingbeat map in still air and projected onto that structure "
-        "(`aerobat synthesize attitude`; the law, the synthesis and what the FDCs cannot do: "
-        "docs/attitude.md).",
+        "[roll, pitch, roll rate, pitch rate, yaw rate, heading] (what an IMU and a "
+        "magnetometer give), designed by LQR on the full wingbeat map in still air and "
+        "projected onto the states it measures: pitch (the synthesised K_c), roll and yaw rate "
+        "(the heading with `--heading`) (`aerobat synthesize attitude`; the law, the "
+        "synthesis and what the FDCs cannot do: docs/attitude.md).",
         "",
     ]
     done = outcome_of(at)
