@@ -64,7 +64,8 @@ SYNTHESIS = {
         "",
         "the ±band_deg starts from rest flown with the gain: fdc_demand, the most asked of an "
         "FDC's travel (≤ 1: none at its bound), asked_by_design (each design's, the bound scaled "
-        "by 0.95/asked between them), bound_scale, the kc limit's scaling",
+        "by 0.95/asked between them), bound_scale, the kc limit's scaling, backed_off (why "
+        "a smaller bound was not taken: it left no stabilising gain; else null)",
     ),
     "pitch_shift_deg": (
         "deg",
@@ -399,35 +400,48 @@ def synthesize_kc(
         )
 
     flown = settings or Settings()  # the flights' own strip model
-    law_open, law_ref = open_settings, pitch_ref
-    scale_bound, asked = 1.0, []
-    for attempts in range(1, BACKOFF + 2):
-        got = within(bound * scale_bound)
-        k, k_done, x_closed, section = got.k, got.k_done, got.x, got.section
-        # the law's trim. l = l_ref,zp + K_c (θ_y,ref − θ_y) is the same law as
-        # (l_ref,zp + K_c (θ_y,ref − θ̄)) + K_c (θ̄ − θ_y) for any θ̄. On its orbit the law's own
-        # swing within the wingbeat moves the wingbeat-mean pitch θ̄ off θ_y,ref (by 3–5° on a
-        # design whose pitch swings ±7° in a wingbeat, issue 27; and a proportional law follows
-        # a moved reference one for one, so the offset stays): the gain is reported with θ_y,ref
-        # = θ̄ and l_ref,zp the FDCs' wingbeat-mean references on that orbit — the same flights,
-        # a law that holds the pitch it names.
+
+    def trimmed(got):
+        """Step 5's trim and step 6's demand of a design: (got, shift, l_ref,zp by FDC,
+        settings of the trimmed gait, θ_y,ref, the most the band's flights ask of a travel).
+
+        l = l_ref,zp + K_c (θ_y,ref − θ_y) is the same law as (l_ref,zp + K_c (θ_y,ref − θ̄))
+        + K_c (θ̄ − θ_y) for any θ̄. On its orbit the law's own swing within the wingbeat moves
+        the wingbeat-mean pitch θ̄ off θ_y,ref (by 3–5° on a design whose pitch swings ±7° in a
+        wingbeat, issue 27; a proportional law follows a moved reference one for one, so the
+        offset stays): the gain is reported with θ_y,ref = θ̄ and l_ref,zp the FDCs'
+        wingbeat-mean references on that orbit — the same flights, a law that holds the pitch
+        it names."""
         shift = 0.0
-        if np.array_equal(k, k_done):  # the orbit of k itself is at hand
-            shift = float(np.mean(orbit_pitch(section, x_closed)[:-1])) - pitch_ref
-        l_zp_mm = 1e3 * wmap.packed.model.fdc[dyn.FDC_ZP] - k * shift
-        fdc_ref_mm = {nm: float(v) for nm, v in zip(names, l_zp_mm, strict=True)}
-        law_open = open_settings.open_loop(fdc_ref_mm) if shift != 0.0 else open_settings
-        law_ref = pitch_ref + shift
-        # step 6: the flights the law is built for, ±band_deg starts; where they ask an FDC
-        # for more than its travel, the bound is scaled down by what they asked (twice at most)
-        kc_try = dict(zip(names, (k * math.pi / 180.0).tolist(), strict=True))
-        asked.append(
-            band_demand(design, flown, kc_try, fdc_ref_mm, math.degrees(law_ref), band_deg)
-        )
-        if asked[-1] <= 1.0 or attempts > BACKOFF:
+        if np.array_equal(got.k, got.k_done):  # the orbit of k itself is at hand
+            shift = float(np.mean(orbit_pitch(got.section, got.x)[:-1])) - pitch_ref
+        l_zp_mm = 1e3 * wmap.packed.model.fdc[dyn.FDC_ZP] - got.k * shift
+        gait = {nm: float(v) for nm, v in zip(names, l_zp_mm, strict=True)}
+        law_open = open_settings.open_loop(gait) if shift != 0.0 else open_settings
+        ref = pitch_ref + shift
+        kc_try = dict(zip(names, (got.k * math.pi / 180.0).tolist(), strict=True))
+        asked = band_demand(design, flown, kc_try, gait, math.degrees(ref), band_deg)
+        return got, shift, gait, law_open, ref, asked
+
+    # step 6: the flights the law is built for, ±band_deg starts; where they ask an FDC for
+    # more than its travel, the bound is scaled down by what they asked (twice at most; a
+    # smaller bound that leaves no stabilising gain keeps the larger one's, which asks more)
+    scale_bound, asked, backed_off = 1.0, [], None
+    chosen = trimmed(within(bound))
+    asked.append(chosen[-1])
+    for _ in range(BACKOFF):
+        if chosen[-1] <= 1.0:
             break
-        scale_bound *= BACKOFF_MARGIN / asked[-1]
-    open_settings, pitch_ref = law_open, law_ref  # the trimmed law, for the check
+        smaller = scale_bound * BACKOFF_MARGIN / chosen[-1]
+        try:
+            candidate = trimmed(within(bound * smaller))
+        except NotStabilisable:
+            backed_off = f"at {smaller:.2f} × the bound no pitch-only gain stabilises"
+            break
+        asked.append(candidate[-1])
+        chosen, scale_bound = candidate, smaller
+    got, shift, fdc_ref_mm, open_settings, pitch_ref, _ = chosen  # the trimmed law
+    k, k_done, x_closed, section = got.k, got.k_done, got.x, got.section
     values, about, near = got.values, got.about, got.near
     lifted_max_abs, held = got.lifted_max_abs, got.held
     k_projected, rho_projected = got.k_projected, got.rho_projected
@@ -484,9 +498,10 @@ def synthesize_kc(
         },
         band_flights={
             "starts_deg": [band_deg, -band_deg],
-            "fdc_demand": asked[-1],
+            "fdc_demand": chosen[-1],
             "asked_by_design": asked,
             "bound_scale": scale_bound,
+            "backed_off": backed_off,
         },
         pitch_swing_deg=math.degrees(swing),
         projected=None
