@@ -7,6 +7,7 @@ import json
 
 import pytest
 
+from aerobat.io import OutputPathError
 from aerobat.pipeline import PipelineInputError, prepare_folder
 from aerobat.stages import MANIFEST, Manifest
 
@@ -69,3 +70,55 @@ def test_force_removes_the_runs_files_and_records_the_new_design(tmp_path):
     assert not (tmp_path / "gait.json").exists() and not (tmp_path / "gait").exists()
     assert (tmp_path / "notes.txt").read_text() == "mine"
     assert m.design["name"] == "x" and json.loads((tmp_path / MANIFEST).read_text())["files"] == {}
+
+
+@pytest.mark.parametrize("kind", ["symlink", "hard link", "fifo", "folder as file"])
+def test_a_file_the_run_writes_that_is_not_a_regular_file_of_its_own_is_refused_first(
+    tmp_path, kind
+):
+    """The probe's cases 2, 3, 4, 8, 9: a result replaced by a link out of the folder, a hard
+    link, a FIFO, a stage folder replaced by a file — each refused before anything is removed
+    or written (the run used to read through, append through, or half clear the folder)."""
+    import os
+
+    m = made(tmp_path)
+    victim = tmp_path.parent / f"victim-{kind.replace(' ', '-')}"
+    victim.write_text("the victim's")
+    target = tmp_path / "gait" / "run.json"
+    target.unlink()
+    if kind == "symlink":
+        target.symlink_to(victim)
+    elif kind == "hard link":
+        os.link(victim, target)
+    elif kind == "fifo":
+        os.mkfifo(target)
+    else:
+        (tmp_path / "gait.json").unlink()
+        m.files.pop("gait.json")
+        m.save()
+        (tmp_path / "gait" / "run.json").parent.rename(tmp_path / "old_gait")
+        (tmp_path / "gait").write_text("a user's note where the stage folder was")
+    before = sorted(str(p) for p in tmp_path.rglob("*"))
+    for resume, force in ((True, False), (False, True)):
+        with pytest.raises((PipelineInputError, OutputPathError)):
+            prepare_folder(tmp_path, PLANNED, resume=resume, force=force, design=ONELOOP)
+    assert sorted(str(p) for p in tmp_path.rglob("*")) == before
+    assert victim.read_text() == "the victim's"
+
+
+def test_force_keeps_a_file_edited_after_the_pipeline_wrote_it_and_says_so(tmp_path):
+    """The probe: an appended report.md was deleted by --force in silence."""
+    made(tmp_path)
+    (tmp_path / "gait.json").write_text("the pipeline's gait.json, and my notes")
+    with pytest.raises(PipelineInputError, match=r"gait\.json changed since the pipeline wrote it"):
+        prepare_folder(tmp_path, PLANNED, force=True, design=ONELOOP)
+    assert (tmp_path / "gait.json").read_text().endswith("my notes")
+    assert (tmp_path / "gait" / "run.json").exists()
+
+
+def test_resume_of_a_manifest_whose_design_was_removed_is_refused(tmp_path):
+    m = made(tmp_path)
+    m.design = None
+    m.save()
+    with pytest.raises(PipelineInputError, match="records no design"):
+        prepare_folder(tmp_path, PLANNED, resume=True, design=ONELOOP)

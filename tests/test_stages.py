@@ -248,3 +248,47 @@ def test_an_older_aerobats_manifest_is_refused_before_anything_is_removed(tmp_pa
     with pytest.raises(ManifestError, match="older aerobat"):
         clear_manifest(tmp_path)
     assert (tmp_path / "a.txt").exists()
+
+
+def test_a_stage_recomputed_because_its_file_changed_does_not_take_up_the_changed_file(tmp_path):
+    """The probe's case 1: an edited gait/result.json was "recomputed" in 0 s by the
+    optimiser's own resume, which read the edited value back, and reported with exit 0."""
+
+    def resumable(inp):
+        path = inp.path("r.txt")
+        if inp.resume and path.is_file():  # as an optimiser continues from its own files
+            return {"value": path.read_text()}
+        path.write_text("computed")
+        return {"value": "computed"}
+
+    stages = [Stage("r", (), resumable, {}, ("r.txt",))]
+    run_stages(stages, tmp_path, DESIGN)
+    (tmp_path / "r.txt").write_text("edited")
+    done = run_stages(stages, tmp_path, DESIGN, resume=True)
+    assert done["r"].status == "computed" and done["r"].result == {"value": "computed"}
+
+
+def test_a_file_a_stage_rewrites_is_pending_until_written_again(tmp_path):
+    """The probe: after an interrupted stage the manifest kept the old hash of a file the
+    stage was rewriting."""
+    m = Manifest(tmp_path)
+    m.plan(["a.txt"])
+    (tmp_path / "a.txt").write_text("first")
+    m.record(["a.txt"])
+    m.pending(["a.txt"])
+    assert Manifest.read(tmp_path).files["a.txt"] == {"pending": True}
+
+
+def test_a_manifest_naming_a_file_no_file_system_takes_is_refused(tmp_path):
+    (tmp_path / MANIFEST).write_text(
+        json.dumps(
+            {
+                "format_version": 2,
+                "design": None,
+                "files": {"a" * 5000: {"pending": True}},
+                "folders": [],
+            }
+        )
+    )
+    with pytest.raises(ManifestError, match="255 bytes"):
+        clear_manifest(tmp_path)

@@ -954,16 +954,25 @@ def prepare_folder(
     if str(out) == "":
         raise OutputPathError("the output folder is empty; give a folder name")
     out = Path(out)
-    check_output_folder(out, (*SUMMARY_FILES, MANIFEST))
-    manifest = Manifest.read(out)
     names = (*planned, *SUMMARY_FILES)
-    for f in names:
+    for f in names:  # before anything is removed or written: nothing written through a link
         link = through_link(out, f)
+        if (out / f).is_symlink():
+            link = out / f
         if link is not None:
             raise PipelineInputError(
                 f"{link} is a link (to {os.path.realpath(link)}); the pipeline writes only "
                 f"inside {out}: remove the link, or give another folder"
             )
+        if (out / f).is_file() and (out / f).stat().st_nlink > 1:
+            raise PipelineInputError(
+                f"{out / f} is a hard link (one of {(out / f).stat().st_nlink} names of one "
+                "file): an append would change the other names too; copy it (cp --remove-"
+                "destination), or give another folder"
+            )
+    # every file the run may write: a regular file or nothing, in a folder that takes files
+    check_output_folder(out, (MANIFEST, *names))
+    manifest = Manifest.read(out)
     held = [f for f in (MANIFEST, *names) if (out / f).exists()]
     if held and not (resume or force):
         shown = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
@@ -978,6 +987,23 @@ def prepare_folder(
             f"{out} holds {shown}, which the run would write but the pipeline did not make (not "
             f"in {MANIFEST}): move them, or give another folder"
         )
+    if resume and manifest.files and manifest.design is None and design is not None:
+        raise PipelineInputError(
+            f"{out}/{MANIFEST} records no design (edited?): the pipeline cannot tell whose "
+            "results these are; --force replaces them, or give another folder"
+        )
+    if force:  # an edited file is no longer the pipeline's: kept, and the run refused
+        changed = [f for f, e in manifest.files.items() if "sha256" in e and (out / f).exists()]
+        changed = [f for f in changed if not manifest.holds(f)]
+        if changed:
+            shown = ", ".join(changed[:3]) + (
+                f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+            )
+            raise PipelineInputError(
+                f"{out}: {shown} changed since the pipeline wrote it (its size or hash in "
+                f"{MANIFEST} differs), so --force keeps it: move it, or remove it yourself, "
+                "then run again"
+            )
     if resume and design is not None and manifest.design not in (None, design):
         was = manifest.design
         raise PipelineInputError(

@@ -313,6 +313,11 @@ class Manifest:
             raise ManifestError(f"{path}: not a manifest of format {MANIFEST_FORMAT}; {way_out}")
         for f in (*files, *folders):
             _check_relative(f, str(path), ManifestError)
+            if len(f) > 1024 or any(len(part.encode()) > 255 for part in PurePosixPath(f).parts):
+                raise ManifestError(
+                    f"{path}: {f[:40]!r}… is not a name a file system takes (a part over 255 "
+                    f"bytes): the manifest was edited; {way_out}"
+                )
         return cls(out, files, folders, design)
 
     def plan(self, relatives: Iterable[str]) -> None:
@@ -336,6 +341,14 @@ class Manifest:
                 self.files[f] = file_digest(path)
             else:
                 self.files.pop(f, None)
+        self.save()
+
+    def pending(self, relatives: Iterable[str]) -> None:
+        """Listed files about to be written again: pending until :meth:`record` (an interrupted
+        stage leaves no stale size or hash)."""
+        for f in relatives:
+            if f in self.files:
+                self.files[f] = {"pending": True}
         self.save()
 
     def holds(self, relative: str) -> bool:
@@ -432,6 +445,12 @@ class Runner:
                 f"{stage.name}: {', '.join(changed)} not as the pipeline wrote it (its size or "
                 "hash in the manifest differs, or it is missing); computing it again"
             )
+            # the stage's files are the pipeline's (listed): removed, so that no part of the
+            # stage (an optimiser's own resume) takes up what was changed
+            for f in stage.files:
+                path = self.out / f
+                if f in self.manifest.files and path.is_file() and not path.is_symlink():
+                    path.unlink()
             return None
         return record
 
@@ -446,6 +465,7 @@ class Runner:
             raise PipelineInterrupted(reason)
         self.log(stage.title)
         self.manifest.plan([record_name(stage), *stage.files])
+        self.manifest.pending([record_name(stage), *stage.files])  # rewritten: not as recorded
         # an old record must not outlive a stage computed again (and then interrupted)
         (self.out / record_name(stage)).unlink(missing_ok=True)
         start = time.perf_counter()
