@@ -122,3 +122,13 @@ def test_resume_of_a_manifest_whose_design_was_removed_is_refused(tmp_path):
     m.save()
     with pytest.raises(PipelineInputError, match="records no design"):
         prepare_folder(tmp_path, PLANNED, resume=True, design=ONELOOP)
+
+
+def test_a_users_file_in_a_folder_without_results_is_named_as_theirs_not_as_results(tmp_path):
+    """The probe: a user's own report.md with no manifest was called results to --resume or
+    --force, both of which then refused."""
+    (tmp_path / "report.md").write_text("my report")
+    for resume, force in ((False, False), (True, False), (False, True)):
+        with pytest.raises(PipelineInputError, match=r"report\.md, which the run would write"):
+            prepare_folder(tmp_path, PLANNED, resume=resume, force=force, design=ONELOOP)
+    assert (tmp_path / "report.md").read_text() == "my report"

@@ -247,10 +247,17 @@ def _oneloop_with(old: str, new: str, tmp_path, name="d.toml"):
 @pytest.mark.parametrize(
     ("old", "new", "words"),
     [
-        ("value_mm = 7.5", "value_mm = true", "'value_mm' = True: give a number, not true/false"),
+        (
+            "value_mm = 7.5",
+            "value_mm = true",
+            "'value_mm' = True: give a number (not true/false, not a string)",
+        ),
         ("value_mm = 31.324", "value_mm = 1e300", "less than or equal to 10000"),
+        ("value_mm = 7.5", 'value_mm = "7.5"', "'value_mm' = '7.5': give a number"),
+        ("crank_deg = 0.0", "crank_deg = 1e300", "less than or equal to 3600"),
+        ("k_n_m = 2.5e5", "k_n_m = 1e300", "less than or equal to 1000000000000"),
     ],
-    ids=["true-as-a-length", "1e300-mm"],
+    ids=["true-as-a-length", "1e300-mm", "a-string-length", "1e300-deg", "1e300-N-per-m"],
 )
 def test_a_length_that_is_not_a_plausible_number_is_refused_naming_it(tmp_path, old, new, words):
     """Issue 28 items 14, 15: `value_mm = true` was read as 1 mm; 1e300 mm flooded stderr with

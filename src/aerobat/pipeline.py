@@ -974,13 +974,13 @@ def prepare_folder(
     check_output_folder(out, (MANIFEST, *names))
     manifest = Manifest.read(out)
     held = [f for f in (MANIFEST, *names) if (out / f).exists()]
-    if held and not (resume or force):
+    theirs = [f for f in names if (out / f).exists() and f not in manifest.files]
+    if held and not (resume or force) and held != theirs:
         shown = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
         raise PipelineInputError(
             f"{out} already holds results ({shown}); resume them (--resume) or run afresh "
             f"(--force removes only the files the pipeline made, listed in {MANIFEST})"
         )
-    theirs = [f for f in names if (out / f).exists() and f not in manifest.files]
     if theirs:
         shown = ", ".join(theirs[:3]) + (f" and {len(theirs) - 3} more" if len(theirs) > 3 else "")
         raise PipelineInputError(

@@ -56,6 +56,9 @@ NESTED_TOO_DEEP = (
 #: every length and coordinate of a design lies within ± this, mm: a KS of a flapping robot is
 #: centimetres across; 10 m leaves room for any, and 1e300 mm overflowed the solver's squares
 MAX_SIZE_MM = 10_000.0
+#: every angle of a design (assembly, guesses, a point's direction) lies within ± this, deg:
+#: ten turns (1e300° overflowed the assembly's sines)
+MAX_ANGLE_DEG = 3600.0
 
 #: the description of every ``source`` key
 SOURCE = "where the number comes from: a publication, a CAD file, a fit, or your own choice"
@@ -77,7 +80,8 @@ def _takes_numbers(annotation) -> bool:
 
 
 def _has_bool(value) -> bool:
-    if isinstance(value, bool):
+    """true/false or a string where a number belongs (TOML's "7.5" is a string, not 7.5)."""
+    if isinstance(value, bool | str):
         return True
     return isinstance(value, list | tuple) and any(_has_bool(v) for v in value)
 
@@ -88,7 +92,9 @@ def refuse_bool_numbers(model: type[BaseModel], data):
     if isinstance(data, dict):
         for name, info in model.model_fields.items():
             if name in data and _takes_numbers(info.annotation) and _has_bool(data[name]):
-                raise ValueError(f"'{name}' = {data[name]!r}: give a number, not true/false")
+                raise ValueError(
+                    f"'{name}' = {data[name]!r}: give a number (not true/false, not a string)"
+                )
     return data
 
 
@@ -190,7 +196,9 @@ class Link(_Frozen):
         "in the 'rigid' system only (seed L4, L11); massed: the massed humerus or radius (seed "
         "L5, L12), driven through the rods",
     )
-    points: dict[Name, list[tuple[Name, float]]] = Field(
+    points: dict[
+        Name, list[tuple[Name, Annotated[float, Field(ge=-MAX_ANGLE_DEG, le=MAX_ANGLE_DEG)]]]
+    ] = Field(
         description="point name = [[LENGTH, direction_deg], ...]: the point's segments in the "
         "link frame, each a [lengths] or [fdcs] name and its direction from the link's x axis, "
         "deg; a joint's name on every link it joins"
@@ -230,8 +238,12 @@ class Crank(_Frozen):
 class Assembly(_Frozen):
     """Where the linkage assembles first; every other pose is reached by continuation from it."""
 
-    crank_deg: float = Field(description="the input crank angle of the first assembly, deg")
-    guess_deg: dict[Name, float] = Field(
+    crank_deg: float = Field(
+        ge=-MAX_ANGLE_DEG,
+        le=MAX_ANGLE_DEG,
+        description="the input crank angle of the first assembly, deg",
+    )
+    guess_deg: dict[Name, Annotated[float, Field(ge=-MAX_ANGLE_DEG, le=MAX_ANGLE_DEG)]] = Field(
         description="angle name = deg: a guess of every link angle but the input crank's; "
         "Newton closes the loops from it, so it picks the branch (e.g. wing outward)"
     )
@@ -278,8 +290,12 @@ class Rod(_Frozen):
         "which the 'rigid' system keeps rigid; unset: a zero-length bushing from ks_point to the "
         "same-named point of a massed copy of a KS link (ks7)",
     )
-    k_n_m: float = Field(ROD_K_N_M, gt=0, description="axial stiffness k, N/m (seed eq. 11)")
-    b_ns_m: float = Field(ROD_B_NS_M, ge=0, description="axial damping b, N·s/m (seed eq. 11)")
+    k_n_m: float = Field(
+        ROD_K_N_M, gt=0, le=1e12, description="axial stiffness k, N/m (seed eq. 11; ≤ 1e12)"
+    )
+    b_ns_m: float = Field(
+        ROD_B_NS_M, ge=0, le=1e9, description="axial damping b, N·s/m (seed eq. 11; ≤ 1e9)"
+    )
     source: str = Field("", description=SOURCE)
 
 
