@@ -209,6 +209,8 @@ def test_a_gain_file_round_trips(tmp_path):
         ),
         ({"reference": {"roll_deg": 0.0}}, "'reference' = {'roll_deg': 0.0} must be a table"),
         ({"fdc_ref_mm": None}, "'fdc_ref_mm' = None must name FDCs of mimic"),
+        ({"fdc_ref_mm": {"l3b": 1e300}}, "'fdc_ref_mm.l3b' = 1e+300 mm is outside FDC l3b's"),
+        ({"gain": [[1e300] + [0.0] * 5] + [[0.0] * 6] * 7}, "'gain[0][0]' = 1e+300: above 100"),
         ({"kind": "something else"}, "not an attitude gain file"),
     ],
 )

@@ -144,6 +144,11 @@ def _finite(where: str, key: str, value) -> float:
     return float(value)
 
 
+#: the largest |K| a gain file may hold, mm/deg or mm/(deg/s): an FDC travels millimetres, so
+#: 100 mm per degree is far past saturation (1e300 was flown, status ok)
+MAX_GAIN_MM_PER_DEG = 100.0
+
+
 def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains:
     """Validate a gain file's content against ``design`` (module docstring)."""
     if not isinstance(raw, dict) or raw.get("kind") != KIND:
@@ -235,6 +240,19 @@ def gains_from_json(raw, design: Design, where: str = "<gain>") -> AttitudeGains
             f"({', '.join(names)}; one not named flies at its nominal length)"
         )
     fdc_ref = {n: _finite(where, f"fdc_ref_mm.{n}", v) for n, v in fdc_ref.items()}
+    for n, v in fdc_ref.items():
+        f = design.fdcs[n]
+        if not f.min_mm <= v <= f.max_mm:
+            raise DesignError(
+                f"{where}: 'fdc_ref_mm.{n}' = {v:g} mm is outside FDC {n}'s bounds "
+                f"[{f.min_mm:g}, {f.max_mm:g}] mm: {again}"
+            )
+    if np.max(np.abs(k), initial=0.0) > MAX_GAIN_MM_PER_DEG:
+        i, j = np.unravel_index(np.argmax(np.abs(k)), k.shape)
+        raise DesignError(
+            f"{where}: 'gain[{i}][{j}]' = {k[i, j]:g}: above {MAX_GAIN_MM_PER_DEG:g} mm per deg "
+            f"(or per deg/s) — a gain that moves an FDC metres per degree: {again}"
+        )
     return AttitudeGains(
         design.name,
         design_sha256(design),
