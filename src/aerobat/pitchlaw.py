@@ -203,7 +203,11 @@ def synthesize_kc(
     5. The trim: θ_y,ref is the wingbeat-mean pitch of the gain's own orbit and l_ref,zp
        (``fdc_ref_mm``) the FDCs' wingbeat-mean references there — the same law, written so
        that it holds the pitch it names (the law's own swing moves the orbit's mean pitch).
-    6. ``check``: the kernel's closed loop with the final gain on the full map — its orbit, its
+    6. The band's flights (:func:`band_demand`): the ±``band_deg`` starts from rest with the
+       trimmed law; where they ask an FDC for more than its travel, the bound is scaled by
+       :data:`BACKOFF_MARGIN` / asked and steps 3–5 run again (:data:`BACKOFF` times at most; a
+       smaller bound that leaves no stabilising gain keeps the larger one's).
+    7. ``check``: the kernel's closed loop with the final gain on the full map — its orbit, its
        longitudinal and lateral multipliers (what ``stability --controller pitch`` computes).
 
     Every number is of one strip model: ``aero_model`` (default :data:`ANALYSIS_MODEL`, the
