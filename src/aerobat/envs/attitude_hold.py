@@ -51,6 +51,7 @@ from aerobat import sim as S
 from aerobat.design import Design, DesignError, as_design
 from aerobat.design.settings import Settings
 from aerobat.envs.core import (
+    EpisodeView,
     Option,
     State,
     check_action,
@@ -99,7 +100,7 @@ RESET_OPTION_BOUNDS = {
 RESET_OPTIONS = tuple(RESET_OPTION_BOUNDS)
 
 
-class AttitudeHoldEnv(gym.Env):
+class AttitudeHoldEnv(EpisodeView, gym.Env):
     """Hold φ_ref, θ_y,ref and r_ref with per-wing FDC references (module docstring).
 
     Parameters
@@ -241,36 +242,7 @@ class AttitudeHoldEnv(gym.Env):
         lengths = self.lengths_from_action(a)
         return S.with_fdc_ref(model, lengths[: self.n_f], lengths[self.n_f :])
 
-    # -- state ----------------------------------------------------------------------------------
-
-    @property
-    def state(self) -> State:
-        """The episode's current :class:`~aerobat.envs.core.State`."""
-        return self._state
-
-    @property
-    def packed(self) -> S.Packed:
-        """The packed model and start, its Model as the episode's state flies it (the
-        references and wind of the last step or reset)."""
-        return replace(self._packed, model=self._state.model)
-
-    @property
-    def t(self) -> float:
-        """Simulated time since the reset, s."""
-        return self._state.t
-
-    # the kernel's state, by name (tests and notebooks set R_WB to try a state)
-    @property
-    def _y(self) -> np.ndarray:
-        return self._state.y
-
-    @property
-    def _r(self) -> np.ndarray:
-        return self._state.r_wb
-
-    @_r.setter
-    def _r(self, r_wb: np.ndarray) -> None:
-        self._state = replace(self._state, r_wb=r_wb)
+    # -- state (the episode's: EpisodeView) ----------------------------------------------------
 
     def errors(self, y: np.ndarray, r_wb: np.ndarray) -> tuple[float, float, float]:
         """e_φ, e_θ (rad) and e_r (rad/s) of a kernel state y, R_WB."""
@@ -293,9 +265,6 @@ class AttitudeHoldEnv(gym.Env):
         lengths = S.fdc_lengths(y, self.n_f).reshape(2 * self.n_f)
         obs[10:] = np.clip(self.action_from_lengths(lengths), -1.0, 1.0)
         return obs
-
-    def _observe(self) -> np.ndarray:
-        return self.observation(self._state.y, self._state.r_wb)
 
     def _info(self, t: float, y, r_wb, status: str, reason: str = "") -> dict[str, Any]:
         e_roll, e_pitch, e_r = self.errors(y, r_wb)

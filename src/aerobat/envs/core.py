@@ -14,7 +14,7 @@ from __future__ import annotations
 import difflib
 import math
 import numbers
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import gymnasium as gym
@@ -77,6 +77,44 @@ class State:
         if self.terminated:
             return f"the episode ended at t = {self.t:.4f} s ({self.info['status']})"
         return f"the episode reached its time limit episode_s = {episode_s:g} s"
+
+
+class EpisodeView:
+    """The episode's state as both environments show it: ``state``, ``packed``, ``t``, the
+    kernel's y and R_WB by name (tests and notebooks set R_WB to try a state), and the
+    observation of the current state. A host keeps ``_state`` (:class:`State`) and
+    ``_packed`` (:class:`aerobat.sim.Packed`) and defines ``observation(y, r_wb)``."""
+
+    @property
+    def state(self) -> State:
+        """The episode's current :class:`State`."""
+        return self._state
+
+    @property
+    def packed(self):
+        """The packed model and start, its Model as the episode's state flies it (the
+        references and wind of the last step or reset)."""
+        return replace(self._packed, model=self._state.model)
+
+    @property
+    def t(self) -> float:
+        """Simulated time since the reset, s."""
+        return self._state.t
+
+    @property
+    def _y(self) -> np.ndarray:
+        return self._state.y
+
+    @property
+    def _r(self) -> np.ndarray:
+        return self._state.r_wb
+
+    @_r.setter
+    def _r(self, r_wb: np.ndarray) -> None:
+        self._state = replace(self._state, r_wb=r_wb)
+
+    def _observe(self) -> np.ndarray:
+        return self.observation(self._state.y, self._state.r_wb)
 
 
 def stepped(

@@ -77,6 +77,7 @@ from aerobat.control import fdc_reference_np
 from aerobat.design import Design, DesignError, as_design
 from aerobat.design.settings import Settings
 from aerobat.envs.core import (
+    EpisodeView,
     Option,
     State,
     check_action,
@@ -127,7 +128,7 @@ def _design(design: Design | str) -> Design:
     return as_design(design)
 
 
-class PitchHoldEnv(gym.Env):
+class PitchHoldEnv(EpisodeView, gym.Env):
     """Hold θ_ref with the FDC references (module docstring: spaces, reward, episodes).
 
     Parameters
@@ -370,38 +371,9 @@ class PitchHoldEnv(gym.Env):
     # -- state --------------------------------------------------------------------------------
 
     @property
-    def state(self) -> State:
-        """The episode's current :class:`~aerobat.envs.core.State`."""
-        return self._state
-
-    @property
-    def packed(self) -> S.Packed:
-        """The packed model and start, its Model as the episode's state flies it (the
-        references and wind of the last step or reset)."""
-        return replace(self._packed, model=self._state.model)
-
-    @property
-    def t(self) -> float:
-        """Simulated time since the reset, s."""
-        return self._state.t
-
-    @property
     def pitch(self) -> float:
         """θ = asin(−R_WB[2, 0]), rad, positive nose-down (:func:`aerobat.so3.pitch_of`)."""
         return float(pitch_of(self._state.r_wb))
-
-    # the kernel's state, by name (tests and notebooks set R_WB to try a state)
-    @property
-    def _y(self) -> np.ndarray:
-        return self._state.y
-
-    @property
-    def _r(self) -> np.ndarray:
-        return self._state.r_wb
-
-    @_r.setter
-    def _r(self, r_wb: np.ndarray) -> None:
-        self._state = replace(self._state, r_wb=r_wb)
 
     def observation(self, y: np.ndarray, r_wb: np.ndarray) -> np.ndarray:
         """The observation (:data:`OBSERVATION`, then the FDCs) of a kernel state y, R_WB."""
@@ -420,9 +392,6 @@ class PitchHoldEnv(gym.Env):
         obs[6] = math.cos(crank)
         obs[7:] = np.clip(fdc, -1.0, 1.0)  # the FDC loops do not overshoot; rounding might
         return obs
-
-    def _observe(self) -> np.ndarray:
-        return self.observation(self._state.y, self._state.r_wb)
 
     def _info(
         self, model: dyn.Model, t: float, r_wb: np.ndarray, status: str, reason: str = ""
